@@ -1,0 +1,80 @@
+//! `cargo xtask`: the tag-rs command line. Thin: every subcommand calls library code or cargo.
+
+mod setup;
+
+use std::process::{Command, ExitCode};
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "cargo xtask", about = "tag-rs tasks: reproduce the TAG paper's tables, set up, test")]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Reproduce the paper's tables and figures (Tables I-IV, Figs. 5-7), our numbers beside the paper's.
+    ReproduceTable {
+        /// Which table: 1, 2, 3, 4 or all.
+        #[arg(long, default_value = "all")]
+        table: String,
+        /// Preset: smoke, ci, quick or paper.
+        #[arg(long, default_value = "quick")]
+        preset: String,
+    },
+    /// Fetch what the optional features need (MuJoCo's library and model files) under `target/`.
+    Setup,
+    /// Run `setup`, then every test of the workspace with every feature.
+    Test {
+        /// Extra arguments passed to `cargo test` (after `--`).
+        #[arg(trailing_var_arg = true)]
+        args: Vec<String>,
+    },
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Cmd::ReproduceTable { table, preset } => {
+            println!(
+                "reproduce-table (table {table}, preset {preset}): not yet available; \
+                 the experiment runner arrives with the tag-bench issue."
+            );
+            Ok(())
+        }
+        Cmd::Setup => setup::run(),
+        Cmd::Test { args } => {
+            setup::run()?;
+            let status = Command::new(env!("CARGO"))
+                .args(["test", "--workspace", "--all-features"])
+                .args(&args)
+                .current_dir(workspace_root())
+                .status()
+                .context("could not start cargo test")?;
+            if !status.success() {
+                bail!("cargo test failed ({status})");
+            }
+            Ok(())
+        }
+    }
+}
+
+/// The workspace root: the parent of this crate's manifest directory.
+pub fn workspace_root() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("xtask lives one level below the workspace root")
+        .to_path_buf()
+}
