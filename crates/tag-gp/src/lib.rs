@@ -1,1 +1,40 @@
-//! tag-gp
+//! # tag-gp
+//!
+//! Exact Gaussian-process regression for the teacher model of the TAG paper (Section III-C and IV-B):
+//!
+//! * kernels: the squared exponential of eq. 7 and the Matérn family of eq. 8 (ν ∈ {½, 3⁄2, 5⁄2}),
+//!   hyperparameters as one log-space vector `theta` with bounds ([`Kernel`], [`StationaryKernel`]);
+//! * exact regression: predictive mean (eq. 9), variance and covariance (eqs. 10–11) ([`ExactGp`]);
+//! * the log marginal likelihood of eq. 12 with its analytic gradient, maximised by L-BFGS with seeded
+//!   restarts ([`GpParams::fit`]);
+//! * the multi-output teacher model of eqs. 13–14: f(s) and σ²(s) = max over action components
+//!   ([`MultiOutputGp`]).
+//!
+//! ```
+//! use nalgebra::DMatrix;
+//! use tag_gp::{GpParams, Noise, StationaryKernel};
+//!
+//! let x = DMatrix::from_row_slice(4, 1, &[0.0, 1.0, 2.0, 3.0]);
+//! let y = DMatrix::from_row_slice(4, 1, &[0.0, 0.8, 0.9, 0.1]);
+//! let gp = GpParams::new(StationaryKernel::squared_exponential(1.0)?)
+//!     .noise(Noise::Fixed(1e-6))
+//!     .fit(&x, &y)?;
+//! let (mean, var) = gp.predict(&[1.5])?;
+//! assert!(var < 0.1 && mean[0] > 0.5);
+//! # Ok::<(), tag_gp::GpError>(())
+//! ```
+
+mod error;
+mod gp;
+mod io;
+mod kernel;
+mod multi;
+mod optimize;
+mod points;
+pub mod simd;
+
+pub use error::{GpError, Result};
+pub use gp::{ExactGp, FitOptions, GpParams, Noise, Workspace};
+pub use kernel::{DEFAULT_BOUNDS, Family, Kernel, Param, StationaryKernel};
+pub use multi::{Advice, MultiOutputGp, OutputMode, TeacherWorkspace};
+pub use points::Points;

@@ -1,0 +1,606 @@
+//! Exact GP regression: eqs. 9–12 of the paper, with d outputs that share one kernel.
+//!
+//! Zero prior mean (Section III-C). The training targets of all outputs share K_y = K + σ_n²I, so one Cholesky
+//! factorisation serves every output; the multi-output teacher model of eqs. 13–14 ([`crate::MultiOutputGp`])
+//! uses one such GP per action component (the paper) or one for all (shared mode).
+
+use faer::linalg::solvers::{DenseSolveCore, Solve};
+use faer::{Mat, Side};
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{GpError, Result, check_finite};
+use crate::kernel::{Kernel, StationaryKernel, check_bounds, check_positive};
+use crate::optimize;
+use crate::points::Points;
+use crate::simd;
+
+/// The observation noise σ_n² of eq. 9 (linear space).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Noise {
+    /// σ_n² is held at this value (scikit-learn's `alpha`).
+    Fixed(f64),
+    /// σ_n² starts at `init` and is fitted by maximising eq. 12 within `bounds` (scikit-learn's `WhiteKernel`).
+    Fitted {
+        /// Initial value.
+        init: f64,
+        /// Bounds, linear space.
+        bounds: (f64, f64),
+    },
+}
+
+impl Noise {
+    fn validate(&self) -> Result<()> {
+        match *self {
+            Noise::Fixed(v) => check_positive("noise", v),
+            Noise::Fitted { init, bounds } => {
+                check_positive("noise", init)?;
+                check_bounds("noise", bounds)
+            }
+        }
+    }
+    pub(crate) fn value(&self) -> f64 {
+        match *self {
+            Noise::Fixed(v) => v,
+            Noise::Fitted { init, .. } => init,
+        }
+    }
+    pub(crate) fn is_fitted(&self) -> bool {
+        matches!(self, Noise::Fitted { .. })
+    }
+}
+
+/// How hyperparameters are fitted.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FitOptions {
+    /// Maximise the log marginal likelihood (eq. 12); `false` keeps the kernel's θ as given.
+    pub optimize: bool,
+    /// L-BFGS iteration budget per start.
+    pub max_iters: u64,
+    /// Extra starts, drawn uniformly in log space within the bounds (scikit-learn's `n_restarts_optimizer`).
+    pub n_restarts: usize,
+    /// Seed of the restart draws: same seed, same fit.
+    pub seed: u64,
+    /// Stop when the gradient norm (in the optimiser's coordinates) falls below this.
+    pub tol_grad: f64,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        Self {
+            optimize: true,
+            max_iters: 200,
+            n_restarts: 0,
+            seed: 0,
+            tol_grad: 1e-9,
+        }
+    }
+}
+
+/// Validated-on-fit parameters of an exact GP: a kernel, a noise model and fitting options.
+#[derive(Clone, Debug)]
+pub struct GpParams<K: Kernel = StationaryKernel> {
+    /// The kernel, with its initial hyperparameters.
+    pub kernel: K,
+    /// σ_n²: fixed or fitted.
+    pub noise: Noise,
+    /// Optimiser options.
+    pub fit: FitOptions,
+}
+
+impl<K: Kernel> GpParams<K> {
+    /// A GP with this kernel, fixed noise 1e-10 (scikit-learn's default `alpha`) and default fitting options.
+    pub fn new(kernel: K) -> Self {
+        Self {
+            kernel,
+            noise: Noise::Fixed(1e-10),
+            fit: FitOptions::default(),
+        }
+    }
+    /// Sets the noise model.
+    pub fn noise(mut self, noise: Noise) -> Self {
+        self.noise = noise;
+        self
+    }
+    /// Sets the fitting options.
+    pub fn fit_options(mut self, fit: FitOptions) -> Self {
+        self.fit = fit;
+        self
+    }
+
+    /// Fits on `x` (n × dim, one state per row) and `y` (n × d, one output per column).
+    pub fn fit(&self, x: &DMatrix<f64>, y: &DMatrix<f64>) -> Result<ExactGp<K>> {
+        let pts = Points::from_matrix(x);
+        let mut ycols = Vec::with_capacity(y.len());
+        ycols.extend(y.iter()); // nalgebra is column-major: output c is contiguous.
+        if y.nrows() != x.nrows() {
+            return Err(GpError::DimensionMismatch {
+                what: "rows of y vs rows of x",
+                expected: x.nrows(),
+                got: y.nrows(),
+            });
+        }
+        self.fit_points(pts, ycols, y.ncols())
+    }
+
+    /// Fits on prepared points and targets stored output by output (`y[c * n + i]`).
+    pub fn fit_points(&self, pts: Points, y: Vec<f64>, n_out: usize) -> Result<ExactGp<K>> {
+        self.noise.validate()?;
+        validate_data(&pts, &y, n_out)?;
+        self.kernel.check_input_dim(pts.dim())?;
+        if self.fit.max_iters == 0 && self.fit.optimize {
+            return Err(GpError::InvalidHyperparameter {
+                name: "max_iters".into(),
+                value: 0.0,
+                hint: "give the optimiser at least one iteration, or set optimize = false",
+            });
+        }
+        let mut kernel = self.kernel.clone();
+        for (name, t) in kernel.theta_names().iter().zip(kernel.theta()) {
+            check_positive(name, t.exp())?;
+        }
+        let mut noise = self.noise.value();
+        let has_free = kernel.n_theta() > 0 || self.noise.is_fitted();
+        if self.fit.optimize && has_free {
+            let (theta, log_noise) =
+                optimize::maximise_lml(&kernel, &self.noise, &pts, &y, n_out, &self.fit)?;
+            kernel.set_theta(&theta)?;
+            if let Some(ln) = log_noise {
+                noise = ln.exp();
+            }
+        }
+        ExactGp::from_parts(kernel, noise, self.noise, pts, y, n_out)
+    }
+}
+
+fn validate_data(pts: &Points, y: &[f64], n_out: usize) -> Result<()> {
+    if pts.is_empty() {
+        return Err(GpError::EmptyData);
+    }
+    if pts.dim() == 0 {
+        return Err(GpError::DimensionMismatch {
+            what: "input dimension",
+            expected: 1,
+            got: 0,
+        });
+    }
+    if n_out == 0 {
+        return Err(GpError::DimensionMismatch {
+            what: "number of outputs",
+            expected: 1,
+            got: 0,
+        });
+    }
+    if y.len() != pts.len() * n_out {
+        return Err(GpError::DimensionMismatch {
+            what: "targets (n * outputs)",
+            expected: pts.len() * n_out,
+            got: y.len(),
+        });
+    }
+    check_finite("x", pts.rows(), pts.dim())?;
+    if let Some(i) = y.iter().position(|v| !v.is_finite()) {
+        return Err(GpError::NonFinite {
+            what: "y",
+            row: i % pts.len(),
+            col: i / pts.len(),
+        });
+    }
+    Ok(())
+}
+
+/// The result of evaluating eq. 12 at one θ.
+pub(crate) struct Evaluation {
+    pub lml: f64,
+    /// ∂ lml / ∂θ: kernel components, then ln σ_n² if requested.
+    pub grad: Vec<f64>,
+    pub l: Mat<f64>,
+    pub alpha: Vec<f64>,
+    pub jitter: f64,
+}
+
+/// Tries the Cholesky factorisation of K + σ_n²I, adding a growing jitter when it fails.
+fn cholesky(k: &[f64], n: usize, noise: f64) -> Result<(faer::linalg::solvers::Llt<f64>, f64)> {
+    const TRIES: usize = 5;
+    let mean_diag = (0..n).map(|i| k[i * n + i]).sum::<f64>() / n as f64;
+    let mut jitter = 0.0;
+    for attempt in 0..=TRIES {
+        let m = Mat::from_fn(n, n, |i, j| {
+            if i == j {
+                k[i * n + i] + noise + jitter
+            } else {
+                k[i * n + j]
+            }
+        });
+        if let Ok(llt) = m.llt(Side::Lower) {
+            return Ok((llt, jitter));
+        }
+        if attempt < TRIES {
+            jitter = if jitter == 0.0 {
+                1e-10 * mean_diag.max(1e-300)
+            } else {
+                jitter * 10.0
+            };
+        }
+    }
+    Err(GpError::NotPositiveDefinite {
+        noise,
+        max_jitter: jitter,
+        suggested: (noise + jitter) * 10.0,
+    })
+}
+
+/// Log marginal likelihood (eq. 12, summed over outputs) and, if `with_grad`, its gradient (Rasmussen &
+/// Williams eq. 5.9): ∂/∂θ_p = ½ tr((ααᵀ − d K_y⁻¹) ∂K_y/∂θ_p).
+pub(crate) fn evaluate<K: Kernel>(
+    kernel: &K,
+    noise: f64,
+    noise_grad: bool,
+    pts: &Points,
+    y: &[f64],
+    n_out: usize,
+    with_grad: bool,
+) -> Result<Evaluation> {
+    let n = pts.len();
+    let mut k = vec![0.0; n * n];
+    kernel.fill_gram(pts, &mut k);
+    let (llt, jitter) = cholesky(&k, n, noise)?;
+    let mut alpha_m = Mat::from_fn(n, n_out, |i, c| y[c * n + i]);
+    llt.solve_in_place(alpha_m.as_mut());
+    let mut alpha = vec![0.0; n * n_out];
+    for c in 0..n_out {
+        for i in 0..n {
+            alpha[c * n + i] = alpha_m[(i, c)];
+        }
+    }
+    let l = llt.L().to_owned();
+    let half_log_det: f64 = (0..n).map(|i| l[(i, i)].ln()).sum();
+    let data_fit: f64 = y.iter().zip(&alpha).map(|(a, b)| a * b).sum();
+    let lml = -0.5 * data_fit
+        - n_out as f64 * half_log_det
+        - 0.5 * (n * n_out) as f64 * (2.0 * std::f64::consts::PI).ln();
+    let mut grad = Vec::new();
+    if with_grad {
+        let kinv = llt.inverse();
+        // W = Σ_c α_c α_cᵀ − d K_y⁻¹, row-major (symmetric).
+        let d = n_out as f64;
+        let mut w = k; // reuse the Gram buffer
+        for i in 0..n {
+            for j in 0..n {
+                let mut s = -d * kinv[(i, j)];
+                for c in 0..n_out {
+                    s += alpha[c * n + i] * alpha[c * n + j];
+                }
+                w[i * n + j] = s;
+            }
+        }
+        grad = kernel
+            .gram_gradient_dot(pts, &w)
+            .into_iter()
+            .map(|g| 0.5 * g)
+            .collect();
+        if noise_grad {
+            let tr: f64 = (0..n).map(|i| w[i * n + i]).sum();
+            grad.push(0.5 * noise * tr);
+        }
+    }
+    Ok(Evaluation {
+        lml,
+        grad,
+        l,
+        alpha,
+        jitter,
+    })
+}
+
+/// A fitted exact GP. Predictions follow eq. 9 (mean) and eqs. 10–11 (variance, covariance).
+#[derive(Clone, Debug)]
+pub struct ExactGp<K: Kernel = StationaryKernel> {
+    kernel: K,
+    noise: f64,
+    noise_spec: Noise,
+    pts: Points,
+    /// Targets, output by output: y[c * n + i].
+    y: Vec<f64>,
+    n_out: usize,
+    /// α = K_y⁻¹ y, output by output.
+    alpha: Vec<f64>,
+    /// Cholesky factor L of K_y (faer, for batch solves).
+    l: Mat<f64>,
+    /// The same L, lower triangle packed row by row (for single-query forward substitution).
+    l_packed: Vec<f64>,
+    lml: f64,
+    jitter: f64,
+}
+
+/// Scratch space for allocation-free single-state predictions.
+#[derive(Debug, Default, Clone)]
+pub struct Workspace {
+    k: Vec<f64>,
+}
+
+impl<K: Kernel> ExactGp<K> {
+    /// Builds the GP at fixed hyperparameters (no optimisation): factorises K + σ_n²I.
+    pub fn from_parts(
+        kernel: K,
+        noise: f64,
+        noise_spec: Noise,
+        pts: Points,
+        y: Vec<f64>,
+        n_out: usize,
+    ) -> Result<Self> {
+        check_positive("noise", noise)?;
+        validate_data(&pts, &y, n_out)?;
+        kernel.check_input_dim(pts.dim())?;
+        let ev = evaluate(&kernel, noise, false, &pts, &y, n_out, false)?;
+        let n = pts.len();
+        let mut l_packed = Vec::with_capacity(n * (n + 1) / 2);
+        for i in 0..n {
+            for j in 0..=i {
+                l_packed.push(ev.l[(i, j)]);
+            }
+        }
+        Ok(Self {
+            kernel,
+            noise,
+            noise_spec,
+            pts,
+            y,
+            n_out,
+            alpha: ev.alpha,
+            l: ev.l,
+            l_packed,
+            lml: ev.lml,
+            jitter: ev.jitter,
+        })
+    }
+
+    /// The fitted kernel.
+    pub fn kernel(&self) -> &K {
+        &self.kernel
+    }
+    /// The fitted noise σ_n².
+    pub fn noise(&self) -> f64 {
+        self.noise
+    }
+    /// The jitter that had to be added to the diagonal for the Cholesky factorisation (0 if none).
+    pub fn jitter(&self) -> f64 {
+        self.jitter
+    }
+    /// The log marginal likelihood (eq. 12, summed over outputs) at the fitted hyperparameters.
+    pub fn log_marginal_likelihood(&self) -> f64 {
+        self.lml
+    }
+    /// Number of training points.
+    pub fn n_train(&self) -> usize {
+        self.pts.len()
+    }
+    /// Input dimension.
+    pub fn dim(&self) -> usize {
+        self.pts.dim()
+    }
+    /// Number of outputs.
+    pub fn n_outputs(&self) -> usize {
+        self.n_out
+    }
+    /// The training inputs.
+    pub fn points(&self) -> &Points {
+        &self.pts
+    }
+
+    /// The full hyperparameter vector in log space: the kernel's θ, then ln σ_n² if the noise is fitted.
+    pub fn theta(&self) -> Vec<f64> {
+        let mut t = self.kernel.theta();
+        if self.noise_spec.is_fitted() {
+            t.push(self.noise.ln());
+        }
+        t
+    }
+
+    /// LML (eq. 12) and its gradient at another θ (same layout as [`ExactGp::theta`]) on this GP's data.
+    pub fn log_marginal_likelihood_at(&self, theta: &[f64]) -> Result<(f64, Vec<f64>)> {
+        let nk = self.kernel.n_theta();
+        let expected = nk + usize::from(self.noise_spec.is_fitted());
+        if theta.len() != expected {
+            return Err(GpError::DimensionMismatch {
+                what: "theta",
+                expected,
+                got: theta.len(),
+            });
+        }
+        let mut k = self.kernel.clone();
+        k.set_theta(&theta[..nk])?;
+        let noise = if self.noise_spec.is_fitted() {
+            theta[nk].exp()
+        } else {
+            self.noise
+        };
+        let ev = evaluate(
+            &k,
+            noise,
+            self.noise_spec.is_fitted(),
+            &self.pts,
+            &self.y,
+            self.n_out,
+            true,
+        )?;
+        Ok((ev.lml, ev.grad))
+    }
+
+    fn check_query(&self, q: &[f64]) -> Result<()> {
+        if q.len() != self.dim() {
+            return Err(GpError::DimensionMismatch {
+                what: "query state",
+                expected: self.dim(),
+                got: q.len(),
+            });
+        }
+        check_finite("query state", q, q.len())
+    }
+
+    /// Mean of every output (eq. 9) into `mean` and the variance (eq. 10) as the return value, for one state;
+    /// allocation-free once `ws` has grown.
+    pub fn predict_with(&self, q: &[f64], ws: &mut Workspace, mean: &mut [f64]) -> Result<f64> {
+        self.check_query(q)?;
+        if mean.len() != self.n_out {
+            return Err(GpError::DimensionMismatch {
+                what: "mean output buffer",
+                expected: self.n_out,
+                got: mean.len(),
+            });
+        }
+        let n = self.n_train();
+        ws.k.resize(n, 0.0);
+        let k = &mut ws.k[..n];
+        self.kernel.fill_cross(&self.pts, q, k);
+        for (c, m) in mean.iter_mut().enumerate() {
+            *m = simd::dot(k, &self.alpha[c * n..(c + 1) * n]);
+        }
+        simd::forward_sub(&self.l_packed, k);
+        let v2 = simd::dot(k, k);
+        Ok((self.kernel.diag(q) - v2).max(0.0))
+    }
+
+    /// Mean of every output and the variance for one state.
+    pub fn predict(&self, q: &[f64]) -> Result<(Vec<f64>, f64)> {
+        let mut mean = vec![0.0; self.n_out];
+        let var = self.predict_with(q, &mut Workspace::default(), &mut mean)?;
+        Ok((mean, var))
+    }
+
+    fn cross_solve(&self, q: &DMatrix<f64>) -> Result<(Points, Mat<f64>, Mat<f64>)> {
+        if q.ncols() != self.dim() {
+            return Err(GpError::DimensionMismatch {
+                what: "query columns",
+                expected: self.dim(),
+                got: q.ncols(),
+            });
+        }
+        let qp = Points::from_matrix(q);
+        check_finite("query states", qp.rows(), qp.dim().max(1))?;
+        let (n, m) = (self.n_train(), qp.len());
+        let mut kx = Mat::<f64>::zeros(n, m);
+        let mut buf = vec![0.0; n];
+        for j in 0..m {
+            self.kernel.fill_cross(&self.pts, qp.row(j), &mut buf);
+            for i in 0..n {
+                kx[(i, j)] = buf[i];
+            }
+        }
+        let mut v = kx.clone();
+        faer::linalg::triangular_solve::solve_lower_triangular_in_place(
+            self.l.as_ref(),
+            v.as_mut(),
+            faer::get_global_parallelism(),
+        );
+        Ok((qp, kx, v))
+    }
+
+    /// Batch prediction: means (m × d) and variances (m) for the rows of `q`, with BLAS-3 solves.
+    pub fn predict_batch(&self, q: &DMatrix<f64>) -> Result<(DMatrix<f64>, DVector<f64>)> {
+        let (qp, kx, v) = self.cross_solve(q)?;
+        let (n, m) = (self.n_train(), qp.len());
+        let alpha = Mat::from_fn(n, self.n_out, |i, c| self.alpha[c * n + i]);
+        let mean = kx.transpose() * &alpha;
+        let means = DMatrix::from_fn(m, self.n_out, |j, c| mean[(j, c)]);
+        let vars = DVector::from_fn(m, |j, _| {
+            let col = v.col(j);
+            let s: f64 = (0..n).map(|i| col[i] * col[i]).sum();
+            (self.kernel.diag(qp.row(j)) - s).max(0.0)
+        });
+        Ok((means, vars))
+    }
+
+    /// Full predictive covariance (eq. 11) between the rows of `q`: k(Q, Q) − k(Q, S) K_y⁻¹ k(S, Q).
+    pub fn predict_covariance(&self, q: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+        let (qp, _kx, v) = self.cross_solve(q)?;
+        let m = qp.len();
+        let vtv = v.transpose() * &v;
+        Ok(DMatrix::from_fn(m, m, |a, b| {
+            self.kernel.eval(qp.row(a), qp.row(b)) - vtv[(a, b)]
+        }))
+    }
+
+    /// Serialises hyperparameters and training data (JSON); the factorisation is redone on load.
+    pub fn to_json(&self) -> Result<String>
+    where
+        K: Serialize,
+    {
+        let saved = SavedGp {
+            format: FORMAT.into(),
+            kernel: self.kernel.clone(),
+            noise: self.noise,
+            noise_spec: self.noise_spec,
+            dim: self.dim(),
+            n_outputs: self.n_out,
+            x: self.pts.rows().to_vec(),
+            y: self.y.clone(),
+        };
+        serde_json::to_string(&saved).map_err(|e| GpError::Malformed(e.to_string()))
+    }
+
+    /// Loads a model written by [`ExactGp::to_json`], validating it and re-factorising K_y.
+    pub fn from_json(s: &str) -> Result<Self>
+    where
+        K: for<'de> Deserialize<'de>,
+    {
+        let saved: SavedGp<K> =
+            serde_json::from_str(s).map_err(|e| GpError::Malformed(e.to_string()))?;
+        if saved.format != FORMAT {
+            return Err(GpError::Malformed(format!(
+                "unknown format {:?}, expected {FORMAT:?}",
+                saved.format
+            )));
+        }
+        if saved.dim == 0 || saved.x.len() % saved.dim != 0 {
+            return Err(GpError::Malformed(format!(
+                "{} inputs do not split into rows of dimension {}",
+                saved.x.len(),
+                saved.dim
+            )));
+        }
+        saved.noise_spec.validate()?;
+        let pts = Points::from_rows(saved.x, saved.dim);
+        Self::from_parts(
+            saved.kernel,
+            saved.noise,
+            saved.noise_spec,
+            pts,
+            saved.y,
+            saved.n_outputs,
+        )
+    }
+
+    /// Writes [`ExactGp::to_json`] to a file atomically (temporary file, then rename).
+    pub fn save(&self, path: &std::path::Path) -> Result<()>
+    where
+        K: Serialize,
+    {
+        crate::io::write_atomic(path, &self.to_json()?)
+    }
+
+    /// Reads a file written by [`ExactGp::save`].
+    pub fn load(path: &std::path::Path) -> Result<Self>
+    where
+        K: for<'de> Deserialize<'de>,
+    {
+        Self::from_json(&crate::io::read(path)?)
+    }
+}
+
+const FORMAT: &str = "tag-gp/exact/1";
+
+#[derive(Serialize, Deserialize)]
+struct SavedGp<K> {
+    format: String,
+    kernel: K,
+    noise: f64,
+    noise_spec: Noise,
+    dim: usize,
+    n_outputs: usize,
+    /// Row-major n × dim.
+    x: Vec<f64>,
+    /// Output by output, n each.
+    y: Vec<f64>,
+}

@@ -1,0 +1,275 @@
+//! The multi-output teacher model of eqs. 13–14: one GP per action component, f(s) and σ²(s) = max_i Var_i(s).
+
+use nalgebra::DMatrix;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{GpError, Result};
+use crate::gp::{ExactGp, GpParams, Workspace};
+use crate::kernel::{Kernel, StationaryKernel};
+use crate::points::Points;
+
+/// How the action components share hyperparameters.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutputMode {
+    /// Eq. 13 as the paper writes it: an independent GP per action component, each with its own
+    /// hyperparameters (component c's restarts use seed `seed + c`).
+    #[default]
+    PerOutput,
+    /// One set of hyperparameters and one factorisation for all components (as scikit-learn does with a 2-D
+    /// `y`): the LML is summed over components, and every component has the same variance.
+    Shared,
+}
+
+/// The teacher's output for one state (eq. 14).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Advice {
+    /// f(s): the advised action, one entry per action component.
+    pub mean: Vec<f64>,
+    /// Var_i(s) of every component (eq. 13).
+    pub variances: Vec<f64>,
+    /// σ²(s) = max_i Var_i(s) (eq. 14): the teacher's confidence (small = confident).
+    pub sigma2: f64,
+}
+
+/// Scratch space for allocation-free advice.
+#[derive(Debug, Default, Clone)]
+pub struct TeacherWorkspace {
+    gp: Workspace,
+    one: Vec<f64>,
+}
+
+/// The fitted teacher model of eqs. 13–14.
+#[derive(Clone, Debug)]
+pub struct MultiOutputGp<K: Kernel = StationaryKernel> {
+    mode: OutputMode,
+    /// One GP per component (per-output mode) or one GP with every component as an output (shared mode).
+    gps: Vec<ExactGp<K>>,
+    n_out: usize,
+}
+
+impl<K: Kernel> MultiOutputGp<K> {
+    /// Fits on states `x` (n × dim) and actions `y` (n × m).
+    pub fn fit(
+        params: &GpParams<K>,
+        mode: OutputMode,
+        x: &DMatrix<f64>,
+        y: &DMatrix<f64>,
+    ) -> Result<Self> {
+        if y.nrows() != x.nrows() {
+            return Err(GpError::DimensionMismatch {
+                what: "rows of actions vs rows of states",
+                expected: x.nrows(),
+                got: y.nrows(),
+            });
+        }
+        let m = y.ncols();
+        if m == 0 {
+            return Err(GpError::DimensionMismatch {
+                what: "action dimension",
+                expected: 1,
+                got: 0,
+            });
+        }
+        let gps = match mode {
+            OutputMode::Shared => vec![params.fit(x, y)?],
+            OutputMode::PerOutput => {
+                let pts = Points::from_matrix(x);
+                (0..m)
+                    .map(|c| {
+                        let mut p = params.clone();
+                        p.fit.seed = params.fit.seed.wrapping_add(c as u64);
+                        p.fit_points(pts.clone(), y.column(c).iter().copied().collect(), 1)
+                    })
+                    .collect::<Result<Vec<_>>>()?
+            }
+        };
+        Ok(Self {
+            mode,
+            gps,
+            n_out: m,
+        })
+    }
+
+    /// Builds a model from already fitted GPs (one per component, or one with every component as an output).
+    pub fn from_gps(mode: OutputMode, gps: Vec<ExactGp<K>>) -> Result<Self> {
+        let n_out = match mode {
+            OutputMode::Shared if gps.len() == 1 => gps[0].n_outputs(),
+            OutputMode::Shared => {
+                return Err(GpError::DimensionMismatch {
+                    what: "GPs in shared mode",
+                    expected: 1,
+                    got: gps.len(),
+                });
+            }
+            OutputMode::PerOutput => {
+                if let Some(g) = gps.iter().find(|g| g.n_outputs() != 1) {
+                    return Err(GpError::DimensionMismatch {
+                        what: "outputs of a per-output GP",
+                        expected: 1,
+                        got: g.n_outputs(),
+                    });
+                }
+                gps.len()
+            }
+        };
+        if n_out == 0 {
+            return Err(GpError::EmptyData);
+        }
+        let dim = gps[0].dim();
+        if let Some(g) = gps.iter().find(|g| g.dim() != dim) {
+            return Err(GpError::DimensionMismatch {
+                what: "input dimension of component GPs",
+                expected: dim,
+                got: g.dim(),
+            });
+        }
+        Ok(Self { mode, gps, n_out })
+    }
+
+    /// The output mode.
+    pub fn mode(&self) -> OutputMode {
+        self.mode
+    }
+    /// The component GPs.
+    pub fn gps(&self) -> &[ExactGp<K>] {
+        &self.gps
+    }
+    /// Action dimension m.
+    pub fn n_outputs(&self) -> usize {
+        self.n_out
+    }
+    /// State dimension.
+    pub fn dim(&self) -> usize {
+        self.gps[0].dim()
+    }
+
+    /// Advice for one state, writing f(s) into `mean` and every Var_i(s) into `variances`; returns σ²(s).
+    pub fn advise_into(
+        &self,
+        s: &[f64],
+        ws: &mut TeacherWorkspace,
+        mean: &mut [f64],
+        variances: &mut [f64],
+    ) -> Result<f64> {
+        if mean.len() != self.n_out || variances.len() != self.n_out {
+            return Err(GpError::DimensionMismatch {
+                what: "advice output buffers",
+                expected: self.n_out,
+                got: mean.len().min(variances.len()),
+            });
+        }
+        match self.mode {
+            OutputMode::Shared => {
+                let v = self.gps[0].predict_with(s, &mut ws.gp, mean)?;
+                variances.fill(v);
+            }
+            OutputMode::PerOutput => {
+                ws.one.resize(1, 0.0);
+                for (c, gp) in self.gps.iter().enumerate() {
+                    variances[c] = gp.predict_with(s, &mut ws.gp, &mut ws.one)?;
+                    mean[c] = ws.one[0];
+                }
+            }
+        }
+        Ok(variances.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+    }
+
+    /// Advice for one state (eq. 14).
+    pub fn advise(&self, s: &[f64]) -> Result<Advice> {
+        let mut mean = vec![0.0; self.n_out];
+        let mut variances = vec![0.0; self.n_out];
+        let sigma2 = self.advise_into(
+            s,
+            &mut TeacherWorkspace::default(),
+            &mut mean,
+            &mut variances,
+        )?;
+        Ok(Advice {
+            mean,
+            variances,
+            sigma2,
+        })
+    }
+
+    /// Advice for every row of `states`: f (rows × m) and σ² (rows).
+    pub fn advise_batch(&self, states: &DMatrix<f64>) -> Result<(DMatrix<f64>, Vec<f64>)> {
+        let rows = states.nrows();
+        match self.mode {
+            OutputMode::Shared => {
+                let (mean, var) = self.gps[0].predict_batch(states)?;
+                Ok((mean, var.iter().copied().collect()))
+            }
+            OutputMode::PerOutput => {
+                let mut mean = DMatrix::zeros(rows, self.n_out);
+                let mut sigma2 = vec![f64::NEG_INFINITY; rows];
+                for (c, gp) in self.gps.iter().enumerate() {
+                    let (m, v) = gp.predict_batch(states)?;
+                    mean.set_column(c, &m.column(0));
+                    for (s, v) in sigma2.iter_mut().zip(v.iter()) {
+                        *s = s.max(*v);
+                    }
+                }
+                Ok((mean, sigma2))
+            }
+        }
+    }
+}
+
+#[derive(Serialize, Deserialize)]
+struct SavedTeacher {
+    format: String,
+    mode: OutputMode,
+    gps: Vec<serde_json::Value>,
+}
+
+const FORMAT: &str = "tag-gp/multi/1";
+
+impl<K: Kernel + Serialize + for<'de> Deserialize<'de>> MultiOutputGp<K> {
+    /// Serialises the model (hyperparameters and training data of every component) as JSON.
+    pub fn to_json(&self) -> Result<String> {
+        let gps = self
+            .gps
+            .iter()
+            .map(|g| {
+                g.to_json().and_then(|s| {
+                    serde_json::from_str(&s).map_err(|e| GpError::Malformed(e.to_string()))
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        serde_json::to_string(&SavedTeacher {
+            format: FORMAT.into(),
+            mode: self.mode,
+            gps,
+        })
+        .map_err(|e| GpError::Malformed(e.to_string()))
+    }
+
+    /// Loads a model written by [`MultiOutputGp::to_json`], re-factorising every component.
+    pub fn from_json(s: &str) -> Result<Self> {
+        let saved: SavedTeacher =
+            serde_json::from_str(s).map_err(|e| GpError::Malformed(e.to_string()))?;
+        if saved.format != FORMAT {
+            return Err(GpError::Malformed(format!(
+                "unknown format {:?}, expected {FORMAT:?}",
+                saved.format
+            )));
+        }
+        let gps = saved
+            .gps
+            .iter()
+            .map(|v| ExactGp::from_json(&v.to_string()))
+            .collect::<Result<Vec<_>>>()?;
+        Self::from_gps(saved.mode, gps)
+    }
+
+    /// Writes the model to a file atomically.
+    pub fn save(&self, path: &std::path::Path) -> Result<()> {
+        crate::io::write_atomic(path, &self.to_json()?)
+    }
+
+    /// Reads a model written by [`MultiOutputGp::save`].
+    pub fn load(path: &std::path::Path) -> Result<Self> {
+        Self::from_json(&crate::io::read(path)?)
+    }
+}
