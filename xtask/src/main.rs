@@ -1,5 +1,6 @@
 //! `cargo xtask`: the tag-rs command line. Thin: every subcommand calls library code or cargo.
 
+mod demos;
 mod setup;
 
 use std::process::{Command, ExitCode};
@@ -8,7 +9,10 @@ use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "cargo xtask", about = "tag-rs tasks: reproduce the TAG paper's tables, set up, test")]
+#[command(
+    name = "cargo xtask",
+    about = "tag-rs tasks: reproduce the TAG paper's tables, set up, test"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Cmd,
@@ -27,6 +31,21 @@ enum Cmd {
     },
     /// Fetch what the optional features need (MuJoCo's library and model files) under `target/`.
     Setup,
+    /// Record the scripted sparse-reach expert's demonstrations into `data/demos/`.
+    Demos {
+        /// Arena sizes L, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "10,20,30,40,50")]
+        sizes: Vec<u32>,
+        /// State-action pairs per size (the paper uses 50).
+        #[arg(long, default_value_t = 50)]
+        pairs: usize,
+        /// Base seed: episode i is reset with seed + i.
+        #[arg(long, default_value_t = demos::DEFAULT_SEED)]
+        seed: u64,
+        /// Output directory (default: data/demos/ of the workspace).
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+    },
     /// Run `setup`, then every test of the workspace with every feature.
     Test {
         /// Extra arguments passed to `cargo test` (after `--`).
@@ -55,6 +74,12 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Setup => setup::run(),
+        Cmd::Demos {
+            sizes,
+            pairs,
+            seed,
+            out,
+        } => demos::run(&sizes, pairs, seed, out),
         Cmd::Test { args } => {
             setup::run()?;
             let status = Command::new(env!("CARGO"))

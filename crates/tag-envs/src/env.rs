@@ -1,0 +1,134 @@
+//! The Gymnasium-shaped environment interface.
+
+use crate::error::Result;
+use crate::space::BoxSpace;
+use crate::wrappers::EpisodeStats;
+
+/// What one step reports besides observation, reward and flags.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Info {
+    /// Named reward terms of this step in the environment's own order (e.g. `reward_forward`,
+    /// `reward_ctrl`, `reward_survive`); their sum is the environment's (undelayed) reward.
+    pub reward_components: Vec<(&'static str, f64)>,
+    /// Named diagnostics that are not reward terms (e.g. `x_position`, `distance`).
+    pub extras: Vec<(&'static str, f64)>,
+    /// Whether the task was accomplished on this step (sparse-reach: the target was reached).
+    pub success: bool,
+    /// The undelayed per-step reward, set by [`crate::DelayedReward`]; `None` when the reward is not delayed.
+    pub dense_reward: Option<f64>,
+    /// Set by [`crate::EpisodeStatistics`] on the last step of an episode.
+    pub episode: Option<EpisodeStats>,
+}
+
+impl Info {
+    /// The reward component called `name`, if present.
+    pub fn component(&self, name: &str) -> Option<f64> {
+        self.reward_components
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, v)| *v)
+    }
+
+    /// The diagnostic called `name`, if present.
+    pub fn extra(&self, name: &str) -> Option<f64> {
+        self.extras
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, v)| *v)
+    }
+}
+
+/// The outcome of [`Env::step`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepResult {
+    /// The observation after the step.
+    pub obs: Vec<f64>,
+    /// The reward paid for this step (delayed when a [`crate::DelayedReward`] wraps the env).
+    pub reward: f64,
+    /// The episode ended in a terminal state of the MDP (target reached, robot fell).
+    pub terminated: bool,
+    /// The episode was cut short by something outside the MDP (a time limit). Both flags may be set.
+    pub truncated: bool,
+    /// Reward components, success and wrapper records.
+    pub info: Info,
+}
+
+impl StepResult {
+    /// Whether the episode is over (terminated or truncated).
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+
+    /// The undelayed reward of this step: `info.dense_reward` when a delay wrapper set it, else `reward`.
+    pub fn dense_reward(&self) -> f64 {
+        self.info.dense_reward.unwrap_or(self.reward)
+    }
+}
+
+/// A Gymnasium-style environment with box observation and action spaces.
+///
+/// `reset(Some(seed))` re-seeds the environment's own RNG (a `ChaCha8Rng`) and starts an episode;
+/// `reset(None)` starts an episode continuing the RNG stream (a fresh environment's stream is seeded with 0).
+/// `step` rejects actions of the wrong length or with NaN/inf components with an error, and errors when
+/// called before the first reset or after the episode ended.
+pub trait Env {
+    /// A short identifier, e.g. `SparseReach-L10` or `Hopper-v5`.
+    fn id(&self) -> &str;
+    /// The observation space.
+    fn observation_space(&self) -> &BoxSpace;
+    /// The action space.
+    fn action_space(&self) -> &BoxSpace;
+    /// Starts a new episode and returns its first observation.
+    fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>>;
+    /// Applies `action` for one step.
+    fn step(&mut self, action: &[f64]) -> Result<StepResult>;
+    /// The time limit, when a [`crate::TimeLimit`] is in the stack.
+    fn max_episode_steps(&self) -> Option<usize> {
+        None
+    }
+}
+
+impl<E: Env + ?Sized> Env for Box<E> {
+    fn id(&self) -> &str {
+        (**self).id()
+    }
+    fn observation_space(&self) -> &BoxSpace {
+        (**self).observation_space()
+    }
+    fn action_space(&self) -> &BoxSpace {
+        (**self).action_space()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>> {
+        (**self).reset(seed)
+    }
+    fn step(&mut self, action: &[f64]) -> Result<StepResult> {
+        (**self).step(action)
+    }
+    fn max_episode_steps(&self) -> Option<usize> {
+        (**self).max_episode_steps()
+    }
+}
+
+/// Where an episode stands; used by the environments to refuse `step` outside an episode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Phase {
+    NeverReset,
+    Running,
+    Over,
+}
+
+impl Phase {
+    pub(crate) fn check(self, env: &str) -> Result<()> {
+        match self {
+            Phase::Running => Ok(()),
+            Phase::NeverReset => Err(crate::EnvError::NeedsReset {
+                env: env.to_string(),
+                when: "before the first reset",
+            }),
+            Phase::Over => Err(crate::EnvError::NeedsReset {
+                env: env.to_string(),
+                when: "after the episode ended (terminated or truncated)",
+            }),
+        }
+    }
+}

@@ -1,0 +1,196 @@
+//! Sparse-reach (Section V-A of the paper; our specification is in `docs/environments.md`).
+//!
+//! An agent in the square arena `[0, L]²` must reach a target. Each step moves it by the action (scaled
+//! down to length 1 when longer) and costs `0.5 × step length`; coming within [`REACH_RADIUS`] of the target
+//! pays [`GOAL_REWARD`] and terminates. [`sparse_reach`] adds the time limit of `2L` steps.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::demos::Expert;
+use crate::env::{Env, Info, Phase, StepResult};
+use crate::error::{EnvError, Result};
+use crate::space::BoxSpace;
+use crate::wrappers::TimeLimit;
+
+/// The arena sizes L the paper evaluates (SR-S10 … SR-S50).
+pub const PAPER_SIZES: [u32; 5] = [10, 20, 30, 40, 50];
+/// The target counts as reached when the agent is within this distance after a step.
+pub const REACH_RADIUS: f64 = 1.0;
+/// Reward for reaching the target.
+pub const GOAL_REWARD: f64 = 100.0;
+/// Cost per unit of step length (the paper's `−0.5 × step length`).
+pub const STEP_COST: f64 = 0.5;
+/// The longest step.
+pub const MAX_STEP_LENGTH: f64 = 1.0;
+
+/// The sparse-reach environment of size L, without its time limit (see [`sparse_reach`]).
+#[derive(Debug, Clone)]
+pub struct SparseReach {
+    size: u32,
+    id: String,
+    agent: [f64; 2],
+    target: [f64; 2],
+    rng: ChaCha8Rng,
+    observation_space: BoxSpace,
+    action_space: BoxSpace,
+    phase: Phase,
+}
+
+/// Sparse-reach of size `size` with its time limit of `2 × size` steps: what the paper's SR-S`size` is.
+pub fn sparse_reach(size: u32) -> Result<TimeLimit<SparseReach>> {
+    let env = SparseReach::new(size)?;
+    TimeLimit::new(env, 2 * size as usize)
+}
+
+impl SparseReach {
+    /// A sparse-reach arena `[0, size]²`; `size` must be at least 2 (the reach radius is 1) and at most 10⁶.
+    pub fn new(size: u32) -> Result<Self> {
+        if !(2..=1_000_000).contains(&size) {
+            return Err(EnvError::Config(format!(
+                "sparse-reach size L = {size}; give 2 <= L <= 1000000 (the paper uses 10, 20, 30, 40, 50)"
+            )));
+        }
+        Ok(Self {
+            size,
+            id: format!("SparseReach-L{size}"),
+            agent: [0.0; 2],
+            target: [0.0; 2],
+            rng: ChaCha8Rng::seed_from_u64(0),
+            observation_space: BoxSpace::uniform(4, 0.0, 1.0)?,
+            action_space: BoxSpace::uniform(2, -1.0, 1.0)?,
+            phase: Phase::NeverReset,
+        })
+    }
+
+    /// The arena size L.
+    pub fn size(&self) -> u32 {
+        self.size
+    }
+
+    /// The agent's position in arena units.
+    pub fn agent(&self) -> [f64; 2] {
+        self.agent
+    }
+
+    /// The target's position in arena units.
+    pub fn target(&self) -> [f64; 2] {
+        self.target
+    }
+
+    /// Distance from the agent to the target, in arena units.
+    pub fn distance(&self) -> f64 {
+        (self.target[0] - self.agent[0]).hypot(self.target[1] - self.agent[1])
+    }
+
+    fn obs(&self) -> Vec<f64> {
+        let l = f64::from(self.size);
+        vec![
+            self.target[0] / l,
+            self.target[1] / l,
+            self.agent[0] / l,
+            self.agent[1] / l,
+        ]
+    }
+
+    fn draw_point(&mut self) -> [f64; 2] {
+        let l = f64::from(self.size);
+        [self.rng.random::<f64>() * l, self.rng.random::<f64>() * l]
+    }
+
+    /// The step an action produces: clipped into `[-1, 1]²`, then scaled down to length 1 when longer.
+    pub fn step_vector(action: [f64; 2]) -> [f64; 2] {
+        let a = [action[0].clamp(-1.0, 1.0), action[1].clamp(-1.0, 1.0)];
+        let len = a[0].hypot(a[1]);
+        if len > MAX_STEP_LENGTH {
+            [a[0] / len * MAX_STEP_LENGTH, a[1] / len * MAX_STEP_LENGTH]
+        } else {
+            a
+        }
+    }
+}
+
+impl Env for SparseReach {
+    fn id(&self) -> &str {
+        &self.id
+    }
+    fn observation_space(&self) -> &BoxSpace {
+        &self.observation_space
+    }
+    fn action_space(&self) -> &BoxSpace {
+        &self.action_space
+    }
+
+    fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>> {
+        if let Some(s) = seed {
+            self.rng = ChaCha8Rng::seed_from_u64(s);
+        }
+        self.agent = self.draw_point();
+        self.target = self.draw_point();
+        while self.distance() <= REACH_RADIUS {
+            self.target = self.draw_point();
+        }
+        self.phase = Phase::Running;
+        Ok(self.obs())
+    }
+
+    fn step(&mut self, action: &[f64]) -> Result<StepResult> {
+        self.phase.check(&self.id)?;
+        self.action_space.check(&self.id, action)?;
+        let step = Self::step_vector([action[0], action[1]]);
+        let length = step[0].hypot(step[1]);
+        let l = f64::from(self.size);
+        self.agent = [
+            (self.agent[0] + step[0]).clamp(0.0, l),
+            (self.agent[1] + step[1]).clamp(0.0, l),
+        ];
+        let distance = self.distance();
+        let reached = distance <= REACH_RADIUS;
+        let step_cost = -STEP_COST * length;
+        let goal = if reached { GOAL_REWARD } else { 0.0 };
+        if reached {
+            self.phase = Phase::Over;
+        }
+        Ok(StepResult {
+            obs: self.obs(),
+            reward: step_cost + goal,
+            terminated: reached,
+            truncated: false,
+            info: Info {
+                reward_components: vec![("step_cost", step_cost), ("goal", goal)],
+                extras: vec![("distance", distance), ("step_length", length)],
+                success: reached,
+                ..Info::default()
+            },
+        })
+    }
+}
+
+/// The scripted sparse-reach expert: a straight line toward the target at full step length (1).
+///
+/// Works on the normalised observation `(target, agent) / L`; the direction does not depend on L.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SparseReachExpert;
+
+impl Expert for SparseReachExpert {
+    fn name(&self) -> &str {
+        "sparse-reach scripted expert (straight line at full step length toward the target)"
+    }
+
+    fn act(&mut self, obs: &[f64]) -> Result<Vec<f64>> {
+        crate::error::check_vector(&|| "sparse-reach observation".to_string(), obs, 4)?;
+        let dx = obs[0] - obs[2];
+        let dy = obs[1] - obs[3];
+        let norm = dx.hypot(dy);
+        if norm == 0.0 {
+            return Ok(vec![0.0, 0.0]);
+        }
+        Ok(vec![dx / norm, dy / norm])
+    }
+}
+
+/// The approximate optimal mean return of the formula, `100 − 0.5 (0.52 L − 1)`
+/// (0.52 L ≈ the mean distance between two uniform points in `[0, L]²`).
+pub fn approx_optimal_return(size: u32) -> f64 {
+    GOAL_REWARD - STEP_COST * (0.52 * f64::from(size) - REACH_RADIUS)
+}

@@ -1,0 +1,146 @@
+//! Demonstrations: recording, the JSON Lines round trip, validation that names the bad line.
+
+use tag_envs::{Demonstrations, EnvError, SparseReachExpert, sparse_reach};
+
+fn sample() -> Demonstrations {
+    let mut env = sparse_reach(10).unwrap();
+    Demonstrations::record(
+        &mut env,
+        &mut SparseReachExpert,
+        50,
+        1000,
+        "2026-01-01",
+        "test",
+    )
+    .unwrap()
+}
+
+#[test]
+fn record_makes_exactly_n_pairs_of_whole_episodes_then_a_cut_one() {
+    let d = sample();
+    assert_eq!(d.len(), 50);
+    assert_eq!((d.state_dim, d.action_dim), (4, 2));
+    let last = d.episodes.len() - 1;
+    for (i, ep) in d.episodes.iter().enumerate() {
+        assert_eq!(ep.seed, Some(1000 + i as u64));
+        assert_eq!(ep.states.len(), ep.actions.len());
+        if i < last {
+            assert!(ep.terminated && !ep.cut && ep.full_return.is_none());
+            assert!(ep.recorded_return() > 90.0);
+        }
+    }
+    let l = &d.episodes[last];
+    if l.cut {
+        assert!(l.full_return.unwrap() > l.recorded_return());
+    }
+    assert!(d.max_return().unwrap() > 90.0);
+    assert_eq!(d.pairs().count(), 50);
+    // Recording is deterministic.
+    assert_eq!(d, sample());
+}
+
+#[test]
+fn jsonl_round_trip_is_exact() {
+    let d = sample();
+    let text = d.to_jsonl().unwrap();
+    assert_eq!(text.lines().count(), 1 + 50 + d.episodes.len());
+    let back = Demonstrations::parse(&text, "mem").unwrap();
+    assert_eq!(back, d);
+    let dir = std::env::temp_dir().join(format!("tag-envs-demo-test-{}", std::process::id()));
+    let path = dir.join("d.jsonl");
+    d.save(&path).unwrap();
+    assert_eq!(Demonstrations::load(&path).unwrap(), d);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+fn corrupt(line: usize, f: impl Fn(&str) -> String) -> String {
+    let text = sample().to_jsonl().unwrap();
+    text.lines()
+        .enumerate()
+        .map(|(i, l)| if i + 1 == line { f(l) } else { l.to_string() })
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+fn error_line(text: &str) -> (usize, String) {
+    match Demonstrations::parse(text, "mem") {
+        Err(EnvError::Demo { line, message, .. }) => (line, message),
+        other => panic!("expected a demo error, got {other:?}"),
+    }
+}
+
+#[test]
+fn validation_names_the_bad_line() {
+    // Line 3 is the second pair of episode 0.
+    let (line, msg) = error_line(&corrupt(3, |l| {
+        l.replacen("\"state\":[", "\"state\":[0.5,", 1)
+    }));
+    assert_eq!(line, 3);
+    assert!(msg.contains("state_dim = 4"), "{msg}");
+    let (line, msg) = error_line(&corrupt(4, |l| {
+        l.replacen("\"action\":[", "\"action\":[NaN,", 1)
+    }));
+    assert_eq!(line, 4);
+    assert!(msg.contains("not a valid record"), "{msg}");
+    let (line, _) = error_line(&corrupt(5, |l| {
+        l.replacen("\"action\":[", "\"action\":[null,", 1)
+    }));
+    assert_eq!(line, 5);
+    let (line, msg) = error_line(&corrupt(2, |l| l.replacen("\"t\":0", "\"t\":3", 1)));
+    assert_eq!(line, 2);
+    assert!(msg.contains("t = 0 was expected"), "{msg}");
+    let (line, msg) = error_line(&corrupt(1, |l| {
+        l.replacen("\"state_dim\":4", "\"state_dim\":5", 1)
+    }));
+    assert_eq!(line, 2);
+    assert!(msg.contains("state_dim = 5"), "{msg}");
+    // A wrong return on an episode_end line.
+    let text = sample().to_jsonl().unwrap();
+    let end = text
+        .lines()
+        .position(|l| l.contains("episode_end"))
+        .unwrap()
+        + 1;
+    let (line, msg) = error_line(&corrupt(end, |l| {
+        l.replacen("\"return\":", "\"return\":1", 1)
+    }));
+    assert_eq!(line, end);
+    assert!(msg.contains("sum of the episode's rewards"), "{msg}");
+    // A truncated file.
+    let cut: Vec<&str> = text.lines().take(3).collect();
+    let (line, msg) = error_line(&cut.join("\n"));
+    assert_eq!(line, 3);
+    assert!(msg.contains("truncated"), "{msg}");
+    // No header.
+    let (line, _) = error_line(&text.lines().skip(1).collect::<Vec<_>>().join("\n"));
+    assert_eq!(line, 1);
+    let (line, _) = error_line("");
+    assert_eq!(line, 0);
+}
+
+#[test]
+fn committed_demos_load_and_match_a_fresh_recording() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/demos");
+    for l in tag_envs::sparse_reach::PAPER_SIZES {
+        let path = dir.join(format!("sparse-reach-L{l}.jsonl"));
+        let d = Demonstrations::load(&path).unwrap();
+        assert_eq!(d.len(), 50, "{}", path.display());
+        assert_eq!(d.provenance.env, format!("SparseReach-L{l}"));
+        let mut env = sparse_reach(l).unwrap();
+        let fresh = Demonstrations::record(
+            &mut env,
+            &mut SparseReachExpert,
+            50,
+            d.provenance.seed,
+            &d.provenance.date,
+            &d.provenance.command,
+        )
+        .unwrap();
+        assert_eq!(
+            fresh.episodes,
+            d.episodes,
+            "{} is stale: rerun `cargo xtask demos`",
+            path.display()
+        );
+    }
+}

@@ -1,0 +1,59 @@
+//! `cargo xtask demos`: records the scripted sparse-reach expert's demonstrations into `data/demos/`.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use tag_envs::{Demonstrations, SparseReachExpert, sparse_reach};
+
+/// Default base seed: episode `i` of every size is reset with `DEFAULT_SEED + i`. Far from the small seeds
+/// that tests and evaluation use.
+pub const DEFAULT_SEED: u64 = 1_000_000;
+
+/// Records `pairs` pairs per size into `<out>/sparse-reach-L<size>.jsonl`.
+pub fn run(sizes: &[u32], pairs: usize, seed: u64, out: Option<PathBuf>) -> Result<()> {
+    if sizes.is_empty() {
+        bail!("no sizes given; pass e.g. --sizes 10,20,30,40,50");
+    }
+    let out = out.unwrap_or_else(|| crate::workspace_root().join("data/demos"));
+    let date = utc_date();
+    for &l in sizes {
+        let mut env = sparse_reach(l).with_context(|| format!("sparse-reach L = {l}"))?;
+        let command = format!("cargo xtask demos --sizes {l} --pairs {pairs} --seed {seed}");
+        let demos = Demonstrations::record(
+            &mut env,
+            &mut SparseReachExpert,
+            pairs,
+            seed,
+            &date,
+            &command,
+        )?;
+        let path = out.join(format!("sparse-reach-L{l}.jsonl"));
+        demos.save(&path)?;
+        println!(
+            "{}: {} pairs in {} episodes, best return {:.2}",
+            path.display(),
+            demos.len(),
+            demos.episodes.len(),
+            demos.max_return().unwrap_or(f64::NAN)
+        );
+    }
+    Ok(())
+}
+
+/// Today's UTC date as `YYYY-MM-DD` (civil-from-days, proleptic Gregorian).
+fn utc_date() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let z = (secs / 86_400) as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!("{year:04}-{month:02}-{day:02}")
+}
