@@ -1,1 +1,424 @@
-//! placeholder
+//! MuJoCo locomotion with Gymnasium v5 semantics: Hopper-v5, Walker2d-v5, HalfCheetah-v5 (feature `mujoco`).
+//!
+//! Each env mirrors Gymnasium 1.4's `*_v5.py` with default arguments: the same MJCF file (from the Gymnasium
+//! wheel, unpacked by `cargo xtask setup`), frame skip, reward terms and weights, healthy checks and
+//! termination, observation (qpos without the x coordinate, qvel clipped to ±10 for Hopper and Walker2d),
+//! and `mj_rnePostConstraint` after the `frame_skip` calls of `mj_step`. Reset noise has Gymnasium's
+//! distributions but is drawn from the env's own `ChaCha8Rng`, so the initial *states* for a seed differ from
+//! Gymnasium's; [`LocomotionEnv::set_state`] starts an episode from a given state (the parity tests use it).
+//! [`hopper`], [`walker2d`], [`half_cheetah`] add the time limit of 1000 steps; the `delayed_*` constructors
+//! add the paper's `DelayedReward` intervals on top.
+
+use std::path::{Path, PathBuf};
+
+use mujoco_rs::prelude::{MjData, MjModel};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use crate::env::{Env, Info, Phase, StepResult};
+use crate::error::{EnvError, Result, check_vector};
+use crate::space::BoxSpace;
+use crate::wrappers::{DelayedReward, TimeLimit};
+
+/// Gymnasium's time limit for the v5 locomotion envs.
+pub const MAX_EPISODE_STEPS: usize = 1000;
+
+/// Which robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Locomotion {
+    /// Hopper-v5: 11-D observation, 3-D action.
+    Hopper,
+    /// Walker2d-v5: 17-D observation, 6-D action.
+    Walker2d,
+    /// HalfCheetah-v5: 17-D observation, 6-D action; never terminates.
+    HalfCheetah,
+}
+
+/// How the reset noise is drawn for qvel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum VelNoise {
+    /// `U(-scale, scale)` (Hopper, Walker2d).
+    Uniform,
+    /// `scale · N(0, 1)` (HalfCheetah).
+    Normal,
+}
+
+/// The v5 parameters of one robot (Gymnasium's constructor defaults).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LocomotionSpec {
+    /// Env id, e.g. `Hopper-v5`.
+    pub id: &'static str,
+    /// MJCF file name inside the Gymnasium assets directory.
+    pub xml_file: &'static str,
+    /// `mj_step` calls per env step.
+    pub frame_skip: usize,
+    /// Weight of the forward velocity reward.
+    pub forward_reward_weight: f64,
+    /// Weight of the control cost `Σ a²`.
+    pub ctrl_cost_weight: f64,
+    /// Reward per healthy step (`None`: no such term, HalfCheetah).
+    pub healthy_reward: Option<f64>,
+    /// Open interval for `qpos[1]` (torso height).
+    pub healthy_z_range: Option<(f64, f64)>,
+    /// Open interval for `qpos[2]` (torso angle).
+    pub healthy_angle_range: Option<(f64, f64)>,
+    /// Open interval for every entry of `concat(qpos, qvel)[2..]` (Hopper only).
+    pub healthy_state_range: Option<(f64, f64)>,
+    /// Reset noise scale.
+    pub reset_noise_scale: f64,
+    /// Observation clip of qvel (`None`: no clip, HalfCheetah).
+    pub qvel_clip: Option<f64>,
+    vel_noise: VelNoise,
+    /// The paper's reward delay h (Fig. 8).
+    pub paper_delay: usize,
+}
+
+impl Locomotion {
+    /// Gymnasium v5's defaults for this robot.
+    pub fn spec(self) -> LocomotionSpec {
+        match self {
+            Locomotion::Hopper => LocomotionSpec {
+                id: "Hopper-v5",
+                xml_file: "hopper.xml",
+                frame_skip: 4,
+                forward_reward_weight: 1.0,
+                ctrl_cost_weight: 1e-3,
+                healthy_reward: Some(1.0),
+                healthy_z_range: Some((0.7, f64::INFINITY)),
+                healthy_angle_range: Some((-0.2, 0.2)),
+                healthy_state_range: Some((-100.0, 100.0)),
+                reset_noise_scale: 5e-3,
+                qvel_clip: Some(10.0),
+                vel_noise: VelNoise::Uniform,
+                paper_delay: 25,
+            },
+            Locomotion::Walker2d => LocomotionSpec {
+                id: "Walker2d-v5",
+                xml_file: "walker2d_v5.xml",
+                frame_skip: 4,
+                forward_reward_weight: 1.0,
+                ctrl_cost_weight: 1e-3,
+                healthy_reward: Some(1.0),
+                healthy_z_range: Some((0.8, 2.0)),
+                healthy_angle_range: Some((-1.0, 1.0)),
+                healthy_state_range: None,
+                reset_noise_scale: 5e-3,
+                qvel_clip: Some(10.0),
+                vel_noise: VelNoise::Uniform,
+                paper_delay: 20,
+            },
+            Locomotion::HalfCheetah => LocomotionSpec {
+                id: "HalfCheetah-v5",
+                xml_file: "half_cheetah.xml",
+                frame_skip: 5,
+                forward_reward_weight: 1.0,
+                ctrl_cost_weight: 0.1,
+                healthy_reward: None,
+                healthy_z_range: None,
+                healthy_angle_range: None,
+                healthy_state_range: None,
+                reset_noise_scale: 0.1,
+                qvel_clip: None,
+                vel_noise: VelNoise::Normal,
+                paper_delay: 10,
+            },
+        }
+    }
+}
+
+/// The directory holding Gymnasium's MJCF files: `$TAG_ENVS_MUJOCO_ASSETS` at run time, else the value
+/// `.cargo/config.toml` gave it at build time (`target/gymnasium-1.4.0/assets` of the workspace).
+pub fn default_assets_dir() -> Result<PathBuf> {
+    if let Some(dir) = std::env::var_os("TAG_ENVS_MUJOCO_ASSETS") {
+        return Ok(PathBuf::from(dir));
+    }
+    match option_env!("TAG_ENVS_MUJOCO_ASSETS") {
+        Some(dir) => Ok(PathBuf::from(dir)),
+        None => Err(EnvError::Mujoco(
+            "no MJCF directory known: build from the tag-rs workspace (its .cargo/config.toml sets \
+             TAG_ENVS_MUJOCO_ASSETS) after `cargo xtask setup`, or set TAG_ENVS_MUJOCO_ASSETS to a directory \
+             holding hopper.xml, walker2d_v5.xml and half_cheetah.xml"
+                .into(),
+        )),
+    }
+}
+
+/// A v5 locomotion env (without its time limit).
+pub struct LocomotionEnv {
+    kind: Locomotion,
+    spec: LocomotionSpec,
+    data: MjData<Box<MjModel>>,
+    init_qpos: Vec<f64>,
+    init_qvel: Vec<f64>,
+    dt: f64,
+    rng: ChaCha8Rng,
+    observation_space: BoxSpace,
+    action_space: BoxSpace,
+    phase: Phase,
+}
+
+impl std::fmt::Debug for LocomotionEnv {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LocomotionEnv")
+            .field("id", &self.spec.id)
+            .field("qpos", &self.data.qpos())
+            .field("qvel", &self.data.qvel())
+            .finish()
+    }
+}
+
+impl LocomotionEnv {
+    /// Loads `kind`'s model from [`default_assets_dir`].
+    pub fn new(kind: Locomotion) -> Result<Self> {
+        Self::from_dir(kind, &default_assets_dir()?)
+    }
+
+    /// Loads `kind`'s model from `dir/<xml_file>`.
+    pub fn from_dir(kind: Locomotion, dir: &Path) -> Result<Self> {
+        let spec = kind.spec();
+        let path = dir.join(spec.xml_file);
+        if !path.is_file() {
+            return Err(EnvError::Mujoco(format!(
+                "{} not found; run `cargo xtask setup` (it unpacks Gymnasium's model files there) or point \
+                 TAG_ENVS_MUJOCO_ASSETS at a directory holding {}",
+                path.display(),
+                spec.xml_file
+            )));
+        }
+        let model = MjModel::from_xml(&path)
+            .map_err(|e| EnvError::Mujoco(format!("loading {}: {e:?}", path.display())))?;
+        let ranges: Vec<[f64; 2]> = model.actuator_ctrlrange().to_vec();
+        let nq = model.ffi().nq as usize;
+        let nv = model.ffi().nv as usize;
+        let dt = model.ffi().opt.timestep * spec.frame_skip as f64;
+        let data = MjData::new(Box::new(model));
+        let init_qpos = data.qpos().to_vec();
+        let init_qvel = data.qvel().to_vec();
+        debug_assert_eq!((init_qpos.len(), init_qvel.len()), (nq, nv));
+        let obs_dim = nq - 1 + nv;
+        Ok(Self {
+            kind,
+            observation_space: BoxSpace::uniform(obs_dim, f64::NEG_INFINITY, f64::INFINITY)?,
+            action_space: BoxSpace::new(
+                ranges.iter().map(|r| r[0]).collect(),
+                ranges.iter().map(|r| r[1]).collect(),
+            )?,
+            spec,
+            data,
+            init_qpos,
+            init_qvel,
+            dt,
+            rng: ChaCha8Rng::seed_from_u64(0),
+            phase: Phase::NeverReset,
+        })
+    }
+
+    /// Which robot.
+    pub fn kind(&self) -> Locomotion {
+        self.kind
+    }
+
+    /// The v5 parameters in use.
+    pub fn spec(&self) -> &LocomotionSpec {
+        &self.spec
+    }
+
+    /// Seconds per env step (`timestep × frame_skip`).
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Generalised positions.
+    pub fn qpos(&self) -> &[f64] {
+        self.data.qpos()
+    }
+
+    /// Generalised velocities.
+    pub fn qvel(&self) -> &[f64] {
+        self.data.qvel()
+    }
+
+    /// The model's initial `qpos` (its `qpos0`), around which resets draw noise.
+    pub fn init_qpos(&self) -> &[f64] {
+        &self.init_qpos
+    }
+
+    /// Starts an episode from the given state (Gymnasium's `mj_resetData` + `set_state`, which ends with
+    /// `mj_forward`) and returns its observation.
+    pub fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>> {
+        check_vector(
+            &|| format!("{} qpos", self.spec.id),
+            qpos,
+            self.init_qpos.len(),
+        )?;
+        check_vector(
+            &|| format!("{} qvel", self.spec.id),
+            qvel,
+            self.init_qvel.len(),
+        )?;
+        self.data.reset();
+        self.data.qpos_mut().copy_from_slice(qpos);
+        self.data.qvel_mut().copy_from_slice(qvel);
+        self.data.forward();
+        self.phase = Phase::Running;
+        Ok(self.obs())
+    }
+
+    /// `x` (dropped), then `qpos[1..]`, then qvel (clipped to ±10 for Hopper and Walker2d).
+    fn obs(&self) -> Vec<f64> {
+        let qpos = self.data.qpos();
+        let qvel = self.data.qvel();
+        let mut obs = Vec::with_capacity(qpos.len() - 1 + qvel.len());
+        obs.extend_from_slice(&qpos[1..]);
+        match self.spec.qvel_clip {
+            Some(c) => obs.extend(qvel.iter().map(|v| v.clamp(-c, c))),
+            None => obs.extend_from_slice(qvel),
+        }
+        obs
+    }
+
+    /// Gymnasium's `is_healthy` (always true for HalfCheetah).
+    pub fn is_healthy(&self) -> bool {
+        let qpos = self.data.qpos();
+        let inside = |(lo, hi): (f64, f64), v: f64| lo < v && v < hi;
+        if let Some(r) = self.spec.healthy_state_range {
+            let qvel = self.data.qvel();
+            if !qpos[2..].iter().chain(qvel).all(|&v| inside(r, v)) {
+                return false;
+            }
+        }
+        if let Some(r) = self.spec.healthy_z_range
+            && !inside(r, qpos[1])
+        {
+            return false;
+        }
+        if let Some(r) = self.spec.healthy_angle_range
+            && !inside(r, qpos[2])
+        {
+            return false;
+        }
+        true
+    }
+}
+
+impl Env for LocomotionEnv {
+    fn id(&self) -> &str {
+        self.spec.id
+    }
+    fn observation_space(&self) -> &BoxSpace {
+        &self.observation_space
+    }
+    fn action_space(&self) -> &BoxSpace {
+        &self.action_space
+    }
+
+    fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>> {
+        if let Some(s) = seed {
+            self.rng = ChaCha8Rng::seed_from_u64(s);
+        }
+        let s = self.spec.reset_noise_scale;
+        let qpos: Vec<f64> = self
+            .init_qpos
+            .iter()
+            .map(|q| q + self.rng.random_range(-s..s))
+            .collect();
+        let qvel: Vec<f64> = match self.spec.vel_noise {
+            VelNoise::Uniform => self
+                .init_qvel
+                .iter()
+                .map(|v| v + self.rng.random_range(-s..s))
+                .collect(),
+            VelNoise::Normal => self
+                .init_qvel
+                .iter()
+                .map(|v| v + s * self.rng.sample::<f64, _>(StandardNormal))
+                .collect(),
+        };
+        self.set_state(&qpos, &qvel)
+    }
+
+    fn step(&mut self, action: &[f64]) -> Result<StepResult> {
+        self.phase.check(self.spec.id)?;
+        self.action_space.check(self.spec.id, action)?;
+        let x_before = self.data.qpos()[0];
+        self.data.ctrl_mut().copy_from_slice(action);
+        for _ in 0..self.spec.frame_skip {
+            self.data.step();
+        }
+        self.data.rne_post_constraint();
+        let x_after = self.data.qpos()[0];
+        let x_velocity = (x_after - x_before) / self.dt;
+        let obs = self.obs();
+
+        let forward = self.spec.forward_reward_weight * x_velocity;
+        let ctrl_cost = self.spec.ctrl_cost_weight * action.iter().map(|a| a * a).sum::<f64>();
+        let healthy = self.is_healthy();
+        let (reward, terminated, components) = match self.spec.healthy_reward {
+            Some(h) => {
+                let survive = if healthy { h } else { 0.0 };
+                (
+                    (forward + survive) - ctrl_cost,
+                    !healthy,
+                    vec![
+                        ("reward_forward", forward),
+                        ("reward_ctrl", -ctrl_cost),
+                        ("reward_survive", survive),
+                    ],
+                )
+            }
+            None => (
+                forward - ctrl_cost,
+                false,
+                vec![("reward_forward", forward), ("reward_ctrl", -ctrl_cost)],
+            ),
+        };
+        let mut extras = vec![("x_position", x_after), ("x_velocity", x_velocity)];
+        if self.spec.healthy_reward.is_some() {
+            extras.push((
+                "z_distance_from_origin",
+                self.data.qpos()[1] - self.init_qpos[1],
+            ));
+        }
+        if terminated {
+            self.phase = Phase::Over;
+        }
+        Ok(StepResult {
+            obs,
+            reward,
+            terminated,
+            truncated: false,
+            info: Info {
+                reward_components: components,
+                extras,
+                ..Info::default()
+            },
+        })
+    }
+}
+
+/// `kind` with Gymnasium's time limit of 1000 steps.
+pub fn locomotion(kind: Locomotion) -> Result<TimeLimit<LocomotionEnv>> {
+    TimeLimit::new(LocomotionEnv::new(kind)?, MAX_EPISODE_STEPS)
+}
+
+/// `kind` with its time limit and the paper's reward delay h (Hopper 25, Walker2d 20, HalfCheetah 10).
+pub fn delayed(kind: Locomotion) -> Result<DelayedReward<TimeLimit<LocomotionEnv>>> {
+    let h = kind.spec().paper_delay;
+    DelayedReward::new(locomotion(kind)?, h)
+}
+
+/// Hopper-v5 with its 1000-step time limit.
+pub fn hopper() -> Result<TimeLimit<LocomotionEnv>> {
+    locomotion(Locomotion::Hopper)
+}
+
+/// Walker2d-v5 with its 1000-step time limit.
+pub fn walker2d() -> Result<TimeLimit<LocomotionEnv>> {
+    locomotion(Locomotion::Walker2d)
+}
+
+/// HalfCheetah-v5 with its 1000-step time limit.
+pub fn half_cheetah() -> Result<TimeLimit<LocomotionEnv>> {
+    locomotion(Locomotion::HalfCheetah)
+}
