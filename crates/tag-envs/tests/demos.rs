@@ -144,3 +144,53 @@ fn committed_demos_load_and_match_a_fresh_recording() {
         );
     }
 }
+
+#[test]
+fn format_holds_mujoco_sized_demonstrations() {
+    // 1000 pairs of 17-D states and 6-D actions (the later MuJoCo expert's shape), in 3 episodes.
+    let mut episodes = Vec::new();
+    for (e, len) in [400usize, 350, 250].into_iter().enumerate() {
+        let states: Vec<Vec<f64>> = (0..len)
+            .map(|t| {
+                (0..17)
+                    .map(|i| ((e * 1000 + t * 17 + i) as f64 * 0.013).sin() * 3.7)
+                    .collect()
+            })
+            .collect();
+        let actions: Vec<Vec<f64>> = (0..len)
+            .map(|t| (0..6).map(|i| ((t * 6 + i) as f64 * 0.07).cos()).collect())
+            .collect();
+        let rewards: Vec<f64> = (0..len)
+            .map(|t| 1.0 + (t as f64 * 0.1).sin() / 3.0)
+            .collect();
+        let cut = e == 2;
+        episodes.push(tag_envs::DemoEpisode {
+            seed: Some(e as u64),
+            states,
+            actions,
+            rewards,
+            terminated: e == 0,
+            truncated: e == 1,
+            cut,
+            full_return: cut.then_some(3000.5),
+        });
+    }
+    let d = Demonstrations {
+        provenance: tag_envs::Provenance {
+            env: "Walker2d-v5".into(),
+            expert: "synthetic".into(),
+            seed: 0,
+            date: "2026-01-01".into(),
+            command: "test".into(),
+        },
+        state_dim: 17,
+        action_dim: 6,
+        episodes,
+    };
+    assert_eq!(d.len(), 1000);
+    let back = Demonstrations::parse(&d.to_jsonl().unwrap(), "mem").unwrap();
+    assert_eq!(back, d);
+    assert_eq!(back.max_return(), Some(3000.5));
+    assert_eq!(back.states().len(), 1000);
+    assert_eq!(back.states()[999].len(), 17);
+}

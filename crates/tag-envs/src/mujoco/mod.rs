@@ -144,6 +144,18 @@ pub fn default_assets_dir() -> Result<PathBuf> {
     }
 }
 
+/// Stops MuJoCo from appending its warnings to `MUJOCO_LOG.TXT` in the working directory (they still go to
+/// the console). HalfCheetah's MJCF triggers a deprecation warning on every load.
+fn quiet_log_file() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let config = mujoco_rs::wrappers::mj_logging::log_config().with_logto_file(false);
+        // SAFETY: every MuJoCo object of this crate is created after this `Once` has completed (it runs
+        // before the first model load, and other threads wait on it), so no thread uses MuJoCo meanwhile.
+        unsafe { mujoco_rs::wrappers::mj_logging::set_log_config(config) };
+    });
+}
+
 /// A v5 locomotion env (without its time limit).
 pub struct LocomotionEnv {
     kind: Locomotion,
@@ -151,6 +163,8 @@ pub struct LocomotionEnv {
     data: MjData<Box<MjModel>>,
     init_qpos: Vec<f64>,
     init_qvel: Vec<f64>,
+    start_qpos: Vec<f64>,
+    start_qvel: Vec<f64>,
     dt: f64,
     rng: ChaCha8Rng,
     observation_space: BoxSpace,
@@ -186,6 +200,7 @@ impl LocomotionEnv {
                 spec.xml_file
             )));
         }
+        quiet_log_file();
         let model = MjModel::from_xml(&path)
             .map_err(|e| EnvError::Mujoco(format!("loading {}: {e:?}", path.display())))?;
         let ranges: Vec<[f64; 2]> = model.actuator_ctrlrange().to_vec();
@@ -206,6 +221,8 @@ impl LocomotionEnv {
             )?,
             spec,
             data,
+            start_qpos: init_qpos.clone(),
+            start_qvel: init_qvel.clone(),
             init_qpos,
             init_qvel,
             dt,
@@ -244,6 +261,11 @@ impl LocomotionEnv {
         &self.init_qpos
     }
 
+    /// The state `(qpos, qvel)` the current episode started from (after the reset noise).
+    pub fn episode_start(&self) -> (&[f64], &[f64]) {
+        (&self.start_qpos, &self.start_qvel)
+    }
+
     /// Starts an episode from the given state (Gymnasium's `mj_resetData` + `set_state`, which ends with
     /// `mj_forward`) and returns its observation.
     pub fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>> {
@@ -261,6 +283,8 @@ impl LocomotionEnv {
         self.data.qpos_mut().copy_from_slice(qpos);
         self.data.qvel_mut().copy_from_slice(qvel);
         self.data.forward();
+        self.start_qpos.copy_from_slice(qpos);
+        self.start_qvel.copy_from_slice(qvel);
         self.phase = Phase::Running;
         Ok(self.obs())
     }
