@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{GpError, Result, check_finite};
 use crate::kernel::{Kernel, StationaryKernel, check_bounds, check_positive};
-use crate::optimize;
+use crate::optimize::{self, FitReport};
 use crate::points::Points;
 use crate::simd;
 
@@ -142,15 +142,19 @@ impl<K: Kernel> GpParams<K> {
         }
         let mut noise = self.noise.value();
         let has_free = kernel.n_theta() > 0 || self.noise.is_fitted();
+        let mut report = None;
         if self.fit.optimize && has_free {
-            let (theta, log_noise) =
+            let (theta, log_noise, r) =
                 optimize::maximise_lml(&kernel, &self.noise, &pts, &y, n_out, &self.fit)?;
             kernel.set_theta(&theta)?;
             if let Some(ln) = log_noise {
                 noise = ln.exp();
             }
+            report = Some(r);
         }
-        ExactGp::from_parts(kernel, noise, self.noise, pts, y, n_out)
+        let mut gp = ExactGp::from_parts(kernel, noise, self.noise, pts, y, n_out)?;
+        gp.report = report;
+        Ok(gp)
     }
 }
 
@@ -254,8 +258,13 @@ pub(crate) fn evaluate<K: Kernel>(
             alpha[c * n + i] = alpha_m[(i, c)];
         }
     }
-    let l = llt.L().to_owned();
-    let half_log_det: f64 = (0..n).map(|i| l[(i, i)].ln()).sum();
+    // The factor is kept only when it is needed for predictions (not inside the optimiser).
+    let l = if with_grad {
+        Mat::new()
+    } else {
+        llt.L().to_owned()
+    };
+    let half_log_det: f64 = (0..n).map(|i| llt.L()[(i, i)].ln()).sum();
     let data_fit: f64 = y.iter().zip(&alpha).map(|(a, b)| a * b).sum();
     let lml = -0.5 * data_fit
         - n_out as f64 * half_log_det
@@ -265,18 +274,23 @@ pub(crate) fn evaluate<K: Kernel>(
         let kinv = llt.inverse();
         // W = Σ_c α_c α_cᵀ − d K_y⁻¹, row-major (symmetric).
         let d = n_out as f64;
-        let mut w = k; // reuse the Gram buffer
-        for i in 0..n {
-            for j in 0..n {
-                let mut s = -d * kinv[(i, j)];
-                for c in 0..n_out {
-                    s += alpha[c * n + i] * alpha[c * n + j];
+        let mut w = vec![0.0; n * n];
+        for j in 0..n {
+            let kc = kinv.col_as_slice(j);
+            let wc = &mut w[j * n..(j + 1) * n];
+            for (wi, ki) in wc.iter_mut().zip(kc) {
+                *wi = -d * ki;
+            }
+            for c in 0..n_out {
+                let ac = &alpha[c * n..(c + 1) * n];
+                let aj = ac[j];
+                for (wi, ai) in wc.iter_mut().zip(ac) {
+                    *wi += ai * aj;
                 }
-                w[i * n + j] = s;
             }
         }
         grad = kernel
-            .gram_gradient_dot(pts, &w)
+            .gram_gradient_dot_with_gram(pts, &w, &k)
             .into_iter()
             .map(|g| 0.5 * g)
             .collect();
@@ -312,6 +326,7 @@ pub struct ExactGp<K: Kernel = StationaryKernel> {
     l_packed: Vec<f64>,
     lml: f64,
     jitter: f64,
+    report: Option<FitReport>,
 }
 
 /// Scratch space for allocation-free single-state predictions.
@@ -353,7 +368,13 @@ impl<K: Kernel> ExactGp<K> {
             l_packed,
             lml: ev.lml,
             jitter: ev.jitter,
+            report: None,
         })
+    }
+
+    /// What the optimiser did, when this GP was fitted with `optimize = true` (not kept by save/load).
+    pub fn fit_report(&self) -> Option<&FitReport> {
+        self.report.as_ref()
     }
 
     /// The fitted kernel.

@@ -79,6 +79,13 @@ pub trait Kernel: Clone + std::fmt::Debug + Send + Sync {
         acc
     }
 
+    /// Like [`Kernel::gram_gradient_dot`], given the Gram matrix `gram` (row-major n × n) at the same θ, which
+    /// lets a kernel reuse its values instead of recomputing them.
+    fn gram_gradient_dot_with_gram(&self, pts: &Points, w: &[f64], gram: &[f64]) -> Vec<f64> {
+        let _ = gram;
+        self.gram_gradient_dot(pts, w)
+    }
+
     /// Fills `out[i] = k(x_i, q)` for every training point x_i (the vector k(s_*) of eq. 9).
     fn fill_cross(&self, pts: &Points, q: &[f64], out: &mut [f64]) {
         for (i, o) in out.iter_mut().enumerate() {
@@ -549,6 +556,35 @@ impl Kernel for StationaryKernel {
         }
         if self.amplitude.is_some() {
             acc[nl] = amp_acc;
+        }
+        acc
+    }
+
+    fn gram_gradient_dot_with_gram(&self, pts: &Points, w: &[f64], gram: &[f64]) -> Vec<f64> {
+        if self.is_ard() || self.family != Family::SquaredExponential {
+            return self.gram_gradient_dot(pts, w);
+        }
+        // Squared exponential: ∂k/∂ln l = k r², ∂k/∂ln σ_f² = k — no exponential to recompute.
+        let n = pts.len();
+        let l = self.length_scales[0].value;
+        let inv_l2 = 1.0 / (l * l);
+        let d2 = pts.sq_dist_packed();
+        let (mut ls_acc, mut amp_acc) = (0.0, 0.0);
+        for i in 0..n {
+            let base = i * (i + 1) / 2;
+            let (wi, ki) = (&w[i * n..i * n + i], &gram[i * n..i * n + i]);
+            let (mut s_l, mut s_a) = (0.0, 0.0);
+            for ((wij, kij), dd) in wi.iter().zip(ki).zip(&d2[base..base + i]) {
+                let wk = wij * kij;
+                s_l += wk * dd;
+                s_a += wk;
+            }
+            ls_acc += 2.0 * s_l * inv_l2;
+            amp_acc += 2.0 * s_a + w[i * n + i] * gram[i * n + i];
+        }
+        let mut acc = vec![ls_acc];
+        if self.amplitude.is_some() {
+            acc.push(amp_acc);
         }
         acc
     }

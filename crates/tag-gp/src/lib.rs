@@ -37,4 +37,5 @@ pub use error::{GpError, Result};
 pub use gp::{ExactGp, FitOptions, GpParams, Noise, Workspace};
 pub use kernel::{DEFAULT_BOUNDS, Family, Kernel, Param, StationaryKernel};
 pub use multi::{Advice, MultiOutputGp, OutputMode, TeacherWorkspace};
+pub use optimize::FitReport;
 pub use points::Points;

@@ -6,6 +6,7 @@
 //! is approached asymptotically. Restarts are drawn uniformly in log space within the bounds from a seeded RNG.
 
 use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use argmin::core::{CostFunction, Error as ArgminError, Executor, Gradient, State};
 use argmin::solver::linesearch::MoreThuenteLineSearch;
@@ -28,6 +29,21 @@ struct Objective<'a, K: Kernel> {
     bounds: Vec<(f64, f64)>,
     /// Last (u, cost, gradient): argmin asks for cost and gradient separately at the same point.
     cache: Mutex<Option<(Vec<f64>, f64, Vec<f64>)>>,
+    /// Number of LML evaluations (each with its gradient).
+    evals: AtomicUsize,
+}
+
+/// What the hyperparameter optimiser did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FitReport {
+    /// Starts run (1 + restarts).
+    pub starts: usize,
+    /// L-BFGS iterations, summed over starts.
+    pub iterations: u64,
+    /// LML evaluations (each with its gradient), summed over starts.
+    pub evaluations: usize,
+    /// The best LML found.
+    pub lml: f64,
 }
 
 fn sigmoid(u: f64) -> f64 {
@@ -61,6 +77,7 @@ impl<K: Kernel> Objective<'_, K> {
         {
             return Ok((*c, g.clone()));
         }
+        self.evals.fetch_add(1, Ordering::Relaxed);
         let theta = to_theta(u, &self.bounds);
         let nk = self.kernel.n_theta();
         let mut kernel = self.kernel.clone();
@@ -125,7 +142,7 @@ fn run_once<K: Kernel>(
     obj: Objective<'_, K>,
     theta0: &[f64],
     fit: &FitOptions,
-) -> Result<(Vec<f64>, f64)> {
+) -> Result<(Vec<f64>, f64, u64, usize)> {
     let bounds = obj.bounds.clone();
     let u0 = to_u(theta0, &bounds);
     let solver = LBFGS::new(MoreThuenteLineSearch::new(), 10)
@@ -142,6 +159,11 @@ fn run_once<K: Kernel>(
             starts: 1,
             last: e.to_string(),
         })?;
+    let evals = res
+        .problem()
+        .problem
+        .as_ref()
+        .map_or(0, |p| p.evals.load(Ordering::Relaxed));
     let state = res.state();
     let u = state
         .get_best_param()
@@ -150,7 +172,12 @@ fn run_once<K: Kernel>(
             starts: 1,
             last: "no parameter returned".into(),
         })?;
-    Ok((to_theta(&u, &bounds), -state.get_best_cost()))
+    Ok((
+        to_theta(&u, &bounds),
+        -state.get_best_cost(),
+        state.get_iter(),
+        evals,
+    ))
 }
 
 /// Maximises eq. 12 from the kernel's θ and `fit.n_restarts` random starts; returns the best kernel θ and,
@@ -162,7 +189,7 @@ pub(crate) fn maximise_lml<K: Kernel>(
     y: &[f64],
     n_out: usize,
     fit: &FitOptions,
-) -> Result<(Vec<f64>, Option<f64>)> {
+) -> Result<(Vec<f64>, Option<f64>, FitReport)> {
     let bounds = all_bounds(kernel, noise);
     let mut theta0 = kernel.theta();
     if noise.is_fitted() {
@@ -179,6 +206,10 @@ pub(crate) fn maximise_lml<K: Kernel>(
         );
     }
     let mut best: Option<(Vec<f64>, f64)> = None;
+    let mut report = FitReport {
+        starts: starts.len(),
+        ..FitReport::default()
+    };
     let mut last_err = String::new();
     for start in &starts {
         let obj = Objective {
@@ -189,21 +220,29 @@ pub(crate) fn maximise_lml<K: Kernel>(
             n_out,
             bounds: bounds.clone(),
             cache: Mutex::new(None),
+            evals: AtomicUsize::new(0),
         };
         match run_once(obj, start, fit) {
-            Ok((theta, lml)) if lml.is_finite() => {
+            Ok((theta, lml, iters, evals)) if lml.is_finite() => {
+                report.iterations += iters;
+                report.evaluations += evals;
                 if best.as_ref().is_none_or(|(_, b)| lml > *b) {
                     best = Some((theta, lml));
                 }
             }
-            Ok((_, lml)) => last_err = format!("non-finite LML {lml}"),
+            Ok((_, lml, _, _)) => last_err = format!("non-finite LML {lml}"),
             Err(e) => last_err = e.to_string(),
         }
     }
-    let (theta, _) = best.ok_or(GpError::OptimisationFailed {
+    let (theta, lml) = best.ok_or(GpError::OptimisationFailed {
         starts: starts.len(),
         last: last_err,
     })?;
+    report.lml = lml;
     let nk = kernel.n_theta();
-    Ok((theta[..nk].to_vec(), noise.is_fitted().then(|| theta[nk])))
+    Ok((
+        theta[..nk].to_vec(),
+        noise.is_fitted().then(|| theta[nk]),
+        report,
+    ))
 }

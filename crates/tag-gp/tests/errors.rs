@@ -1,7 +1,10 @@
 //! Bad input is an `Err` with a message that says what to fix, never a panic.
 
 use nalgebra::DMatrix;
-use tag_gp::{ExactGp, Family, FitOptions, GpError, GpParams, MultiOutputGp, Noise, OutputMode, StationaryKernel};
+use tag_gp::{
+    ExactGp, Family, FitOptions, GpError, GpParams, MultiOutputGp, Noise, OutputMode,
+    StationaryKernel,
+};
 
 fn se() -> StationaryKernel {
     StationaryKernel::squared_exponential(1.0).unwrap()
@@ -16,14 +19,36 @@ fn empty_data_is_an_error() {
 #[test]
 fn mismatched_dimensions_are_errors() {
     let x = DMatrix::from_element(5, 2, 0.5);
-    assert!(matches!(GpParams::new(se()).fit(&x, &DMatrix::zeros(4, 1)), Err(GpError::DimensionMismatch { .. })));
+    assert!(matches!(
+        GpParams::new(se()).fit(&x, &DMatrix::zeros(4, 1)),
+        Err(GpError::DimensionMismatch { .. })
+    ));
     let ard = StationaryKernel::ard(Family::SquaredExponential, &[1.0, 1.0, 1.0]).unwrap();
-    assert!(matches!(GpParams::new(ard).fit(&x, &DMatrix::zeros(5, 1)), Err(GpError::DimensionMismatch { .. })));
+    assert!(matches!(
+        GpParams::new(ard).fit(&x, &DMatrix::zeros(5, 1)),
+        Err(GpError::DimensionMismatch { .. })
+    ));
     let x = DMatrix::from_fn(5, 2, |i, d| (i + d) as f64);
-    let gp = GpParams::new(se()).fit(&x, &DMatrix::from_element(5, 1, 1.0)).unwrap();
-    assert!(matches!(gp.predict(&[1.0]), Err(GpError::DimensionMismatch { .. })));
-    assert!(matches!(gp.predict_batch(&DMatrix::zeros(3, 3)), Err(GpError::DimensionMismatch { .. })));
-    assert!(matches!(MultiOutputGp::fit(&GpParams::new(se()), OutputMode::PerOutput, &x, &DMatrix::zeros(5, 0)), Err(GpError::DimensionMismatch { .. })));
+    let gp = GpParams::new(se())
+        .fit(&x, &DMatrix::from_element(5, 1, 1.0))
+        .unwrap();
+    assert!(matches!(
+        gp.predict(&[1.0]),
+        Err(GpError::DimensionMismatch { .. })
+    ));
+    assert!(matches!(
+        gp.predict_batch(&DMatrix::zeros(3, 3)),
+        Err(GpError::DimensionMismatch { .. })
+    ));
+    assert!(matches!(
+        MultiOutputGp::fit(
+            &GpParams::new(se()),
+            OutputMode::PerOutput,
+            &x,
+            &DMatrix::zeros(5, 0)
+        ),
+        Err(GpError::DimensionMismatch { .. })
+    ));
 }
 
 #[test]
@@ -31,34 +56,82 @@ fn nan_and_inf_are_errors_that_name_the_place() {
     let mut x = DMatrix::from_fn(5, 2, |i, d| (i + d) as f64);
     x[(3, 1)] = f64::NAN;
     match GpParams::new(se()).fit(&x, &DMatrix::from_element(5, 1, 1.0)) {
-        Err(GpError::NonFinite { what: "x", row: 3, col: 1 }) => {}
+        Err(GpError::NonFinite {
+            what: "x",
+            row: 3,
+            col: 1,
+        }) => {}
         other => panic!("{other:?}"),
     }
     let x = DMatrix::from_fn(5, 2, |i, d| (i + d) as f64);
     let mut y = DMatrix::from_element(5, 1, 1.0);
     y[(2, 0)] = f64::INFINITY;
-    assert!(matches!(GpParams::new(se()).fit(&x, &y), Err(GpError::NonFinite { what: "y", row: 2, col: 0 })));
-    let gp = GpParams::new(se()).fit(&x, &DMatrix::from_element(5, 1, 1.0)).unwrap();
-    assert!(matches!(gp.predict(&[f64::NAN, 0.0]), Err(GpError::NonFinite { .. })));
+    assert!(matches!(
+        GpParams::new(se()).fit(&x, &y),
+        Err(GpError::NonFinite {
+            what: "y",
+            row: 2,
+            col: 0
+        })
+    ));
+    let gp = GpParams::new(se())
+        .fit(&x, &DMatrix::from_element(5, 1, 1.0))
+        .unwrap();
+    assert!(matches!(
+        gp.predict(&[f64::NAN, 0.0]),
+        Err(GpError::NonFinite { .. })
+    ));
 }
 
 #[test]
 fn impossible_hyperparameters_are_errors() {
-    assert!(matches!(StationaryKernel::squared_exponential(0.0), Err(GpError::InvalidHyperparameter { .. })));
-    assert!(matches!(StationaryKernel::squared_exponential(f64::NAN), Err(GpError::InvalidHyperparameter { .. })));
-    assert!(matches!(StationaryKernel::matern(1.0, 1.0), Err(GpError::InvalidHyperparameter { .. })));
-    assert!(matches!(se().with_length_scale_bounds((2.0, 1.0)), Err(GpError::InvalidBounds { .. })));
-    assert!(matches!(se().with_length_scale_bounds((0.0, 1.0)), Err(GpError::InvalidBounds { .. })));
-    let x = DMatrix::from_fn(5, 1, |i, _| i as f64);
-    let y = DMatrix::from_element(5, 1, 1.0);
-    assert!(matches!(GpParams::new(se()).noise(Noise::Fixed(0.0)).fit(&x, &y), Err(GpError::InvalidHyperparameter { .. })));
-    assert!(matches!(GpParams::new(se()).noise(Noise::Fixed(-1.0)).fit(&x, &y), Err(GpError::InvalidHyperparameter { .. })));
     assert!(matches!(
-        GpParams::new(se()).noise(Noise::Fitted { init: 1e-3, bounds: (1.0, 1e-2) }).fit(&x, &y),
+        StationaryKernel::squared_exponential(0.0),
+        Err(GpError::InvalidHyperparameter { .. })
+    ));
+    assert!(matches!(
+        StationaryKernel::squared_exponential(f64::NAN),
+        Err(GpError::InvalidHyperparameter { .. })
+    ));
+    assert!(matches!(
+        StationaryKernel::matern(1.0, 1.0),
+        Err(GpError::InvalidHyperparameter { .. })
+    ));
+    assert!(matches!(
+        se().with_length_scale_bounds((2.0, 1.0)),
         Err(GpError::InvalidBounds { .. })
     ));
-    let opts = FitOptions { max_iters: 0, ..FitOptions::default() };
-    assert!(matches!(GpParams::new(se()).fit_options(opts).fit(&x, &y), Err(GpError::InvalidHyperparameter { .. })));
+    assert!(matches!(
+        se().with_length_scale_bounds((0.0, 1.0)),
+        Err(GpError::InvalidBounds { .. })
+    ));
+    let x = DMatrix::from_fn(5, 1, |i, _| i as f64);
+    let y = DMatrix::from_element(5, 1, 1.0);
+    assert!(matches!(
+        GpParams::new(se()).noise(Noise::Fixed(0.0)).fit(&x, &y),
+        Err(GpError::InvalidHyperparameter { .. })
+    ));
+    assert!(matches!(
+        GpParams::new(se()).noise(Noise::Fixed(-1.0)).fit(&x, &y),
+        Err(GpError::InvalidHyperparameter { .. })
+    ));
+    assert!(matches!(
+        GpParams::new(se())
+            .noise(Noise::Fitted {
+                init: 1e-3,
+                bounds: (1.0, 1e-2)
+            })
+            .fit(&x, &y),
+        Err(GpError::InvalidBounds { .. })
+    ));
+    let opts = FitOptions {
+        max_iters: 0,
+        ..FitOptions::default()
+    };
+    assert!(matches!(
+        GpParams::new(se()).fit_options(opts).fit(&x, &y),
+        Err(GpError::InvalidHyperparameter { .. })
+    ));
 }
 
 #[test]
@@ -67,18 +140,36 @@ fn cholesky_failure_says_to_increase_the_noise() {
     let x = DMatrix::from_fn(50, 1, |i, _| (i % 2) as f64 * 1e-9);
     let y = DMatrix::from_fn(50, 1, |i, _| (i % 3) as f64);
     let k = StationaryKernel::squared_exponential(1e4).unwrap();
-    let opts = FitOptions { optimize: false, ..FitOptions::default() };
-    match GpParams::new(k).noise(Noise::Fixed(1e-300)).fit_options(opts).fit(&x, &y) {
-        Err(e @ GpError::NotPositiveDefinite { .. }) => assert!(e.to_string().contains("increase the noise")),
-        Ok(gp) => assert!(gp.jitter() > 0.0, "a factorisation that succeeded must have needed jitter"),
+    let opts = FitOptions {
+        optimize: false,
+        ..FitOptions::default()
+    };
+    match GpParams::new(k)
+        .noise(Noise::Fixed(1e-300))
+        .fit_options(opts)
+        .fit(&x, &y)
+    {
+        Err(e @ GpError::NotPositiveDefinite { .. }) => {
+            assert!(e.to_string().contains("increase the noise"))
+        }
+        Ok(gp) => assert!(
+            gp.jitter() > 0.0,
+            "a factorisation that succeeded must have needed jitter"
+        ),
         Err(e) => panic!("unexpected error {e}"),
     }
 }
 
 #[test]
 fn malformed_model_files_are_errors() {
-    assert!(matches!(ExactGp::<StationaryKernel>::from_json("{not json"), Err(GpError::Malformed(_))));
-    assert!(matches!(ExactGp::<StationaryKernel>::from_json(r#"{"format":"other"}"#), Err(GpError::Malformed(_))));
+    assert!(matches!(
+        ExactGp::<StationaryKernel>::from_json("{not json"),
+        Err(GpError::Malformed(_))
+    ));
+    assert!(matches!(
+        ExactGp::<StationaryKernel>::from_json(r#"{"format":"other"}"#),
+        Err(GpError::Malformed(_))
+    ));
     let r = ExactGp::<StationaryKernel>::load(std::path::Path::new("/nonexistent/model.json"));
     assert!(matches!(r, Err(GpError::Io { .. })));
 }

@@ -1,1 +1,23 @@
-//! `tag-policy`: a skeleton. See `docs/design.md` for what this crate will own; it is filled by a later issue.
+//! # tag-policy
+//!
+//! The TAG paper's contribution (Section IV-B to IV-E, Appendix A and C), usable around any agent:
+//!
+//! * [`Teacher`]: a state in, an advice action and its confidence out; [`GpTeacher`] (eqs. 13–14 on
+//!   demonstrations) and [`EuclideanTeacher`] (TAE, eq. 25);
+//! * [`GuidedPolicy`]: eq. 16 — the teacher's action, drawn from the δ-box of eq. 15, when σ²(s) < T_gp,
+//!   ξ < β and κ(π_θ) < T_r, the agent's own action otherwise; [`GuidedStats`] counts the guided ratio;
+//! * [`RewardShaping`]: eq. 24 for value-based learners;
+//! * [`lemma1_holds_diag`]: Lemma 1's premise for Proposition 1;
+//! * [`guidelines`]: Appendix A (dataset size) and Appendix C (T_gp calibration), plus [`t_r_from_demos`].
+
+mod error;
+mod guided;
+pub mod guidelines;
+mod teacher;
+
+pub use error::{PolicyError, Result};
+pub use guided::{
+    Decision, GuidedParams, GuidedPolicy, GuidedStats, RewardShaping, RewardThreshold, Rule,
+    Source, lemma1_delta_bound, lemma1_holds_diag, t_r_from_demos,
+};
+pub use teacher::{EuclideanTeacher, GpTeacher, GpTeacherConfig, KernelConfig, Teacher};

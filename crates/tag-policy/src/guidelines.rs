@@ -1,0 +1,222 @@
+//! The appendix guidelines as library functions: dataset size (Appendix A) and the T_gp calibration
+//! (Appendix C). `cargo xtask guideline-dataset-size` and `cargo xtask guideline-t-gp` print their tables.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+use tag_envs::{Demonstrations, Env, Expert};
+
+use crate::error::{PolicyError, Result};
+use crate::guided::{GuidedParams, GuidedPolicy};
+use crate::teacher::{GpTeacher, GpTeacherConfig, Teacher};
+
+/// One row of the Appendix A table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DatasetSizeRow {
+    /// Demonstration trajectories the teacher was fitted on.
+    pub trajectories: usize,
+    /// State–action pairs in them.
+    pub pairs: usize,
+    /// Share of the random policy's steps that the teacher guided.
+    pub guided_ratio: f64,
+}
+
+/// Settings of the Appendix A guideline.
+#[derive(Clone, Debug)]
+pub struct DatasetSizeConfig {
+    /// How the teacher is fitted.
+    pub teacher: GpTeacherConfig,
+    /// β and T_gp of the hybrid (T_r is ignored: a random policy is always below it).
+    pub guided: GuidedParams,
+    /// Stop at the first m whose guided ratio reaches this (the paper: 20 %).
+    pub ratio_threshold: f64,
+    /// Largest m tried.
+    pub max_trajectories: usize,
+    /// Env steps of the hybrid per m.
+    pub steps: usize,
+    /// Seed of the demonstrations (episode i uses seed + i), the hybrid and the random policy.
+    pub seed: u64,
+}
+
+/// Appendix A: for m = 1, 2, … fits the teacher on m expert trajectories, runs the hybrid of it with a
+/// uniformly random policy (eq. 16 with κ = −∞) for `steps` steps, and records the guided ratio; stops at the
+/// first m whose ratio reaches the threshold (that m is the suggested n) or at `max_trajectories`.
+pub fn dataset_size_guideline<E: Env + ?Sized, X: Expert + ?Sized>(
+    env: &mut E,
+    expert: &mut X,
+    cfg: &DatasetSizeConfig,
+) -> Result<Vec<DatasetSizeRow>> {
+    if cfg.max_trajectories == 0 || cfg.steps == 0 {
+        return Err(PolicyError::InvalidParameter {
+            name: "max_trajectories/steps",
+            value: 0.0,
+            hint: "try at least one trajectory and one step",
+        });
+    }
+    let max_steps = env.max_episode_steps().unwrap_or(1000);
+    // Record enough pairs for max_trajectories whole episodes, then keep whole episodes only.
+    let all = Demonstrations::record(
+        env,
+        expert,
+        cfg.max_trajectories * max_steps,
+        cfg.seed,
+        "",
+        "dataset_size_guideline",
+    )?;
+    let (low, high) = (
+        env.action_space().low().to_vec(),
+        env.action_space().high().to_vec(),
+    );
+    let mut rows = Vec::new();
+    for m in 1..=cfg.max_trajectories.min(all.episodes.len()) {
+        let mut demos = all.clone();
+        demos.episodes.truncate(m);
+        let teacher = GpTeacher::fit(&demos, &cfg.teacher)?;
+        let mut guided = GuidedPolicy::new(
+            teacher,
+            &cfg.guided,
+            low.clone(),
+            high.clone(),
+            cfg.seed ^ 0xA,
+        )?;
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xB);
+        let mut obs = env.reset(Some(cfg.seed.wrapping_add(10_000)))?;
+        for _ in 0..cfg.steps {
+            let d = guided.decide(&obs, f64::NEG_INFINITY, |_| {
+                Ok::<_, PolicyError>(
+                    (0..low.len())
+                        .map(|i| rng.random_range(low[i]..=high[i]))
+                        .collect(),
+                )
+            })?;
+            let step = env.step(&d.action)?;
+            obs = if step.done() {
+                env.reset(None)?
+            } else {
+                step.obs
+            };
+        }
+        let row = DatasetSizeRow {
+            trajectories: m,
+            pairs: demos.len(),
+            guided_ratio: guided.stats().ratio(),
+        };
+        let done = row.guided_ratio >= cfg.ratio_threshold;
+        rows.push(row);
+        if done {
+            break;
+        }
+    }
+    Ok(rows)
+}
+
+/// One row of the Appendix C table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TgpRow {
+    /// Standard deviation η of the Gaussian noise added to the teacher's input.
+    pub noise: f64,
+    /// Whether the teacher, acting on noisy states, still reproduced the demonstration (see
+    /// [`t_gp_guideline`]).
+    pub success: bool,
+    /// Return of the noisy rollout.
+    pub episode_return: f64,
+    /// Mean σ²(s + noise) the teacher reported along the rollout.
+    pub mean_sigma2: f64,
+    /// Largest σ²(s + noise) along the rollout.
+    pub max_sigma2: f64,
+}
+
+/// Appendix C: the teacher rolls out demonstration episode 0 from the same start (its seed) acting on
+/// s + N(0, η²I) for growing η; a rollout fails when it does not reach the episode's outcome (terminated as
+/// the expert did) with at least `return_fraction` of its return. The σ² shown at the first failing η bounds
+/// T_gp from above. Each η is averaged over `repeats` noise draws (the row reports the first failure, or the
+/// mean when all succeed).
+pub fn t_gp_guideline<E: Env + ?Sized>(
+    env: &mut E,
+    teacher: &mut GpTeacher,
+    demos: &Demonstrations,
+    noise_levels: &[f64],
+    return_fraction: f64,
+    seed: u64,
+) -> Result<Vec<TgpRow>> {
+    let ep = demos
+        .episodes
+        .first()
+        .ok_or_else(|| PolicyError::Demonstrations("no episodes".into()))?;
+    let start_seed = ep
+        .seed
+        .ok_or_else(|| PolicyError::Demonstrations("episode 0 has no recorded seed".into()))?;
+    let target = ep.episode_return();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (low, high) = (
+        env.action_space().low().to_vec(),
+        env.action_space().high().to_vec(),
+    );
+    let mut rows = Vec::new();
+    for &eta in noise_levels {
+        if !(eta.is_finite() && eta >= 0.0) {
+            return Err(PolicyError::InvalidParameter {
+                name: "noise level",
+                value: eta,
+                hint: "noise levels must be finite and >= 0",
+            });
+        }
+        let normal =
+            Normal::new(0.0, eta.max(1e-300)).map_err(|_| PolicyError::InvalidParameter {
+                name: "noise level",
+                value: eta,
+                hint: "noise levels must be finite and >= 0",
+            })?;
+        let mut obs = env.reset(Some(start_seed))?;
+        let (mut ret, mut sum_s2, mut max_s2, mut n) = (0.0, 0.0, 0.0f64, 0usize);
+        let terminated;
+        loop {
+            let noisy: Vec<f64> = obs
+                .iter()
+                .map(|v| {
+                    if eta > 0.0 {
+                        v + normal.sample(&mut rng)
+                    } else {
+                        *v
+                    }
+                })
+                .collect();
+            let (a, s2) = teacher
+                .advise(&noisy)?
+                .expect("a GP teacher always advises");
+            sum_s2 += s2;
+            max_s2 = max_s2.max(s2);
+            n += 1;
+            let a: Vec<f64> = a
+                .iter()
+                .enumerate()
+                .map(|(i, v)| v.clamp(low[i], high[i]))
+                .collect();
+            let step = env.step(&a)?;
+            ret += step.dense_reward();
+            if step.done() {
+                terminated = step.terminated;
+                break;
+            }
+            obs = step.obs;
+        }
+        let success = terminated == ep.terminated && ret >= return_fraction * target;
+        rows.push(TgpRow {
+            noise: eta,
+            success,
+            episode_return: ret,
+            mean_sigma2: sum_s2 / n as f64,
+            max_sigma2: max_s2,
+        });
+        if !success {
+            break;
+        }
+    }
+    Ok(rows)
+}
+
+/// The Appendix C upper bound on T_gp from a table: the mean σ² at the first failing noise level.
+pub fn t_gp_upper_bound(rows: &[TgpRow]) -> Option<f64> {
+    rows.iter().find(|r| !r.success).map(|r| r.mean_sigma2)
+}
