@@ -1,6 +1,8 @@
 #!/usr/bin/env python3
 """Writes Gymnasium golden trajectories for the tag-envs parity tests (run by hand, not by CI).
 
+Also Pendulum-v1 (data/golden/pendulum-v1.json, replayed by crates/tag-envs/tests/pendulum.rs).
+
 Drives Gymnasium's Hopper-v5, Walker2d-v5 and HalfCheetah-v5 (gym.make defaults, so TimeLimit 1000) under
 mujoco 3.17.0 with fixed seeds and fixed pseudo-random actions, and writes for each env a JSON file with, per
 episode, the initial state (qpos, qvel) right after reset, the first observation, and per step the action,
@@ -82,6 +84,50 @@ def record(env_id, total_steps):
     }
 
 
+def record_pendulum(total_steps=600, action_scale=2.5):
+    """Pendulum-v1: the float64 state (theta, theta_dot) replaces qpos/qvel; obs are Gymnasium's float32."""
+    env = gym.make("Pendulum-v1")
+    rng = np.random.default_rng(ACTION_SEED)
+    episodes = []
+    steps = 0
+    k = 0
+    while steps < total_steps:
+        obs, _ = env.reset(seed=RESET_SEED + k)
+        ep = {
+            "seed": RESET_SEED + k,
+            "state": [float(x) for x in env.unwrapped.state],
+            "obs0": [float(x) for x in obs],
+            "steps": [],
+        }
+        while True:
+            action = rng.uniform(-action_scale, action_scale, size=1)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            ep["steps"].append(
+                {
+                    "action": action.tolist(),
+                    "state": [float(x) for x in env.unwrapped.state],
+                    "obs": [float(x) for x in obs],
+                    "reward": float(reward),
+                    "terminated": bool(terminated),
+                    "truncated": bool(truncated),
+                }
+            )
+            steps += 1
+            if terminated or truncated or steps >= total_steps:
+                break
+        episodes.append(ep)
+        k += 1
+    env.close()
+    return {
+        "env": "Pendulum-v1",
+        "gymnasium": gym.__version__,
+        "action_seed": ACTION_SEED,
+        "action_scale": action_scale,
+        "steps": steps,
+        "episodes": episodes,
+    }
+
+
 def main():
     out = sys.argv[1] if len(sys.argv) > 1 else "data/golden"
     os.makedirs(out, exist_ok=True)
@@ -91,11 +137,21 @@ def main():
         with open(path, "w") as f:
             json.dump(g, f, separators=(",", ":"))
             f.write("\n")
-        ends = [e["steps"][-1] for e in g["episodes"]]
-        print(
-            f"{path}: {g['steps']} steps, {len(g['episodes'])} episodes, "
-            f"{sum(e['terminated'] for e in ends)} terminated, {sum(e['truncated'] for e in ends)} truncated"
-        )
+        report(path, g)
+    g = record_pendulum()
+    path = os.path.join(out, "pendulum-v1.json")
+    with open(path, "w") as f:
+        json.dump(g, f, separators=(",", ":"))
+        f.write("\n")
+    report(path, g)
+
+
+def report(path, g):
+    ends = [e["steps"][-1] for e in g["episodes"]]
+    print(
+        f"{path}: {g['steps']} steps, {len(g['episodes'])} episodes, "
+        f"{sum(e['terminated'] for e in ends)} terminated, {sum(e['truncated'] for e in ends)} truncated"
+    )
 
 
 if __name__ == "__main__":

@@ -43,7 +43,7 @@ pub enum EnvError {
     /// A demonstrations file could not be parsed or failed validation.
     #[error("{path}: line {line}: {message}")]
     Demo {
-        /// The file (or "<string>" when parsed from memory).
+        /// The file, or the `origin` name given to `Demonstrations::parse`.
         path: String,
         /// 1-based line number of the bad record (0 when the problem is the file as a whole).
         line: usize,

@@ -178,3 +178,9 @@ fn delayed_hopper_pays_dense_sum() {
     }
     assert!((paid - dense).abs() < 1e-9, "paid {paid} dense {dense}");
 }
+
+#[test]
+fn locomotion_envs_are_send() {
+    fn send<T: Send>(_: &T) {}
+    send(&tag_envs::mujoco::delayed(Locomotion::Hopper).unwrap());
+}

@@ -65,3 +65,81 @@ fn reset_ranges_seeding_and_time_limit() {
         Err(EnvError::NonFinite { .. })
     ));
 }
+
+#[derive(serde::Deserialize)]
+struct Golden {
+    gymnasium: String,
+    steps: usize,
+    episodes: Vec<GoldenEpisode>,
+}
+
+#[derive(serde::Deserialize)]
+struct GoldenEpisode {
+    state: [f64; 2],
+    obs0: Vec<f64>,
+    steps: Vec<GoldenStep>,
+}
+
+#[derive(serde::Deserialize)]
+struct GoldenStep {
+    action: Vec<f64>,
+    state: [f64; 2],
+    obs: Vec<f64>,
+    reward: f64,
+    terminated: bool,
+    truncated: bool,
+}
+
+/// Replays Gymnasium's Pendulum-v1 (data/golden/pendulum-v1.json, from scripts/gymnasium_golden.py) from
+/// its start states: the float64 state and the reward to 1e-12, the observation to float32 precision
+/// (Gymnasium returns float32 observations, we return f64), the flags exactly.
+#[test]
+fn matches_gymnasium_pendulum_v1() {
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/golden/pendulum-v1.json");
+    let g: Golden = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(g.gymnasium, "1.4.0");
+    let mut env = pendulum().unwrap();
+    let (mut n, mut trunc, mut dstate, mut dr) = (0, 0, 0.0f64, 0.0f64);
+    for ep in &g.episodes {
+        env.reset(None).unwrap();
+        env.inner_mut().set_state(ep.state[0], ep.state[1]).unwrap();
+        let [th, thdot] = env.inner().state();
+        let obs0 = [th.cos(), th.sin(), thdot];
+        for (a, b) in obs0.iter().zip(&ep.obs0) {
+            assert!((a - b).abs() <= 1e-6);
+        }
+        for (t, s) in ep.steps.iter().enumerate() {
+            let r = env.step(&s.action).unwrap();
+            let st = env.inner().state();
+            let d = (st[0] - s.state[0]).abs().max((st[1] - s.state[1]).abs());
+            assert!(d <= 1e-12, "step {t}: state {st:?} vs {:?}", s.state);
+            assert!(
+                (r.reward - s.reward).abs() <= 1e-12,
+                "step {t}: reward {} vs {}",
+                r.reward,
+                s.reward
+            );
+            for (a, b) in r.obs.iter().zip(&s.obs) {
+                assert!(
+                    (a - b).abs() <= 1e-6,
+                    "step {t}: obs {:?} vs {:?}",
+                    r.obs,
+                    s.obs
+                );
+            }
+            assert_eq!(
+                (r.terminated, r.truncated),
+                (s.terminated, s.truncated),
+                "step {t}"
+            );
+            dstate = dstate.max(d);
+            dr = dr.max((r.reward - s.reward).abs());
+            n += 1;
+            trunc += usize::from(r.truncated);
+        }
+    }
+    println!("Pendulum-v1: {n} steps, {trunc} truncated, max |Δstate| {dstate:e}, max |Δr| {dr:e}");
+    assert_eq!(n, g.steps);
+    assert_eq!(trunc, 3);
+}

@@ -116,3 +116,20 @@ fn wrapper_configuration_errors() {
         Err(EnvError::Config(_))
     ));
 }
+
+#[test]
+fn envs_are_send_and_boxable() {
+    fn send<T: Send>(_: &T) {}
+    let env = EpisodeStatistics::new(DelayedReward::new(sparse_reach(10).unwrap(), 5).unwrap());
+    send(&env);
+    send(&pendulum().unwrap());
+    // Env is object safe: a heterogeneous list of boxed envs.
+    let mut envs: Vec<Box<dyn Env + Send>> = vec![Box::new(env), Box::new(pendulum().unwrap())];
+    let dims: Vec<usize> = envs.iter().map(|e| e.observation_space().dim()).collect();
+    assert_eq!(dims, vec![4, 3]);
+    for e in &mut envs {
+        let obs = e.reset(Some(1)).unwrap();
+        let a = vec![0.0; e.action_space().dim()];
+        assert_eq!(e.step(&a).unwrap().obs.len(), obs.len());
+    }
+}
