@@ -291,7 +291,26 @@ impl Demonstrations {
             provenance: self.provenance.clone(),
         })?;
         for (e, ep) in self.episodes.iter().enumerate() {
+            if ep.is_empty() || ep.actions.len() != ep.len() || ep.rewards.len() != ep.len() {
+                return Err(EnvError::Config(format!(
+                    "episode {e} has {} states, {} actions and {} rewards; give each episode at least one pair \
+                     and one action and reward per state",
+                    ep.len(),
+                    ep.actions.len(),
+                    ep.rewards.len()
+                )));
+            }
             for t in 0..ep.len() {
+                if ep.states[t].len() != self.state_dim || ep.actions[t].len() != self.action_dim {
+                    return Err(EnvError::Config(format!(
+                        "episode {e} pair {t} has a {}-D state and a {}-D action, but state_dim = {} and \
+                         action_dim = {}; make every pair match the declared dimensions",
+                        ep.states[t].len(),
+                        ep.actions[t].len(),
+                        self.state_dim,
+                        self.action_dim
+                    )));
+                }
                 for v in ep.states[t]
                     .iter()
                     .chain(&ep.actions[t])

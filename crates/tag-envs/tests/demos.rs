@@ -194,3 +194,28 @@ fn format_holds_mujoco_sized_demonstrations() {
     assert_eq!(back.states().len(), 1000);
     assert_eq!(back.states()[999].len(), 17);
 }
+
+#[test]
+fn writing_inconsistent_demonstrations_is_an_error() {
+    let mut d = sample();
+    d.episodes[0].actions.pop();
+    assert!(matches!(d.to_jsonl(), Err(EnvError::Config(_))));
+    let mut d = sample();
+    d.episodes[1].states[0].push(0.5);
+    let e = d.to_jsonl().unwrap_err().to_string();
+    assert!(e.contains("episode 1 pair 0"), "{e}");
+    let mut d = sample();
+    d.episodes[0].rewards[0] = f64::NAN;
+    assert!(d.to_jsonl().is_err());
+    assert!(matches!(
+        Demonstrations::record(
+            &mut sparse_reach(10).unwrap(),
+            &mut SparseReachExpert,
+            0,
+            0,
+            "d",
+            "c"
+        ),
+        Err(EnvError::Config(_))
+    ));
+}
