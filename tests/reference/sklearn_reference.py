@@ -3,7 +3,7 @@
 Run by hand (not by CI):
 
     python3 -m venv /tmp/skvenv && /tmp/skvenv/bin/pip install scikit-learn==1.9.1 numpy
-    /tmp/skvenv/bin/python tests/reference/sklearn_reference.py > crates/tag-gp/tests/sklearn_reference_data.rs
+    /tmp/skvenv/bin/python tests/reference/sklearn_reference.py > crates/tag-gp/tests/data/sklearn_reference.rs
 
 It prints a Rust module of constants: the data set, and for several kernels the LML, predictive means and
 standard deviations (fixed hyperparameters), and optimised hyperparameters.

@@ -574,7 +574,7 @@ impl<K: Kernel> ExactGp<K> {
                 saved.format
             )));
         }
-        if saved.dim == 0 || saved.x.len() % saved.dim != 0 {
+        if saved.dim == 0 || !saved.x.len().is_multiple_of(saved.dim) {
             return Err(GpError::Malformed(format!(
                 "{} inputs do not split into rows of dimension {}",
                 saved.x.len(),

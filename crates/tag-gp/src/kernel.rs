@@ -516,8 +516,8 @@ impl Kernel for StationaryKernel {
             let mut t2 = vec![0.0; nl];
             for i in 0..n {
                 amp_acc += w[i * n + i] * amp;
-                let (xi, wi) = (pts.row(i), &w[i * n..i * n + n]);
-                for j in 0..i {
+                let (xi, wi) = (pts.row(i), &w[i * n..i * n + i]);
+                for (j, &wij) in wi.iter().enumerate() {
                     let xj = pts.row(j);
                     let mut r2 = 0.0;
                     for d in 0..nl {
@@ -526,7 +526,7 @@ impl Kernel for StationaryKernel {
                         r2 += t2[d];
                     }
                     let (g, h) = self.family.value_and_h(r2);
-                    let wij = 2.0 * wi[j];
+                    let wij = 2.0 * wij;
                     let c = wij * amp * h;
                     for d in 0..nl {
                         acc[d] += c * t2[d];

@@ -1,16 +1,13 @@
 //! Hyperparameter fitting: maximise the log marginal likelihood of eq. 12 with its analytic gradient.
 //!
-//! The optimiser is argmin's L-BFGS (More–Thuente line search). It is unconstrained, so the bounds are kept by
-//! a smooth change of variables in each log-space coordinate: θ = lo + (hi − lo)·σ(u), with σ the logistic
-//! function. The optimum inside the bounds is the same as scikit-learn's L-BFGS-B finds; an optimum on a bound
-//! is approached asymptotically. Restarts are drawn uniformly in log space within the bounds from a seeded RNG.
+//! The optimiser is a projected L-BFGS written here (bounds handled as L-BFGS-B does in spirit): a variable
+//! on a bound whose gradient points outwards is held there, the quasi-Newton direction is computed on the
+//! free variables with the two-loop recursion, and a backtracking (Armijo) line search runs along the
+//! projected path. We first used argmin's unconstrained L-BFGS with a logistic change of variables for the
+//! bounds; it stopped falsely when a line search jumped into the flat tail of the logistic (gradient ≈ 0
+//! there), e.g. on the sparse-reach demonstrations (see `docs/gp.md`), so bounds are now handled directly.
+//! Restarts are drawn uniformly in log space within the bounds from a seeded RNG.
 
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-use argmin::core::{CostFunction, Error as ArgminError, Executor, Gradient, State};
-use argmin::solver::linesearch::MoreThuenteLineSearch;
-use argmin::solver::quasinewton::LBFGS;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -18,20 +15,6 @@ use crate::error::{GpError, Result};
 use crate::gp::{FitOptions, Noise, evaluate};
 use crate::kernel::Kernel;
 use crate::points::Points;
-
-/// The negative LML as a function of the unconstrained coordinates u.
-struct Objective<'a, K: Kernel> {
-    kernel: K,
-    noise: &'a Noise,
-    pts: &'a Points,
-    y: &'a [f64],
-    n_out: usize,
-    bounds: Vec<(f64, f64)>,
-    /// Last (u, cost, gradient): argmin asks for cost and gradient separately at the same point.
-    cache: Mutex<Option<(Vec<f64>, f64, Vec<f64>)>>,
-    /// Number of LML evaluations (each with its gradient).
-    evals: AtomicUsize,
-}
 
 /// What the hyperparameter optimiser did.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -46,86 +29,144 @@ pub struct FitReport {
     pub lml: f64,
 }
 
-fn sigmoid(u: f64) -> f64 {
-    1.0 / (1.0 + (-u).exp())
+/// Relative decrease of the objective below which the optimiser stops (SciPy's L-BFGS-B `factr` = 1e7).
+const FTOL: f64 = 1e7 * f64::EPSILON;
+/// Memory of the L-BFGS approximation.
+const MEMORY: usize = 10;
+
+/// The minimiser's result: x, f(x), iterations, evaluations.
+struct Minimum {
+    x: Vec<f64>,
+    f: f64,
+    iterations: u64,
+    evaluations: usize,
 }
 
-/// Maps a log-space θ inside the bounds to u.
-pub(crate) fn to_u(theta: &[f64], bounds: &[(f64, f64)]) -> Vec<f64> {
-    theta
-        .iter()
-        .zip(bounds)
-        .map(|(&t, &(lo, hi))| {
-            let f = ((t - lo) / (hi - lo)).clamp(1e-12, 1.0 - 1e-12);
-            (f / (1.0 - f)).ln()
-        })
-        .collect()
+fn project(x: &mut [f64], bounds: &[(f64, f64)]) {
+    for (v, &(lo, hi)) in x.iter_mut().zip(bounds) {
+        *v = v.clamp(lo, hi);
+    }
 }
 
-/// Maps u to log-space θ.
-pub(crate) fn to_theta(u: &[f64], bounds: &[(f64, f64)]) -> Vec<f64> {
-    u.iter()
-        .zip(bounds)
-        .map(|(&u, &(lo, hi))| lo + (hi - lo) * sigmoid(u))
-        .collect()
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-impl<K: Kernel> Objective<'_, K> {
-    fn cost_and_grad(&self, u: &[f64]) -> std::result::Result<(f64, Vec<f64>), ArgminError> {
-        if let Some((cu, c, g)) = self.cache.lock().expect("cache lock").as_ref()
-            && cu.as_slice() == u
-        {
-            return Ok((*c, g.clone()));
+/// Minimises `f` within `bounds` from `x0` by projected L-BFGS.
+fn minimise<F>(
+    mut f: F,
+    x0: &[f64],
+    bounds: &[(f64, f64)],
+    max_iters: u64,
+    pgtol: f64,
+) -> Result<Minimum>
+where
+    F: FnMut(&[f64]) -> Result<(f64, Vec<f64>)>,
+{
+    let p = x0.len();
+    let mut x = x0.to_vec();
+    project(&mut x, bounds);
+    let (mut fx, mut g) = f(&x)?;
+    let mut evaluations = 1;
+    let (mut s_hist, mut y_hist): (Vec<Vec<f64>>, Vec<Vec<f64>>) = (Vec::new(), Vec::new());
+    let mut iterations = 0;
+    // A variable is held when it sits on a bound and the gradient pushes it outwards.
+    let held = |x: &[f64], g: &[f64], i: usize| {
+        (x[i] <= bounds[i].0 && g[i] > 0.0) || (x[i] >= bounds[i].1 && g[i] < 0.0)
+    };
+    while iterations < max_iters {
+        let pg = (0..p)
+            .map(|i| if held(&x, &g, i) { 0.0 } else { g[i].abs() })
+            .fold(0.0, f64::max);
+        if pg <= pgtol {
+            break;
         }
-        self.evals.fetch_add(1, Ordering::Relaxed);
-        let theta = to_theta(u, &self.bounds);
-        let nk = self.kernel.n_theta();
-        let mut kernel = self.kernel.clone();
-        kernel.set_theta(&theta[..nk])?;
-        let noise = if self.noise.is_fitted() {
-            theta[nk].exp()
-        } else {
-            self.noise.value()
+        iterations += 1;
+        // Two-loop recursion on the free variables.
+        let free: Vec<bool> = (0..p).map(|i| !held(&x, &g, i)).collect();
+        let mut q: Vec<f64> = (0..p).map(|i| if free[i] { g[i] } else { 0.0 }).collect();
+        let mut alphas = vec![0.0; s_hist.len()];
+        for k in (0..s_hist.len()).rev() {
+            let rho = 1.0 / dot(&y_hist[k], &s_hist[k]);
+            alphas[k] = rho * dot(&s_hist[k], &q);
+            for i in 0..p {
+                q[i] -= alphas[k] * y_hist[k][i];
+            }
+        }
+        let gamma = match (s_hist.last(), y_hist.last()) {
+            (Some(s), Some(y)) => dot(s, y) / dot(y, y),
+            _ => 1.0 / g.iter().map(|v| v * v).sum::<f64>().sqrt().max(1.0),
         };
-        let ev = evaluate(
-            &kernel,
-            noise,
-            self.noise.is_fitted(),
-            self.pts,
-            self.y,
-            self.n_out,
-            true,
-        )?;
-        let grad: Vec<f64> = ev
-            .grad
-            .iter()
-            .zip(u)
-            .zip(&self.bounds)
-            .map(|((g, &u), &(lo, hi))| {
-                let s = sigmoid(u);
-                -g * (hi - lo) * s * (1.0 - s)
-            })
-            .collect();
-        let cost = -ev.lml;
-        *self.cache.lock().expect("cache lock") = Some((u.to_vec(), cost, grad.clone()));
-        Ok((cost, grad))
+        for v in &mut q {
+            *v *= gamma;
+        }
+        for k in 0..s_hist.len() {
+            let rho = 1.0 / dot(&y_hist[k], &s_hist[k]);
+            let beta = rho * dot(&y_hist[k], &q);
+            for i in 0..p {
+                q[i] += s_hist[k][i] * (alphas[k] - beta);
+            }
+        }
+        let mut d: Vec<f64> = (0..p).map(|i| if free[i] { -q[i] } else { 0.0 }).collect();
+        if dot(&d, &g) >= 0.0 {
+            // Not a descent direction: restart from steepest descent.
+            s_hist.clear();
+            y_hist.clear();
+            d = (0..p)
+                .map(|i| if free[i] { -g[i] * gamma.abs() } else { 0.0 })
+                .collect();
+        }
+        // Backtracking line search along the projected path.
+        let mut t = 1.0;
+        let mut accepted = None;
+        for _ in 0..40 {
+            let mut xn: Vec<f64> = x.iter().zip(&d).map(|(a, b)| a + t * b).collect();
+            project(&mut xn, bounds);
+            let step: Vec<f64> = xn.iter().zip(&x).map(|(a, b)| a - b).collect();
+            if step.iter().all(|v| *v == 0.0) {
+                break;
+            }
+            match f(&xn) {
+                Ok((fnew, gnew)) => {
+                    evaluations += 1;
+                    if fnew.is_finite() && fnew <= fx + 1e-4 * dot(&g, &step) {
+                        accepted = Some((xn, fnew, gnew, step));
+                        break;
+                    }
+                }
+                // A failed factorisation far out: shorten the step.
+                Err(GpError::NotPositiveDefinite { .. }) => evaluations += 1,
+                Err(e) => return Err(e),
+            }
+            t *= 0.5;
+        }
+        let Some((xn, fnew, gnew, step)) = accepted else {
+            break;
+        };
+        let yk: Vec<f64> = gnew.iter().zip(&g).map(|(a, b)| a - b).collect();
+        if dot(&step, &yk) > 1e-10 * dot(&yk, &yk).max(1e-300) {
+            if s_hist.len() == MEMORY {
+                s_hist.remove(0);
+                y_hist.remove(0);
+            }
+            s_hist.push(step);
+            y_hist.push(yk);
+        }
+        let decrease = fx - fnew;
+        x = xn;
+        g = gnew;
+        let converged = decrease <= FTOL * fx.abs().max(fnew.abs()).max(1.0);
+        fx = fnew;
+        if converged {
+            break;
+        }
     }
-}
-
-impl<K: Kernel> CostFunction for Objective<'_, K> {
-    type Param = Vec<f64>;
-    type Output = f64;
-    fn cost(&self, u: &Vec<f64>) -> std::result::Result<f64, ArgminError> {
-        Ok(self.cost_and_grad(u)?.0)
-    }
-}
-
-impl<K: Kernel> Gradient for Objective<'_, K> {
-    type Param = Vec<f64>;
-    type Gradient = Vec<f64>;
-    fn gradient(&self, u: &Vec<f64>) -> std::result::Result<Vec<f64>, ArgminError> {
-        Ok(self.cost_and_grad(u)?.1)
-    }
+    Ok(Minimum {
+        x,
+        f: fx,
+        iterations,
+        evaluations,
+    })
 }
 
 /// The full log-space bounds: the kernel's, then ln σ_n²'s if the noise is fitted.
@@ -137,51 +178,8 @@ fn all_bounds<K: Kernel>(kernel: &K, noise: &Noise) -> Vec<(f64, f64)> {
     b
 }
 
-/// One L-BFGS run from log-space θ₀; returns (θ, LML).
-fn run_once<K: Kernel>(
-    obj: Objective<'_, K>,
-    theta0: &[f64],
-    fit: &FitOptions,
-) -> Result<(Vec<f64>, f64, u64, usize)> {
-    let bounds = obj.bounds.clone();
-    let u0 = to_u(theta0, &bounds);
-    let solver = LBFGS::new(MoreThuenteLineSearch::new(), 10)
-        .with_tolerance_grad(fit.tol_grad)
-        .and_then(|s| s.with_tolerance_cost(1e-12))
-        .map_err(|e| GpError::OptimisationFailed {
-            starts: 1,
-            last: e.to_string(),
-        })?;
-    let res = Executor::new(obj, solver)
-        .configure(|s| s.param(u0).max_iters(fit.max_iters))
-        .run()
-        .map_err(|e| GpError::OptimisationFailed {
-            starts: 1,
-            last: e.to_string(),
-        })?;
-    let evals = res
-        .problem()
-        .problem
-        .as_ref()
-        .map_or(0, |p| p.evals.load(Ordering::Relaxed));
-    let state = res.state();
-    let u = state
-        .get_best_param()
-        .cloned()
-        .ok_or_else(|| GpError::OptimisationFailed {
-            starts: 1,
-            last: "no parameter returned".into(),
-        })?;
-    Ok((
-        to_theta(&u, &bounds),
-        -state.get_best_cost(),
-        state.get_iter(),
-        evals,
-    ))
-}
-
-/// Maximises eq. 12 from the kernel's θ and `fit.n_restarts` random starts; returns the best kernel θ and,
-/// if the noise is fitted, ln σ_n².
+/// Maximises eq. 12 from the kernel's θ and `fit.n_restarts` random starts; returns the best kernel θ,
+/// ln σ_n² if the noise is fitted, and a report.
 pub(crate) fn maximise_lml<K: Kernel>(
     kernel: &K,
     noise: &Noise,
@@ -191,6 +189,7 @@ pub(crate) fn maximise_lml<K: Kernel>(
     fit: &FitOptions,
 ) -> Result<(Vec<f64>, Option<f64>, FitReport)> {
     let bounds = all_bounds(kernel, noise);
+    let nk = kernel.n_theta();
     let mut theta0 = kernel.theta();
     if noise.is_fitted() {
         theta0.push(noise.value().ln());
@@ -205,6 +204,17 @@ pub(crate) fn maximise_lml<K: Kernel>(
                 .collect(),
         );
     }
+    let objective = |theta: &[f64]| -> Result<(f64, Vec<f64>)> {
+        let mut k = kernel.clone();
+        k.set_theta(&theta[..nk])?;
+        let sn2 = if noise.is_fitted() {
+            theta[nk].exp()
+        } else {
+            noise.value()
+        };
+        let ev = evaluate(&k, sn2, noise.is_fitted(), pts, y, n_out, true)?;
+        Ok((-ev.lml, ev.grad.iter().map(|g| -g).collect()))
+    };
     let mut best: Option<(Vec<f64>, f64)> = None;
     let mut report = FitReport {
         starts: starts.len(),
@@ -212,25 +222,15 @@ pub(crate) fn maximise_lml<K: Kernel>(
     };
     let mut last_err = String::new();
     for start in &starts {
-        let obj = Objective {
-            kernel: kernel.clone(),
-            noise,
-            pts,
-            y,
-            n_out,
-            bounds: bounds.clone(),
-            cache: Mutex::new(None),
-            evals: AtomicUsize::new(0),
-        };
-        match run_once(obj, start, fit) {
-            Ok((theta, lml, iters, evals)) if lml.is_finite() => {
-                report.iterations += iters;
-                report.evaluations += evals;
-                if best.as_ref().is_none_or(|(_, b)| lml > *b) {
-                    best = Some((theta, lml));
+        match minimise(objective, start, &bounds, fit.max_iters, fit.tol_grad) {
+            Ok(m) => {
+                report.iterations += m.iterations;
+                report.evaluations += m.evaluations;
+                let lml = -m.f;
+                if lml.is_finite() && best.as_ref().is_none_or(|(_, b)| lml > *b) {
+                    best = Some((m.x, lml));
                 }
             }
-            Ok((_, lml, _, _)) => last_err = format!("non-finite LML {lml}"),
             Err(e) => last_err = e.to_string(),
         }
     }
@@ -239,10 +239,42 @@ pub(crate) fn maximise_lml<K: Kernel>(
         last: last_err,
     })?;
     report.lml = lml;
-    let nk = kernel.n_theta();
     Ok((
         theta[..nk].to_vec(),
         noise.is_fitted().then(|| theta[nk]),
         report,
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn minimises_a_bounded_rosenbrock() {
+        let rosen = |x: &[f64]| -> Result<(f64, Vec<f64>)> {
+            let (a, b) = (x[0], x[1]);
+            let f = (1.0 - a).powi(2) + 100.0 * (b - a * a).powi(2);
+            Ok((
+                f,
+                vec![
+                    -2.0 * (1.0 - a) - 400.0 * a * (b - a * a),
+                    200.0 * (b - a * a),
+                ],
+            ))
+        };
+        let m = minimise(rosen, &[-1.2, 1.0], &[(-5.0, 5.0), (-5.0, 5.0)], 500, 1e-8).unwrap();
+        assert!(
+            (m.x[0] - 1.0).abs() < 1e-4 && (m.x[1] - 1.0).abs() < 1e-4,
+            "{:?}",
+            m.x
+        );
+        // With the optimum cut off by a bound, the answer is on the bound.
+        let m = minimise(rosen, &[-1.2, 1.0], &[(-5.0, 0.5), (-5.0, 5.0)], 500, 1e-8).unwrap();
+        assert!(
+            (m.x[0] - 0.5).abs() < 1e-9 && (m.x[1] - 0.25).abs() < 1e-4,
+            "{:?}",
+            m.x
+        );
+    }
 }

@@ -21,7 +21,7 @@ pub struct Points {
 impl Points {
     /// Points from a row-major buffer of `n * dim` values.
     pub fn from_rows(rows: Vec<f64>, dim: usize) -> Self {
-        let n = if dim == 0 { 0 } else { rows.len() / dim };
+        let n = rows.len().checked_div(dim).unwrap_or(0);
         let mut cols = vec![0.0; n * dim];
         for i in 0..n {
             for d in 0..dim {

@@ -1,6 +1,7 @@
 //! tag-gp against scikit-learn 1.9.1: numbers pasted by `tests/reference/sklearn_reference.py` into
-//! `sklearn_reference_data.rs` (see the header of that file for the versions).
+//! `data/sklearn_reference.rs` (see the header of that file for the versions).
 
+#[path = "data/sklearn_reference.rs"]
 mod sklearn_reference_data;
 
 use nalgebra::DMatrix;

@@ -20,4 +20,4 @@ pub use guided::{
     Decision, GuidedParams, GuidedPolicy, GuidedStats, RewardShaping, RewardThreshold, Rule,
     Source, lemma1_delta_bound, lemma1_holds_diag, t_r_from_demos,
 };
-pub use teacher::{EuclideanTeacher, GpTeacher, GpTeacherConfig, KernelConfig, Teacher};
+pub use teacher::{Advised, EuclideanTeacher, GpTeacher, GpTeacherConfig, KernelConfig, Teacher};

@@ -10,6 +10,9 @@ use tag_gp::{
 
 use crate::error::{PolicyError, Result, check_finite};
 
+/// One advice: `Some((f(s), σ²(s)))`, or `None` when the teacher has none for s.
+pub type Advised = Option<(Vec<f64>, f64)>;
+
 /// A teacher: for a state s, an advice action f(s) and its confidence σ²(s) (small = confident), or no advice.
 pub trait Teacher {
     /// State dimension.
@@ -20,13 +23,13 @@ pub trait Teacher {
     fn advise_into(&mut self, s: &[f64], action: &mut [f64]) -> Result<Option<f64>>;
 
     /// Advice for one state: `Some((f(s), σ²(s)))` or `None`.
-    fn advise(&mut self, s: &[f64]) -> Result<Option<(Vec<f64>, f64)>> {
+    fn advise(&mut self, s: &[f64]) -> Result<Advised> {
         let mut a = vec![0.0; self.action_dim()];
         Ok(self.advise_into(s, &mut a)?.map(|v| (a, v)))
     }
 
     /// Advice for a batch of states.
-    fn advise_batch(&mut self, states: &[Vec<f64>]) -> Result<Vec<Option<(Vec<f64>, f64)>>> {
+    fn advise_batch(&mut self, states: &[Vec<f64>]) -> Result<Vec<Advised>> {
         states.iter().map(|s| self.advise(s)).collect()
     }
 }
@@ -174,7 +177,7 @@ impl Teacher for GpTeacher {
             &mut self.variances,
         )?))
     }
-    fn advise_batch(&mut self, states: &[Vec<f64>]) -> Result<Vec<Option<(Vec<f64>, f64)>>> {
+    fn advise_batch(&mut self, states: &[Vec<f64>]) -> Result<Vec<Advised>> {
         if states.is_empty() {
             return Ok(Vec::new());
         }
