@@ -1,6 +1,7 @@
 //! `cargo xtask`: the tag-rs command line. Thin: every subcommand calls library code or cargo.
 
 mod demos;
+mod guidelines;
 mod setup;
 
 use std::process::{Command, ExitCode};
@@ -46,6 +47,43 @@ enum Cmd {
         #[arg(long)]
         out: Option<std::path::PathBuf>,
     },
+    /// Appendix A: the guided ratio of teacher + random policy against the number m of demonstration trajectories.
+    GuidelineDatasetSize {
+        /// Sparse-reach size L.
+        #[arg(long, default_value_t = 10)]
+        size: u32,
+        /// Guided-ratio threshold (the paper: 20 %).
+        #[arg(long, default_value_t = 0.2)]
+        threshold: f64,
+        /// Env steps of the hybrid per m.
+        #[arg(long, default_value_t = 5000)]
+        steps: usize,
+        /// Largest m tried.
+        #[arg(long, default_value_t = 20)]
+        max_trajectories: usize,
+        /// Seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
+    /// Appendix C: the noise on the teacher's input at which it stops reproducing a demonstration, and its sigma^2.
+    GuidelineTGp {
+        /// Sparse-reach size L.
+        #[arg(long, default_value_t = 10)]
+        size: u32,
+        /// Noise standard deviations to try, in order (normalised state units).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "0,0.01,0.02,0.03,0.05,0.075,0.1,0.15,0.2,0.3,0.5"
+        )]
+        noise: Vec<f64>,
+        /// A rollout succeeds with at least this fraction of the demonstration's return.
+        #[arg(long, default_value_t = 0.9)]
+        return_fraction: f64,
+        /// Seed of the noise.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
     /// Run `setup`, then every test of the workspace with every feature.
     Test {
         /// Extra arguments passed to `cargo test` (after `--`).
@@ -74,6 +112,19 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Cmd::Setup => setup::run(),
+        Cmd::GuidelineDatasetSize {
+            size,
+            threshold,
+            steps,
+            max_trajectories,
+            seed,
+        } => guidelines::dataset_size(size, threshold, steps, max_trajectories, seed),
+        Cmd::GuidelineTGp {
+            size,
+            noise,
+            return_fraction,
+            seed,
+        } => guidelines::t_gp(size, &noise, return_fraction, seed),
         Cmd::Demos {
             sizes,
             pairs,

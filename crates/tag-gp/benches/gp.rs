@@ -89,5 +89,18 @@ fn bench_advice(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_fit, bench_advice);
+/// The floor of an exact single-state variance at n = 1000: streaming the n(n+1)/2 = 500 500 doubles (4 MB) of
+/// the Cholesky factor once, which forward substitution must do.
+fn bench_anchor(c: &mut Criterion) {
+    let n = 1000;
+    let l: Vec<f64> = (0..n * (n + 1) / 2)
+        .map(|i| (i % 13) as f64 * 0.1)
+        .collect();
+    // l · l reads the 4 MB once.
+    c.bench_function("anchor/stream_dot_4MB", |b| {
+        b.iter(|| tag_gp::simd::dot(black_box(&l), black_box(&l)))
+    });
+}
+
+criterion_group!(benches, bench_anchor, bench_fit, bench_advice);
 criterion_main!(benches);

@@ -7,6 +7,7 @@
 use faer::linalg::solvers::{DenseSolveCore, Solve};
 use faer::{Mat, Side};
 use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{GpError, Result, check_finite};
@@ -210,13 +211,13 @@ fn cholesky(k: &[f64], n: usize, noise: f64) -> Result<(faer::linalg::solvers::L
     let mean_diag = (0..n).map(|i| k[i * n + i]).sum::<f64>() / n as f64;
     let mut jitter = 0.0;
     for attempt in 0..=TRIES {
-        let m = Mat::from_fn(n, n, |i, j| {
-            if i == j {
-                k[i * n + i] + noise + jitter
-            } else {
-                k[i * n + j]
-            }
-        });
+        // K is symmetric, so its row-major buffer is also column-major: copy column by column.
+        let mut m = Mat::<f64>::zeros(n, n);
+        for j in 0..n {
+            m.col_as_slice_mut(j)
+                .copy_from_slice(&k[j * n..(j + 1) * n]);
+            m[(j, j)] += noise + jitter;
+        }
         if let Ok(llt) = m.llt(Side::Lower) {
             return Ok((llt, jitter));
         }
@@ -275,9 +276,8 @@ pub(crate) fn evaluate<K: Kernel>(
         // W = Σ_c α_c α_cᵀ − d K_y⁻¹, row-major (symmetric).
         let d = n_out as f64;
         let mut w = vec![0.0; n * n];
-        for j in 0..n {
+        w.par_chunks_mut(n).enumerate().for_each(|(j, wc)| {
             let kc = kinv.col_as_slice(j);
-            let wc = &mut w[j * n..(j + 1) * n];
             for (wi, ki) in wc.iter_mut().zip(kc) {
                 *wi = -d * ki;
             }
@@ -288,7 +288,7 @@ pub(crate) fn evaluate<K: Kernel>(
                     *wi += ai * aj;
                 }
             }
-        }
+        });
         grad = kernel
             .gram_gradient_dot_with_gram(pts, &w, &k)
             .into_iter()

@@ -126,19 +126,26 @@ where
             if step.iter().all(|v| *v == 0.0) {
                 break;
             }
+            let slope = dot(&g, &step);
+            let mut shrink = 0.5;
             match f(&xn) {
                 Ok((fnew, gnew)) => {
                     evaluations += 1;
-                    if fnew.is_finite() && fnew <= fx + 1e-4 * dot(&g, &step) {
+                    if fnew.is_finite() && fnew <= fx + 1e-4 * slope {
                         accepted = Some((xn, fnew, gnew, step));
                         break;
+                    }
+                    // Minimiser of the quadratic through f(0), f'(0) and f(step), kept in [0.1, 0.5].
+                    let curv = fnew - fx - slope;
+                    if fnew.is_finite() && curv > 0.0 {
+                        shrink = (-slope / (2.0 * curv)).clamp(0.1, 0.5);
                     }
                 }
                 // A failed factorisation far out: shorten the step.
                 Err(GpError::NotPositiveDefinite { .. }) => evaluations += 1,
                 Err(e) => return Err(e),
             }
-            t *= 0.5;
+            t *= shrink;
         }
         let Some((xn, fnew, gnew, step)) = accepted else {
             break;
