@@ -15,6 +15,7 @@ pub fn dataset_size(
     steps: usize,
     max_trajectories: usize,
     seed: u64,
+    run_all: bool,
 ) -> Result<()> {
     let mut env = sparse_reach(size)?;
     let cfg = DatasetSizeConfig {
@@ -24,6 +25,7 @@ pub fn dataset_size(
         max_trajectories,
         steps,
         seed,
+        run_all,
     };
     let rows = guidelines::dataset_size_guideline(&mut env, &mut SparseReachExpert, &cfg)?;
     println!(
@@ -35,14 +37,26 @@ pub fn dataset_size(
         cfg.guided.t_gp,
         threshold * 100.0
     );
-    println!("| m | pairs | guided ratio |\n|---|---|---|");
+    println!("| m | pairs | guided ratio | fitted length-scales |\n|---|---|---|---|");
     for r in &rows {
+        let ls: Vec<String> = r.length_scales.iter().map(|l| format!("{l:.3}")).collect();
         println!(
-            "| {} | {} | {:.3} |",
-            r.trajectories, r.pairs, r.guided_ratio
+            "| {} | {} | {:.3} | {} |",
+            r.trajectories,
+            r.pairs,
+            r.guided_ratio,
+            ls.join(", ")
+                + if r.degenerate {
+                    " (degenerate: at the upper bound)"
+                } else {
+                    ""
+                }
         );
     }
-    match rows.iter().find(|r| r.guided_ratio >= threshold) {
+    match rows
+        .iter()
+        .find(|r| r.guided_ratio >= threshold && !r.degenerate)
+    {
         Some(r) => println!(
             "\nsuggested number of trajectories: {} ({} pairs)",
             r.trajectories, r.pairs

@@ -64,6 +64,9 @@ enum Cmd {
         /// Seed.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Keep going after the threshold is reached.
+        #[arg(long)]
+        all: bool,
     },
     /// Appendix C: the noise on the teacher's input at which it stops reproducing a demonstration, and its sigma^2.
     GuidelineTGp {
@@ -118,7 +121,8 @@ fn run(cli: Cli) -> Result<()> {
             steps,
             max_trajectories,
             seed,
-        } => guidelines::dataset_size(size, threshold, steps, max_trajectories, seed),
+            all,
+        } => guidelines::dataset_size(size, threshold, steps, max_trajectories, seed, all),
         Cmd::GuidelineTGp {
             size,
             noise,

@@ -6,6 +6,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 use tag_envs::{Demonstrations, Env, Expert};
+use tag_gp::Kernel;
 
 use crate::error::{PolicyError, Result};
 use crate::guided::{GuidedParams, GuidedPolicy};
@@ -20,6 +21,12 @@ pub struct DatasetSizeRow {
     pub pairs: usize,
     /// Share of the random policy's steps that the teacher guided.
     pub guided_ratio: f64,
+    /// The fitted length-scale of each action component's GP.
+    pub length_scales: Vec<f64>,
+    /// A length-scale sits on its upper bound: the GP fitted a constant (e.g. one trajectory with one
+    /// action) and is confident everywhere, which says nothing about generalisation. Such a row never stops
+    /// the search.
+    pub degenerate: bool,
 }
 
 /// Settings of the Appendix A guideline.
@@ -37,6 +44,8 @@ pub struct DatasetSizeConfig {
     pub steps: usize,
     /// Seed of the demonstrations (episode i uses seed + i), the hybrid and the random policy.
     pub seed: u64,
+    /// Keep going after the threshold is reached (to see the whole curve).
+    pub run_all: bool,
 }
 
 /// Appendix A: for m = 1, 2, … fits the teacher on m expert trajectories, runs the hybrid of it with a
@@ -73,6 +82,20 @@ pub fn dataset_size_guideline<E: Env + ?Sized, X: Expert + ?Sized>(
         let mut demos = all.clone();
         demos.episodes.truncate(m);
         let teacher = GpTeacher::fit(&demos, &cfg.teacher)?;
+        let length_scales: Vec<f64> = teacher
+            .model()
+            .gps()
+            .iter()
+            .flat_map(|g| g.kernel().length_scales())
+            .collect();
+        let upper = teacher
+            .model()
+            .gps()
+            .iter()
+            .flat_map(|g| g.kernel().bounds())
+            .map(|b| b.1.exp())
+            .fold(f64::INFINITY, f64::min);
+        let degenerate = length_scales.iter().any(|&l| l >= 0.99 * upper);
         let mut guided = GuidedPolicy::new(
             teacher,
             &cfg.guided,
@@ -101,8 +124,10 @@ pub fn dataset_size_guideline<E: Env + ?Sized, X: Expert + ?Sized>(
             trajectories: m,
             pairs: demos.len(),
             guided_ratio: guided.stats().ratio(),
+            length_scales,
+            degenerate,
         };
-        let done = row.guided_ratio >= cfg.ratio_threshold;
+        let done = row.guided_ratio >= cfg.ratio_threshold && !row.degenerate && !cfg.run_all;
         rows.push(row);
         if done {
             break;
