@@ -490,7 +490,9 @@ impl<K: Kernel> ExactGp<K> {
         Ok((mean, var))
     }
 
-    fn cross_solve(&self, q: &DMatrix<f64>) -> Result<(Points, Mat<f64>, Mat<f64>)> {
+    /// k(S, Q) for the rows of `q`, column j = k(s_*) of query j (column-major n × m, filled in parallel),
+    /// the means k(S, Q)ᵀ α (m × d), and V = L⁻¹ k(S, Q) (in place of the cross-covariances).
+    fn cross_solve(&self, q: &DMatrix<f64>) -> Result<(Points, Mat<f64>, Vec<f64>)> {
         if q.ncols() != self.dim() {
             return Err(GpError::DimensionMismatch {
                 what: "query columns",
@@ -501,33 +503,27 @@ impl<K: Kernel> ExactGp<K> {
         let qp = Points::from_matrix(q);
         check_finite("query states", qp.rows(), qp.dim().max(1))?;
         let (n, m) = (self.n_train(), qp.len());
-        let mut kx = Mat::<f64>::zeros(n, m);
-        let mut buf = vec![0.0; n];
-        for j in 0..m {
-            self.kernel.fill_cross(&self.pts, qp.row(j), &mut buf);
-            for i in 0..n {
-                kx[(i, j)] = buf[i];
-            }
-        }
-        let mut v = kx.clone();
+        let mut v = vec![0.0; n * m];
+        v.par_chunks_mut(n.max(1))
+            .enumerate()
+            .for_each(|(j, col)| self.kernel.fill_cross(&self.pts, qp.row(j), col));
+        let alpha = faer::MatRef::from_column_major_slice(&self.alpha, n, self.n_out);
+        let mean = faer::MatRef::from_column_major_slice(&v, n, m).transpose() * alpha;
         faer::linalg::triangular_solve::solve_lower_triangular_in_place(
             self.l.as_ref(),
-            v.as_mut(),
+            faer::MatMut::from_column_major_slice_mut(&mut v, n, m),
             faer::get_global_parallelism(),
         );
-        Ok((qp, kx, v))
+        Ok((qp, mean, v))
     }
 
     /// Batch prediction: means (m × d) and variances (m) for the rows of `q`, with BLAS-3 solves.
     pub fn predict_batch(&self, q: &DMatrix<f64>) -> Result<(DMatrix<f64>, DVector<f64>)> {
-        let (qp, kx, v) = self.cross_solve(q)?;
+        let (qp, mean, v) = self.cross_solve(q)?;
         let (n, m) = (self.n_train(), qp.len());
-        let alpha = Mat::from_fn(n, self.n_out, |i, c| self.alpha[c * n + i]);
-        let mean = kx.transpose() * &alpha;
         let means = DMatrix::from_fn(m, self.n_out, |j, c| mean[(j, c)]);
         let vars = DVector::from_fn(m, |j, _| {
-            let col = v.col(j);
-            let s: f64 = (0..n).map(|i| col[i] * col[i]).sum();
+            let s = simd::dot(&v[j * n..(j + 1) * n], &v[j * n..(j + 1) * n]);
             (self.kernel.diag(qp.row(j)) - s).max(0.0)
         });
         Ok((means, vars))
@@ -535,9 +531,10 @@ impl<K: Kernel> ExactGp<K> {
 
     /// Full predictive covariance (eq. 11) between the rows of `q`: k(Q, Q) − k(Q, S) K_y⁻¹ k(S, Q).
     pub fn predict_covariance(&self, q: &DMatrix<f64>) -> Result<DMatrix<f64>> {
-        let (qp, _kx, v) = self.cross_solve(q)?;
-        let m = qp.len();
-        let vtv = v.transpose() * &v;
+        let (qp, _mean, v) = self.cross_solve(q)?;
+        let (n, m) = (self.n_train(), qp.len());
+        let v = faer::MatRef::from_column_major_slice(&v, n, m);
+        let vtv = v.transpose() * v;
         Ok(DMatrix::from_fn(m, m, |a, b| {
             self.kernel.eval(qp.row(a), qp.row(b)) - vtv[(a, b)]
         }))
