@@ -211,14 +211,14 @@ fn cholesky(k: &[f64], n: usize, noise: f64) -> Result<(faer::linalg::solvers::L
     let mean_diag = (0..n).map(|i| k[i * n + i]).sum::<f64>() / n as f64;
     let mut jitter = 0.0;
     for attempt in 0..=TRIES {
-        // K is symmetric, so its row-major buffer is also column-major: copy column by column.
+        // Row j of the row-major lower triangle is column j of the upper triangle: copy it and factorise
+        // from the upper side (faer reads only that triangle).
         let mut m = Mat::<f64>::zeros(n, n);
         for j in 0..n {
-            m.col_as_slice_mut(j)
-                .copy_from_slice(&k[j * n..(j + 1) * n]);
+            m.col_as_slice_mut(j)[..=j].copy_from_slice(&k[j * n..j * n + j + 1]);
             m[(j, j)] += noise + jitter;
         }
-        if let Ok(llt) = m.llt(Side::Lower) {
+        if let Ok(llt) = m.llt(Side::Upper) {
             return Ok((llt, jitter));
         }
         if attempt < TRIES {
@@ -249,7 +249,7 @@ pub(crate) fn evaluate<K: Kernel>(
 ) -> Result<Evaluation> {
     let n = pts.len();
     let mut k = vec![0.0; n * n];
-    kernel.fill_gram(pts, &mut k);
+    kernel.fill_gram_lower(pts, &mut k);
     let (llt, jitter) = cholesky(&k, n, noise)?;
     let mut alpha_m = Mat::from_fn(n, n_out, |i, c| y[c * n + i]);
     llt.solve_in_place(alpha_m.as_mut());

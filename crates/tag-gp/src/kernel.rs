@@ -4,6 +4,7 @@
 //! positive hyperparameters, with bounds in the same log space. Gradients are taken with respect to `theta`.
 
 use nalgebra::DMatrix;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{GpError, Result};
@@ -54,7 +55,14 @@ pub trait Kernel: Clone + std::fmt::Debug + Send + Sync {
         }
     }
 
-    /// Σ_ij W_ij ∂K_ij/∂θ_p for every p, for a symmetric row-major n × n weight matrix W.
+    /// Fills at least the lower triangle (j ≤ i) of the row-major n × n buffer `out` with K_ij; entries
+    /// above the diagonal are unspecified. This is all the factorisation and the gradient read.
+    fn fill_gram_lower(&self, pts: &Points, out: &mut [f64]) {
+        self.fill_gram(pts, out)
+    }
+
+    /// Σ_ij W_ij ∂K_ij/∂θ_p for every p, for a symmetric row-major n × n weight matrix W (only its lower
+    /// triangle is read).
     ///
     /// This is the contraction the LML gradient of eq. 12 needs; computing it without materialising the
     /// n × n × p gradient tensor is what makes fitting fast.
@@ -560,6 +568,32 @@ impl Kernel for StationaryKernel {
         acc
     }
 
+    fn fill_gram_lower(&self, pts: &Points, out: &mut [f64]) {
+        let n = pts.len();
+        let amp = self.amplitude();
+        if self.is_ard() {
+            out.par_chunks_mut(n.max(1))
+                .enumerate()
+                .for_each(|(i, row)| {
+                    for (j, o) in row.iter_mut().take(i + 1).enumerate() {
+                        *o = amp * self.family.value(self.scaled_r2(pts.row(i), pts.row(j)));
+                    }
+                });
+        } else {
+            let l = self.length_scales[0].value;
+            let inv_l2 = 1.0 / (l * l);
+            let d2 = pts.sq_dist_packed();
+            out.par_chunks_mut(n.max(1))
+                .enumerate()
+                .for_each(|(i, row)| {
+                    let base = i * (i + 1) / 2;
+                    for (o, &dd) in row.iter_mut().zip(&d2[base..base + i + 1]) {
+                        *o = amp * self.family.value(dd * inv_l2);
+                    }
+                });
+        }
+    }
+
     fn gram_gradient_dot_with_gram(&self, pts: &Points, w: &[f64], gram: &[f64]) -> Vec<f64> {
         if self.is_ard() || self.family != Family::SquaredExponential {
             return self.gram_gradient_dot(pts, w);
@@ -569,19 +603,23 @@ impl Kernel for StationaryKernel {
         let l = self.length_scales[0].value;
         let inv_l2 = 1.0 / (l * l);
         let d2 = pts.sq_dist_packed();
-        let (mut ls_acc, mut amp_acc) = (0.0, 0.0);
-        for i in 0..n {
-            let base = i * (i + 1) / 2;
-            let (wi, ki) = (&w[i * n..i * n + i], &gram[i * n..i * n + i]);
-            let (mut s_l, mut s_a) = (0.0, 0.0);
-            for ((wij, kij), dd) in wi.iter().zip(ki).zip(&d2[base..base + i]) {
-                let wk = wij * kij;
-                s_l += wk * dd;
-                s_a += wk;
-            }
-            ls_acc += 2.0 * s_l * inv_l2;
-            amp_acc += 2.0 * s_a + w[i * n + i] * gram[i * n + i];
-        }
+        let (ls_acc, amp_acc) = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                let base = i * (i + 1) / 2;
+                let (wi, ki) = (&w[i * n..i * n + i], &gram[i * n..i * n + i]);
+                let (mut s_l, mut s_a) = (0.0, 0.0);
+                for ((wij, kij), dd) in wi.iter().zip(ki).zip(&d2[base..base + i]) {
+                    let wk = wij * kij;
+                    s_l += wk * dd;
+                    s_a += wk;
+                }
+                (
+                    2.0 * s_l * inv_l2,
+                    2.0 * s_a + w[i * n + i] * gram[i * n + i],
+                )
+            })
+            .reduce(|| (0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
         let mut acc = vec![ls_acc];
         if self.amplitude.is_some() {
             acc.push(amp_acc);
