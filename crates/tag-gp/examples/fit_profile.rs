@@ -76,6 +76,3 @@ fn main() {
         fitted.fit_report()
     );
 }
-
-#[allow(dead_code)]
-fn phases() {}
