@@ -207,9 +207,9 @@ pub fn t_gp_guideline<E: Env + ?Sized>(
                     }
                 })
                 .collect();
-            let (a, s2) = teacher
-                .advise(&noisy)?
-                .expect("a GP teacher always advises");
+            let (a, s2) = teacher.advise(&noisy)?.ok_or_else(|| {
+                PolicyError::Demonstrations("the GP teacher gave no advice".into())
+            })?;
             sum_s2 += s2;
             max_s2 = max_s2.max(s2);
             n += 1;
