@@ -123,3 +123,14 @@ fn t_r_is_eight_tenths_of_the_demonstrations_mean_return() {
     let mut env = sparse_reach(10).unwrap();
     assert_eq!(env.reset(Some(0)).unwrap().len(), d.state_dim);
 }
+
+#[test]
+fn t_r_resolves_from_an_absolute_value_or_a_fraction_of_the_demonstrations() {
+    use tag_policy::RewardThreshold;
+    let d = demos(50);
+    let mean = d.episodes.iter().map(|e| e.episode_return()).sum::<f64>() / d.episodes.len() as f64;
+    assert_eq!(RewardThreshold::Absolute(80.0).resolve(None).unwrap(), 80.0);
+    let t = RewardThreshold::FractionOfDemos(0.8).resolve(Some(mean)).unwrap();
+    assert!((t - t_r_from_demos(&d, 0.8).unwrap()).abs() < 1e-12);
+    assert!(RewardThreshold::FractionOfDemos(0.8).resolve(None).is_err());
+}
