@@ -195,6 +195,15 @@ fn validate_data(pts: &Points, y: &[f64], n_out: usize) -> Result<()> {
     Ok(())
 }
 
+/// What [`evaluate`] computes besides the LML.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Want {
+    /// The LML and the factorisation (kept for predictions).
+    Value,
+    /// The LML and its gradient: the kernel's θ, and ln σ_n² too when `noise`.
+    Gradient { noise: bool },
+}
+
 /// The result of evaluating eq. 12 at one θ.
 pub(crate) struct Evaluation {
     pub lml: f64,
@@ -205,15 +214,40 @@ pub(crate) struct Evaluation {
     pub jitter: f64,
 }
 
+/// Buffers reused across the evaluations of one fit (the n × n Gram, weight and factorisation matrices),
+/// so each evaluation does not zero and page in fresh memory.
+pub(crate) struct Scratch {
+    k: Vec<f64>,
+    w: Vec<f64>,
+    m: Mat<f64>,
+}
+
+impl Default for Scratch {
+    fn default() -> Self {
+        Self {
+            k: Vec::new(),
+            w: Vec::new(),
+            m: Mat::new(),
+        }
+    }
+}
+
 /// Tries the Cholesky factorisation of K + σ_n²I, adding a growing jitter when it fails.
-fn cholesky(k: &[f64], n: usize, noise: f64) -> Result<(faer::linalg::solvers::Llt<f64>, f64)> {
+fn cholesky(
+    k: &[f64],
+    n: usize,
+    noise: f64,
+    m: &mut Mat<f64>,
+) -> Result<(faer::linalg::solvers::Llt<f64>, f64)> {
     const TRIES: usize = 5;
     let mean_diag = (0..n).map(|i| k[i * n + i]).sum::<f64>() / n as f64;
     let mut jitter = 0.0;
     for attempt in 0..=TRIES {
         // Row j of the row-major lower triangle is column j of the upper triangle: copy it and factorise
         // from the upper side (faer reads only that triangle).
-        let mut m = Mat::<f64>::zeros(n, n);
+        if m.nrows() != n || m.ncols() != n {
+            *m = Mat::zeros(n, n);
+        }
         for j in 0..n {
             m.col_as_slice_mut(j)[..=j].copy_from_slice(&k[j * n..j * n + j + 1]);
             m[(j, j)] += noise + jitter;
@@ -241,16 +275,21 @@ fn cholesky(k: &[f64], n: usize, noise: f64) -> Result<(faer::linalg::solvers::L
 pub(crate) fn evaluate<K: Kernel>(
     kernel: &K,
     noise: f64,
-    noise_grad: bool,
     pts: &Points,
     y: &[f64],
     n_out: usize,
-    with_grad: bool,
+    want: Want,
+    scratch: &mut Scratch,
 ) -> Result<Evaluation> {
+    let with_grad = matches!(want, Want::Gradient { .. });
+    let noise_grad = matches!(want, Want::Gradient { noise: true });
     let n = pts.len();
-    let mut k = vec![0.0; n * n];
-    kernel.fill_gram_lower(pts, &mut k);
-    let (llt, jitter) = cholesky(&k, n, noise)?;
+    // Every entry read below is written first: the lower triangle of k, all of w.
+    scratch.k.resize(n * n, 0.0);
+    scratch.w.resize(n * n, 0.0);
+    let Scratch { k, w, m } = scratch;
+    kernel.fill_gram_lower(pts, k);
+    let (llt, jitter) = cholesky(k, n, noise, m)?;
     let mut alpha_m = Mat::from_fn(n, n_out, |i, c| y[c * n + i]);
     llt.solve_in_place(alpha_m.as_mut());
     let mut alpha = vec![0.0; n * n_out];
@@ -275,7 +314,6 @@ pub(crate) fn evaluate<K: Kernel>(
         let kinv = llt.inverse();
         // W = Σ_c α_c α_cᵀ − d K_y⁻¹, row-major (symmetric).
         let d = n_out as f64;
-        let mut w = vec![0.0; n * n];
         w.par_chunks_mut(n).enumerate().for_each(|(j, wc)| {
             let kc = kinv.col_as_slice(j);
             for (wi, ki) in wc.iter_mut().zip(kc) {
@@ -290,7 +328,7 @@ pub(crate) fn evaluate<K: Kernel>(
             }
         });
         grad = kernel
-            .gram_gradient_dot_with_gram(pts, &w, &k)
+            .gram_gradient_dot_with_gram(pts, w, k)
             .into_iter()
             .map(|g| 0.5 * g)
             .collect();
@@ -348,7 +386,15 @@ impl<K: Kernel> ExactGp<K> {
         check_positive("noise", noise)?;
         validate_data(&pts, &y, n_out)?;
         kernel.check_input_dim(pts.dim())?;
-        let ev = evaluate(&kernel, noise, false, &pts, &y, n_out, false)?;
+        let ev = evaluate(
+            &kernel,
+            noise,
+            &pts,
+            &y,
+            n_out,
+            Want::Value,
+            &mut Scratch::default(),
+        )?;
         let n = pts.len();
         let mut l_packed = Vec::with_capacity(n * (n + 1) / 2);
         for i in 0..n {
@@ -437,14 +483,17 @@ impl<K: Kernel> ExactGp<K> {
         } else {
             self.noise
         };
+        let want = Want::Gradient {
+            noise: self.noise_spec.is_fitted(),
+        };
         let ev = evaluate(
             &k,
             noise,
-            self.noise_spec.is_fitted(),
             &self.pts,
             &self.y,
             self.n_out,
-            true,
+            want,
+            &mut Scratch::default(),
         )?;
         Ok((ev.lml, ev.grad))
     }

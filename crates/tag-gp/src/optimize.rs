@@ -12,7 +12,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{GpError, Result};
-use crate::gp::{FitOptions, Noise, evaluate};
+use crate::gp::{FitOptions, Noise, Scratch, Want, evaluate};
 use crate::kernel::Kernel;
 use crate::points::Points;
 
@@ -211,7 +211,8 @@ pub(crate) fn maximise_lml<K: Kernel>(
                 .collect(),
         );
     }
-    let objective = |theta: &[f64]| -> Result<(f64, Vec<f64>)> {
+    let mut scratch = Scratch::default();
+    let mut objective = |theta: &[f64]| -> Result<(f64, Vec<f64>)> {
         let mut k = kernel.clone();
         k.set_theta(&theta[..nk])?;
         let sn2 = if noise.is_fitted() {
@@ -219,7 +220,17 @@ pub(crate) fn maximise_lml<K: Kernel>(
         } else {
             noise.value()
         };
-        let ev = evaluate(&k, sn2, noise.is_fitted(), pts, y, n_out, true)?;
+        let ev = evaluate(
+            &k,
+            sn2,
+            pts,
+            y,
+            n_out,
+            Want::Gradient {
+                noise: noise.is_fitted(),
+            },
+            &mut scratch,
+        )?;
         Ok((-ev.lml, ev.grad.iter().map(|g| -g).collect()))
     };
     let mut best: Option<(Vec<f64>, f64)> = None;
@@ -229,7 +240,7 @@ pub(crate) fn maximise_lml<K: Kernel>(
     };
     let mut last_err = String::new();
     for start in &starts {
-        match minimise(objective, start, &bounds, fit.max_iters, fit.tol_grad) {
+        match minimise(&mut objective, start, &bounds, fit.max_iters, fit.tol_grad) {
             Ok(m) => {
                 report.iterations += m.iterations;
                 report.evaluations += m.evaluations;
