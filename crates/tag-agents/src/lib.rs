@@ -1,1 +1,29 @@
-//! `tag-agents`: a skeleton. See `docs/design.md` for what this crate will own; it is filled by a later issue.
+//! # tag-agents
+//!
+//! Learners on [candle](https://github.com/huggingface/candle) (CPU) and one training loop that wraps any of
+//! them in TAG (Section IV-D/E, Algorithms 1 and 2):
+//!
+//! * [`Agent`]: `select_action` (stochastic, training), `act_deterministic` (evaluation), `observe` a
+//!   [`Transition`] (terminated and truncated kept apart), `update`;
+//! * [`Sac`]: soft actor-critic with a tanh-squashed Gaussian actor, twin critics with Polyak targets and a
+//!   learned temperature; [`ReplayBuffer`] with seeded sampling;
+//! * [`train`]: epochs of N env steps, an optional [`Guide`] (`tag_policy::GuidedPolicy`, eq. 16), reward
+//!   shaping (eq. 24) for value-based learners, deterministic evaluation after every epoch (κ for the T_r gate),
+//!   one [`EpochRecord`] per epoch to a [`RecordSink`];
+//! * [`nn`]: MLPs initialised from a seeded `ChaCha8Rng` (candle's CPU RNG cannot be seeded), Polyak averaging,
+//!   gradient-norm clipping.
+//!
+//! Choices the paper leaves open are in `docs/agents.md`.
+
+mod agent;
+mod buffer;
+mod error;
+pub mod nn;
+mod sac;
+mod train;
+
+pub use agent::{Agent, LearnerKind, Losses, Transition};
+pub use buffer::{Batch, ReplayBuffer};
+pub use error::{AgentError, Result};
+pub use sac::{Sac, SacConfig};
+pub use train::{EpochRecord, Guide, RecordSink, TrainConfig, evaluate, mean_std, train};

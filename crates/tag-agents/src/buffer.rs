@@ -1,0 +1,150 @@
+//! A replay buffer with seeded uniform sampling (Algorithm 2's D).
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{AgentError, Result};
+
+/// A sampled minibatch, row-major `f32` arrays ready for tensors.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Batch {
+    /// Rows.
+    pub len: usize,
+    /// `len × obs_dim`.
+    pub obs: Vec<f32>,
+    /// `len × act_dim`.
+    pub action: Vec<f32>,
+    /// `len`.
+    pub reward: Vec<f32>,
+    /// `len × obs_dim`.
+    pub next_obs: Vec<f32>,
+    /// `len`: 1 where s_{t+1} is terminal (no bootstrapping), 0 otherwise (truncation included).
+    pub terminated: Vec<f32>,
+}
+
+/// A fixed-capacity ring buffer of transitions; the oldest is overwritten when full.
+#[derive(Clone, Debug)]
+pub struct ReplayBuffer {
+    obs_dim: usize,
+    act_dim: usize,
+    capacity: usize,
+    len: usize,
+    next: usize,
+    obs: Vec<f32>,
+    action: Vec<f32>,
+    reward: Vec<f32>,
+    next_obs: Vec<f32>,
+    terminated: Vec<f32>,
+}
+
+impl ReplayBuffer {
+    /// An empty buffer for `capacity` transitions.
+    pub fn new(obs_dim: usize, act_dim: usize, capacity: usize) -> Result<Self> {
+        if capacity == 0 || obs_dim == 0 || act_dim == 0 {
+            return Err(AgentError::InvalidConfig {
+                name: "replay buffer",
+                value: format!("capacity {capacity}, obs_dim {obs_dim}, act_dim {act_dim}"),
+                hint: "capacity and both dimensions must be >= 1",
+            });
+        }
+        Ok(Self {
+            obs_dim,
+            act_dim,
+            capacity,
+            len: 0,
+            next: 0,
+            obs: Vec::new(),
+            action: Vec::new(),
+            reward: Vec::new(),
+            next_obs: Vec::new(),
+            terminated: Vec::new(),
+        })
+    }
+
+    /// Transitions stored.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether nothing is stored.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Capacity.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Stores (s, a, r, s', terminated); `action` is in the learner's own units.
+    pub fn push(
+        &mut self,
+        obs: &[f64],
+        action: &[f64],
+        reward: f64,
+        next_obs: &[f64],
+        terminated: bool,
+    ) -> Result<()> {
+        crate::error::check_len("replay obs", obs, self.obs_dim)?;
+        crate::error::check_len("replay next_obs", next_obs, self.obs_dim)?;
+        crate::error::check_len("replay action", action, self.act_dim)?;
+        crate::error::check_finite("replay transition", obs)?;
+        crate::error::check_finite("replay transition", next_obs)?;
+        crate::error::check_finite("replay transition", action)?;
+        crate::error::check_finite("replay transition", &[reward])?;
+        let term = if terminated { 1.0 } else { 0.0 };
+        if self.len < self.capacity {
+            self.obs.extend(obs.iter().map(|&x| x as f32));
+            self.action.extend(action.iter().map(|&x| x as f32));
+            self.reward.push(reward as f32);
+            self.next_obs.extend(next_obs.iter().map(|&x| x as f32));
+            self.terminated.push(term);
+            self.len += 1;
+        } else {
+            let (i, o, a) = (self.next, self.obs_dim, self.act_dim);
+            for (d, &x) in self.obs[i * o..(i + 1) * o].iter_mut().zip(obs) {
+                *d = x as f32;
+            }
+            for (d, &x) in self.next_obs[i * o..(i + 1) * o].iter_mut().zip(next_obs) {
+                *d = x as f32;
+            }
+            for (d, &x) in self.action[i * a..(i + 1) * a].iter_mut().zip(action) {
+                *d = x as f32;
+            }
+            self.reward[i] = reward as f32;
+            self.terminated[i] = term;
+        }
+        self.next = (self.next + 1) % self.capacity;
+        Ok(())
+    }
+
+    /// `batch` transitions drawn uniformly with replacement from `rng`.
+    pub fn sample(&self, batch: usize, rng: &mut ChaCha8Rng) -> Result<Batch> {
+        if batch == 0 || self.len < batch {
+            return Err(AgentError::BufferTooSmall {
+                len: self.len,
+                batch,
+            });
+        }
+        let (o, a) = (self.obs_dim, self.act_dim);
+        let mut out = Batch {
+            len: batch,
+            obs: Vec::with_capacity(batch * o),
+            action: Vec::with_capacity(batch * a),
+            reward: Vec::with_capacity(batch),
+            next_obs: Vec::with_capacity(batch * o),
+            terminated: Vec::with_capacity(batch),
+        };
+        for _ in 0..batch {
+            let i = rng.random_range(0..self.len);
+            out.obs.extend_from_slice(&self.obs[i * o..(i + 1) * o]);
+            out.next_obs
+                .extend_from_slice(&self.next_obs[i * o..(i + 1) * o]);
+            out.action
+                .extend_from_slice(&self.action[i * a..(i + 1) * a]);
+            out.reward.push(self.reward[i]);
+            out.terminated.push(self.terminated[i]);
+        }
+        Ok(out)
+    }
+}

@@ -1,0 +1,116 @@
+//! The crate's one error type.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in `tag-agents`. Each message says what was wrong and how to fix it.
+#[derive(Debug, Error)]
+pub enum AgentError {
+    /// A loss came out NaN or ±inf: the run stops (lower the learning rate, clip gradients, check rewards).
+    #[error(
+        "{learner}: the {loss} loss is {value} (not finite); lower the learning rate, set max_grad_norm, \
+         or check the rewards and observations for huge or non-finite values"
+    )]
+    NonFiniteLoss {
+        /// The learner, e.g. `SAC`.
+        learner: &'static str,
+        /// The loss, e.g. `critic`.
+        loss: &'static str,
+        /// The offending value.
+        value: f64,
+    },
+    /// An error raised during a given epoch of the training loop.
+    #[error("epoch {epoch}: {source}")]
+    InEpoch {
+        /// The 0-based epoch.
+        epoch: usize,
+        /// What went wrong.
+        #[source]
+        source: Box<AgentError>,
+    },
+    /// A vector had the wrong length.
+    #[error(
+        "{what}: expected {expected} values, got {got}; pass one value per component of the space"
+    )]
+    Dimension {
+        /// What was passed.
+        what: &'static str,
+        /// The expected length.
+        expected: usize,
+        /// The length received.
+        got: usize,
+    },
+    /// A NaN or ±inf where a finite number is needed.
+    #[error("{what} contains NaN or inf; pass finite numbers")]
+    NonFinite {
+        /// What was passed.
+        what: &'static str,
+    },
+    /// A configuration value outside its allowed range.
+    #[error("invalid configuration {name} = {value}: {hint}")]
+    InvalidConfig {
+        /// The field.
+        name: &'static str,
+        /// Its value, printed.
+        value: String,
+        /// What is allowed.
+        hint: &'static str,
+    },
+    /// The replay buffer holds fewer transitions than were asked for.
+    #[error(
+        "replay buffer holds {len} transitions, cannot sample a batch of {batch}; observe more first"
+    )]
+    BufferTooSmall {
+        /// Transitions stored.
+        len: usize,
+        /// Batch asked for.
+        batch: usize,
+    },
+    /// An evaluation episode did not end.
+    #[error(
+        "an evaluation episode of {env} did not end within {limit} steps; wrap the test env in \
+         tag_envs::TimeLimit or raise TrainConfig::max_eval_episode_steps"
+    )]
+    EvalEpisodeTooLong {
+        /// The test env's id.
+        env: String,
+        /// The step limit.
+        limit: usize,
+    },
+    /// The record sink failed.
+    #[error("record sink failed: {0}")]
+    Sink(String),
+    /// A tensor operation failed (a shape bug or an allocation failure).
+    #[error("tensor operation failed: {0}")]
+    Candle(#[from] candle_core::Error),
+    /// The environment refused a reset or a step.
+    #[error(transparent)]
+    Env(#[from] tag_envs::EnvError),
+    /// The guided policy refused a decision.
+    #[error(transparent)]
+    Policy(#[from] tag_policy::PolicyError),
+}
+
+/// `Result` with [`AgentError`].
+pub type Result<T> = std::result::Result<T, AgentError>;
+
+/// `Err(NonFinite)` when any value of `xs` is NaN or ±inf.
+pub(crate) fn check_finite(what: &'static str, xs: &[f64]) -> Result<()> {
+    if xs.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(AgentError::NonFinite { what })
+    }
+}
+
+/// `Err(Dimension)` when `xs.len() != expected`.
+pub(crate) fn check_len(what: &'static str, xs: &[f64], expected: usize) -> Result<()> {
+    if xs.len() == expected {
+        Ok(())
+    } else {
+        Err(AgentError::Dimension {
+            what,
+            expected,
+            got: xs.len(),
+        })
+    }
+}

@@ -1,0 +1,446 @@
+//! Soft actor-critic (Haarnoja et al. 2018, with twin critics and a learned temperature), the value-based
+//! learner that TAG wraps as TAG-SAC (Section IV-E, Algorithm 2).
+
+use candle_core::{D, Device, Tensor, Var};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use crate::agent::{Agent, LearnerKind, Losses, Transition};
+use crate::buffer::{Batch, ReplayBuffer};
+use crate::error::{AgentError, Result, check_finite, check_len};
+use crate::nn::{Mlp, clip_grad_norm};
+
+/// SAC hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; the rest are our choices
+/// (`docs/agents.md`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SacConfig {
+    /// Hidden widths of the actor and of each critic.
+    pub hidden: Vec<usize>,
+    /// Adam learning rate for actor, critics and temperature (paper: 1e-3).
+    pub lr: f64,
+    /// Discount γ (paper: 0.99).
+    pub gamma: f64,
+    /// Polyak coefficient τ of the target critics.
+    pub tau: f64,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Replay capacity.
+    pub buffer_capacity: usize,
+    /// Transitions observed before learning starts; `select_action` is uniform over the action box until then.
+    pub warmup_steps: usize,
+    /// Gradient steps per observed transition once learning has started (update-to-data ratio).
+    pub updates_per_step: usize,
+    /// Initial temperature α.
+    pub init_alpha: f64,
+    /// Entropy target H̄; `None` means −dim(A).
+    pub target_entropy: Option<f64>,
+    /// Clamp of the actor's log σ.
+    pub log_std_min: f64,
+    /// Clamp of the actor's log σ.
+    pub log_std_max: f64,
+    /// Global gradient-norm clip for every network; `None`: no clipping.
+    pub max_grad_norm: Option<f64>,
+    /// Seed of the network initialisation, the action noise and the minibatch sampling.
+    pub seed: u64,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        Self {
+            hidden: vec![256, 256],
+            lr: 1e-3,
+            gamma: 0.99,
+            tau: 0.005,
+            batch_size: 256,
+            buffer_capacity: 1_000_000,
+            warmup_steps: 1_000,
+            updates_per_step: 1,
+            init_alpha: 1.0,
+            target_entropy: None,
+            log_std_min: -20.0,
+            log_std_max: 2.0,
+            max_grad_norm: None,
+            seed: 0,
+        }
+    }
+}
+
+impl SacConfig {
+    fn validate(&self) -> Result<()> {
+        let bad = |name, value: f64, hint| AgentError::InvalidConfig {
+            name,
+            value: value.to_string(),
+            hint,
+        };
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(bad(
+                "lr",
+                self.lr,
+                "the learning rate must be finite and > 0",
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return Err(bad("gamma", self.gamma, "gamma must lie in [0, 1]"));
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return Err(bad("tau", self.tau, "tau must lie in (0, 1]"));
+        }
+        if !(self.init_alpha.is_finite() && self.init_alpha > 0.0) {
+            return Err(bad(
+                "init_alpha",
+                self.init_alpha,
+                "alpha must be finite and > 0",
+            ));
+        }
+        if self.batch_size == 0 || self.buffer_capacity < self.batch_size {
+            return Err(bad(
+                "batch_size",
+                self.batch_size as f64,
+                "batch_size must be >= 1 and <= buffer_capacity",
+            ));
+        }
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
+            return Err(AgentError::InvalidConfig {
+                name: "hidden",
+                value: format!("{:?}", self.hidden),
+                hint: "give at least one hidden width, each >= 1",
+            });
+        }
+        if self.log_std_min.partial_cmp(&self.log_std_max) != Some(std::cmp::Ordering::Less) {
+            return Err(bad(
+                "log_std_min",
+                self.log_std_min,
+                "need log_std_min < log_std_max",
+            ));
+        }
+        if let Some(g) = self.max_grad_norm
+            && !(g.is_finite() && g > 0.0)
+        {
+            return Err(bad("max_grad_norm", g, "the clip must be finite and > 0"));
+        }
+        if let Some(h) = self.target_entropy
+            && !h.is_finite()
+        {
+            return Err(bad(
+                "target_entropy",
+                h,
+                "the entropy target must be finite",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// SAC: a tanh-squashed diagonal Gaussian actor, twin critics Q_1, Q_2 with Polyak-averaged targets, and a
+/// learned temperature α. Actions are learned in [−1, 1]^m and mapped affinely to the env's box.
+pub struct Sac {
+    cfg: SacConfig,
+    dev: Device,
+    obs_dim: usize,
+    act_dim: usize,
+    /// Env action = bias + scale · tanh(u).
+    scale: Vec<f64>,
+    bias: Vec<f64>,
+    actor: Mlp,
+    q1: Mlp,
+    q2: Mlp,
+    q1_target: Mlp,
+    q2_target: Mlp,
+    log_alpha: Var,
+    opt_actor: AdamW,
+    opt_critic: AdamW,
+    opt_alpha: AdamW,
+    critic_vars: Vec<Var>,
+    actor_vars: Vec<Var>,
+    target_entropy: f64,
+    buffer: ReplayBuffer,
+    rng: ChaCha8Rng,
+    observed: usize,
+}
+
+impl Sac {
+    /// A fresh SAC learner for an env with `obs_dim`-D observations and the action box [`low`, `high`].
+    pub fn new(obs_dim: usize, low: &[f64], high: &[f64], cfg: SacConfig) -> Result<Self> {
+        cfg.validate()?;
+        let act_dim = low.len();
+        check_len("action space high", high, act_dim)?;
+        check_finite("action space low", low)?;
+        check_finite("action space high", high)?;
+        if act_dim == 0 || obs_dim == 0 || low.iter().zip(high).any(|(l, h)| l >= h) {
+            return Err(AgentError::InvalidConfig {
+                name: "spaces",
+                value: format!("obs_dim {obs_dim}, low {low:?}, high {high:?}"),
+                hint: "SAC needs obs_dim >= 1 and a bounded action box with low < high in every component",
+            });
+        }
+        let dev = Device::Cpu;
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        let sizes = |i: usize, o: usize| {
+            let mut s = vec![i];
+            s.extend(&cfg.hidden);
+            s.push(o);
+            s
+        };
+        let actor = Mlp::new(&sizes(obs_dim, 2 * act_dim), &mut rng, &dev)?;
+        let q1 = Mlp::new(&sizes(obs_dim + act_dim, 1), &mut rng, &dev)?;
+        let q2 = Mlp::new(&sizes(obs_dim + act_dim, 1), &mut rng, &dev)?;
+        let q1_target = q1.deep_clone()?;
+        let q2_target = q2.deep_clone()?;
+        let log_alpha = Var::from_vec(vec![cfg.init_alpha.ln() as f32], 1, &dev)?;
+        let adam = ParamsAdamW {
+            lr: cfg.lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay: 0.0,
+        };
+        let actor_vars = actor.vars();
+        let mut critic_vars = q1.vars();
+        critic_vars.extend(q2.vars());
+        let opt_actor = AdamW::new(actor_vars.clone(), adam.clone())?;
+        let opt_critic = AdamW::new(critic_vars.clone(), adam.clone())?;
+        let opt_alpha = AdamW::new(vec![log_alpha.clone()], adam)?;
+        let buffer = ReplayBuffer::new(obs_dim, act_dim, cfg.buffer_capacity)?;
+        Ok(Self {
+            target_entropy: cfg.target_entropy.unwrap_or(-(act_dim as f64)),
+            scale: low.iter().zip(high).map(|(l, h)| 0.5 * (h - l)).collect(),
+            bias: low.iter().zip(high).map(|(l, h)| 0.5 * (h + l)).collect(),
+            cfg,
+            dev,
+            obs_dim,
+            act_dim,
+            actor,
+            q1,
+            q2,
+            q1_target,
+            q2_target,
+            log_alpha,
+            opt_actor,
+            opt_critic,
+            opt_alpha,
+            critic_vars,
+            actor_vars,
+            buffer,
+            rng,
+            observed: 0,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SacConfig {
+        &self.cfg
+    }
+
+    /// The current temperature α = exp(log α).
+    pub fn alpha(&self) -> Result<f64> {
+        Ok(self.log_alpha.as_tensor().to_vec1::<f32>()?[0].exp() as f64)
+    }
+
+    /// The replay buffer.
+    pub fn buffer(&self) -> &ReplayBuffer {
+        &self.buffer
+    }
+
+    fn obs_tensor(&self, obs: &[f64]) -> Result<Tensor> {
+        check_len("observation", obs, self.obs_dim)?;
+        check_finite("observation", obs)?;
+        let v: Vec<f32> = obs.iter().map(|&x| x as f32).collect();
+        Ok(Tensor::from_vec(v, (1, self.obs_dim), &self.dev)?)
+    }
+
+    /// (μ, log σ) of the pre-squash Gaussian, log σ clamped.
+    fn actor_heads(&self, obs: &Tensor) -> Result<(Tensor, Tensor)> {
+        let out = self.actor.forward(obs)?;
+        let mu = out.narrow(1, 0, self.act_dim)?;
+        let log_std = out
+            .narrow(1, self.act_dim, self.act_dim)?
+            .clamp(self.cfg.log_std_min as f32, self.cfg.log_std_max as f32)?;
+        Ok((mu, log_std))
+    }
+
+    /// a = tanh(μ + σ ε), ε ~ N(0, I) from the learner's RNG, and log π(a|s) with the tanh correction
+    /// log π(a|s) = Σ_i [log N(u_i; μ_i, σ_i) − log(1 − tanh²(u_i))].
+    fn sample_squashed(&mut self, obs: &Tensor) -> Result<(Tensor, Tensor)> {
+        let (mu, log_std) = self.actor_heads(obs)?;
+        let n = mu.dims()[0] * self.act_dim;
+        let eps: Vec<f32> = (0..n)
+            .map(|_| self.rng.sample::<f32, _>(StandardNormal))
+            .collect();
+        let eps = Tensor::from_vec(eps, mu.shape(), &self.dev)?;
+        let u = (&mu + (log_std.exp()? * &eps)?)?;
+        let a = u.tanh()?;
+        let half_log_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
+        let log_n = ((eps.sqr()? * -0.5)? - &log_std)?.affine(1.0, -half_log_2pi)?;
+        let log_jac = (a.sqr()?.affine(-1.0, 1.0 + 1e-6)?).log()?;
+        let logp = (log_n - log_jac)?.sum_keepdim(D::Minus1)?;
+        Ok((a, logp))
+    }
+
+    fn to_env(&self, a: &[f32]) -> Vec<f64> {
+        a.iter()
+            .zip(self.scale.iter().zip(&self.bias))
+            .map(|(&x, (s, b))| b + s * x as f64)
+            .collect()
+    }
+
+    fn batch_tensors(&self, b: &Batch) -> Result<[Tensor; 5]> {
+        let (n, o, a) = (b.len, self.obs_dim, self.act_dim);
+        Ok([
+            Tensor::from_slice(&b.obs, (n, o), &self.dev)?,
+            Tensor::from_slice(&b.action, (n, a), &self.dev)?,
+            Tensor::from_slice(&b.reward, (n, 1), &self.dev)?,
+            Tensor::from_slice(&b.next_obs, (n, o), &self.dev)?,
+            Tensor::from_slice(&b.terminated, (n, 1), &self.dev)?,
+        ])
+    }
+
+    fn q(net: &Mlp, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
+        net.forward(&Tensor::cat(&[obs, act], 1)?)
+    }
+
+    fn finite(&self, loss: &'static str, t: &Tensor) -> Result<f64> {
+        let v = t.to_scalar::<f32>()? as f64;
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(AgentError::NonFiniteLoss {
+                learner: "SAC",
+                loss,
+                value: v,
+            })
+        }
+    }
+
+    fn step(opt: &mut AdamW, loss: &Tensor, vars: &[Var], clip: Option<f64>) -> Result<()> {
+        let mut grads = loss.backward()?;
+        if let Some(c) = clip {
+            clip_grad_norm(&mut grads, vars, c)?;
+        }
+        opt.step(&grads)?;
+        Ok(())
+    }
+
+    /// One gradient step on critics, actor and temperature from a sampled minibatch.
+    ///
+    /// Critics: y = r + γ (1 − terminated) (min_j Q̄_j(s', a') − α log π(a'|s')), a' ~ π(·|s');
+    /// L_Q = ½ Σ_j mean (Q_j(s, a) − y)². Actor: L_π = mean(α log π(ã|s) − min_j Q_j(s, ã)).
+    /// Temperature: L_α = −mean(log α · (log π(ã|s) + H̄)). Then Polyak: Q̄_j ← (1 − τ) Q̄_j + τ Q_j.
+    pub fn gradient_step(&mut self) -> Result<Losses> {
+        let batch = self.buffer.sample(self.cfg.batch_size, &mut self.rng)?;
+        let [obs, act, rew, next_obs, term] = self.batch_tensors(&batch)?;
+        let alpha = self.log_alpha.as_tensor().exp()?.detach();
+
+        // Critic target (no gradient).
+        let (a_next, logp_next) = self.sample_squashed(&next_obs)?;
+        let q_next = Self::q(&self.q1_target, &next_obs, &a_next)?.minimum(&Self::q(
+            &self.q2_target,
+            &next_obs,
+            &a_next,
+        )?)?;
+        let soft = (q_next - logp_next.broadcast_mul(&alpha)?)?;
+        let not_done = term.affine(-1.0, 1.0)?;
+        let y = (rew + (soft * not_done)?.affine(self.cfg.gamma, 0.0)?)?.detach();
+        let l1 = (Self::q(&self.q1, &obs, &act)? - &y)?.sqr()?.mean_all()?;
+        let l2 = (Self::q(&self.q2, &obs, &act)? - &y)?.sqr()?.mean_all()?;
+        let critic_loss = ((l1 + l2)? * 0.5)?;
+        let critic = self.finite("critic", &critic_loss)?;
+        Self::step(
+            &mut self.opt_critic,
+            &critic_loss,
+            &self.critic_vars,
+            self.cfg.max_grad_norm,
+        )?;
+
+        // Actor.
+        let (a_new, logp) = self.sample_squashed(&obs)?;
+        let q_new = Self::q(&self.q1, &obs, &a_new)?.minimum(&Self::q(&self.q2, &obs, &a_new)?)?;
+        let actor_loss = (logp.broadcast_mul(&alpha)? - q_new)?.mean_all()?;
+        let actor = self.finite("actor", &actor_loss)?;
+        Self::step(
+            &mut self.opt_actor,
+            &actor_loss,
+            &self.actor_vars,
+            self.cfg.max_grad_norm,
+        )?;
+
+        // Temperature.
+        let gap = logp.detach().affine(1.0, self.target_entropy)?;
+        let alpha_loss = (gap.broadcast_mul(self.log_alpha.as_tensor())?.mean_all()? * -1.0)?;
+        let alpha_l = self.finite("alpha", &alpha_loss)?;
+        let la = [self.log_alpha.clone()];
+        Self::step(
+            &mut self.opt_alpha,
+            &alpha_loss,
+            &la,
+            self.cfg.max_grad_norm,
+        )?;
+
+        self.q1_target.polyak_from(&self.q1, self.cfg.tau)?;
+        self.q2_target.polyak_from(&self.q2, self.cfg.tau)?;
+        Ok(vec![
+            ("critic", critic),
+            ("actor", actor),
+            ("alpha_loss", alpha_l),
+            ("alpha", self.alpha()?),
+        ])
+    }
+}
+
+impl Agent for Sac {
+    fn name(&self) -> &'static str {
+        "SAC"
+    }
+
+    fn kind(&self) -> LearnerKind {
+        LearnerKind::ValueBased
+    }
+
+    fn select_action(&mut self, obs: &[f64]) -> Result<Vec<f64>> {
+        let x = self.obs_tensor(obs)?;
+        if self.observed < self.cfg.warmup_steps {
+            let a: Vec<f32> = (0..self.act_dim)
+                .map(|_| self.rng.random_range(-1.0f32..1.0))
+                .collect();
+            return Ok(self.to_env(&a));
+        }
+        let (a, _) = self.sample_squashed(&x)?;
+        Ok(self.to_env(&a.flatten_all()?.to_vec1::<f32>()?))
+    }
+
+    fn act_deterministic(&self, obs: &[f64]) -> Result<Vec<f64>> {
+        let x = self.obs_tensor(obs)?;
+        let (mu, _) = self.actor_heads(&x)?;
+        Ok(self.to_env(&mu.tanh()?.flatten_all()?.to_vec1::<f32>()?))
+    }
+
+    fn observe(&mut self, t: &Transition) -> Result<()> {
+        check_len("transition action", &t.action, self.act_dim)?;
+        check_finite("transition action", &t.action)?;
+        // Env units → [−1, 1] (teacher actions are already inside the box; clamp for safety).
+        let a: Vec<f64> = t
+            .action
+            .iter()
+            .zip(self.scale.iter().zip(&self.bias))
+            .map(|(&x, (s, b))| ((x - b) / s).clamp(-1.0, 1.0))
+            .collect();
+        self.buffer
+            .push(&t.obs, &a, t.reward, &t.next_obs, t.terminated)?;
+        self.observed += 1;
+        Ok(())
+    }
+
+    fn update(&mut self) -> Result<Option<Losses>> {
+        if self.observed < self.cfg.warmup_steps.max(self.cfg.batch_size) {
+            return Ok(None);
+        }
+        let mut last = None;
+        for _ in 0..self.cfg.updates_per_step {
+            last = Some(self.gradient_step()?);
+        }
+        Ok(last)
+    }
+}

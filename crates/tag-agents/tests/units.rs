@@ -1,0 +1,187 @@
+//! Unit-level checks: seeded init, replay buffer, gradient clipping, SAC errors.
+
+use candle_core::{Device, Tensor};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use tag_agents::nn::{Mlp, clip_grad_norm, uniform_fan_in};
+use tag_agents::{Agent, AgentError, ReplayBuffer, Sac, SacConfig, Transition};
+
+#[test]
+fn init_is_seeded_and_within_pytorch_bounds() {
+    let a = uniform_fan_in(&mut ChaCha8Rng::seed_from_u64(3), 16, 4096);
+    let b = uniform_fan_in(&mut ChaCha8Rng::seed_from_u64(3), 16, 4096);
+    let c = uniform_fan_in(&mut ChaCha8Rng::seed_from_u64(4), 16, 4096);
+    assert_eq!(a, b);
+    assert_ne!(a, c);
+    assert!(a.iter().all(|x| x.abs() < 0.25));
+    // U(−¼, ¼): mean 0, variance 1/48 ≈ 0.0208.
+    let mean = a.iter().map(|&x| x as f64).sum::<f64>() / a.len() as f64;
+    let var = a.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / a.len() as f64;
+    assert!(mean.abs() < 0.01, "mean {mean}");
+    assert!((var - 1.0 / 48.0).abs() < 0.002, "var {var}");
+}
+
+#[test]
+fn mlp_same_seed_same_output() {
+    let dev = Device::Cpu;
+    let x = Tensor::from_vec(vec![0.1f32, -0.2, 0.3, 0.5, 0.0, -1.0], (2, 3), &dev).unwrap();
+    let f = |s| {
+        let m = Mlp::new(&[3, 8, 2], &mut ChaCha8Rng::seed_from_u64(s), &dev).unwrap();
+        m.forward(&x).unwrap().to_vec2::<f32>().unwrap()
+    };
+    assert_eq!(f(1), f(1));
+    assert_ne!(f(1), f(2));
+    assert!(Mlp::new(&[3], &mut ChaCha8Rng::seed_from_u64(0), &dev).is_err());
+}
+
+#[test]
+fn polyak_moves_target_by_tau() {
+    let dev = Device::Cpu;
+    let online = Mlp::new(&[2, 2], &mut ChaCha8Rng::seed_from_u64(1), &dev).unwrap();
+    let target = Mlp::new(&[2, 2], &mut ChaCha8Rng::seed_from_u64(2), &dev).unwrap();
+    let before: Vec<f32> = target.vars()[0].flatten_all().unwrap().to_vec1().unwrap();
+    let on: Vec<f32> = online.vars()[0].flatten_all().unwrap().to_vec1().unwrap();
+    target.polyak_from(&online, 0.25).unwrap();
+    let after: Vec<f32> = target.vars()[0].flatten_all().unwrap().to_vec1().unwrap();
+    for i in 0..4 {
+        assert!((after[i] - (0.75 * before[i] + 0.25 * on[i])).abs() < 1e-6);
+    }
+    // deep_clone owns its storage.
+    let copy = online.deep_clone().unwrap();
+    online.polyak_from(&target, 1.0).unwrap();
+    let c: Vec<f32> = copy.vars()[0].flatten_all().unwrap().to_vec1().unwrap();
+    assert_eq!(c, on);
+}
+
+#[test]
+fn clip_grad_norm_scales_to_max_norm() {
+    let dev = Device::Cpu;
+    let m = Mlp::new(&[3, 4, 1], &mut ChaCha8Rng::seed_from_u64(0), &dev).unwrap();
+    let x = Tensor::from_vec(vec![10.0f32, -20.0, 30.0], (1, 3), &dev).unwrap();
+    let loss = m.forward(&x).unwrap().sqr().unwrap().sum_all().unwrap();
+    let mut grads = loss.backward().unwrap();
+    let vars = m.vars();
+    let norm = clip_grad_norm(&mut grads, &vars, 0.5).unwrap();
+    assert!(norm > 0.5, "test needs a large gradient, got {norm}");
+    let mut sq = 0.0f64;
+    for v in &vars {
+        let g = grads.get(v.as_tensor()).unwrap();
+        sq += g
+            .sqr()
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap() as f64;
+    }
+    assert!((sq.sqrt() - 0.5).abs() < 1e-4, "clipped norm {}", sq.sqrt());
+    // Under the limit: unchanged.
+    let again = clip_grad_norm(&mut grads, &vars, 10.0).unwrap();
+    assert!((again - 0.5).abs() < 1e-4);
+}
+
+#[test]
+fn replay_buffer_ring_and_seeded_sampling() {
+    let mut b = ReplayBuffer::new(1, 1, 3).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    assert!(matches!(
+        b.sample(1, &mut rng),
+        Err(AgentError::BufferTooSmall { len: 0, batch: 1 })
+    ));
+    for i in 0..5 {
+        let x = i as f64;
+        b.push(&[x], &[-x], x, &[x + 1.0], i == 4).unwrap();
+    }
+    assert_eq!(b.len(), 3);
+    assert!(b.sample(4, &mut rng).is_err());
+    let draw = |seed| {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        (0..60)
+            .map(|_| b.sample(3, &mut rng).unwrap())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(draw(9), draw(9));
+    assert_ne!(draw(9), draw(10));
+    let mut s1 = b.sample(3, &mut rng).unwrap();
+    for s in draw(9) {
+        s1.obs.extend(s.obs);
+        s1.action.extend(s.action);
+        s1.reward.extend(s.reward);
+        s1.next_obs.extend(s.next_obs);
+        s1.terminated.extend(s.terminated);
+    }
+    // Only transitions 2, 3, 4 remain; each row is consistent; all three are drawn.
+    for v in [2.0, 3.0, 4.0] {
+        assert!(s1.obs.contains(&v));
+    }
+    for r in 0..s1.obs.len() {
+        let o = s1.obs[r];
+        assert!([2.0, 3.0, 4.0].contains(&o));
+        assert_eq!(s1.action[r], -o);
+        assert_eq!(s1.reward[r], o);
+        assert_eq!(s1.next_obs[r], o + 1.0);
+        assert_eq!(s1.terminated[r], if o == 4.0 { 1.0 } else { 0.0 });
+    }
+    assert!(b.push(&[f64::NAN], &[0.0], 0.0, &[0.0], false).is_err());
+    assert!(b.push(&[0.0, 1.0], &[0.0], 0.0, &[0.0], false).is_err());
+    assert!(ReplayBuffer::new(1, 1, 0).is_err());
+}
+
+#[test]
+fn sac_rejects_bad_input_and_config() {
+    let cfg = SacConfig::default();
+    assert!(Sac::new(3, &[-1.0], &[1.0, 2.0], cfg.clone()).is_err());
+    assert!(Sac::new(3, &[1.0], &[-1.0], cfg.clone()).is_err());
+    let bad_lr = SacConfig {
+        lr: -1.0,
+        ..cfg.clone()
+    };
+    let msg = Sac::new(3, &[-1.0], &[1.0], bad_lr)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(msg.contains("lr"), "{msg}");
+    let mut sac = Sac::new(3, &[-2.0], &[2.0], cfg).unwrap();
+    assert!(sac.select_action(&[0.0, 1.0]).is_err());
+    assert!(sac.act_deterministic(&[0.0, f64::NAN, 1.0]).is_err());
+    let a = sac.act_deterministic(&[0.0, 1.0, 0.5]).unwrap();
+    assert!(a.len() == 1 && a[0].abs() <= 2.0);
+}
+
+#[test]
+fn sac_non_finite_loss_is_an_error_naming_learner_and_loss() {
+    let cfg = SacConfig {
+        hidden: vec![8],
+        batch_size: 4,
+        warmup_steps: 4,
+        ..SacConfig::default()
+    };
+    let mut sac = Sac::new(1, &[-1.0], &[1.0], cfg).unwrap();
+    for i in 0..4 {
+        sac.observe(&Transition {
+            obs: vec![i as f64],
+            action: vec![0.0],
+            reward: 1e38, // finite in f64 and f32; its square overflows f32
+            next_obs: vec![0.0],
+            terminated: false,
+            truncated: false,
+            guided: false,
+        })
+        .unwrap();
+    }
+    let err = sac
+        .update()
+        .expect_err("an infinite critic loss must be an error");
+    assert!(
+        matches!(
+            err,
+            AgentError::NonFiniteLoss {
+                learner: "SAC",
+                loss: "critic",
+                ..
+            }
+        ),
+        "{err}"
+    );
+    assert!(err.to_string().contains("SAC: the critic loss"));
+}
