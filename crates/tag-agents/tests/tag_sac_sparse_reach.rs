@@ -1,0 +1,98 @@
+//! TAG-SAC on sparse-reach L = 10 with the GP teacher fitted on the committed 50 demonstration pairs.
+
+use std::path::Path;
+
+use tag_agents::{EpochRecord, Guide, Sac, SacConfig, TrainConfig, train};
+use tag_envs::{Demonstrations, Env};
+use tag_policy::{GpTeacher, GpTeacherConfig, GuidedParams, GuidedPolicy, RewardShaping};
+
+fn run(seed: u64, guided: bool, epochs: usize) -> Vec<EpochRecord> {
+    let mut env = tag_envs::sparse_reach(10).unwrap();
+    let mut test_env = tag_envs::sparse_reach(10).unwrap();
+    let space = env.action_space().clone();
+    let obs_dim = env.observation_space().dim();
+    let sac_cfg = SacConfig {
+        hidden: vec![64, 64],
+        batch_size: 64,
+        warmup_steps: 200,
+        seed,
+        ..SacConfig::default()
+    };
+    let mut sac = Sac::new(obs_dim, space.low(), space.high(), sac_cfg).unwrap();
+    let cfg = TrainConfig {
+        epochs,
+        steps_per_epoch: 10 * env.max_episode_steps().unwrap(),
+        eval_episodes: 10,
+        train_seed: seed,
+        shaping: Some(RewardShaping { c: 1.0 }),
+        ..TrainConfig::default()
+    };
+    let demos =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/demos/sparse-reach-L10.jsonl");
+    let demos = Demonstrations::load(&demos).unwrap();
+    // tag-gp's fit is parallel and, with more than one rayon thread, not bit-reproducible from run to run
+    // (measured 01:15 UTC 2026-12-13): fit on one thread so that a seed fixes the whole run.
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let teacher = one
+        .install(|| GpTeacher::fit(&demos, &GpTeacherConfig::default()))
+        .unwrap();
+    let mut policy = GuidedPolicy::new(
+        teacher,
+        &GuidedParams::paper_sparse_reach(0.1),
+        space.low().to_vec(),
+        space.high().to_vec(),
+        seed,
+    )
+    .unwrap();
+    let guide: Option<&mut dyn Guide> = if guided { Some(&mut policy) } else { None };
+    let mut records = Vec::new();
+    train(&mut sac, &mut env, &mut test_env, guide, &cfg, &mut records).unwrap();
+    records
+}
+
+#[test]
+fn tag_sac_same_seed_bit_identical() {
+    let key = |rs: &[EpochRecord]| {
+        rs.iter()
+            .flat_map(|r| {
+                r.eval_returns
+                    .iter()
+                    .chain(&[r.guided_ratio])
+                    .map(|x| x.to_bits())
+                    .collect::<Vec<_>>()
+            })
+            .collect::<Vec<_>>()
+    };
+    let (a, b) = (run(1, true, 3), run(1, true, 3));
+    assert_eq!(key(&a), key(&b));
+    assert!(a.iter().any(|r| r.guided_ratio > 0.0));
+}
+
+/// Budget: 30 epochs of 10 × 20 = 200 steps (6000 env steps), SAC 64-64, batch 64, warm-up 200, δ = 0.1,
+/// c = 1. Threshold: the last evaluation (10 episodes) ≥ 80, the target. Measured (seed 0): 9 after
+/// epoch 0, 98 from epoch 18 on; ≈ 15 s. See `docs/agents.md`.
+#[test]
+fn tag_sac_reaches_80_on_sparse_reach_10() {
+    let rs = run(0, true, 30);
+    println!(
+        "eval {:?} guided % {:?}",
+        rs.iter().map(|r| r.eval_mean.round()).collect::<Vec<_>>(),
+        rs.iter()
+            .map(|r| (r.guided_ratio * 100.0).round())
+            .collect::<Vec<_>>(),
+    );
+    let last = rs.last().unwrap().eval_mean;
+    assert!(last >= 80.0, "last eval mean {last} (threshold 80)");
+    assert!(rs[0].eval_mean < 50.0, "epoch 0 should not have solved it");
+    // The teacher was followed in epoch 0 (κ = −∞) ...
+    assert!(rs[0].guided_ratio > 0.0);
+    // ... and never in an epoch that follows an evaluation with κ ≥ T_r = 80 (eq. 16's gate).
+    for w in rs.windows(2) {
+        if w[0].eval_mean >= 80.0 {
+            assert_eq!(w[1].guided_ratio, 0.0, "epoch {}", w[1].epoch);
+        }
+    }
+}
