@@ -245,6 +245,21 @@ impl Sac {
         &self.buffer
     }
 
+    /// min_j Q_j(s, a) for one state and one action in env units (a diagnostic).
+    pub fn q_value(&self, obs: &[f64], action: &[f64]) -> Result<f64> {
+        let x = self.obs_tensor(obs)?;
+        check_len("action", action, self.act_dim)?;
+        check_finite("action", action)?;
+        let a: Vec<f32> = action
+            .iter()
+            .zip(self.scale.iter().zip(&self.bias))
+            .map(|(&x, (s, b))| ((x - b) / s).clamp(-1.0, 1.0) as f32)
+            .collect();
+        let a = Tensor::from_vec(a, (1, self.act_dim), &self.dev)?;
+        let q = Self::q(&self.q1, &x, &a)?.minimum(&Self::q(&self.q2, &x, &a)?)?;
+        Ok(q.flatten_all()?.to_vec1::<f32>()?[0] as f64)
+    }
+
     fn obs_tensor(&self, obs: &[f64]) -> Result<Tensor> {
         check_len("observation", obs, self.obs_dim)?;
         check_finite("observation", obs)?;

@@ -31,7 +31,7 @@ fn run(seed: u64, guided: bool, epochs: usize) -> Vec<EpochRecord> {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/demos/sparse-reach-L10.jsonl");
     let demos = Demonstrations::load(&demos).unwrap();
     // tag-gp's fit is parallel and, with more than one rayon thread, not bit-reproducible from run to run
-    // (measured 01:15 UTC 2026-12-13): fit on one thread so that a seed fixes the whole run.
+    // (measured 01:09 UTC 2026-12-13): fit on one thread so that a seed fixes the whole run.
     let one = rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build()

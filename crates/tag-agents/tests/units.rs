@@ -185,3 +185,40 @@ fn sac_non_finite_loss_is_an_error_naming_learner_and_loss() {
     );
     assert!(err.to_string().contains("SAC: the critic loss"));
 }
+
+/// Only termination stops bootstrapping: from a self-loop s → s with r = 1 and γ = 0.5, Q → 1 when every
+/// transition terminates and Q → 1 / (1 − γ) = 2 when every transition is only truncated (α kept ≈ 0).
+#[test]
+fn sac_bootstraps_through_truncation_not_termination() {
+    let q_after = |terminated: bool| {
+        let cfg = SacConfig {
+            hidden: vec![16],
+            batch_size: 16,
+            warmup_steps: 16,
+            gamma: 0.5,
+            init_alpha: 1e-6,
+            ..SacConfig::default()
+        };
+        let mut sac = Sac::new(1, &[-1.0], &[1.0], cfg).unwrap();
+        for _ in 0..16 {
+            sac.observe(&Transition {
+                obs: vec![0.0],
+                action: vec![0.0],
+                reward: 1.0,
+                next_obs: vec![0.0],
+                terminated,
+                truncated: !terminated,
+                guided: false,
+            })
+            .unwrap();
+        }
+        for _ in 0..1500 {
+            sac.update().unwrap().unwrap();
+        }
+        sac.q_value(&[0.0], &[0.0]).unwrap()
+    };
+    let (q_term, q_trunc) = (q_after(true), q_after(false));
+    println!("Q terminated {q_term}, truncated {q_trunc}");
+    assert!((q_term - 1.0).abs() < 0.05, "terminated: Q = {q_term}");
+    assert!((q_trunc - 2.0).abs() < 0.15, "truncated: Q = {q_trunc}");
+}
