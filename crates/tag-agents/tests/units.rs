@@ -222,3 +222,12 @@ fn sac_bootstraps_through_truncation_not_termination() {
     assert!((q_term - 1.0).abs() < 0.05, "terminated: Q = {q_term}");
     assert!((q_trunc - 2.0).abs() < 0.15, "truncated: Q = {q_trunc}");
 }
+
+#[test]
+fn learners_and_records_can_move_across_threads() {
+    fn send<T: Send>() {}
+    send::<Sac>();
+    send::<ReplayBuffer>();
+    send::<tag_agents::EpochRecord>();
+    send::<tag_policy::GuidedPolicy<tag_policy::GpTeacher>>();
+}
