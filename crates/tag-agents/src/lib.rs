@@ -5,6 +5,7 @@
 //!
 //! * [`Agent`]: `select_action` (stochastic, training), `act_deterministic` (evaluation), `observe` a
 //!   [`Transition`] (terminated and truncated kept apart), `update`;
+//! * [`Ddpg`]: deterministic actor with Gaussian exploration noise, critic, Polyak targets;
 //! * [`Sac`]: soft actor-critic with a tanh-squashed Gaussian actor, twin critics with Polyak targets and a
 //!   learned temperature; [`ReplayBuffer`] with seeded sampling;
 //! * [`train`]: epochs of N env steps, an optional [`Guide`] (`tag_policy::GuidedPolicy`, eq. 16), reward
@@ -17,6 +18,7 @@
 
 mod agent;
 mod buffer;
+mod ddpg;
 mod error;
 pub mod nn;
 mod sac;
@@ -24,6 +26,7 @@ mod train;
 
 pub use agent::{Agent, LearnerKind, Losses, Transition};
 pub use buffer::{Batch, ReplayBuffer};
+pub use ddpg::{Ddpg, DdpgConfig};
 pub use error::{AgentError, Result};
 pub use sac::{Sac, SacConfig};
 pub use train::{EpochRecord, Guide, RecordSink, TrainConfig, evaluate, mean_std, train};

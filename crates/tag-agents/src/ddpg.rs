@@ -1,0 +1,309 @@
+//! Deep deterministic policy gradient (Lillicrap et al. 2016), the second value-based learner TAG wraps
+//! (Section IV-E, Algorithm 2).
+
+use candle_core::{Device, Tensor, Var};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use crate::agent::{Agent, LearnerKind, Losses, Transition};
+use crate::buffer::ReplayBuffer;
+use crate::error::{AgentError, Result, check_finite, check_len};
+use crate::nn::{Mlp, clip_grad_norm};
+
+/// DDPG hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; the rest are ours (`docs/agents.md`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DdpgConfig {
+    /// Hidden widths of the actor and of the critic.
+    pub hidden: Vec<usize>,
+    /// Adam learning rate for actor and critic (paper: 1e-3).
+    pub lr: f64,
+    /// Discount γ (paper: 0.99).
+    pub gamma: f64,
+    /// Polyak coefficient τ of the target actor and critic.
+    pub tau: f64,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Replay capacity.
+    pub buffer_capacity: usize,
+    /// Transitions observed before learning starts; `select_action` is uniform over the box until then.
+    pub warmup_steps: usize,
+    /// Gradient steps per observed transition once learning has started.
+    pub updates_per_step: usize,
+    /// Standard deviation of the Gaussian exploration noise, in units of half the action range.
+    pub exploration_std: f64,
+    /// Global gradient-norm clip; `None`: no clipping.
+    pub max_grad_norm: Option<f64>,
+    /// Seed of the initialisation, the noise and the minibatch sampling.
+    pub seed: u64,
+}
+
+impl Default for DdpgConfig {
+    fn default() -> Self {
+        Self {
+            hidden: vec![256, 256],
+            lr: 1e-3,
+            gamma: 0.99,
+            tau: 0.005,
+            batch_size: 256,
+            buffer_capacity: 1_000_000,
+            warmup_steps: 1_000,
+            updates_per_step: 1,
+            exploration_std: 0.1,
+            max_grad_norm: None,
+            seed: 0,
+        }
+    }
+}
+
+/// DDPG: a deterministic tanh actor μ_θ with Gaussian exploration noise, a critic Q_φ, and Polyak-averaged
+/// target networks μ̄, Q̄. Actions are learned in [−1, 1]^m and mapped affinely to the env's box.
+pub struct Ddpg {
+    cfg: DdpgConfig,
+    dev: Device,
+    obs_dim: usize,
+    act_dim: usize,
+    scale: Vec<f64>,
+    bias: Vec<f64>,
+    actor: Mlp,
+    critic: Mlp,
+    actor_target: Mlp,
+    critic_target: Mlp,
+    actor_vars: Vec<Var>,
+    critic_vars: Vec<Var>,
+    opt_actor: AdamW,
+    opt_critic: AdamW,
+    buffer: ReplayBuffer,
+    rng: ChaCha8Rng,
+    observed: usize,
+}
+
+impl Ddpg {
+    /// A fresh DDPG learner for `obs_dim`-D observations and the action box [`low`, `high`].
+    pub fn new(obs_dim: usize, low: &[f64], high: &[f64], cfg: DdpgConfig) -> Result<Self> {
+        let bad = |name, value: f64, hint| AgentError::InvalidConfig {
+            name,
+            value: value.to_string(),
+            hint,
+        };
+        if !(cfg.lr.is_finite() && cfg.lr > 0.0) {
+            return Err(bad(
+                "lr",
+                cfg.lr,
+                "the learning rate must be finite and > 0",
+            ));
+        }
+        if !(0.0..=1.0).contains(&cfg.gamma) {
+            return Err(bad("gamma", cfg.gamma, "gamma must lie in [0, 1]"));
+        }
+        if !(cfg.tau > 0.0 && cfg.tau <= 1.0) {
+            return Err(bad("tau", cfg.tau, "tau must lie in (0, 1]"));
+        }
+        if !(cfg.exploration_std.is_finite() && cfg.exploration_std >= 0.0) {
+            return Err(bad(
+                "exploration_std",
+                cfg.exploration_std,
+                "the noise std must be finite and >= 0",
+            ));
+        }
+        if cfg.batch_size == 0 || cfg.buffer_capacity < cfg.batch_size {
+            return Err(bad(
+                "batch_size",
+                cfg.batch_size as f64,
+                "batch_size must be >= 1 and <= buffer_capacity",
+            ));
+        }
+        if let Some(g) = cfg.max_grad_norm
+            && !(g.is_finite() && g > 0.0)
+        {
+            return Err(bad("max_grad_norm", g, "the clip must be finite and > 0"));
+        }
+        let act_dim = low.len();
+        check_len("action space high", high, act_dim)?;
+        check_finite("action space low", low)?;
+        check_finite("action space high", high)?;
+        if act_dim == 0 || obs_dim == 0 || low.iter().zip(high).any(|(l, h)| l >= h) {
+            return Err(AgentError::InvalidConfig {
+                name: "spaces",
+                value: format!("obs_dim {obs_dim}, low {low:?}, high {high:?}"),
+                hint: "DDPG needs obs_dim >= 1 and a bounded action box with low < high in every component",
+            });
+        }
+        let dev = Device::Cpu;
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        let sizes = |i: usize, o: usize| {
+            let mut s = vec![i];
+            s.extend(&cfg.hidden);
+            s.push(o);
+            s
+        };
+        let actor = Mlp::new(&sizes(obs_dim, act_dim), &mut rng, &dev)?;
+        let critic = Mlp::new(&sizes(obs_dim + act_dim, 1), &mut rng, &dev)?;
+        let adam = ParamsAdamW {
+            lr: cfg.lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay: 0.0,
+        };
+        let (actor_vars, critic_vars) = (actor.vars(), critic.vars());
+        Ok(Self {
+            opt_actor: AdamW::new(actor_vars.clone(), adam.clone())?,
+            opt_critic: AdamW::new(critic_vars.clone(), adam)?,
+            actor_target: actor.deep_clone()?,
+            critic_target: critic.deep_clone()?,
+            buffer: ReplayBuffer::new(obs_dim, act_dim, cfg.buffer_capacity)?,
+            scale: low.iter().zip(high).map(|(l, h)| 0.5 * (h - l)).collect(),
+            bias: low.iter().zip(high).map(|(l, h)| 0.5 * (h + l)).collect(),
+            cfg,
+            dev,
+            obs_dim,
+            act_dim,
+            actor,
+            critic,
+            actor_vars,
+            critic_vars,
+            rng,
+            observed: 0,
+        })
+    }
+
+    fn obs_tensor(&self, obs: &[f64]) -> Result<Tensor> {
+        check_len("observation", obs, self.obs_dim)?;
+        check_finite("observation", obs)?;
+        let v: Vec<f32> = obs.iter().map(|&x| x as f32).collect();
+        Ok(Tensor::from_vec(v, (1, self.obs_dim), &self.dev)?)
+    }
+
+    fn to_env(&self, a: &[f64]) -> Vec<f64> {
+        a.iter()
+            .zip(self.scale.iter().zip(&self.bias))
+            .map(|(&x, (s, b))| b + s * x)
+            .collect()
+    }
+
+    fn mu(net: &Mlp, obs: &Tensor) -> Result<Tensor> {
+        Ok(net.forward(obs)?.tanh()?)
+    }
+
+    fn q(net: &Mlp, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
+        net.forward(&Tensor::cat(&[obs, act], 1)?)
+    }
+
+    fn finite(loss: &'static str, t: &Tensor) -> Result<f64> {
+        let v = t.to_scalar::<f32>()? as f64;
+        if v.is_finite() {
+            Ok(v)
+        } else {
+            Err(AgentError::NonFiniteLoss {
+                learner: "DDPG",
+                loss,
+                value: v,
+            })
+        }
+    }
+
+    /// One gradient step: critic on y = r + γ (1 − terminated) Q̄(s′, μ̄(s′)) with L_Q = mean (Q(s, a) − y)²,
+    /// actor on L_μ = −mean Q(s, μ(s)) (eq. 23), then Polyak on both targets.
+    pub fn gradient_step(&mut self) -> Result<Losses> {
+        let b = self.buffer.sample(self.cfg.batch_size, &mut self.rng)?;
+        let (n, o, a) = (b.len, self.obs_dim, self.act_dim);
+        let obs = Tensor::from_slice(&b.obs, (n, o), &self.dev)?;
+        let act = Tensor::from_slice(&b.action, (n, a), &self.dev)?;
+        let rew = Tensor::from_slice(&b.reward, (n, 1), &self.dev)?;
+        let next = Tensor::from_slice(&b.next_obs, (n, o), &self.dev)?;
+        let term = Tensor::from_slice(&b.terminated, (n, 1), &self.dev)?;
+        let q_next = Self::q(
+            &self.critic_target,
+            &next,
+            &Self::mu(&self.actor_target, &next)?,
+        )?;
+        let y = (rew + (q_next * term.affine(-1.0, 1.0)?)?.affine(self.cfg.gamma, 0.0)?)?.detach();
+        let critic_loss = (Self::q(&self.critic, &obs, &act)? - y)?
+            .sqr()?
+            .mean_all()?;
+        let critic = Self::finite("critic", &critic_loss)?;
+        let mut grads = critic_loss.backward()?;
+        if let Some(c) = self.cfg.max_grad_norm {
+            clip_grad_norm(&mut grads, &self.critic_vars, c)?;
+        }
+        self.opt_critic.step(&grads)?;
+
+        let actor_loss =
+            (Self::q(&self.critic, &obs, &Self::mu(&self.actor, &obs)?)?.mean_all()? * -1.0)?;
+        let actor = Self::finite("actor", &actor_loss)?;
+        let mut grads = actor_loss.backward()?;
+        if let Some(c) = self.cfg.max_grad_norm {
+            clip_grad_norm(&mut grads, &self.actor_vars, c)?;
+        }
+        self.opt_actor.step(&grads)?;
+
+        self.actor_target.polyak_from(&self.actor, self.cfg.tau)?;
+        self.critic_target.polyak_from(&self.critic, self.cfg.tau)?;
+        Ok(vec![("critic", critic), ("actor", actor)])
+    }
+}
+
+impl Agent for Ddpg {
+    fn name(&self) -> &'static str {
+        "DDPG"
+    }
+
+    fn kind(&self) -> LearnerKind {
+        LearnerKind::ValueBased
+    }
+
+    fn select_action(&mut self, obs: &[f64]) -> Result<Vec<f64>> {
+        let x = self.obs_tensor(obs)?;
+        if self.observed < self.cfg.warmup_steps {
+            let a: Vec<f64> = (0..self.act_dim)
+                .map(|_| self.rng.random_range(-1.0..1.0))
+                .collect();
+            return Ok(self.to_env(&a));
+        }
+        let mu = Self::mu(&self.actor, &x)?.flatten_all()?.to_vec1::<f32>()?;
+        let a: Vec<f64> = mu
+            .iter()
+            .map(|&m| {
+                let e: f64 = self.rng.sample(StandardNormal);
+                (m as f64 + self.cfg.exploration_std * e).clamp(-1.0, 1.0)
+            })
+            .collect();
+        Ok(self.to_env(&a))
+    }
+
+    fn act_deterministic(&self, obs: &[f64]) -> Result<Vec<f64>> {
+        let x = self.obs_tensor(obs)?;
+        let mu = Self::mu(&self.actor, &x)?.flatten_all()?.to_vec1::<f32>()?;
+        Ok(self.to_env(&mu.iter().map(|&m| m as f64).collect::<Vec<_>>()))
+    }
+
+    fn observe(&mut self, t: &Transition) -> Result<()> {
+        check_len("transition action", &t.action, self.act_dim)?;
+        check_finite("transition action", &t.action)?;
+        let a: Vec<f64> = t
+            .action
+            .iter()
+            .zip(self.scale.iter().zip(&self.bias))
+            .map(|(&x, (s, b))| ((x - b) / s).clamp(-1.0, 1.0))
+            .collect();
+        self.buffer
+            .push(&t.obs, &a, t.reward, &t.next_obs, t.terminated)?;
+        self.observed += 1;
+        Ok(())
+    }
+
+    fn update(&mut self) -> Result<Option<Losses>> {
+        if self.observed < self.cfg.warmup_steps.max(self.cfg.batch_size) {
+            return Ok(None);
+        }
+        let mut last = None;
+        for _ in 0..self.cfg.updates_per_step {
+            last = Some(self.gradient_step()?);
+        }
+        Ok(last)
+    }
+}
