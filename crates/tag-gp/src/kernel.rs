@@ -619,7 +619,11 @@ impl Kernel for StationaryKernel {
                     2.0 * s_a + w[i * n + i] * gram[i * n + i],
                 )
             })
-            .reduce(|| (0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
+            // Collected in row order and summed sequentially: a parallel `reduce` would add in an order
+            // that depends on scheduling, and the fit would not be bit-reproducible.
+            .collect::<Vec<(f64, f64)>>()
+            .into_iter()
+            .fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
         let mut acc = vec![ls_acc];
         if self.amplitude.is_some() {
             acc.push(amp_acc);

@@ -233,3 +233,35 @@ fn serialisation_round_trip_gives_identical_predictions() {
     );
     assert_eq!(gp.log_marginal_likelihood(), back.log_marginal_likelihood());
 }
+
+#[test]
+fn fits_are_bit_identical_across_repeats_with_parallel_threads() {
+    // Large enough that the parallel paths (Gram rows, W, the gradient, faer's kernels) split work.
+    let (x, y) = data(400, 4);
+    let params = GpParams::new(StationaryKernel::squared_exponential(1.0).unwrap())
+        .noise(Noise::Fitted {
+            init: 1e-2,
+            bounds: (1e-6, 1.0),
+        })
+        .fit_options(FitOptions {
+            n_restarts: 1,
+            seed: 3,
+            ..FitOptions::default()
+        });
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let fits: Vec<_> = (0..4)
+        .map(|_| pool.install(|| params.fit(&x, &y).unwrap()))
+        .collect();
+    let q = [0.1, -0.2, 0.3, 0.05];
+    for f in &fits[1..] {
+        assert_eq!(f.theta(), fits[0].theta());
+        assert_eq!(
+            f.log_marginal_likelihood().to_bits(),
+            fits[0].log_marginal_likelihood().to_bits()
+        );
+        assert_eq!(f.predict(&q).unwrap(), fits[0].predict(&q).unwrap());
+    }
+}

@@ -130,7 +130,9 @@ fn t_r_resolves_from_an_absolute_value_or_a_fraction_of_the_demonstrations() {
     let d = demos(50);
     let mean = d.episodes.iter().map(|e| e.episode_return()).sum::<f64>() / d.episodes.len() as f64;
     assert_eq!(RewardThreshold::Absolute(80.0).resolve(None).unwrap(), 80.0);
-    let t = RewardThreshold::FractionOfDemos(0.8).resolve(Some(mean)).unwrap();
+    let t = RewardThreshold::FractionOfDemos(0.8)
+        .resolve(Some(mean))
+        .unwrap();
     assert!((t - t_r_from_demos(&d, 0.8).unwrap()).abs() < 1e-12);
     assert!(RewardThreshold::FractionOfDemos(0.8).resolve(None).is_err());
 }
