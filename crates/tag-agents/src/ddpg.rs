@@ -9,9 +9,9 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{Agent, LearnerKind, Losses, Transition};
-use crate::buffer::ReplayBuffer;
 use crate::error::{AgentError, Result, check_finite, check_len};
 use crate::nn::{Mlp, clip_grad_norm};
+use crate::offpolicy::{OffPolicyMemory, finite_loss};
 
 /// DDPG hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; the rest are ours (`docs/agents.md`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -66,8 +66,6 @@ pub struct Ddpg {
     dev: Device,
     obs_dim: usize,
     act_dim: usize,
-    scale: Vec<f64>,
-    bias: Vec<f64>,
     actor: Mlp,
     critic: Mlp,
     actor_target: Mlp,
@@ -76,9 +74,8 @@ pub struct Ddpg {
     critic_vars: Vec<Var>,
     opt_actor: AdamW,
     opt_critic: AdamW,
-    buffer: ReplayBuffer,
+    mem: OffPolicyMemory,
     rng: ChaCha8Rng,
-    observed: usize,
 }
 
 impl Ddpg {
@@ -155,9 +152,7 @@ impl Ddpg {
             opt_critic: AdamW::new(critic_vars.clone(), adam)?,
             actor_target: actor.deep_clone()?,
             critic_target: critic.deep_clone()?,
-            buffer: ReplayBuffer::new(obs_dim, act_dim, cfg.buffer_capacity)?,
-            scale: low.iter().zip(high).map(|(l, h)| 0.5 * (h - l)).collect(),
-            bias: low.iter().zip(high).map(|(l, h)| 0.5 * (h + l)).collect(),
+            mem: OffPolicyMemory::new(obs_dim, low, high, cfg.buffer_capacity)?,
             cfg,
             dev,
             obs_dim,
@@ -167,22 +162,15 @@ impl Ddpg {
             actor_vars,
             critic_vars,
             rng,
-            observed: 0,
         })
     }
 
     fn obs_tensor(&self, obs: &[f64]) -> Result<Tensor> {
-        check_len("observation", obs, self.obs_dim)?;
-        check_finite("observation", obs)?;
-        let v: Vec<f32> = obs.iter().map(|&x| x as f32).collect();
-        Ok(Tensor::from_vec(v, (1, self.obs_dim), &self.dev)?)
+        self.mem.obs_tensor(obs, &self.dev)
     }
 
     fn to_env(&self, a: &[f64]) -> Vec<f64> {
-        a.iter()
-            .zip(self.scale.iter().zip(&self.bias))
-            .map(|(&x, (s, b))| b + s * x)
-            .collect()
+        self.mem.to_env(a.iter().copied())
     }
 
     fn mu(net: &Mlp, obs: &Tensor) -> Result<Tensor> {
@@ -194,22 +182,13 @@ impl Ddpg {
     }
 
     fn finite(loss: &'static str, t: &Tensor) -> Result<f64> {
-        let v = t.to_scalar::<f32>()? as f64;
-        if v.is_finite() {
-            Ok(v)
-        } else {
-            Err(AgentError::NonFiniteLoss {
-                learner: "DDPG",
-                loss,
-                value: v,
-            })
-        }
+        finite_loss("DDPG", loss, t)
     }
 
     /// One gradient step: critic on y = r + γ (1 − terminated) Q̄(s′, μ̄(s′)) with L_Q = mean (Q(s, a) − y)²,
     /// actor on L_μ = −mean Q(s, μ(s)) (eq. 23), then Polyak on both targets.
     pub fn gradient_step(&mut self) -> Result<Losses> {
-        let b = self.buffer.sample(self.cfg.batch_size, &mut self.rng)?;
+        let b = self.mem.sample(self.cfg.batch_size, &mut self.rng)?;
         let (n, o, a) = (b.len, self.obs_dim, self.act_dim);
         let obs = Tensor::from_slice(&b.obs, (n, o), &self.dev)?;
         let act = Tensor::from_slice(&b.action, (n, a), &self.dev)?;
@@ -258,7 +237,7 @@ impl Agent for Ddpg {
 
     fn select_action(&mut self, obs: &[f64]) -> Result<Vec<f64>> {
         let x = self.obs_tensor(obs)?;
-        if self.observed < self.cfg.warmup_steps {
+        if self.mem.warming_up(self.cfg.warmup_steps) {
             let a: Vec<f64> = (0..self.act_dim)
                 .map(|_| self.rng.random_range(-1.0..1.0))
                 .collect();
@@ -282,22 +261,11 @@ impl Agent for Ddpg {
     }
 
     fn observe(&mut self, t: &Transition) -> Result<()> {
-        check_len("transition action", &t.action, self.act_dim)?;
-        check_finite("transition action", &t.action)?;
-        let a: Vec<f64> = t
-            .action
-            .iter()
-            .zip(self.scale.iter().zip(&self.bias))
-            .map(|(&x, (s, b))| ((x - b) / s).clamp(-1.0, 1.0))
-            .collect();
-        self.buffer
-            .push(&t.obs, &a, t.reward, &t.next_obs, t.terminated)?;
-        self.observed += 1;
-        Ok(())
+        self.mem.observe(t)
     }
 
     fn update(&mut self) -> Result<Option<Losses>> {
-        if self.observed < self.cfg.warmup_steps.max(self.cfg.batch_size) {
+        if !self.mem.ready(self.cfg.warmup_steps, self.cfg.batch_size) {
             return Ok(None);
         }
         let mut last = None;

@@ -21,6 +21,7 @@ mod buffer;
 mod ddpg;
 mod error;
 pub mod nn;
+mod offpolicy;
 mod sac;
 mod train;
 

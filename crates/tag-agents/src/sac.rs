@@ -12,6 +12,7 @@ use crate::agent::{Agent, LearnerKind, Losses, Transition};
 use crate::buffer::{Batch, ReplayBuffer};
 use crate::error::{AgentError, Result, check_finite, check_len};
 use crate::nn::{Mlp, clip_grad_norm};
+use crate::offpolicy::{OffPolicyMemory, finite_loss};
 
 /// SAC hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; the rest are our choices
 /// (`docs/agents.md`).
@@ -142,9 +143,6 @@ pub struct Sac {
     dev: Device,
     obs_dim: usize,
     act_dim: usize,
-    /// Env action = bias + scale · tanh(u).
-    scale: Vec<f64>,
-    bias: Vec<f64>,
     actor: Mlp,
     q1: Mlp,
     q2: Mlp,
@@ -157,9 +155,8 @@ pub struct Sac {
     critic_vars: Vec<Var>,
     actor_vars: Vec<Var>,
     target_entropy: f64,
-    buffer: ReplayBuffer,
+    mem: OffPolicyMemory,
     rng: ChaCha8Rng,
-    observed: usize,
 }
 
 impl Sac {
@@ -204,11 +201,9 @@ impl Sac {
         let opt_actor = AdamW::new(actor_vars.clone(), adam.clone())?;
         let opt_critic = AdamW::new(critic_vars.clone(), adam.clone())?;
         let opt_alpha = AdamW::new(vec![log_alpha.clone()], adam)?;
-        let buffer = ReplayBuffer::new(obs_dim, act_dim, cfg.buffer_capacity)?;
+        let mem = OffPolicyMemory::new(obs_dim, low, high, cfg.buffer_capacity)?;
         Ok(Self {
             target_entropy: cfg.target_entropy.unwrap_or(-(act_dim as f64)),
-            scale: low.iter().zip(high).map(|(l, h)| 0.5 * (h - l)).collect(),
-            bias: low.iter().zip(high).map(|(l, h)| 0.5 * (h + l)).collect(),
             cfg,
             dev,
             obs_dim,
@@ -224,9 +219,8 @@ impl Sac {
             opt_alpha,
             critic_vars,
             actor_vars,
-            buffer,
+            mem,
             rng,
-            observed: 0,
         })
     }
 
@@ -242,7 +236,7 @@ impl Sac {
 
     /// The replay buffer.
     pub fn buffer(&self) -> &ReplayBuffer {
-        &self.buffer
+        self.mem.buffer()
     }
 
     /// min_j Q_j(s, a) for one state and one action in env units (a diagnostic).
@@ -250,21 +244,14 @@ impl Sac {
         let x = self.obs_tensor(obs)?;
         check_len("action", action, self.act_dim)?;
         check_finite("action", action)?;
-        let a: Vec<f32> = action
-            .iter()
-            .zip(self.scale.iter().zip(&self.bias))
-            .map(|(&x, (s, b))| ((x - b) / s).clamp(-1.0, 1.0) as f32)
-            .collect();
+        let a: Vec<f32> = self.mem.to_unit(action).iter().map(|&x| x as f32).collect();
         let a = Tensor::from_vec(a, (1, self.act_dim), &self.dev)?;
         let q = Self::q(&self.q1, &x, &a)?.minimum(&Self::q(&self.q2, &x, &a)?)?;
         Ok(q.flatten_all()?.to_vec1::<f32>()?[0] as f64)
     }
 
     fn obs_tensor(&self, obs: &[f64]) -> Result<Tensor> {
-        check_len("observation", obs, self.obs_dim)?;
-        check_finite("observation", obs)?;
-        let v: Vec<f32> = obs.iter().map(|&x| x as f32).collect();
-        Ok(Tensor::from_vec(v, (1, self.obs_dim), &self.dev)?)
+        self.mem.obs_tensor(obs, &self.dev)
     }
 
     /// (μ, log σ) of the pre-squash Gaussian, log σ clamped.
@@ -296,10 +283,7 @@ impl Sac {
     }
 
     fn to_env(&self, a: &[f32]) -> Vec<f64> {
-        a.iter()
-            .zip(self.scale.iter().zip(&self.bias))
-            .map(|(&x, (s, b))| b + s * x as f64)
-            .collect()
+        self.mem.to_env(a.iter().map(|&x| x as f64))
     }
 
     fn batch_tensors(&self, b: &Batch) -> Result<[Tensor; 5]> {
@@ -318,16 +302,7 @@ impl Sac {
     }
 
     fn finite(&self, loss: &'static str, t: &Tensor) -> Result<f64> {
-        let v = t.to_scalar::<f32>()? as f64;
-        if v.is_finite() {
-            Ok(v)
-        } else {
-            Err(AgentError::NonFiniteLoss {
-                learner: "SAC",
-                loss,
-                value: v,
-            })
-        }
+        finite_loss("SAC", loss, t)
     }
 
     fn step(opt: &mut AdamW, loss: &Tensor, vars: &[Var], clip: Option<f64>) -> Result<()> {
@@ -345,7 +320,7 @@ impl Sac {
     /// L_Q = ½ Σ_j mean (Q_j(s, a) − y)². Actor: L_π = mean(α log π(ã|s) − min_j Q_j(s, ã)).
     /// Temperature: L_α = −mean(log α · (log π(ã|s) + H̄)). Then Polyak: Q̄_j ← (1 − τ) Q̄_j + τ Q_j.
     pub fn gradient_step(&mut self) -> Result<Losses> {
-        let batch = self.buffer.sample(self.cfg.batch_size, &mut self.rng)?;
+        let batch = self.mem.sample(self.cfg.batch_size, &mut self.rng)?;
         let [obs, act, rew, next_obs, term] = self.batch_tensors(&batch)?;
         let alpha = self.log_alpha.as_tensor().exp()?.detach();
 
@@ -416,7 +391,7 @@ impl Agent for Sac {
 
     fn select_action(&mut self, obs: &[f64]) -> Result<Vec<f64>> {
         let x = self.obs_tensor(obs)?;
-        if self.observed < self.cfg.warmup_steps {
+        if self.mem.warming_up(self.cfg.warmup_steps) {
             let a: Vec<f32> = (0..self.act_dim)
                 .map(|_| self.rng.random_range(-1.0f32..1.0))
                 .collect();
@@ -433,23 +408,11 @@ impl Agent for Sac {
     }
 
     fn observe(&mut self, t: &Transition) -> Result<()> {
-        check_len("transition action", &t.action, self.act_dim)?;
-        check_finite("transition action", &t.action)?;
-        // Env units → [−1, 1] (teacher actions are already inside the box; clamp for safety).
-        let a: Vec<f64> = t
-            .action
-            .iter()
-            .zip(self.scale.iter().zip(&self.bias))
-            .map(|(&x, (s, b))| ((x - b) / s).clamp(-1.0, 1.0))
-            .collect();
-        self.buffer
-            .push(&t.obs, &a, t.reward, &t.next_obs, t.terminated)?;
-        self.observed += 1;
-        Ok(())
+        self.mem.observe(t)
     }
 
     fn update(&mut self) -> Result<Option<Losses>> {
-        if self.observed < self.cfg.warmup_steps.max(self.cfg.batch_size) {
+        if !self.mem.ready(self.cfg.warmup_steps, self.cfg.batch_size) {
             return Ok(None);
         }
         let mut last = None;
