@@ -86,6 +86,49 @@ pub trait Env {
     fn max_episode_steps(&self) -> Option<usize> {
         None
     }
+    /// The env's whole dynamic state (position, RNG, step counters, …) for checkpoints, so that
+    /// [`Env::restore`] on a freshly built env of the same kind continues the same stream of steps.
+    ///
+    /// The default says the env cannot be snapshotted (`EnvError::Snapshot`); the MuJoCo envs do not support
+    /// it yet.
+    fn snapshot(&self) -> Result<serde_json::Value> {
+        Err(crate::EnvError::Snapshot {
+            env: self.id().to_string(),
+            message:
+                "this environment does not support snapshots; checkpoint at episode boundaries or \
+                      use an env that implements Env::snapshot"
+                    .to_string(),
+        })
+    }
+    /// Restores a state from [`Env::snapshot`] of an env built with the same constructor arguments.
+    fn restore(&mut self, state: &serde_json::Value) -> Result<()> {
+        let _ = state;
+        Err(crate::EnvError::Snapshot {
+            env: self.id().to_string(),
+            message: "this environment does not support snapshots".to_string(),
+        })
+    }
+}
+
+/// Serialises `value` into a snapshot.
+pub(crate) fn to_snapshot<T: serde::Serialize>(env: &str, value: &T) -> Result<serde_json::Value> {
+    serde_json::to_value(value).map_err(|e| crate::EnvError::Snapshot {
+        env: env.to_string(),
+        message: format!("could not serialise the state: {e}"),
+    })
+}
+
+/// Reads a snapshot back.
+pub(crate) fn from_snapshot<T: serde::de::DeserializeOwned>(
+    env: &str,
+    state: &serde_json::Value,
+) -> Result<T> {
+    T::deserialize(state).map_err(|e| crate::EnvError::Snapshot {
+        env: env.to_string(),
+        message: format!(
+            "the snapshot does not fit this env ({e}); restore a snapshot taken from an env built the same way"
+        ),
+    })
 }
 
 impl<E: Env + ?Sized> Env for Box<E> {
@@ -107,10 +150,16 @@ impl<E: Env + ?Sized> Env for Box<E> {
     fn max_episode_steps(&self) -> Option<usize> {
         (**self).max_episode_steps()
     }
+    fn snapshot(&self) -> Result<serde_json::Value> {
+        (**self).snapshot()
+    }
+    fn restore(&mut self, state: &serde_json::Value) -> Result<()> {
+        (**self).restore(state)
+    }
 }
 
 /// Where an episode stands; used by the environments to refuse `step` outside an episode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub(crate) enum Phase {
     NeverReset,
     Running,

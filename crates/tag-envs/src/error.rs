@@ -59,6 +59,14 @@ pub enum EnvError {
         #[source]
         source: std::io::Error,
     },
+    /// A state snapshot could not be taken or restored (checkpoints).
+    #[error("{env}: snapshot: {message}")]
+    Snapshot {
+        /// The environment's id.
+        env: String,
+        /// What was wrong and how to fix it.
+        message: String,
+    },
     /// MuJoCo could not load or run a model.
     #[error("MuJoCo: {0}")]
     Mujoco(String),

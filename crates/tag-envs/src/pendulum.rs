@@ -101,6 +101,20 @@ impl Env for Pendulum {
         Ok(self.obs())
     }
 
+    fn snapshot(&self) -> Result<serde_json::Value> {
+        crate::env::to_snapshot(
+            "Pendulum-v1",
+            &(self.theta, self.theta_dot, &self.rng, self.phase),
+        )
+    }
+
+    fn restore(&mut self, state: &serde_json::Value) -> Result<()> {
+        let (theta, theta_dot, rng, phase): (f64, f64, ChaCha8Rng, Phase) =
+            crate::env::from_snapshot("Pendulum-v1", state)?;
+        (self.theta, self.theta_dot, self.rng, self.phase) = (theta, theta_dot, rng, phase);
+        Ok(())
+    }
+
     fn step(&mut self, action: &[f64]) -> Result<StepResult> {
         self.phase.check("Pendulum-v1")?;
         self.action_space.check("Pendulum-v1 action", action)?;

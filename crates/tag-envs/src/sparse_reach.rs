@@ -134,6 +134,17 @@ impl Env for SparseReach {
         Ok(self.obs())
     }
 
+    fn snapshot(&self) -> Result<serde_json::Value> {
+        crate::env::to_snapshot(&self.id, &(self.agent, self.target, &self.rng, self.phase))
+    }
+
+    fn restore(&mut self, state: &serde_json::Value) -> Result<()> {
+        let (agent, target, rng, phase): ([f64; 2], [f64; 2], ChaCha8Rng, Phase) =
+            crate::env::from_snapshot(&self.id, state)?;
+        (self.agent, self.target, self.rng, self.phase) = (agent, target, rng, phase);
+        Ok(())
+    }
+
     fn step(&mut self, action: &[f64]) -> Result<StepResult> {
         self.phase.check(&self.id)?;
         self.action_space.check(&self.id, action)?;

@@ -85,6 +85,17 @@ impl<E: Env> Env for TimeLimit<E> {
     fn max_episode_steps(&self) -> Option<usize> {
         Some(self.max_steps)
     }
+    fn snapshot(&self) -> Result<serde_json::Value> {
+        let inner = self.inner.snapshot()?;
+        crate::env::to_snapshot(self.inner.id(), &(self.elapsed, self.phase, inner))
+    }
+    fn restore(&mut self, state: &serde_json::Value) -> Result<()> {
+        let (elapsed, phase, inner): (usize, Phase, serde_json::Value) =
+            crate::env::from_snapshot(self.inner.id(), state)?;
+        self.inner.restore(&inner)?;
+        (self.elapsed, self.phase) = (elapsed, phase);
+        Ok(())
+    }
 }
 
 /// Delays the reward (the delayed-MuJoCo rule of Zheng et al., LIRPG): the reward of every step is
@@ -172,6 +183,17 @@ impl<E: Env> Env for DelayedReward<E> {
     }
     fn max_episode_steps(&self) -> Option<usize> {
         self.inner.max_episode_steps()
+    }
+    fn snapshot(&self) -> Result<serde_json::Value> {
+        let inner = self.inner.snapshot()?;
+        crate::env::to_snapshot(self.inner.id(), &(self.steps, self.held, inner))
+    }
+    fn restore(&mut self, state: &serde_json::Value) -> Result<()> {
+        let (steps, held, inner): (usize, f64, serde_json::Value) =
+            crate::env::from_snapshot(self.inner.id(), state)?;
+        self.inner.restore(&inner)?;
+        (self.steps, self.held) = (steps, held);
+        Ok(())
     }
 }
 
@@ -283,5 +305,33 @@ impl<E: Env> Env for EpisodeStatistics<E> {
     }
     fn max_episode_steps(&self) -> Option<usize> {
         self.inner.max_episode_steps()
+    }
+    /// The running episode's counters and the inner env; the history of finished episodes is not part of
+    /// the snapshot (a restored wrapper starts with an empty history).
+    fn snapshot(&self) -> Result<serde_json::Value> {
+        let inner = self.inner.snapshot()?;
+        crate::env::to_snapshot(
+            self.inner.id(),
+            &(
+                self.ret,
+                self.dense_return,
+                self.length,
+                self.success,
+                inner,
+            ),
+        )
+    }
+    fn restore(&mut self, state: &serde_json::Value) -> Result<()> {
+        let (ret, dense_return, length, success, inner): (
+            f64,
+            f64,
+            usize,
+            bool,
+            serde_json::Value,
+        ) = crate::env::from_snapshot(self.inner.id(), state)?;
+        self.inner.restore(&inner)?;
+        (self.ret, self.dense_return, self.length, self.success) =
+            (ret, dense_return, length, success);
+        Ok(())
     }
 }
