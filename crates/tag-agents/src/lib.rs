@@ -8,6 +8,8 @@
 //! * [`Ddpg`]: deterministic actor with Gaussian exploration noise, critic, Polyak targets;
 //! * [`Sac`]: soft actor-critic with a tanh-squashed Gaussian actor, twin critics with Polyak targets and a
 //!   learned temperature; [`ReplayBuffer`] with seeded sampling;
+//! * [`Vpg`] and [`Ppo`]: policy-gradient learners (diagonal Gaussian policy with a state-independent log σ,
+//!   state-value baseline, [`gae`]) trained on the guided policy's data without importance weights (eq. 22);
 //! * [`train`]: epochs of N env steps, an optional [`Guide`] (`tag_policy::GuidedPolicy`, eq. 16), reward
 //!   shaping (eq. 24) for value-based learners, deterministic evaluation after every epoch (κ for the T_r gate),
 //!   one [`EpochRecord`] per epoch to a [`RecordSink`];
@@ -22,12 +24,18 @@ mod ddpg;
 mod error;
 pub mod nn;
 mod offpolicy;
+mod policy_gradient;
+mod ppo;
 mod sac;
 mod train;
+mod vpg;
 
 pub use agent::{Agent, LearnerKind, Losses, Transition};
 pub use buffer::{Batch, ReplayBuffer};
 pub use ddpg::{Ddpg, DdpgConfig};
 pub use error::{AgentError, Result};
+pub use policy_gradient::gae;
+pub use ppo::{Ppo, PpoConfig};
 pub use sac::{Sac, SacConfig};
 pub use train::{EpochRecord, Guide, RecordSink, TrainConfig, evaluate, mean_std, train};
+pub use vpg::{Vpg, VpgConfig};

@@ -1,0 +1,448 @@
+//! What the policy-gradient learners (VPG, PPO) share: a diagonal Gaussian policy on [−1, 1]^m mapped affinely
+//! to the env's action box, a state-value network V(s), the rollout of the current epoch, and GAE(λ).
+//!
+//! The policy's mean is an MLP s → hidden → m (ReLU, linear output); its log σ is one learned vector that does
+//! not depend on the state (as Spinning Up's VPG/PPO). A training action is a ~ N(μ(s), σ²) drawn from the
+//! learner's RNG; the env gets clip(a, −1, 1) mapped to the box, the rollout keeps the unclipped a, whose
+//! log-probability the gradient uses. Teacher actions (eq. 22) are mapped from env units into [−1, 1]^m and
+//! their log-probability is evaluated under π_θ, without importance weights.
+
+use candle_core::{D, Device, Tensor, Var};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use crate::agent::Transition;
+use crate::error::{AgentError, Result, check_finite, check_len};
+use crate::nn::{Mlp, clip_grad_norm};
+
+/// Generalised advantage estimation (Schulman et al. 2016) over one rollout in time order.
+///
+/// δ_t = r_t + γ (1 − terminated_t) V(s′_t) − V(s_t); A_t = δ_t + γλ (1 − end_t) A_{t+1}, where end_t holds
+/// when the episode ended at t (terminated or truncated) or t is the last transition of the rollout (the cut).
+/// Only termination stops bootstrapping: at a truncation and at the cut the value of s′_t is used. Returns the
+/// advantages A_t and the value targets R_t = A_t + V(s_t).
+pub fn gae(
+    rewards: &[f64],
+    values: &[f64],
+    next_values: &[f64],
+    terminated: &[bool],
+    truncated: &[bool],
+    gamma: f64,
+    lambda: f64,
+) -> Result<(Vec<f64>, Vec<f64>)> {
+    let n = rewards.len();
+    check_len("GAE values", values, n)?;
+    check_len("GAE next values", next_values, n)?;
+    for (what, len) in [
+        ("GAE terminated flags", terminated.len()),
+        ("GAE truncated flags", truncated.len()),
+    ] {
+        if len != n {
+            return Err(AgentError::Dimension {
+                what,
+                expected: n,
+                got: len,
+            });
+        }
+    }
+    check_finite("GAE rewards", rewards)?;
+    check_finite("GAE values", values)?;
+    check_finite("GAE next values", next_values)?;
+    let mut adv = vec![0.0; n];
+    let mut next_adv = 0.0;
+    for t in (0..n).rev() {
+        let boot = if terminated[t] { 0.0 } else { next_values[t] };
+        let delta = rewards[t] + gamma * boot - values[t];
+        let end = terminated[t] || truncated[t] || t + 1 == n;
+        let carry = if end { 0.0 } else { next_adv };
+        adv[t] = delta + gamma * lambda * carry;
+        next_adv = adv[t];
+    }
+    let ret = adv.iter().zip(values).map(|(a, v)| a + v).collect();
+    Ok((adv, ret))
+}
+
+/// Adam (AdamW with weight decay 0), β = (0.9, 0.999), ε = 1e-8: the one place the policy-gradient learners
+/// build optimisers.
+pub(crate) fn adam(vars: Vec<Var>, lr: f64) -> Result<AdamW> {
+    Ok(AdamW::new(
+        vars,
+        ParamsAdamW {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay: 0.0,
+        },
+    )?)
+}
+
+/// One optimiser step on `loss`, with the global gradient norm of `vars` clipped to `clip` when set.
+pub(crate) fn step(opt: &mut AdamW, loss: &Tensor, vars: &[Var], clip: Option<f64>) -> Result<()> {
+    let mut grads = loss.backward()?;
+    if let Some(c) = clip {
+        clip_grad_norm(&mut grads, vars, c)?;
+    }
+    opt.step(&grads)?;
+    Ok(())
+}
+
+/// Checks shared by the VPG and PPO configurations.
+pub(crate) struct Common<'a> {
+    pub hidden: &'a [usize],
+    pub lr: f64,
+    pub gamma: f64,
+    pub gae_lambda: f64,
+    pub rollout_steps: usize,
+    pub max_grad_norm: Option<f64>,
+    pub log_std_init: f64,
+}
+
+pub(crate) fn bad(name: &'static str, value: impl ToString, hint: &'static str) -> AgentError {
+    AgentError::InvalidConfig {
+        name,
+        value: value.to_string(),
+        hint,
+    }
+}
+
+impl Common<'_> {
+    pub(crate) fn validate(&self) -> Result<()> {
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(bad("lr", self.lr, "the learning rate must be finite and > 0"));
+        }
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return Err(bad("gamma", self.gamma, "gamma must lie in [0, 1]"));
+        }
+        if !(0.0..=1.0).contains(&self.gae_lambda) {
+            return Err(bad(
+                "gae_lambda",
+                self.gae_lambda,
+                "the GAE lambda must lie in [0, 1]",
+            ));
+        }
+        if self.rollout_steps == 0 {
+            return Err(bad(
+                "rollout_steps",
+                self.rollout_steps,
+                "rollout_steps must be >= 1 (set it to TrainConfig::steps_per_epoch)",
+            ));
+        }
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
+            return Err(bad(
+                "hidden",
+                format!("{:?}", self.hidden),
+                "give at least one hidden width, each >= 1",
+            ));
+        }
+        if let Some(g) = self.max_grad_norm
+            && !(g.is_finite() && g > 0.0)
+        {
+            return Err(bad("max_grad_norm", g, "the clip must be finite and > 0"));
+        }
+        if !(self.log_std_init.is_finite() && (-20.0..=2.0).contains(&self.log_std_init)) {
+            return Err(bad(
+                "log_std_init",
+                self.log_std_init,
+                "the initial log sigma must lie in [-20, 2]",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The rollout as tensors plus the host-side quantities GAE needs.
+pub(crate) struct RolloutBatch {
+    pub n: usize,
+    pub obs: Tensor,
+    pub act: Tensor,
+    pub next_obs: Tensor,
+}
+
+/// Policy, value network, action map, rollout and RNG of one policy-gradient learner.
+pub(crate) struct PgCore {
+    pub learner: &'static str,
+    pub dev: Device,
+    obs_dim: usize,
+    act_dim: usize,
+    /// Env action = bias + scale · a for a ∈ [−1, 1]^m.
+    scale: Vec<f64>,
+    bias: Vec<f64>,
+    /// The mean μ(s).
+    pub mean: Mlp,
+    /// State-independent log σ, shape `[m]`.
+    pub log_std: Var,
+    /// V(s).
+    pub value: Mlp,
+    // Rollout, time order; observations and [−1, 1] actions flat in f32.
+    obs: Vec<f32>,
+    act: Vec<f32>,
+    rewards: Vec<f64>,
+    next_obs: Vec<f32>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+    /// The last `select_action`: the env action it returned and the unclipped sample in [−1, 1] units.
+    last: Option<(Vec<f64>, Vec<f64>)>,
+    pub rng: ChaCha8Rng,
+}
+
+impl PgCore {
+    /// Validates the spaces, then initialises from `ChaCha8Rng(seed)`: the mean MLP, then V (layer by layer).
+    pub(crate) fn new(
+        learner: &'static str,
+        obs_dim: usize,
+        low: &[f64],
+        high: &[f64],
+        hidden: &[usize],
+        log_std_init: f64,
+        seed: u64,
+    ) -> Result<Self> {
+        let act_dim = low.len();
+        check_len("action space high", high, act_dim)?;
+        check_finite("action space low", low)?;
+        check_finite("action space high", high)?;
+        if act_dim == 0 || obs_dim == 0 || low.iter().zip(high).any(|(l, h)| l >= h) {
+            return Err(AgentError::InvalidConfig {
+                name: "spaces",
+                value: format!("obs_dim {obs_dim}, low {low:?}, high {high:?}"),
+                hint: "a policy-gradient learner needs obs_dim >= 1 and a bounded action box with \
+                       low < high in every component",
+            });
+        }
+        let dev = Device::Cpu;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let sizes = |i: usize, o: usize| {
+            let mut s = vec![i];
+            s.extend(hidden);
+            s.push(o);
+            s
+        };
+        let mean = Mlp::new(&sizes(obs_dim, act_dim), &mut rng, &dev)?;
+        let value = Mlp::new(&sizes(obs_dim, 1), &mut rng, &dev)?;
+        let log_std = Var::from_vec(vec![log_std_init as f32; act_dim], act_dim, &dev)?;
+        Ok(Self {
+            learner,
+            dev,
+            obs_dim,
+            act_dim,
+            scale: low.iter().zip(high).map(|(l, h)| 0.5 * (h - l)).collect(),
+            bias: low.iter().zip(high).map(|(l, h)| 0.5 * (h + l)).collect(),
+            mean,
+            log_std,
+            value,
+            obs: Vec::new(),
+            act: Vec::new(),
+            rewards: Vec::new(),
+            next_obs: Vec::new(),
+            terminated: Vec::new(),
+            truncated: Vec::new(),
+            last: None,
+            rng,
+        })
+    }
+
+    /// The policy's parameters: the mean MLP's, then log σ.
+    pub(crate) fn policy_vars(&self) -> Vec<Var> {
+        let mut v = self.mean.vars();
+        v.push(self.log_std.clone());
+        v
+    }
+
+    /// Transitions in the rollout.
+    pub(crate) fn len(&self) -> usize {
+        self.rewards.len()
+    }
+
+    /// Empties the rollout.
+    pub(crate) fn clear(&mut self) {
+        self.obs.clear();
+        self.act.clear();
+        self.rewards.clear();
+        self.next_obs.clear();
+        self.terminated.clear();
+        self.truncated.clear();
+    }
+
+    fn obs_tensor(&self, obs: &[f64]) -> Result<Tensor> {
+        check_len("observation", obs, self.obs_dim)?;
+        check_finite("observation", obs)?;
+        let v: Vec<f32> = obs.iter().map(|&x| x as f32).collect();
+        Ok(Tensor::from_vec(v, (1, self.obs_dim), &self.dev)?)
+    }
+
+    fn to_env(&self, a: &[f64]) -> Vec<f64> {
+        a.iter()
+            .zip(self.scale.iter().zip(&self.bias))
+            .map(|(&x, (s, b))| b + s * x.clamp(-1.0, 1.0))
+            .collect()
+    }
+
+    fn to_unit(&self, a: &[f64]) -> Vec<f64> {
+        a.iter()
+            .zip(self.scale.iter().zip(&self.bias))
+            .map(|(&x, (s, b))| ((x - b) / s).clamp(-1.0, 1.0))
+            .collect()
+    }
+
+    fn mean_of(&self, obs: &[f64]) -> Result<Vec<f64>> {
+        let x = self.obs_tensor(obs)?;
+        let mu = self.mean.forward(&x)?.flatten_all()?.to_vec1::<f32>()?;
+        Ok(mu.into_iter().map(f64::from).collect())
+    }
+
+    /// a ~ N(μ(s), σ²) in [−1, 1] units (kept, unclipped), returned clipped and in env units.
+    pub(crate) fn select_action(&mut self, obs: &[f64]) -> Result<Vec<f64>> {
+        let mu = self.mean_of(obs)?;
+        let std: Vec<f64> = self
+            .log_std
+            .as_tensor()
+            .to_vec1::<f32>()?
+            .into_iter()
+            .map(|l| f64::from(l).exp())
+            .collect();
+        let raw: Vec<f64> = mu
+            .iter()
+            .zip(&std)
+            .map(|(m, s)| m + s * self.rng.sample::<f64, _>(StandardNormal))
+            .collect();
+        let env = self.to_env(&raw);
+        self.last = Some((env.clone(), raw));
+        Ok(env)
+    }
+
+    /// clip(μ(s), −1, 1) in env units.
+    pub(crate) fn act_deterministic(&self, obs: &[f64]) -> Result<Vec<f64>> {
+        Ok(self.to_env(&self.mean_of(obs)?))
+    }
+
+    /// Appends a transition. The action kept is the unclipped sample of the last `select_action` when the
+    /// transition is not guided and that sample's env action is the transition's; otherwise (a teacher action)
+    /// the env action mapped into [−1, 1]^m.
+    pub(crate) fn observe(&mut self, t: &Transition) -> Result<()> {
+        check_len("transition observation", &t.obs, self.obs_dim)?;
+        check_len("transition next observation", &t.next_obs, self.obs_dim)?;
+        check_len("transition action", &t.action, self.act_dim)?;
+        check_finite("transition observation", &t.obs)?;
+        check_finite("transition next observation", &t.next_obs)?;
+        check_finite("transition action", &t.action)?;
+        check_finite("transition reward", &[t.reward])?;
+        let last = self.last.take();
+        let a = match last {
+            Some((env, raw)) if !t.guided && env == t.action => raw,
+            _ => self.to_unit(&t.action),
+        };
+        self.obs.extend(t.obs.iter().map(|&x| x as f32));
+        self.act.extend(a.iter().map(|&x| x as f32));
+        self.rewards.push(t.reward);
+        self.next_obs.extend(t.next_obs.iter().map(|&x| x as f32));
+        self.terminated.push(t.terminated);
+        self.truncated.push(t.truncated);
+        Ok(())
+    }
+
+    /// The rollout as tensors.
+    pub(crate) fn batch(&self) -> Result<RolloutBatch> {
+        let n = self.len();
+        Ok(RolloutBatch {
+            n,
+            obs: Tensor::from_slice(&self.obs, (n, self.obs_dim), &self.dev)?,
+            act: Tensor::from_slice(&self.act, (n, self.act_dim), &self.dev)?,
+            next_obs: Tensor::from_slice(&self.next_obs, (n, self.obs_dim), &self.dev)?,
+        })
+    }
+
+    /// V(s) for a batch, shape `[n]`.
+    pub(crate) fn v(&self, obs: &Tensor) -> Result<Tensor> {
+        Ok(self.value.forward(obs)?.squeeze(1)?)
+    }
+
+    /// GAE advantages (normalised to mean 0, std 1 over the rollout when `normalize`) and value targets, as
+    /// `[n]` tensors.
+    pub(crate) fn advantages(
+        &self,
+        b: &RolloutBatch,
+        gamma: f64,
+        lambda: f64,
+        normalize: bool,
+    ) -> Result<(Tensor, Tensor)> {
+        let host = |t: Tensor| -> Result<Vec<f64>> {
+            Ok(t.to_vec1::<f32>()?.into_iter().map(f64::from).collect())
+        };
+        let values = host(self.v(&b.obs)?)?;
+        let next_values = host(self.v(&b.next_obs)?)?;
+        let (mut adv, ret) = gae(
+            &self.rewards,
+            &values,
+            &next_values,
+            &self.terminated,
+            &self.truncated,
+            gamma,
+            lambda,
+        )
+        .map_err(|e| match e {
+            AgentError::NonFinite { .. } => AgentError::NonFiniteLoss {
+                learner: self.learner,
+                loss: "value",
+                value: values
+                    .iter()
+                    .chain(&next_values)
+                    .copied()
+                    .find(|v| !v.is_finite())
+                    .unwrap_or(f64::NAN),
+            },
+            e => e,
+        })?;
+        if normalize && b.n > 1 {
+            let (m, s) = crate::train::mean_std(&adv);
+            for a in &mut adv {
+                *a = (*a - m) / (s + 1e-8);
+            }
+        }
+        let t = |xs: Vec<f64>| -> Result<Tensor> {
+            let v: Vec<f32> = xs.into_iter().map(|x| x as f32).collect();
+            Ok(Tensor::from_vec(v, b.n, &self.dev)?)
+        };
+        Ok((t(adv)?, t(ret)?))
+    }
+
+    /// log π_θ(a|s) of a batch of [−1, 1] actions, shape `[n]`:
+    /// Σ_i [−½ ((a_i − μ_i)/σ_i)² − log σ_i − ½ log 2π].
+    pub(crate) fn log_prob(&self, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
+        let mu = self.mean.forward(obs)?;
+        let log_std = self.log_std.as_tensor();
+        let z = (act - mu)?.broadcast_div(&log_std.exp()?)?;
+        let half_log_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
+        Ok((z.sqr()? * -0.5)?
+            .broadcast_sub(log_std)?
+            .affine(1.0, -half_log_2pi)?
+            .sum(D::Minus1)?)
+    }
+
+    /// The policy's entropy Σ_i (½ + ½ log 2π + log σ_i) (a scalar; the same at every state).
+    pub(crate) fn entropy(&self) -> Result<Tensor> {
+        let c = 0.5 + 0.5 * (2.0 * std::f64::consts::PI).ln();
+        Ok(self
+            .log_std
+            .as_tensor()
+            .sum_all()?
+            .affine(1.0, c * self.act_dim as f64)?)
+    }
+
+    /// mean(V(s) − R)² over `obs`, `ret`.
+    pub(crate) fn value_loss(&self, obs: &Tensor, ret: &Tensor) -> Result<Tensor> {
+        Ok((self.v(obs)? - ret)?.sqr()?.mean_all()?)
+    }
+
+    /// The current log σ (a diagnostic).
+    pub(crate) fn log_std_values(&self) -> Result<Vec<f64>> {
+        Ok(self
+            .log_std
+            .as_tensor()
+            .to_vec1::<f32>()?
+            .into_iter()
+            .map(f64::from)
+            .collect())
+    }
+}

@@ -1,0 +1,266 @@
+//! Proximal policy optimisation with the clipped surrogate (Schulman et al. 2017), the second policy-based
+//! learner of Algorithm 1 (TAG-PPO).
+
+use candle_core::Tensor;
+use candle_nn::AdamW;
+use rand::seq::SliceRandom;
+use serde::{Deserialize, Serialize};
+
+use crate::agent::{Agent, LearnerKind, Losses, Transition};
+use crate::error::Result;
+use crate::offpolicy::finite_loss;
+use crate::policy_gradient::{Common, PgCore, adam, bad, step};
+
+/// PPO hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99, and the issue ε = 0.2 and λ = 0.95; the rest
+/// are our choices (`docs/agents.md`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PpoConfig {
+    /// Hidden widths of the policy mean and of V.
+    pub hidden: Vec<usize>,
+    /// Adam learning rate of the policy and of V (paper: 1e-3).
+    pub lr: f64,
+    /// Discount γ (paper: 0.99).
+    pub gamma: f64,
+    /// GAE λ (issue: 0.95).
+    pub gae_lambda: f64,
+    /// Clip range ε of the probability ratio (issue: 0.2).
+    pub clip_ratio: f64,
+    /// Transitions per update; set it to `TrainConfig::steps_per_epoch` (one update per epoch, Algorithm 1).
+    pub rollout_steps: usize,
+    /// Passes over the rollout per update.
+    pub update_epochs: usize,
+    /// Minibatch size of each pass (the last minibatch of a pass may be smaller).
+    pub minibatch_size: usize,
+    /// Weight of the entropy bonus in the policy loss (0: none).
+    pub entropy_coef: f64,
+    /// Initial value of the state-independent log σ (in [−1, 1] action units).
+    pub log_std_init: f64,
+    /// Normalise the advantages of a rollout to mean 0, std 1 (once per rollout, before the passes).
+    pub normalize_advantages: bool,
+    /// Global gradient-norm clip of each network's step; `None`: no clipping.
+    pub max_grad_norm: Option<f64>,
+    /// Seed of the network initialisation, the action noise and the minibatch shuffles.
+    pub seed: u64,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        Self {
+            hidden: vec![64, 64],
+            lr: 1e-3,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            clip_ratio: 0.2,
+            rollout_steps: 1000,
+            update_epochs: 10,
+            minibatch_size: 64,
+            entropy_coef: 0.0,
+            log_std_init: -0.5,
+            normalize_advantages: true,
+            max_grad_norm: Some(0.5),
+            seed: 0,
+        }
+    }
+}
+
+impl PpoConfig {
+    fn validate(&self) -> Result<()> {
+        Common {
+            hidden: &self.hidden,
+            lr: self.lr,
+            gamma: self.gamma,
+            gae_lambda: self.gae_lambda,
+            rollout_steps: self.rollout_steps,
+            max_grad_norm: self.max_grad_norm,
+            log_std_init: self.log_std_init,
+        }
+        .validate()?;
+        if !(self.clip_ratio.is_finite() && self.clip_ratio > 0.0 && self.clip_ratio < 1.0) {
+            return Err(bad(
+                "clip_ratio",
+                self.clip_ratio,
+                "the clip range epsilon must lie in (0, 1)",
+            ));
+        }
+        if self.update_epochs == 0 {
+            return Err(bad(
+                "update_epochs",
+                self.update_epochs,
+                "update_epochs must be >= 1",
+            ));
+        }
+        if self.minibatch_size == 0 {
+            return Err(bad(
+                "minibatch_size",
+                self.minibatch_size,
+                "minibatch_size must be >= 1",
+            ));
+        }
+        if !(self.entropy_coef.is_finite() && self.entropy_coef >= 0.0) {
+            return Err(bad(
+                "entropy_coef",
+                self.entropy_coef,
+                "the entropy coefficient must be finite and >= 0",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// PPO: the policy and V of [`crate::Vpg`], updated by `update_epochs` passes of shuffled minibatches over each
+/// full rollout. Policy loss −mean min(ρ Â, clip(ρ, 1 − ε, 1 + ε) Â) − c_H H(π_θ), with ρ = π_θ(a|s) / π_old(a|s)
+/// and π_old the policy at the start of the update (so a teacher action has ρ = 1 in the first minibatch, and
+/// no importance weight relative to the guided policy: eq. 22); value loss mean (V(s) − R)², one Adam step each
+/// per minibatch, each with its gradient norm clipped by `nn::clip_grad_norm` when `max_grad_norm` is set.
+pub struct Ppo {
+    cfg: PpoConfig,
+    core: PgCore,
+    opt_policy: AdamW,
+    opt_value: AdamW,
+}
+
+impl Ppo {
+    /// A fresh PPO learner for `obs_dim`-D observations and the action box [`low`, `high`].
+    pub fn new(obs_dim: usize, low: &[f64], high: &[f64], cfg: PpoConfig) -> Result<Self> {
+        cfg.validate()?;
+        let core = PgCore::new(
+            "PPO",
+            obs_dim,
+            low,
+            high,
+            &cfg.hidden,
+            cfg.log_std_init,
+            cfg.seed,
+        )?;
+        let opt_policy = adam(core.policy_vars(), cfg.lr)?;
+        let opt_value = adam(core.value.vars(), cfg.lr)?;
+        Ok(Self {
+            cfg,
+            core,
+            opt_policy,
+            opt_value,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &PpoConfig {
+        &self.cfg
+    }
+
+    /// Transitions waiting in the rollout.
+    pub fn rollout_len(&self) -> usize {
+        self.core.len()
+    }
+
+    /// The current log σ of the policy, per action component (in [−1, 1] units).
+    pub fn log_std(&self) -> Result<Vec<f64>> {
+        self.core.log_std_values()
+    }
+
+    /// One update (all passes) on the rollout held now, then clears it. An empty rollout takes no step and
+    /// gives no losses. Losses are means over the minibatches; `clip_frac` is the share of samples whose ratio
+    /// was outside [1 − ε, 1 + ε].
+    pub fn learn(&mut self) -> Result<Losses> {
+        let n = self.core.len();
+        if n == 0 {
+            return Ok(Vec::new());
+        }
+        let b = self.core.batch()?;
+        let (adv, ret) = self.core.advantages(
+            &b,
+            self.cfg.gamma,
+            self.cfg.gae_lambda,
+            self.cfg.normalize_advantages,
+        )?;
+        let old_logp = self.core.log_prob(&b.obs, &b.act)?.detach();
+        let pvars = self.core.policy_vars();
+        let vvars = self.core.value.vars();
+        let eps = self.cfg.clip_ratio;
+        let mut idx: Vec<u32> = (0..n as u32).collect();
+        let (mut sp, mut sv, mut sc, mut count) = (0.0, 0.0, 0.0, 0usize);
+        for _ in 0..self.cfg.update_epochs {
+            idx.shuffle(&mut self.core.rng);
+            for chunk in idx.chunks(self.cfg.minibatch_size) {
+                let ix = Tensor::from_slice(chunk, chunk.len(), &self.core.dev)?;
+                let obs = b.obs.index_select(&ix, 0)?;
+                let act = b.act.index_select(&ix, 0)?;
+                let a = adv.index_select(&ix, 0)?;
+                let r = ret.index_select(&ix, 0)?;
+                let old = old_logp.index_select(&ix, 0)?;
+                let ratio = (self.core.log_prob(&obs, &act)? - old)?.exp()?;
+                let clipped = ratio.clamp(1.0 - eps, 1.0 + eps)?;
+                let surr = (&ratio * &a)?.minimum(&(clipped * &a)?)?;
+                let mut policy_loss = surr.mean_all()?.neg()?;
+                if self.cfg.entropy_coef > 0.0 {
+                    let bonus = (self.core.entropy()? * self.cfg.entropy_coef)?;
+                    policy_loss = (policy_loss - bonus)?;
+                }
+                sp += finite_loss("PPO", "policy", &policy_loss)?;
+                let out = ratio
+                    .affine(1.0, -1.0)?
+                    .abs()?
+                    .gt(eps)?
+                    .to_dtype(candle_core::DType::F32)?
+                    .mean_all()?;
+                sc += f64::from(out.to_scalar::<f32>()?);
+                step(
+                    &mut self.opt_policy,
+                    &policy_loss,
+                    &pvars,
+                    self.cfg.max_grad_norm,
+                )?;
+                let value_loss = self.core.value_loss(&obs, &r)?;
+                sv += finite_loss("PPO", "value", &value_loss)?;
+                step(
+                    &mut self.opt_value,
+                    &value_loss,
+                    &vvars,
+                    self.cfg.max_grad_norm,
+                )?;
+                count += 1;
+            }
+        }
+        self.core.clear();
+        let c = count as f64;
+        let log_std = self.core.log_std_values()?;
+        Ok(vec![
+            ("policy", sp / c),
+            ("value", sv / c),
+            ("clip_frac", sc / c),
+            (
+                "log_std",
+                log_std.iter().sum::<f64>() / log_std.len() as f64,
+            ),
+        ])
+    }
+}
+
+impl Agent for Ppo {
+    fn name(&self) -> &'static str {
+        "PPO"
+    }
+
+    fn kind(&self) -> LearnerKind {
+        LearnerKind::PolicyBased
+    }
+
+    fn select_action(&mut self, obs: &[f64]) -> Result<Vec<f64>> {
+        self.core.select_action(obs)
+    }
+
+    fn act_deterministic(&self, obs: &[f64]) -> Result<Vec<f64>> {
+        self.core.act_deterministic(obs)
+    }
+
+    fn observe(&mut self, t: &Transition) -> Result<()> {
+        self.core.observe(t)
+    }
+
+    fn update(&mut self) -> Result<Option<Losses>> {
+        if self.core.len() < self.cfg.rollout_steps {
+            return Ok(None);
+        }
+        self.learn().map(Some)
+    }
+}
