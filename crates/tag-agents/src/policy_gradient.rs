@@ -111,7 +111,11 @@ pub(crate) fn bad(name: &'static str, value: impl ToString, hint: &'static str) 
 impl Common<'_> {
     pub(crate) fn validate(&self) -> Result<()> {
         if !(self.lr.is_finite() && self.lr > 0.0) {
-            return Err(bad("lr", self.lr, "the learning rate must be finite and > 0"));
+            return Err(bad(
+                "lr",
+                self.lr,
+                "the learning rate must be finite and > 0",
+            ));
         }
         if !(0.0..=1.0).contains(&self.gamma) {
             return Err(bad("gamma", self.gamma, "gamma must lie in [0, 1]"));
@@ -444,5 +448,70 @@ impl PgCore {
             .into_iter()
             .map(f64::from)
             .collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn transition(action: Vec<f64>, guided: bool) -> Transition {
+        Transition {
+            obs: vec![0.1, 0.2],
+            action,
+            reward: -0.5,
+            next_obs: vec![0.2, 0.3],
+            terminated: false,
+            truncated: false,
+            guided,
+        }
+    }
+
+    /// The rollout keeps the agent's unclipped sample for its own actions and the env action mapped into
+    /// [−1, 1]^m for a teacher's (eq. 22) or any other action.
+    #[test]
+    fn rollout_keeps_raw_sample_or_maps_the_env_action() {
+        let mut core = PgCore::new("VPG", 2, &[-2.0, 0.0], &[2.0, 4.0], &[8], 1.5, 3).unwrap();
+        let obs = [0.1, 0.2];
+        // σ = e^1.5 ≈ 4.5: some sample falls outside [−1, 1] within a few draws.
+        let (env, raw) = loop {
+            let env = core.select_action(&obs).unwrap();
+            let raw = core.last.clone().unwrap().1;
+            if raw.iter().any(|x| x.abs() > 1.0) {
+                break (env, raw);
+            }
+        };
+        assert!(env[0] >= -2.0 && env[0] <= 2.0 && env[1] >= 0.0 && env[1] <= 4.0);
+        core.observe(&transition(env.clone(), false)).unwrap();
+        let stored: Vec<f64> = core.act[0..2].iter().map(|&x| f64::from(x)).collect();
+        let want: Vec<f64> = raw.iter().map(|&x| f64::from(x as f32)).collect();
+        assert_eq!(stored, want);
+        // A teacher action: mapped, even if it equals the last sample's env action.
+        core.select_action(&obs).unwrap();
+        core.observe(&transition(vec![1.0, 4.0], true)).unwrap();
+        assert_eq!(&core.act[2..4], &[0.5, 1.0]);
+        // No pending sample (or a different action): mapped.
+        core.observe(&transition(vec![-2.0, 1.0], false)).unwrap();
+        assert_eq!(&core.act[4..6], &[-1.0, -0.5]);
+        assert_eq!(core.len(), 3);
+        core.clear();
+        assert_eq!(core.len(), 0);
+    }
+
+    /// log π of a diagonal Gaussian against the closed form.
+    #[test]
+    fn log_prob_matches_closed_form() {
+        let core = PgCore::new("PPO", 2, &[-1.0], &[1.0], &[4], -0.5, 0).unwrap();
+        let obs = Tensor::from_vec(vec![0.3f32, -0.7], (1, 2), &core.dev).unwrap();
+        let mu = core.mean.forward(&obs).unwrap().to_vec2::<f32>().unwrap()[0][0] as f64;
+        let a = 0.25f64;
+        let act = Tensor::from_vec(vec![a as f32], (1, 1), &core.dev).unwrap();
+        let lp = core.log_prob(&obs, &act).unwrap().to_vec1::<f32>().unwrap()[0] as f64;
+        let s = (-0.5f64).exp();
+        let want = -0.5 * ((a - mu) / s).powi(2) - s.ln() - 0.5 * (2.0 * std::f64::consts::PI).ln();
+        assert!((lp - want).abs() < 1e-5, "{lp} vs {want}");
+        let h = core.entropy().unwrap().to_scalar::<f32>().unwrap() as f64;
+        let want_h = 0.5 + 0.5 * (2.0 * std::f64::consts::PI).ln() + s.ln();
+        assert!((h - want_h).abs() < 1e-5);
     }
 }
