@@ -126,7 +126,7 @@ fn check_tag_run(rs: &[EpochRecord]) {
 
 /// Budget: 300 epochs of 200 steps (60 000 env steps, 300 policy steps), VPG 64-64, λ = 0.97, 80 critic
 /// steps per epoch, δ = 0.1. Threshold: the last evaluation (10 episodes) ≥ 80. Measured (seed 0): first ≥ 80 at
-/// epoch 201, ≥ 80 from epoch 216 on, 98 at the end; ≈ 55 s alone. See `docs/agents.md`.
+/// epoch 201, ≥ 80 from epoch 216 on, 98 at the end; ≈ 45 s alone. See `docs/agents.md`.
 #[test]
 fn tag_vpg_reaches_80_on_sparse_reach_10() {
     let rs = run(Learner::Vpg, 0, true, VPG_EPOCHS);
@@ -136,7 +136,7 @@ fn tag_vpg_reaches_80_on_sparse_reach_10() {
 
 /// Budget: 100 epochs of 200 steps (20 000 env steps), PPO 64-64, ε = 0.2, λ = 0.95, 10 passes of
 /// minibatches of 64, gradient norm ≤ 0.5, δ = 0.1. Threshold: the last evaluation ≥ 80. Measured (seed 0):
-/// first ≥ 80 at epoch 36, ≥ 80 from epoch 40 on, 98 at the end; ≈ 12 s. See `docs/agents.md`.
+/// first ≥ 80 at epoch 36, ≥ 80 from epoch 40 on, 98 at the end; ≈ 10 s. See `docs/agents.md`.
 #[test]
 fn tag_ppo_reaches_80_on_sparse_reach_10() {
     let rs = run(Learner::Ppo, 0, true, PPO_EPOCHS);
