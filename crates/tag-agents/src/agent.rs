@@ -1,6 +1,7 @@
 //! Small Acme-style learner traits.
 
-use crate::error::Result;
+use crate::checkpoint::AgentState;
+use crate::error::{AgentError, Result};
 
 /// One environment transition as the learner sees it (after reward shaping, eq. 24, when it applies).
 #[derive(Clone, Debug, PartialEq)]
@@ -48,4 +49,18 @@ pub trait Agent {
     /// Called after every env step; the learner decides whether to learn now. Returns the losses of the
     /// gradient steps taken, `None` when none was taken. A non-finite loss is an error.
     fn update(&mut self) -> Result<Option<Losses>>;
+    /// Everything needed to continue exactly from here (weights, optimiser moments, buffers, RNG, counters,
+    /// config), for [`crate::train_with_checkpoints`]. The default says the learner cannot be checkpointed.
+    fn save_state(&self) -> Result<AgentState> {
+        Err(AgentError::CheckpointUnsupported {
+            learner: self.name(),
+        })
+    }
+    /// Restores a state from [`Agent::save_state`] into a learner built with the same config.
+    fn load_state(&mut self, state: &AgentState) -> Result<()> {
+        let _ = state;
+        Err(AgentError::CheckpointUnsupported {
+            learner: self.name(),
+        })
+    }
 }

@@ -148,3 +148,70 @@ impl ReplayBuffer {
         Ok(out)
     }
 }
+
+impl ReplayBuffer {
+    /// The stored arrays as named 1-D tensors `{prefix}.obs` … (nothing when empty) and the ring position,
+    /// for a checkpoint.
+    pub(crate) fn save(
+        &self,
+        prefix: &str,
+        out: &mut Vec<(String, candle_core::Tensor)>,
+    ) -> Result<(usize, usize)> {
+        if self.len > 0 {
+            let dev = candle_core::Device::Cpu;
+            for (name, v) in [
+                ("obs", &self.obs),
+                ("action", &self.action),
+                ("reward", &self.reward),
+                ("next_obs", &self.next_obs),
+                ("terminated", &self.terminated),
+            ] {
+                out.push((
+                    format!("{prefix}.{name}"),
+                    candle_core::Tensor::from_slice(v, v.len(), &dev)?,
+                ));
+            }
+        }
+        Ok((self.len, self.next))
+    }
+
+    /// Restores what [`ReplayBuffer::save`] wrote.
+    pub(crate) fn load(
+        &mut self,
+        prefix: &str,
+        map: &crate::nn::TensorMap,
+        (len, next): (usize, usize),
+    ) -> Result<()> {
+        if len > self.capacity
+            || next >= self.capacity.max(1)
+            || (len < self.capacity && next != len)
+        {
+            return Err(AgentError::Checkpoint(format!(
+                "replay buffer position (len {len}, next {next}) does not fit capacity {}",
+                self.capacity
+            )));
+        }
+        let read = |name: &str, width: usize| -> Result<Vec<f32>> {
+            if len == 0 {
+                return Ok(Vec::new());
+            }
+            let v = map.get(&format!("{prefix}.{name}"))?.to_vec1::<f32>()?;
+            if v.len() != len * width {
+                return Err(AgentError::Checkpoint(format!(
+                    "replay {name} holds {} values, expected {} × {width}",
+                    v.len(),
+                    len
+                )));
+            }
+            Ok(v)
+        };
+        self.obs = read("obs", self.obs_dim)?;
+        self.action = read("action", self.act_dim)?;
+        self.reward = read("reward", 1)?;
+        self.next_obs = read("next_obs", self.obs_dim)?;
+        self.terminated = read("terminated", 1)?;
+        self.len = len;
+        self.next = next;
+        Ok(())
+    }
+}

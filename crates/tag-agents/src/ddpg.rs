@@ -2,15 +2,15 @@
 //! (Section IV-E, Algorithm 2).
 
 use candle_core::{Device, Tensor, Var};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{Agent, LearnerKind, Losses, Transition};
+use crate::checkpoint::AgentState;
 use crate::error::{AgentError, Result, check_finite, check_len};
-use crate::nn::{Mlp, clip_grad_norm};
+use crate::nn::{Adam, Mlp, clip_grad_norm};
 use crate::offpolicy::{OffPolicyMemory, finite_loss};
 
 /// DDPG hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; the rest are ours (`docs/agents.md`).
@@ -72,8 +72,8 @@ pub struct Ddpg {
     critic_target: Mlp,
     actor_vars: Vec<Var>,
     critic_vars: Vec<Var>,
-    opt_actor: AdamW,
-    opt_critic: AdamW,
+    opt_actor: Adam,
+    opt_critic: Adam,
     mem: OffPolicyMemory,
     rng: ChaCha8Rng,
 }
@@ -139,17 +139,10 @@ impl Ddpg {
         };
         let actor = Mlp::new(&sizes(obs_dim, act_dim), &mut rng, &dev)?;
         let critic = Mlp::new(&sizes(obs_dim + act_dim, 1), &mut rng, &dev)?;
-        let adam = ParamsAdamW {
-            lr: cfg.lr,
-            beta1: 0.9,
-            beta2: 0.999,
-            eps: 1e-8,
-            weight_decay: 0.0,
-        };
         let (actor_vars, critic_vars) = (actor.vars(), critic.vars());
         Ok(Self {
-            opt_actor: AdamW::new(actor_vars.clone(), adam.clone())?,
-            opt_critic: AdamW::new(critic_vars.clone(), adam)?,
+            opt_actor: Adam::new(actor_vars.clone(), cfg.lr)?,
+            opt_critic: Adam::new(critic_vars.clone(), cfg.lr)?,
             actor_target: actor.deep_clone()?,
             critic_target: critic.deep_clone()?,
             mem: OffPolicyMemory::new(obs_dim, low, high, cfg.buffer_capacity)?,
@@ -262,6 +255,39 @@ impl Agent for Ddpg {
 
     fn observe(&mut self, t: &Transition) -> Result<()> {
         self.mem.observe(t)
+    }
+
+    fn save_state(&self) -> Result<AgentState> {
+        let mut w = Vec::new();
+        self.actor.named_tensors("actor", &mut w);
+        self.critic.named_tensors("critic", &mut w);
+        self.actor_target.named_tensors("actor_target", &mut w);
+        self.critic_target.named_tensors("critic_target", &mut w);
+        let mut t = Vec::new();
+        self.opt_actor.named_moments("adam_actor", &mut t);
+        self.opt_critic.named_moments("adam_critic", &mut t);
+        let memory = self.mem.save(&mut t)?;
+        let meta = serde_json::json!({
+            "config": self.cfg,
+            "rng": self.rng,
+            "adam_steps": [self.opt_actor.steps(), self.opt_critic.steps()],
+            "memory": memory,
+        });
+        Ok(AgentState::new(w, t, meta))
+    }
+
+    fn load_state(&mut self, s: &AgentState) -> Result<()> {
+        s.check_config("DDPG", &self.cfg)?;
+        self.actor.load_named("actor", &s.weights)?;
+        self.critic.load_named("critic", &s.weights)?;
+        self.actor_target.load_named("actor_target", &s.weights)?;
+        self.critic_target.load_named("critic_target", &s.weights)?;
+        let [a, c]: [u64; 2] = s.meta_field("adam_steps")?;
+        self.opt_actor.load_moments("adam_actor", &s.tensors, a)?;
+        self.opt_critic.load_moments("adam_critic", &s.tensors, c)?;
+        self.mem.load(&s.tensors, &s.meta_field("memory")?)?;
+        self.rng = s.meta_field("rng")?;
+        Ok(())
     }
 
     fn update(&mut self) -> Result<Option<Losses>> {

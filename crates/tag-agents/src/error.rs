@@ -76,7 +76,25 @@ pub enum AgentError {
         /// The step limit.
         limit: usize,
     },
-    /// The record sink failed.
+    /// A checkpoint was malformed or does not fit the learner.
+    #[error("checkpoint: {0}")]
+    Checkpoint(String),
+    /// A learner that cannot be checkpointed was asked to.
+    #[error("{learner} does not support checkpoints; train without a checkpoint directory")]
+    CheckpointUnsupported {
+        /// The learner's name.
+        learner: &'static str,
+    },
+    /// A checkpoint file could not be read or written.
+    #[error("{path}: {source}; check that the directory exists and is writable")]
+    Io {
+        /// The path involved.
+        path: std::path::PathBuf,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A record sink failed.
     #[error("record sink failed: {0}")]
     Sink(String),
     /// A tensor operation failed (a shape bug or an allocation failure).

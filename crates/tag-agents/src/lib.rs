@@ -13,6 +13,9 @@
 //! * [`train`]: epochs of N env steps, an optional [`Guide`] (`tag_policy::GuidedPolicy`, eq. 16), reward
 //!   shaping (eq. 24) for value-based learners, deterministic evaluation after every epoch (κ for the T_r gate),
 //!   one [`EpochRecord`] per epoch to a [`RecordSink`];
+//! * [`train_with_checkpoints`]: the same loop, resumable: weights as safetensors, optimiser moments, replay
+//!   buffer, RNG states, loop position and the training env's snapshot beside them, written atomically
+//!   ([`CheckpointConfig`]); [`CsvSink`] writes records as CSV and drops rows past a checkpoint on resume;
 //! * [`nn`]: MLPs initialised from a seeded `ChaCha8Rng` (candle's CPU RNG cannot be seeded), Polyak averaging,
 //!   gradient-norm clipping.
 //!
@@ -20,6 +23,7 @@
 
 mod agent;
 mod buffer;
+mod checkpoint;
 mod ddpg;
 mod error;
 pub mod nn;
@@ -27,15 +31,20 @@ mod offpolicy;
 mod policy_gradient;
 mod ppo;
 mod sac;
+mod sink;
 mod train;
 mod vpg;
 
 pub use agent::{Agent, LearnerKind, Losses, Transition};
 pub use buffer::{Batch, ReplayBuffer};
+pub use checkpoint::{AgentState, CheckpointConfig, checkpoint_epochs};
 pub use ddpg::{Ddpg, DdpgConfig};
 pub use error::{AgentError, Result};
 pub use policy_gradient::gae;
 pub use ppo::{Ppo, PpoConfig};
 pub use sac::{Sac, SacConfig};
-pub use train::{EpochRecord, Guide, RecordSink, TrainConfig, evaluate, mean_std, train};
+pub use sink::{CSV_HEADER, CsvSink};
+pub use train::{
+    EpochRecord, Guide, RecordSink, TrainConfig, evaluate, mean_std, train, train_with_checkpoints,
+};
 pub use vpg::{Vpg, VpgConfig};

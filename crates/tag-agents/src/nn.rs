@@ -135,3 +135,141 @@ pub fn clip_grad_norm(grads: &mut GradStore, vars: &[Var], max_norm: f64) -> Res
     }
     Ok(norm)
 }
+
+/// Adam (Kingma & Ba 2015, PyTorch's default form without weight decay) whose moments can be saved and
+/// restored (candle's `AdamW` keeps them private, so a checkpoint could not resume it exactly):
+///
+/// m ← β₁ m + (1 − β₁) g, v ← β₂ v + (1 − β₂) g², θ ← θ − lr · m̂ / (√v̂ + ε) with m̂ = m / (1 − β₁ᵗ),
+/// v̂ = v / (1 − β₂ᵗ).
+#[derive(Debug)]
+pub struct Adam {
+    vars: Vec<Var>,
+    m: Vec<Tensor>,
+    v: Vec<Tensor>,
+    t: u64,
+    lr: f64,
+    beta1: f64,
+    beta2: f64,
+    eps: f64,
+}
+
+impl Adam {
+    /// Adam over `vars` with learning rate `lr`, β = (0.9, 0.999), ε = 1e-8 (PyTorch's defaults).
+    pub fn new(vars: Vec<Var>, lr: f64) -> Result<Self> {
+        if !(lr.is_finite() && lr > 0.0) {
+            return Err(AgentError::InvalidConfig {
+                name: "lr",
+                value: lr.to_string(),
+                hint: "the learning rate must be finite and > 0",
+            });
+        }
+        let m = vars
+            .iter()
+            .map(|v| Ok(v.as_tensor().zeros_like()?))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Self {
+            v: m.clone(),
+            m,
+            vars,
+            t: 0,
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+        })
+    }
+
+    /// One step from `grads` (a variable without a gradient is left alone, its moments too).
+    pub fn step(&mut self, grads: &GradStore) -> Result<()> {
+        self.t += 1;
+        let t = self.t as i32;
+        let c1 = 1.0 / (1.0 - self.beta1.powi(t));
+        let c2 = 1.0 / (1.0 - self.beta2.powi(t));
+        for ((var, m), v) in self.vars.iter().zip(&mut self.m).zip(&mut self.v) {
+            let Some(g) = grads.get(var.as_tensor()) else {
+                continue;
+            };
+            *m = ((&*m * self.beta1)? + (g * (1.0 - self.beta1))?)?;
+            *v = ((&*v * self.beta2)? + (g.sqr()? * (1.0 - self.beta2))?)?;
+            let denom = (v.affine(c2, 0.0)?.sqrt()? + self.eps)?;
+            let delta = (m.affine(c1 * self.lr, 0.0)? / denom)?;
+            var.set(&var.as_tensor().sub(&delta)?)?;
+        }
+        Ok(())
+    }
+
+    /// Steps taken.
+    pub fn steps(&self) -> u64 {
+        self.t
+    }
+
+    /// The moments as named tensors `{prefix}.m.{i}`, `{prefix}.v.{i}`, for a checkpoint.
+    pub fn named_moments(&self, prefix: &str, out: &mut Vec<(String, Tensor)>) {
+        for (i, (m, v)) in self.m.iter().zip(&self.v).enumerate() {
+            out.push((format!("{prefix}.m.{i}"), m.clone()));
+            out.push((format!("{prefix}.v.{i}"), v.clone()));
+        }
+    }
+
+    /// Restores moments saved by [`Adam::named_moments`] and the step count `t`.
+    pub fn load_moments(&mut self, prefix: &str, map: &TensorMap, t: u64) -> Result<()> {
+        for (i, (m, v)) in self.m.iter_mut().zip(&mut self.v).enumerate() {
+            *m = map.get_like(&format!("{prefix}.m.{i}"), m)?;
+            *v = map.get_like(&format!("{prefix}.v.{i}"), v)?;
+        }
+        self.t = t;
+        Ok(())
+    }
+}
+
+/// Named tensors read from a checkpoint, with shape-checked lookups.
+#[derive(Debug, Default)]
+pub struct TensorMap(pub std::collections::HashMap<String, Tensor>);
+
+impl TensorMap {
+    /// The tensor called `name`, which must have the shape of `like`.
+    pub fn get_like(&self, name: &str, like: &Tensor) -> Result<Tensor> {
+        let t = self.get(name)?;
+        if t.dims() != like.dims() || t.dtype() != like.dtype() {
+            return Err(AgentError::Checkpoint(format!(
+                "tensor {name} has shape {:?} ({:?}) but the learner expects {:?} ({:?}); the checkpoint \
+                 was written by a learner with other sizes",
+                t.dims(),
+                t.dtype(),
+                like.dims(),
+                like.dtype()
+            )));
+        }
+        Ok(t.clone())
+    }
+
+    /// The tensor called `name`.
+    pub fn get(&self, name: &str) -> Result<&Tensor> {
+        self.0.get(name).ok_or_else(|| {
+            AgentError::Checkpoint(format!(
+                "tensor {name} is missing; the checkpoint is incomplete or from another learner"
+            ))
+        })
+    }
+}
+
+impl Mlp {
+    /// The parameters as named tensors `{prefix}.{layer}.weight` / `.bias`.
+    pub fn named_tensors(&self, prefix: &str, out: &mut Vec<(String, Tensor)>) {
+        for (i, l) in self.layers.iter().enumerate() {
+            out.push((format!("{prefix}.{i}.weight"), l.weight.as_tensor().clone()));
+            out.push((format!("{prefix}.{i}.bias"), l.bias.as_tensor().clone()));
+        }
+    }
+
+    /// Sets the parameters from tensors saved by [`Mlp::named_tensors`] (shapes checked).
+    pub fn load_named(&self, prefix: &str, map: &TensorMap) -> Result<()> {
+        for (i, l) in self.layers.iter().enumerate() {
+            let w = map.get_like(&format!("{prefix}.{i}.weight"), l.weight.as_tensor())?;
+            let b = map.get_like(&format!("{prefix}.{i}.bias"), l.bias.as_tensor())?;
+            l.weight.set(&w)?;
+            l.bias.set(&b)?;
+        }
+        Ok(())
+    }
+}

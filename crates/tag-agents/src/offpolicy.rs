@@ -89,6 +89,34 @@ impl OffPolicyMemory {
     }
 }
 
+impl OffPolicyMemory {
+    /// The replay contents (tensors under `replay.*`) and the counters, for a checkpoint.
+    pub(crate) fn save(&self, out: &mut Vec<(String, Tensor)>) -> Result<serde_json::Value> {
+        let pos = self.buffer.save("replay", out)?;
+        Ok(serde_json::json!({ "observed": self.observed, "len": pos.0, "next": pos.1 }))
+    }
+
+    /// Restores what [`OffPolicyMemory::save`] wrote.
+    pub(crate) fn load(
+        &mut self,
+        map: &crate::nn::TensorMap,
+        meta: &serde_json::Value,
+    ) -> Result<()> {
+        let field = |k: &str| {
+            meta.get(k)
+                .and_then(serde_json::Value::as_u64)
+                .ok_or_else(|| {
+                    AgentError::Checkpoint(format!("replay metadata lacks the counter {k:?}"))
+                })
+        };
+        let (observed, len, next) = (field("observed")?, field("len")?, field("next")?);
+        self.buffer
+            .load("replay", map, (len as usize, next as usize))?;
+        self.observed = observed as usize;
+        Ok(())
+    }
+}
+
 /// The value of a scalar loss, or `NonFiniteLoss` naming the learner and the loss.
 pub(crate) fn finite_loss(learner: &'static str, loss: &'static str, t: &Tensor) -> Result<f64> {
     let v = t.to_scalar::<f32>()? as f64;

@@ -2,7 +2,6 @@
 //! learner that TAG wraps as TAG-SAC (Section IV-E, Algorithm 2).
 
 use candle_core::{D, Device, Tensor, Var};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -10,8 +9,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::agent::{Agent, LearnerKind, Losses, Transition};
 use crate::buffer::{Batch, ReplayBuffer};
+use crate::checkpoint::AgentState;
 use crate::error::{AgentError, Result, check_finite, check_len};
-use crate::nn::{Mlp, clip_grad_norm};
+use crate::nn::{Adam, Mlp, clip_grad_norm};
 use crate::offpolicy::{OffPolicyMemory, finite_loss};
 
 /// SAC hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; the rest are our choices
@@ -149,9 +149,9 @@ pub struct Sac {
     q1_target: Mlp,
     q2_target: Mlp,
     log_alpha: Var,
-    opt_actor: AdamW,
-    opt_critic: AdamW,
-    opt_alpha: AdamW,
+    opt_actor: Adam,
+    opt_critic: Adam,
+    opt_alpha: Adam,
     critic_vars: Vec<Var>,
     actor_vars: Vec<Var>,
     target_entropy: f64,
@@ -188,19 +188,12 @@ impl Sac {
         let q1_target = q1.deep_clone()?;
         let q2_target = q2.deep_clone()?;
         let log_alpha = Var::from_vec(vec![cfg.init_alpha.ln() as f32], 1, &dev)?;
-        let adam = ParamsAdamW {
-            lr: cfg.lr,
-            beta1: 0.9,
-            beta2: 0.999,
-            eps: 1e-8,
-            weight_decay: 0.0,
-        };
         let actor_vars = actor.vars();
         let mut critic_vars = q1.vars();
         critic_vars.extend(q2.vars());
-        let opt_actor = AdamW::new(actor_vars.clone(), adam.clone())?;
-        let opt_critic = AdamW::new(critic_vars.clone(), adam.clone())?;
-        let opt_alpha = AdamW::new(vec![log_alpha.clone()], adam)?;
+        let opt_actor = Adam::new(actor_vars.clone(), cfg.lr)?;
+        let opt_critic = Adam::new(critic_vars.clone(), cfg.lr)?;
+        let opt_alpha = Adam::new(vec![log_alpha.clone()], cfg.lr)?;
         let mem = OffPolicyMemory::new(obs_dim, low, high, cfg.buffer_capacity)?;
         Ok(Self {
             target_entropy: cfg.target_entropy.unwrap_or(-(act_dim as f64)),
@@ -305,7 +298,7 @@ impl Sac {
         finite_loss("SAC", loss, t)
     }
 
-    fn step(opt: &mut AdamW, loss: &Tensor, vars: &[Var], clip: Option<f64>) -> Result<()> {
+    fn step(opt: &mut Adam, loss: &Tensor, vars: &[Var], clip: Option<f64>) -> Result<()> {
         let mut grads = loss.backward()?;
         if let Some(c) = clip {
             clip_grad_norm(&mut grads, vars, c)?;
@@ -409,6 +402,48 @@ impl Agent for Sac {
 
     fn observe(&mut self, t: &Transition) -> Result<()> {
         self.mem.observe(t)
+    }
+
+    fn save_state(&self) -> Result<AgentState> {
+        let mut w = Vec::new();
+        self.actor.named_tensors("actor", &mut w);
+        self.q1.named_tensors("q1", &mut w);
+        self.q2.named_tensors("q2", &mut w);
+        self.q1_target.named_tensors("q1_target", &mut w);
+        self.q2_target.named_tensors("q2_target", &mut w);
+        w.push(("log_alpha".into(), self.log_alpha.as_tensor().clone()));
+        let mut t = Vec::new();
+        self.opt_actor.named_moments("adam_actor", &mut t);
+        self.opt_critic.named_moments("adam_critic", &mut t);
+        self.opt_alpha.named_moments("adam_alpha", &mut t);
+        let memory = self.mem.save(&mut t)?;
+        let meta = serde_json::json!({
+            "config": self.cfg,
+            "rng": self.rng,
+            "adam_steps": [self.opt_actor.steps(), self.opt_critic.steps(), self.opt_alpha.steps()],
+            "memory": memory,
+        });
+        Ok(AgentState::new(w, t, meta))
+    }
+
+    fn load_state(&mut self, s: &AgentState) -> Result<()> {
+        s.check_config("SAC", &self.cfg)?;
+        self.actor.load_named("actor", &s.weights)?;
+        self.q1.load_named("q1", &s.weights)?;
+        self.q2.load_named("q2", &s.weights)?;
+        self.q1_target.load_named("q1_target", &s.weights)?;
+        self.q2_target.load_named("q2_target", &s.weights)?;
+        self.log_alpha.set(
+            &s.weights
+                .get_like("log_alpha", self.log_alpha.as_tensor())?,
+        )?;
+        let [a, c, t]: [u64; 3] = s.meta_field("adam_steps")?;
+        self.opt_actor.load_moments("adam_actor", &s.tensors, a)?;
+        self.opt_critic.load_moments("adam_critic", &s.tensors, c)?;
+        self.opt_alpha.load_moments("adam_alpha", &s.tensors, t)?;
+        self.mem.load(&s.tensors, &s.meta_field("memory")?)?;
+        self.rng = s.meta_field("rng")?;
+        Ok(())
     }
 
     fn update(&mut self) -> Result<Option<Losses>> {

@@ -2,11 +2,13 @@
 
 use std::time::Instant;
 
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tag_envs::Env;
 use tag_policy::{Decision, GuidedPolicy, GuidedStats, RewardShaping, Teacher};
 
 use crate::agent::{Agent, LearnerKind, Transition};
+use crate::checkpoint::{self, CheckpointConfig, LoopState};
 use crate::error::{AgentError, Result};
 
 /// The guided policy π_θ^h of eq. 16 as the loop sees it: object-safe, so the loop need not name the teacher.
@@ -20,6 +22,10 @@ pub trait Guide {
     ) -> Result<Decision>;
     /// The guided-decision counts since the last call.
     fn take_stats(&mut self) -> GuidedStats;
+    /// The state of the RNG that draws ξ (eq. 16), for checkpoints.
+    fn rng_state(&self) -> ChaCha8Rng;
+    /// Restores the ξ RNG from a checkpoint.
+    fn set_rng_state(&mut self, rng: ChaCha8Rng);
 }
 
 impl<T: Teacher> Guide for GuidedPolicy<T> {
@@ -33,6 +39,12 @@ impl<T: Teacher> Guide for GuidedPolicy<T> {
     }
     fn take_stats(&mut self) -> GuidedStats {
         GuidedPolicy::take_stats(self)
+    }
+    fn rng_state(&self) -> ChaCha8Rng {
+        self.rng().clone()
+    }
+    fn set_rng_state(&mut self, rng: ChaCha8Rng) {
+        self.set_rng(rng);
     }
 }
 
@@ -163,10 +175,61 @@ pub fn train<A, E, F>(
     agent: &mut A,
     env: &mut E,
     test_env: &mut F,
-    mut guide: Option<&mut dyn Guide>,
+    guide: Option<&mut dyn Guide>,
     cfg: &TrainConfig,
     sink: &mut dyn RecordSink,
 ) -> Result<()>
+where
+    A: Agent + ?Sized,
+    E: Env + ?Sized,
+    F: Env + ?Sized,
+{
+    run(agent, env, test_env, guide, cfg, sink, None).map(|_| ())
+}
+
+/// [`train`] with checkpoints in `ckpt.dir`: when the directory holds a checkpoint, the learner, the training
+/// env, the guide's RNG and the loop's position are restored from it and training continues with the next
+/// epoch; a checkpoint is written atomically after every `ckpt.every_epochs` epochs and after the last.
+/// Returns the epoch the run started from (0 for a fresh run). Records of epochs before it are not re-emitted
+/// (see [`CsvSink::resume`]).
+///
+/// A resumed run produces exactly the records an uninterrupted run with the same seeds would have, provided
+/// the test env's episodes are fixed by `reset(Some(seed))` (true of every env in `tag-envs`). The checkpoint
+/// must come from the same learner config and the same [`TrainConfig`] except `epochs`, which may grow.
+/// When a loss turns non-finite, the run stops with the error and the last checkpoint stays.
+pub fn train_with_checkpoints<A, E, F>(
+    agent: &mut A,
+    env: &mut E,
+    test_env: &mut F,
+    guide: Option<&mut dyn Guide>,
+    cfg: &TrainConfig,
+    sink: &mut dyn RecordSink,
+    ckpt: &CheckpointConfig,
+) -> Result<usize>
+where
+    A: Agent + ?Sized,
+    E: Env + ?Sized,
+    F: Env + ?Sized,
+{
+    if ckpt.every_epochs == 0 {
+        return Err(AgentError::InvalidConfig {
+            name: "checkpoint every_epochs",
+            value: "0".into(),
+            hint: "write a checkpoint every >= 1 epochs",
+        });
+    }
+    run(agent, env, test_env, guide, cfg, sink, Some(ckpt))
+}
+
+fn run<A, E, F>(
+    agent: &mut A,
+    env: &mut E,
+    test_env: &mut F,
+    mut guide: Option<&mut dyn Guide>,
+    cfg: &TrainConfig,
+    sink: &mut dyn RecordSink,
+    ckpt: Option<&CheckpointConfig>,
+) -> Result<usize>
 where
     A: Agent + ?Sized,
     E: Env + ?Sized,
@@ -186,14 +249,68 @@ where
         (LearnerKind::ValueBased, Some(_)) => cfg.shaping,
         _ => None,
     };
-    let mut kappa = f64::NEG_INFINITY;
-    let mut obs = env.reset(Some(cfg.train_seed))?;
-    let mut episode_return = 0.0;
-    let mut env_steps = 0usize;
+    let span = tracing::info_span!("train", learner = agent.name(), env = env.id());
+    let _entered = span.enter();
+    let resumed = match ckpt {
+        Some(c) => checkpoint::read(&c.dir)?,
+        None => None,
+    };
+    let (start_epoch, mut kappa, mut obs, mut episode_return, mut env_steps) = match resumed {
+        Some((m, state)) => {
+            if m.learner != agent.name() {
+                return Err(AgentError::Checkpoint(format!(
+                    "{} holds a {} checkpoint, not {}; use another directory",
+                    ckpt.map_or(String::new(), |c| c.dir.display().to_string()),
+                    m.learner,
+                    agent.name()
+                )));
+            }
+            let same = TrainConfig {
+                epochs: cfg.epochs,
+                ..m.train_config.clone()
+            };
+            if same != *cfg {
+                return Err(AgentError::Checkpoint(format!(
+                    "the checkpoint was written with train config {:?}, this run has {:?}; only `epochs` may \
+                     differ on resume",
+                    m.train_config, cfg
+                )));
+            }
+            agent.load_state(&state)?;
+            env.restore(&m.loop_state.env)?;
+            match (guide.as_deref_mut(), m.loop_state.guide_rng.clone()) {
+                (Some(g), Some(rng)) => g.set_rng_state(rng),
+                (None, None) => {}
+                (g, _) => {
+                    return Err(AgentError::Checkpoint(format!(
+                        "the checkpoint was written {} a guide but this run has {}; resume the same way",
+                        if g.is_some() { "without" } else { "with" },
+                        if g.is_some() { "one" } else { "none" },
+                    )));
+                }
+            }
+            tracing::info!(epochs_done = m.epochs_done, "resumed from checkpoint");
+            let l = m.loop_state;
+            (
+                m.epochs_done,
+                f64::from_bits(l.kappa_bits),
+                l.obs,
+                l.episode_return,
+                l.env_steps,
+            )
+        }
+        None => (
+            0,
+            f64::NEG_INFINITY,
+            env.reset(Some(cfg.train_seed))?,
+            0.0,
+            0usize,
+        ),
+    };
     if let Some(g) = guide.as_deref_mut() {
         g.take_stats();
     }
-    for epoch in 0..cfg.epochs {
+    for epoch in start_epoch..cfg.epochs {
         let in_epoch = |e: AgentError| AgentError::InEpoch {
             epoch,
             source: Box::new(e),
@@ -274,7 +391,30 @@ where
                 .collect(),
             wall_time_s: start.elapsed().as_secs_f64(),
         };
+        tracing::info!(
+            epoch,
+            env_steps,
+            eval_mean = record.eval_mean,
+            guided_ratio = record.guided_ratio,
+            wall_time_s = record.wall_time_s,
+            "epoch done"
+        );
         sink.record(&record).map_err(in_epoch)?;
+        if let Some(c) = ckpt
+            && ((epoch + 1) % c.every_epochs == 0 || epoch + 1 == cfg.epochs)
+        {
+            let state = agent.save_state().map_err(in_epoch)?;
+            let loop_state = LoopState {
+                env_steps,
+                obs: obs.clone(),
+                episode_return,
+                kappa_bits: kappa.to_bits(),
+                env: env.snapshot().map_err(|e| in_epoch(e.into()))?,
+                guide_rng: guide.as_deref().map(|g| g.rng_state()),
+            };
+            checkpoint::write(&c.dir, agent.name(), epoch + 1, &state, cfg, loop_state)
+                .map_err(in_epoch)?;
+        }
     }
-    Ok(())
+    Ok(start_epoch)
 }

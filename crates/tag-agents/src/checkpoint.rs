@@ -1,0 +1,226 @@
+//! Checkpoints: a learner's weights as safetensors, everything else (optimiser moments, replay buffer, RNG
+//! states, counters, configs, the training loop's position and the training env's state) beside them.
+//!
+//! Layout of a checkpoint directory after epoch k (0-based epochs, `k + 1` done):
+//!
+//! ```text
+//! checkpoint.json                  manifest: epochs done, learner, configs, loop state, agent metadata
+//! weights-<k+1>.safetensors        network parameters (and targets)
+//! state-<k+1>.safetensors          optimiser moments, replay buffer
+//! ```
+//!
+//! Every file is written to a temporary name and renamed; the manifest is renamed last, so a reader sees
+//! either the old checkpoint or the new one, never half of one. Files of older checkpoints are deleted after
+//! the manifest switched.
+
+use std::collections::HashMap;
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use candle_core::{Device, Tensor};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{AgentError, Result};
+use crate::nn::TensorMap;
+use crate::train::TrainConfig;
+
+/// What a learner saves to continue exactly where it stopped.
+#[derive(Debug, Default)]
+pub struct AgentState {
+    /// Network parameters (→ `weights-*.safetensors`).
+    pub weights: TensorMap,
+    /// Other tensors: optimiser moments, replay contents (→ `state-*.safetensors`).
+    pub tensors: TensorMap,
+    /// Everything else: config, RNG state, counters (→ the manifest).
+    pub meta: serde_json::Value,
+}
+
+impl AgentState {
+    /// A state from lists of named tensors.
+    pub fn new(
+        weights: Vec<(String, Tensor)>,
+        tensors: Vec<(String, Tensor)>,
+        meta: serde_json::Value,
+    ) -> Self {
+        Self {
+            weights: TensorMap(weights.into_iter().collect()),
+            tensors: TensorMap(tensors.into_iter().collect()),
+            meta,
+        }
+    }
+
+    /// The metadata field `key`, deserialised.
+    pub fn meta_field<T: serde::de::DeserializeOwned>(&self, key: &str) -> Result<T> {
+        let v = self.meta.get(key).ok_or_else(|| {
+            AgentError::Checkpoint(format!(
+                "agent metadata lacks {key:?}; the checkpoint is from another learner or version"
+            ))
+        })?;
+        T::deserialize(v)
+            .map_err(|e| AgentError::Checkpoint(format!("agent metadata {key:?}: {e}")))
+    }
+
+    /// Errors unless the saved config `meta["config"]` equals `cfg` (a resumed run must be the same run).
+    pub fn check_config<C: Serialize>(&self, learner: &str, cfg: &C) -> Result<()> {
+        let ours = serde_json::to_value(cfg)
+            .map_err(|e| AgentError::Checkpoint(format!("could not serialise the config: {e}")))?;
+        let saved: serde_json::Value = self.meta_field("config")?;
+        if saved != ours {
+            return Err(AgentError::Checkpoint(format!(
+                "the checkpoint was written by a {learner} with config {saved}, this one has {ours}; resume \
+                 with the same config or start in a fresh directory"
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Where the training loop keeps checkpoints and how often it writes one.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointConfig {
+    /// The directory (created when missing). A checkpoint found there is resumed.
+    pub dir: PathBuf,
+    /// Write after every `every_epochs` epochs (and after the last one); ≥ 1.
+    pub every_epochs: usize,
+}
+
+/// The training loop's position at an epoch boundary.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub(crate) struct LoopState {
+    pub(crate) env_steps: usize,
+    pub(crate) obs: Vec<f64>,
+    pub(crate) episode_return: f64,
+    /// κ as bits (it is −∞ before the first evaluation, which JSON cannot hold).
+    pub(crate) kappa_bits: u64,
+    pub(crate) env: serde_json::Value,
+    pub(crate) guide_rng: Option<ChaCha8Rng>,
+}
+
+/// The manifest `checkpoint.json`.
+#[derive(Debug, Serialize, Deserialize)]
+pub(crate) struct Manifest {
+    pub(crate) format: u32,
+    pub(crate) learner: String,
+    pub(crate) epochs_done: usize,
+    pub(crate) weights_file: String,
+    pub(crate) state_file: String,
+    pub(crate) train_config: TrainConfig,
+    pub(crate) loop_state: LoopState,
+    pub(crate) agent_meta: serde_json::Value,
+}
+
+const FORMAT: u32 = 1;
+const MANIFEST: &str = "checkpoint.json";
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> AgentError + '_ {
+    move |source| AgentError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn write_tensors(path: &Path, map: &TensorMap) -> Result<()> {
+    let tmp = path.with_extension("safetensors.tmp");
+    let owned: HashMap<&str, Tensor> = map.0.iter().map(|(k, v)| (k.as_str(), v.clone())).collect();
+    candle_core::safetensors::save(&owned, &tmp)?;
+    fs::File::open(&tmp)
+        .and_then(|f| f.sync_all())
+        .map_err(io(&tmp))?;
+    fs::rename(&tmp, path).map_err(io(path))
+}
+
+fn read_tensors(path: &Path) -> Result<TensorMap> {
+    if !path.exists() {
+        return Err(AgentError::Checkpoint(format!(
+            "{} is missing; the checkpoint directory is incomplete (delete it to start afresh)",
+            path.display()
+        )));
+    }
+    Ok(TensorMap(candle_core::safetensors::load(
+        path,
+        &Device::Cpu,
+    )?))
+}
+
+/// Writes a checkpoint atomically (see the module docs).
+pub(crate) fn write(
+    dir: &Path,
+    learner: &str,
+    epochs_done: usize,
+    state: &AgentState,
+    train_config: &TrainConfig,
+    loop_state: LoopState,
+) -> Result<()> {
+    fs::create_dir_all(dir).map_err(io(dir))?;
+    let weights_file = format!("weights-{epochs_done:06}.safetensors");
+    let state_file = format!("state-{epochs_done:06}.safetensors");
+    write_tensors(&dir.join(&weights_file), &state.weights)?;
+    write_tensors(&dir.join(&state_file), &state.tensors)?;
+    let manifest = Manifest {
+        format: FORMAT,
+        learner: learner.to_string(),
+        epochs_done,
+        weights_file: weights_file.clone(),
+        state_file: state_file.clone(),
+        train_config: train_config.clone(),
+        loop_state,
+        agent_meta: state.meta.clone(),
+    };
+    let text = serde_json::to_vec_pretty(&manifest)
+        .map_err(|e| AgentError::Checkpoint(format!("could not serialise the manifest: {e}")))?;
+    let tmp = dir.join("checkpoint.json.tmp");
+    let mut f = fs::File::create(&tmp).map_err(io(&tmp))?;
+    f.write_all(&text)
+        .and_then(|()| f.sync_all())
+        .map_err(io(&tmp))?;
+    let path = dir.join(MANIFEST);
+    fs::rename(&tmp, &path).map_err(io(&path))?;
+    // Older checkpoints' tensor files are no longer referenced.
+    for entry in fs::read_dir(dir).map_err(io(dir))? {
+        let entry = entry.map_err(io(dir))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let ours = name == weights_file || name == state_file;
+        if !ours
+            && name.ends_with(".safetensors")
+            && (name.starts_with("weights-") || name.starts_with("state-"))
+        {
+            fs::remove_file(entry.path()).map_err(io(&entry.path()))?;
+        }
+    }
+    Ok(())
+}
+
+/// Reads the checkpoint in `dir`, `None` when there is none.
+pub(crate) fn read(dir: &Path) -> Result<Option<(Manifest, AgentState)>> {
+    let path = dir.join(MANIFEST);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text = fs::read(&path).map_err(io(&path))?;
+    let m: Manifest = serde_json::from_slice(&text).map_err(|e| {
+        AgentError::Checkpoint(format!(
+            "{} is not a tag-agents checkpoint manifest ({e}); delete the directory to start afresh",
+            path.display()
+        ))
+    })?;
+    if m.format != FORMAT {
+        return Err(AgentError::Checkpoint(format!(
+            "{}: format {} but this build reads format {FORMAT}",
+            path.display(),
+            m.format
+        )));
+    }
+    let state = AgentState {
+        weights: read_tensors(&dir.join(&m.weights_file))?,
+        tensors: read_tensors(&dir.join(&m.state_file))?,
+        meta: m.agent_meta.clone(),
+    };
+    Ok(Some((m, state)))
+}
+
+/// How many epochs the checkpoint in `dir` has done, `None` when there is none.
+pub fn checkpoint_epochs(dir: &Path) -> Result<Option<usize>> {
+    Ok(read(dir)?.map(|(m, _)| m.epochs_done))
+}

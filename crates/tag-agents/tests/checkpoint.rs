@@ -1,0 +1,314 @@
+//! Checkpoints: a run stopped after epoch k and resumed gives exactly the records of an uninterrupted run;
+//! checkpoint files are replaced atomically; bad checkpoints are errors.
+
+use std::path::{Path, PathBuf};
+
+use tag_agents::{
+    Agent, AgentError, CheckpointConfig, CsvSink, Ddpg, DdpgConfig, EpochRecord, Guide, RecordSink,
+    Sac, SacConfig, TrainConfig, checkpoint_epochs, train, train_with_checkpoints,
+};
+use tag_envs::Demonstrations;
+use tag_policy::{GpTeacher, GpTeacherConfig, GuidedParams, GuidedPolicy, RewardShaping};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("tag-agents-ckpt-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn guide(seed: u64) -> GuidedPolicy<GpTeacher> {
+    let demos =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/demos/sparse-reach-L10.jsonl");
+    let demos = Demonstrations::load(&demos).unwrap();
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let teacher = one
+        .install(|| GpTeacher::fit(&demos, &GpTeacherConfig::default()))
+        .unwrap();
+    GuidedPolicy::new(
+        teacher,
+        &GuidedParams::paper_sparse_reach(0.1),
+        vec![-1.0; 2],
+        vec![1.0; 2],
+        seed,
+    )
+    .unwrap()
+}
+
+fn sac() -> Sac {
+    let cfg = SacConfig {
+        hidden: vec![32, 32],
+        batch_size: 32,
+        warmup_steps: 50,
+        seed: 3,
+        ..SacConfig::default()
+    };
+    Sac::new(4, &[-1.0; 2], &[1.0; 2], cfg).unwrap()
+}
+
+fn ddpg() -> Ddpg {
+    let cfg = DdpgConfig {
+        hidden: vec![32, 32],
+        batch_size: 32,
+        warmup_steps: 50,
+        seed: 4,
+        ..DdpgConfig::default()
+    };
+    Ddpg::new(4, &[-1.0; 2], &[1.0; 2], cfg).unwrap()
+}
+
+fn cfg(epochs: usize) -> TrainConfig {
+    TrainConfig {
+        epochs,
+        steps_per_epoch: 150,
+        eval_episodes: 3,
+        train_seed: 11,
+        shaping: Some(RewardShaping { c: 1.0 }),
+        ..TrainConfig::default()
+    }
+}
+
+/// Everything of a record but its wall time, as bits.
+fn key(rs: &[EpochRecord]) -> Vec<Vec<u64>> {
+    rs.iter()
+        .map(|r| {
+            let mut k = vec![r.epoch as u64, r.env_steps as u64, r.guided_ratio.to_bits()];
+            k.extend(r.eval_returns.iter().map(|x| x.to_bits()));
+            k.push(u64::MAX);
+            k.extend(r.train_returns.iter().map(|x| x.to_bits()));
+            k.push(u64::MAX);
+            k.extend(r.losses.iter().map(|(_, v)| v.to_bits()));
+            k
+        })
+        .collect()
+}
+
+/// Runs `make()` for `total` epochs straight, then for `stop` epochs with checkpoints and, from fresh
+/// objects, resumed to `total`; returns (uninterrupted, first part + resumed part).
+fn straight_and_resumed<A: Agent>(
+    make: &dyn Fn() -> A,
+    guided: bool,
+    stop: usize,
+    total: usize,
+    every: usize,
+    dir: &Path,
+) -> (Vec<EpochRecord>, Vec<EpochRecord>) {
+    let go = |epochs: usize, ckpt: Option<&CheckpointConfig>, out: &mut Vec<EpochRecord>| {
+        let mut agent = make();
+        let mut env = tag_envs::sparse_reach(10).unwrap();
+        let mut test_env = tag_envs::sparse_reach(10).unwrap();
+        let mut g = guide(5);
+        let gd: Option<&mut dyn Guide> = if guided { Some(&mut g) } else { None };
+        match ckpt {
+            Some(c) => train_with_checkpoints(
+                &mut agent,
+                &mut env,
+                &mut test_env,
+                gd,
+                &cfg(epochs),
+                out,
+                c,
+            )
+            .unwrap(),
+            None => {
+                train(&mut agent, &mut env, &mut test_env, gd, &cfg(epochs), out).unwrap();
+                0
+            }
+        }
+    };
+    let mut straight = Vec::new();
+    go(total, None, &mut straight);
+    let c = CheckpointConfig {
+        dir: dir.to_path_buf(),
+        every_epochs: every,
+    };
+    let mut parts = Vec::new();
+    assert_eq!(go(stop, Some(&c), &mut parts), 0);
+    assert_eq!(checkpoint_epochs(dir).unwrap(), Some(stop));
+    assert_eq!(go(total, Some(&c), &mut parts), stop);
+    (straight, parts)
+}
+
+#[test]
+fn tag_sac_resumed_run_equals_uninterrupted_run() {
+    let dir = tmp("sac");
+    let (a, b) = straight_and_resumed(&sac, true, 3, 6, 1, &dir);
+    assert_eq!(b.len(), 6);
+    assert_eq!(key(&a), key(&b));
+    assert!(a.iter().any(|r| r.guided_ratio > 0.0), "the guide was used");
+    assert!(
+        a[2].losses.iter().any(|(n, _)| n == "critic"),
+        "SAC learned before the stop"
+    );
+    // One checkpoint on disk, no temporary files left.
+    let mut names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "checkpoint.json",
+            "state-000006.safetensors",
+            "weights-000006.safetensors"
+        ]
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn ddpg_resumed_run_equals_uninterrupted_run_without_guide() {
+    let dir = tmp("ddpg");
+    // every 2 epochs, stopped after 3: the last epoch of a run always writes one.
+    let (a, b) = straight_and_resumed(&ddpg, false, 3, 5, 2, &dir);
+    assert_eq!(key(&a), key(&b));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn resuming_with_another_config_or_guide_is_an_error() {
+    let dir = tmp("mismatch");
+    let c = CheckpointConfig {
+        dir: dir.clone(),
+        every_epochs: 1,
+    };
+    let mut env = tag_envs::sparse_reach(10).unwrap();
+    let mut test_env = tag_envs::sparse_reach(10).unwrap();
+    let mut recs = Vec::new();
+    train_with_checkpoints(
+        &mut sac(),
+        &mut env,
+        &mut test_env,
+        None,
+        &cfg(1),
+        &mut recs,
+        &c,
+    )
+    .unwrap();
+    // Another learner config.
+    let other = Sac::new(
+        4,
+        &[-1.0; 2],
+        &[1.0; 2],
+        SacConfig {
+            hidden: vec![32, 32],
+            batch_size: 32,
+            warmup_steps: 50,
+            seed: 99,
+            ..SacConfig::default()
+        },
+    )
+    .unwrap();
+    let err = train_with_checkpoints(
+        &mut { other },
+        &mut env,
+        &mut test_env,
+        None,
+        &cfg(2),
+        &mut recs,
+        &c,
+    )
+    .unwrap_err();
+    assert!(matches!(err, AgentError::Checkpoint(_)), "{err}");
+    // Another learner.
+    let err = train_with_checkpoints(
+        &mut ddpg(),
+        &mut env,
+        &mut test_env,
+        None,
+        &cfg(2),
+        &mut recs,
+        &c,
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("SAC checkpoint"), "{err}");
+    // With a guide where there was none.
+    let mut g = guide(0);
+    let err = train_with_checkpoints(
+        &mut sac(),
+        &mut env,
+        &mut test_env,
+        Some(&mut g),
+        &cfg(2),
+        &mut recs,
+        &c,
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("guide"), "{err}");
+    // Another train config (not only epochs).
+    let err = train_with_checkpoints(
+        &mut sac(),
+        &mut env,
+        &mut test_env,
+        None,
+        &TrainConfig {
+            steps_per_epoch: 10,
+            ..cfg(2)
+        },
+        &mut recs,
+        &c,
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("train config"), "{err}");
+    // A corrupt manifest.
+    std::fs::write(dir.join("checkpoint.json"), b"{ not json").unwrap();
+    let err = train_with_checkpoints(
+        &mut sac(),
+        &mut env,
+        &mut test_env,
+        None,
+        &cfg(2),
+        &mut recs,
+        &c,
+    )
+    .unwrap_err();
+    assert!(matches!(err, AgentError::Checkpoint(_)), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn csv_sink_writes_rows_and_drops_rows_past_a_checkpoint_on_resume() {
+    let dir = tmp("csv");
+    let path = dir.join("records.csv");
+    let rec = |epoch: usize| EpochRecord {
+        epoch,
+        env_steps: 10 * (epoch + 1),
+        eval_returns: vec![1.5, -2.0],
+        eval_mean: -0.25,
+        eval_std: 1.75,
+        train_returns: vec![3.0],
+        guided_ratio: 0.5,
+        losses: vec![("critic".into(), 0.125)],
+        wall_time_s: 0.01,
+    };
+    let mut s = CsvSink::create(&path).unwrap();
+    for e in 0..4 {
+        s.record(&rec(e)).unwrap();
+    }
+    drop(s);
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert_eq!(text.lines().count(), 5);
+    assert!(
+        text.lines()
+            .nth(1)
+            .unwrap()
+            .starts_with("0,10,-0.25,1.75,1.5;-2,1,3,0.5,")
+    );
+    assert!(text.lines().nth(1).unwrap().ends_with(",critic=0.125"));
+    let mut s = CsvSink::resume(&path, 2).unwrap();
+    s.record(&rec(2)).unwrap();
+    drop(s);
+    let epochs: Vec<String> = std::fs::read_to_string(&path)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().to_string())
+        .collect();
+    assert_eq!(epochs, ["0", "1", "2"]);
+    std::fs::write(&path, "not,a,header\n").unwrap();
+    assert!(CsvSink::resume(&path, 1).is_err());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
