@@ -8,14 +8,13 @@
 //! their log-probability is evaluated under π_θ, without importance weights.
 
 use candle_core::{D, Device, Tensor, Var};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 use crate::agent::Transition;
 use crate::error::{AgentError, Result, check_finite, check_len};
-use crate::nn::{Mlp, clip_grad_norm};
+use crate::nn::{Adam, Mlp, clip_grad_norm};
 
 /// Generalised advantage estimation (Schulman et al. 2016) over one rollout in time order.
 ///
@@ -64,23 +63,14 @@ pub fn gae(
     Ok((adv, ret))
 }
 
-/// Adam (AdamW with weight decay 0), β = (0.9, 0.999), ε = 1e-8: the one place the policy-gradient learners
-/// build optimisers.
-pub(crate) fn adam(vars: Vec<Var>, lr: f64) -> Result<AdamW> {
-    Ok(AdamW::new(
-        vars,
-        ParamsAdamW {
-            lr,
-            beta1: 0.9,
-            beta2: 0.999,
-            eps: 1e-8,
-            weight_decay: 0.0,
-        },
-    )?)
+/// Adam ([`crate::nn::Adam`]: β = (0.9, 0.999), ε = 1e-8, moments saveable for checkpoints): the one place
+/// the policy-gradient learners build optimisers.
+pub(crate) fn adam(vars: Vec<Var>, lr: f64) -> Result<Adam> {
+    Adam::new(vars, lr)
 }
 
 /// One optimiser step on `loss`, with the global gradient norm of `vars` clipped to `clip` when set.
-pub(crate) fn step(opt: &mut AdamW, loss: &Tensor, vars: &[Var], clip: Option<f64>) -> Result<()> {
+pub(crate) fn step(opt: &mut Adam, loss: &Tensor, vars: &[Var], clip: Option<f64>) -> Result<()> {
     let mut grads = loss.backward()?;
     if let Some(c) = clip {
         clip_grad_norm(&mut grads, vars, c)?;
@@ -245,6 +235,56 @@ impl PgCore {
             last: None,
             rng,
         })
+    }
+
+    /// Weights (`mean.*`, `log_std`, `value.*`) and metadata (rollout, last sample, RNG) for a checkpoint.
+    pub(crate) fn save(&self, w: &mut Vec<(String, Tensor)>) -> serde_json::Value {
+        self.mean.named_tensors("mean", w);
+        w.push(("log_std".into(), self.log_std.as_tensor().clone()));
+        self.value.named_tensors("value", w);
+        serde_json::json!({
+            "rng": self.rng,
+            "last": self.last,
+            "rollout": {
+                "obs": self.obs, "act": self.act, "rewards": self.rewards, "next_obs": self.next_obs,
+                "terminated": self.terminated, "truncated": self.truncated,
+            },
+        })
+    }
+
+    /// Restores what [`PgCore::save`] wrote.
+    pub(crate) fn load(&mut self, s: &crate::checkpoint::AgentState) -> Result<()> {
+        self.mean.load_named("mean", &s.weights)?;
+        self.log_std
+            .set(&s.weights.get_like("log_std", self.log_std.as_tensor())?)?;
+        self.value.load_named("value", &s.weights)?;
+        #[derive(serde::Deserialize)]
+        struct Rollout {
+            obs: Vec<f32>,
+            act: Vec<f32>,
+            rewards: Vec<f64>,
+            next_obs: Vec<f32>,
+            terminated: Vec<bool>,
+            truncated: Vec<bool>,
+        }
+        let r: Rollout = s.meta_field("rollout")?;
+        let n = r.rewards.len();
+        if r.obs.len() != n * self.obs_dim
+            || r.next_obs.len() != n * self.obs_dim
+            || r.act.len() != n * self.act_dim
+            || r.terminated.len() != n
+            || r.truncated.len() != n
+        {
+            return Err(AgentError::Checkpoint(format!(
+                "{}: the saved rollout's arrays do not fit {n} transitions of obs_dim {} and act_dim {}",
+                self.learner, self.obs_dim, self.act_dim
+            )));
+        }
+        (self.obs, self.act, self.rewards) = (r.obs, r.act, r.rewards);
+        (self.next_obs, self.terminated, self.truncated) = (r.next_obs, r.terminated, r.truncated);
+        self.last = s.meta_field("last")?;
+        self.rng = s.meta_field("rng")?;
+        Ok(())
     }
 
     /// The policy's parameters: the mean MLP's, then log σ.

@@ -2,12 +2,13 @@
 //! learner of Algorithm 1 (TAG-PPO).
 
 use candle_core::Tensor;
-use candle_nn::AdamW;
 use rand::seq::SliceRandom;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{Agent, LearnerKind, Losses, Transition};
+use crate::checkpoint::AgentState;
 use crate::error::Result;
+use crate::nn::Adam;
 use crate::offpolicy::finite_loss;
 use crate::policy_gradient::{Common, PgCore, adam, bad, step};
 
@@ -116,8 +117,8 @@ impl PpoConfig {
 pub struct Ppo {
     cfg: PpoConfig,
     core: PgCore,
-    opt_policy: AdamW,
-    opt_value: AdamW,
+    opt_policy: Adam,
+    opt_value: Adam,
 }
 
 impl Ppo {
@@ -255,6 +256,28 @@ impl Agent for Ppo {
 
     fn observe(&mut self, t: &Transition) -> Result<()> {
         self.core.observe(t)
+    }
+
+    fn save_state(&self) -> Result<AgentState> {
+        let mut w = Vec::new();
+        let mut core = self.core.save(&mut w);
+        let mut t = Vec::new();
+        self.opt_policy.named_moments("adam_policy", &mut t);
+        self.opt_value.named_moments("adam_value", &mut t);
+        core["config"] = serde_json::to_value(&self.cfg).map_err(|e| {
+            crate::AgentError::Checkpoint(format!("could not serialise the PPO config: {e}"))
+        })?;
+        core["adam_steps"] = serde_json::json!([self.opt_policy.steps(), self.opt_value.steps()]);
+        Ok(AgentState::new(w, t, core))
+    }
+
+    fn load_state(&mut self, s: &AgentState) -> Result<()> {
+        s.check_config("PPO", &self.cfg)?;
+        self.core.load(s)?;
+        let [p, v]: [u64; 2] = s.meta_field("adam_steps")?;
+        self.opt_policy.load_moments("adam_policy", &s.tensors, p)?;
+        self.opt_value.load_moments("adam_value", &s.tensors, v)?;
+        Ok(())
     }
 
     fn update(&mut self) -> Result<Option<Losses>> {

@@ -4,8 +4,9 @@
 use std::path::{Path, PathBuf};
 
 use tag_agents::{
-    Agent, AgentError, CheckpointConfig, CsvSink, Ddpg, DdpgConfig, EpochRecord, Guide, RecordSink,
-    Sac, SacConfig, TrainConfig, checkpoint_epochs, train, train_with_checkpoints,
+    Agent, AgentError, CheckpointConfig, CsvSink, Ddpg, DdpgConfig, EpochRecord, Guide, Ppo,
+    PpoConfig, RecordSink, Sac, SacConfig, TrainConfig, Vpg, VpgConfig, checkpoint_epochs, train,
+    train_with_checkpoints,
 };
 use tag_envs::Demonstrations;
 use tag_policy::{GpTeacher, GpTeacherConfig, GuidedParams, GuidedPolicy, RewardShaping};
@@ -164,6 +165,39 @@ fn ddpg_resumed_run_equals_uninterrupted_run_without_guide() {
     let dir = tmp("ddpg");
     // every 2 epochs, stopped after 3: the last epoch of a run always writes one.
     let (a, b) = straight_and_resumed(&ddpg, false, 3, 5, 2, &dir);
+    assert_eq!(key(&a), key(&b));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn tag_vpg_and_tag_ppo_resumed_runs_equal_uninterrupted_runs() {
+    let vpg = || {
+        let cfg = VpgConfig {
+            hidden: vec![16, 16],
+            rollout_steps: 150,
+            critic_steps: 5,
+            seed: 6,
+            ..VpgConfig::default()
+        };
+        Vpg::new(4, &[-1.0; 2], &[1.0; 2], cfg).unwrap()
+    };
+    let dir = tmp("vpg");
+    let (a, b) = straight_and_resumed(&vpg, true, 2, 4, 1, &dir);
+    assert_eq!(key(&a), key(&b));
+    std::fs::remove_dir_all(&dir).unwrap();
+    // A rollout of 100 steps in epochs of 150: the checkpoint holds a half-full rollout.
+    let ppo = || {
+        let cfg = PpoConfig {
+            hidden: vec![16, 16],
+            rollout_steps: 100,
+            update_epochs: 2,
+            seed: 7,
+            ..PpoConfig::default()
+        };
+        Ppo::new(4, &[-1.0; 2], &[1.0; 2], cfg).unwrap()
+    };
+    let dir = tmp("ppo");
+    let (a, b) = straight_and_resumed(&ppo, true, 3, 5, 1, &dir);
     assert_eq!(key(&a), key(&b));
     std::fs::remove_dir_all(&dir).unwrap();
 }
