@@ -2,6 +2,7 @@
 
 mod demos;
 mod guidelines;
+mod reproduce;
 mod setup;
 
 use std::process::{Command, ExitCode};
@@ -29,6 +30,21 @@ enum Cmd {
         /// Preset: smoke, ci, quick or paper.
         #[arg(long, default_value = "quick")]
         preset: String,
+        /// Cells run in parallel (default: the number of cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Replaces the preset's number of seeds.
+        #[arg(long)]
+        seeds: Option<u32>,
+        /// Output directory (default: results/<preset>/).
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+        /// Compare the finals with data/expected/<preset>.toml; exit non-zero on a regression.
+        #[arg(long)]
+        check: bool,
+        /// Write data/expected/<preset>.toml from this run (bands from the seed spread).
+        #[arg(long)]
+        write_expected: bool,
     },
     /// Fetch what the optional features need (MuJoCo's library and model files) under `target/`.
     Setup,
@@ -107,13 +123,23 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Cmd::ReproduceTable { table, preset } => {
-            println!(
-                "reproduce-table (table {table}, preset {preset}): not yet available; \
-                 the experiment runner arrives with the tag-bench issue."
-            );
-            Ok(())
-        }
+        Cmd::ReproduceTable {
+            table,
+            preset,
+            jobs,
+            seeds,
+            out,
+            check,
+            write_expected,
+        } => reproduce::run(reproduce::Args {
+            table,
+            preset,
+            jobs,
+            seeds,
+            out,
+            check,
+            write_expected,
+        }),
         Cmd::Setup => setup::run(),
         Cmd::GuidelineDatasetSize {
             size,

@@ -1,1 +1,28 @@
-//! `tag-bench`: a skeleton. See `docs/design.md` for what this crate will own; it is filled by a later issue.
+//! # tag-bench
+//!
+//! The paper's experiments as data, run locally, reported beside the paper's numbers:
+//!
+//! * [`paper`]: the published Tables I–IV (`data/paper/table-N.toml`) and the paper's claims about them;
+//! * [`spec`]: experiment specs (`data/experiments/table-N.toml`) with presets `smoke`, `ci`, `quick`, `paper`;
+//! * [`grid`]: a spec × preset expands into cells (algorithm × env × seed), each with a stable id (SHA-256
+//!   of its canonical config);
+//! * [`runner`]: a local worker pool, one thread per cell, finished cells skipped on a rerun;
+//! * [`report`]: Markdown tables "ours (paper)", claims, the combined README; [`plot`]: Figs. 5 and 6;
+//! * [`check`]: the CI regression of the `ci` preset against `data/expected/ci.toml`.
+//!
+//! `cargo xtask reproduce-table` is the command line; `docs/reproduction.md` the budgets and findings.
+
+pub mod check;
+mod error;
+pub mod grid;
+pub mod paper;
+pub mod plot;
+pub mod report;
+pub mod runner;
+pub mod spec;
+
+pub use error::{BenchError, Result};
+pub use grid::{Cell, CellConfig, GridOverrides, expand};
+pub use paper::{Claim, ClaimOutcome, PaperTable};
+pub use runner::{CellOutcome, CellStatus, CellSummary, RunOptions, run_grid};
+pub use spec::{ExperimentSpec, Learner, Method};

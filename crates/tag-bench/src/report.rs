@@ -1,0 +1,468 @@
+//! Tables beside the paper's, the paper's claims checked on a run, the combined README, and
+//! [`reproduce`]: spec → grid → runner → tables, figures, README.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{BenchError, Result, write_atomic};
+use crate::grid::{GridOverrides, expand};
+use crate::paper::{Claim, ClaimOutcome, PaperTable, check_claim};
+use crate::runner::{CellOutcome, CellStatus, RunOptions, run_grid};
+use crate::spec::{ExperimentSpec, Method};
+
+/// The tables this build knows: 1–3 have specs, 4 only the paper's numbers.
+pub const TABLES: [u32; 4] = [1, 2, 3, 4];
+
+/// One (algorithm, size) over its seeds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Aggregate {
+    /// Seeds with a result.
+    pub seeds: usize,
+    /// Mean over seeds of the final return (last epoch's mean test return).
+    pub mean: f64,
+    /// Sample std of the seeds' final returns (0 for one seed).
+    pub seed_std: f64,
+    /// Population std of every last-epoch test episode, pooled over seeds (what the tables print after ±).
+    pub pooled_std: f64,
+    /// The seeds' final returns.
+    pub finals: Vec<f64>,
+    /// Wall seconds, summed over seeds.
+    pub wall_time_s: f64,
+}
+
+/// Averages the finished cells' finals per (algorithm id, size).
+pub fn aggregate(outcomes: &[CellOutcome]) -> BTreeMap<(String, u32), Aggregate> {
+    let mut by: BTreeMap<(String, u32), Vec<&crate::runner::CellSummary>> = BTreeMap::new();
+    for o in outcomes {
+        if let Some(s) = o.status.summary() {
+            by.entry((o.cell.config.algorithm.clone(), o.cell.config.size))
+                .or_default()
+                .push(s);
+        }
+    }
+    by.into_iter()
+        .map(|(k, ss)| {
+            let finals: Vec<f64> = ss.iter().map(|s| s.final_return).collect();
+            let n = finals.len() as f64;
+            let mean = finals.iter().sum::<f64>() / n;
+            let seed_std = if finals.len() > 1 {
+                (finals.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+            } else {
+                0.0
+            };
+            let pooled: Vec<f64> = ss.iter().flat_map(|s| s.final_returns.clone()).collect();
+            let (_, pooled_std) = tag_agents::mean_std(&pooled);
+            (
+                k,
+                Aggregate {
+                    seeds: finals.len(),
+                    mean,
+                    seed_std,
+                    pooled_std,
+                    finals,
+                    wall_time_s: ss.iter().map(|s| s.wall_time_s).sum(),
+                },
+            )
+        })
+        .collect()
+}
+
+/// The size L of a paper row's env id `sparse-reach-L` (`None` for other envs).
+pub fn row_size(env: &str) -> Option<u32> {
+    env.strip_prefix("sparse-reach-")?.parse().ok()
+}
+
+/// A claim of the paper and what became of it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ClaimResult {
+    /// The table.
+    pub table: u32,
+    /// The claim.
+    pub claim: Claim,
+    /// On our numbers.
+    pub ours: ClaimOutcome,
+    /// On the paper's own numbers (a sanity check of the transcription).
+    pub paper: ClaimOutcome,
+}
+
+/// One table of a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TableReport {
+    /// The table number.
+    pub table: u32,
+    /// The Markdown.
+    pub markdown: String,
+    /// The claims.
+    pub claims: Vec<ClaimResult>,
+    /// Per (algorithm, size): our aggregate.
+    pub values: Vec<((String, u32), Aggregate)>,
+}
+
+fn roman(n: u32) -> &'static str {
+    match n {
+        1 => "I",
+        2 => "II",
+        3 => "III",
+        4 => "IV",
+        _ => "?",
+    }
+}
+
+/// Renders a paper table with our numbers (`outcomes`: the cells of this table's grid; empty when the table
+/// has no spec yet) and checks its claims.
+pub fn table_report(
+    paper: &PaperTable,
+    outcomes: &[CellOutcome],
+    preset: &str,
+    git_commit: &str,
+    no_spec_reason: Option<&str>,
+) -> TableReport {
+    let aggs = aggregate(outcomes);
+    let status_of = |alg: &str, size: Option<u32>| -> Option<String> {
+        let size = size?;
+        let mine: Vec<&CellOutcome> = outcomes
+            .iter()
+            .filter(|o| o.cell.config.algorithm == alg && o.cell.config.size == size)
+            .collect();
+        if mine.is_empty() {
+            return Some("not in this preset".into());
+        }
+        mine.iter().find_map(|o| match &o.status {
+            CellStatus::Unavailable(r) => Some(format!("not available: {r}")),
+            CellStatus::Failed(e) => Some(format!("failed: {e}")),
+            _ => None,
+        })
+    };
+    let value = |alg: &str, label: &str| -> Option<f64> {
+        let r = paper.rows.iter().find(|r| r.label == label)?;
+        aggs.get(&(alg.to_string(), row_size(&r.env)?))
+            .map(|a| a.mean)
+    };
+    let paper_value = |alg: &str, label: &str| paper.value(alg, label).map(|(m, _)| m);
+
+    let mut md = String::new();
+    let _ = writeln!(md, "# Table {} — {}\n", roman(paper.table), paper.title);
+    let seeds = aggs.values().map(|a| a.seeds).max().unwrap_or(0);
+    let _ = writeln!(
+        md,
+        "Preset `{preset}`, up to {seeds} seed(s) per cell, commit `{git_commit}`. Each cell: **ours** mean ± std \
+         (paper mean ± std). Ours: the mean test return of the last epoch (10 episodes unless the preset says \
+         otherwise), averaged over seeds; ± is the std of all last-epoch test episodes pooled over seeds. \
+         ⚠ marks our mean outside the paper's mean ± std; n/a: not run (reason below the table).\n"
+    );
+    if let Some(r) = no_spec_reason {
+        let _ = writeln!(md, "**Not reproduced yet:** {r}\n");
+    }
+    let _ = write!(md, "| {} |", paper.row_header);
+    for c in &paper.columns {
+        let _ = write!(md, " {} |", c.name);
+    }
+    let _ = writeln!(md);
+    let _ = writeln!(md, "|---|{}", "---|".repeat(paper.columns.len()));
+    let mut reasons: BTreeMap<String, String> = BTreeMap::new();
+    for (ri, r) in paper.rows.iter().enumerate() {
+        let _ = write!(md, "| {} |", r.label);
+        for (ci, c) in paper.columns.iter().enumerate() {
+            let (pm, ps) = (r.mean[ci], r.std[ci]);
+            let ours = row_size(&r.env).and_then(|l| aggs.get(&(c.algorithm.clone(), l)));
+            match ours {
+                Some(a) => {
+                    let mark = if (a.mean - pm).abs() > ps { " ⚠" } else { "" };
+                    let _ = write!(
+                        md,
+                        " **{:.2} ± {:.2}**{mark} ({pm:.2} ± {ps:.2}) |",
+                        a.mean, a.pooled_std
+                    );
+                }
+                None => {
+                    let why = status_of(&c.algorithm, row_size(&r.env))
+                        .or_else(|| no_spec_reason.map(str::to_string))
+                        .unwrap_or_else(|| "not run".into());
+                    reasons.entry(c.name.clone()).or_insert(why);
+                    let _ = write!(md, " n/a ({pm:.2} ± {ps:.2}) |");
+                }
+            }
+            let _ = ri;
+        }
+        let _ = writeln!(md);
+    }
+    if !reasons.is_empty() {
+        let _ = writeln!(md);
+        for (name, why) in &reasons {
+            let _ = writeln!(md, "- n/a {name}: {why}");
+        }
+    }
+    let mut claims = Vec::new();
+    let _ = writeln!(md, "\n## The paper's claims on this run\n");
+    for c in &paper.claims {
+        let ours = check_claim(paper, c, &value);
+        let on_paper = check_claim(paper, c, &paper_value);
+        let (tag, detail) = match &ours {
+            ClaimOutcome::Held(d) => ("held", d),
+            ClaimOutcome::Failed(d) => ("**did not hold**", d),
+            ClaimOutcome::NotAvailable(d) => ("not available", d),
+        };
+        let _ = writeln!(md, "- {} — {tag} ({detail})", c.text);
+        claims.push(ClaimResult {
+            table: paper.table,
+            claim: c.clone(),
+            ours,
+            paper: on_paper,
+        });
+    }
+    TableReport {
+        table: paper.table,
+        markdown: md,
+        claims,
+        values: aggs.into_iter().collect(),
+    }
+}
+
+/// What [`reproduce`] should do.
+#[derive(Clone, Debug)]
+pub struct ReproduceOptions {
+    /// The workspace root (`data/` lives here).
+    pub root: PathBuf,
+    /// The output directory (default `results/<preset>/`).
+    pub out: PathBuf,
+    /// The tables, from 1 … 4.
+    pub tables: Vec<u32>,
+    /// The preset name.
+    pub preset: String,
+    /// Worker threads.
+    pub jobs: usize,
+    /// Replaces the preset's number of seeds.
+    pub seeds: Option<u32>,
+    /// Draw progress bars.
+    pub progress: bool,
+}
+
+/// Everything a run produced.
+#[derive(Clone, Debug)]
+pub struct ReproduceReport {
+    /// Every distinct cell and how it ended.
+    pub outcomes: Vec<CellOutcome>,
+    /// One per table asked for.
+    pub tables: Vec<TableReport>,
+    /// The PNGs written.
+    pub figures: Vec<PathBuf>,
+    /// The combined README.
+    pub readme: PathBuf,
+}
+
+/// The machine-readable result of a run (`results.json`), what `--check` and `data/expected/ci.toml` use.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunResults {
+    /// The preset.
+    pub preset: String,
+    /// The commit.
+    pub git_commit: String,
+    /// Per table: (algorithm, size) → aggregate.
+    pub tables: Vec<TableReport>,
+}
+
+/// Runs the tables' grids at a preset and writes tables, figures, `results.json` and `README.md` under
+/// `opts.out`.
+pub fn reproduce(opts: &ReproduceOptions) -> Result<ReproduceReport> {
+    let git_commit = crate::runner::git_commit(&opts.root);
+    let over = GridOverrides { seeds: opts.seeds };
+    let mut specs: Vec<(u32, Option<ExperimentSpec>)> = Vec::new();
+    let mut all_cells = Vec::new();
+    for &t in &opts.tables {
+        if !TABLES.contains(&t) {
+            return Err(BenchError::Invalid {
+                file: "--table".into(),
+                message: format!("table {t}: the paper has tables 1, 2, 3, 4"),
+            });
+        }
+        let path = opts.root.join(format!("data/experiments/table-{t}.toml"));
+        if path.exists() {
+            let spec = ExperimentSpec::load(&path)?;
+            all_cells.extend(expand(&spec, &opts.preset, &over)?);
+            specs.push((t, Some(spec)));
+        } else {
+            specs.push((t, None));
+        }
+    }
+    std::fs::create_dir_all(&opts.out).map_err(crate::error::io_err(&opts.out))?;
+    let outcomes = run_grid(
+        &all_cells,
+        &RunOptions {
+            root: opts.root.clone(),
+            out: opts.out.clone(),
+            jobs: opts.jobs,
+            progress: opts.progress,
+            git_commit: git_commit.clone(),
+        },
+    )?;
+    let by_id: BTreeMap<&str, &CellOutcome> =
+        outcomes.iter().map(|o| (o.cell.id.as_str(), o)).collect();
+    let mut tables = Vec::new();
+    let mut per_table: BTreeMap<u32, Vec<CellOutcome>> = BTreeMap::new();
+    for (t, spec) in &specs {
+        let paper = PaperTable::load_table(&opts.root, *t)?;
+        let mine: Vec<CellOutcome> = match spec {
+            Some(s) => expand(s, &opts.preset, &over)?
+                .iter()
+                .filter_map(|c| by_id.get(c.id.as_str()).map(|o| (*o).clone()))
+                .collect(),
+            None => Vec::new(),
+        };
+        let reason = spec.is_none().then_some(
+            "no experiment spec for this table yet (delayed MuJoCo needs the MuJoCo experts and the \
+             learning-from-demonstration baselines, later issues)",
+        );
+        let rep = table_report(&paper, &mine, &opts.preset, &git_commit, reason);
+        write_atomic(
+            &opts.out.join(format!("table-{t}.md")),
+            rep.markdown.as_bytes(),
+        )?;
+        per_table.insert(*t, mine);
+        tables.push(rep);
+    }
+    let mut figures = Vec::new();
+    if let Some(cells) = per_table.get(&1) {
+        let p = opts.out.join("fig-5.png");
+        crate::plot::fig5(&p, cells, &opts.out)?;
+        figures.push(p);
+    }
+    if let Some(cells) = per_table.get(&2) {
+        let p = opts.out.join("fig-6.png");
+        crate::plot::fig6(&p, cells, &opts.out)?;
+        figures.push(p);
+    }
+    let results = RunResults {
+        preset: opts.preset.clone(),
+        git_commit: git_commit.clone(),
+        tables: tables.clone(),
+    };
+    let json = serde_json::to_string_pretty(&results).map_err(|source| BenchError::Json {
+        what: "results.json".into(),
+        source,
+    })?;
+    write_atomic(&opts.out.join("results.json"), json.as_bytes())?;
+    let readme = opts.out.join("README.md");
+    write_atomic(
+        &readme,
+        render_readme(opts, &git_commit, &outcomes, &tables, &figures).as_bytes(),
+    )?;
+    Ok(ReproduceReport {
+        outcomes,
+        tables,
+        figures,
+        readme,
+    })
+}
+
+fn render_readme(
+    opts: &ReproduceOptions,
+    git_commit: &str,
+    outcomes: &[CellOutcome],
+    tables: &[TableReport],
+    figures: &[PathBuf],
+) -> String {
+    let mut md = String::new();
+    let _ = writeln!(md, "# TAG reproduction: preset `{}`\n", opts.preset);
+    let _ = writeln!(
+        md,
+        "Made by `cargo xtask reproduce-table --preset {}` at commit `{git_commit}`. Tables: ours beside the \
+         paper's; figures: learning curves (mean over seeds, smoothed with a window of 3). Per-cell records: \
+         `cells/<id>/records.csv` (one row per epoch), `records.jsonl`, `summary.json`. Log: `run.log`. \
+         Budgets and findings: `docs/reproduction.md`.\n",
+        opts.preset
+    );
+    for t in tables {
+        let _ = writeln!(md, "- [Table {}](table-{}.md)", roman(t.table), t.table);
+    }
+    for f in figures {
+        if let Some(name) = f.file_name().and_then(|n| n.to_str()) {
+            let _ = writeln!(md, "- [{name}]({name})");
+        }
+    }
+    let _ = writeln!(md);
+    for f in figures {
+        if let Some(name) = f.file_name().and_then(|n| n.to_str()) {
+            let _ = writeln!(md, "![{name}]({name})\n");
+        }
+    }
+    for t in tables {
+        // Demote the table's headings by one level.
+        for line in t.markdown.lines() {
+            if line.starts_with('#') {
+                let _ = writeln!(md, "#{line}");
+            } else {
+                let _ = writeln!(md, "{line}");
+            }
+        }
+        let _ = writeln!(md);
+    }
+    let _ = writeln!(md, "## Cells\n");
+    let _ = writeln!(
+        md,
+        "| cell | id | status | final return | guided ratio | wall s | records |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|");
+    for o in outcomes {
+        let (status, fin, guided, wall) = match &o.status {
+            CellStatus::Ran(s) => (
+                "ran",
+                format!("{:.2}", s.final_return),
+                format!("{:.3}", s.guided_ratio),
+                format!("{:.1}", s.wall_time_s),
+            ),
+            CellStatus::Cached(s) => (
+                "earlier run",
+                format!("{:.2}", s.final_return),
+                format!("{:.3}", s.guided_ratio),
+                format!("{:.1}", s.wall_time_s),
+            ),
+            CellStatus::Unavailable(_) => ("not available", "".into(), "".into(), "".into()),
+            CellStatus::Failed(_) => ("failed", "".into(), "".into(), "".into()),
+        };
+        let link = if o.status.summary().is_some() {
+            format!(
+                "[csv](cells/{0}/records.csv), [summary](cells/{0}/summary.json)",
+                o.cell.id
+            )
+        } else {
+            match &o.status {
+                CellStatus::Unavailable(r) | CellStatus::Failed(r) => r.replace('|', "/"),
+                _ => String::new(),
+            }
+        };
+        let _ = writeln!(
+            md,
+            "| {} | `{}` | {status} | {fin} | {guided} | {wall} | {link} |",
+            o.cell.label(),
+            o.cell.id
+        );
+    }
+    md
+}
+
+/// The method names of a set of cells, for messages.
+pub fn unavailable_summary(outcomes: &[CellOutcome]) -> Vec<String> {
+    let mut m: BTreeMap<String, String> = BTreeMap::new();
+    for o in outcomes {
+        if let CellStatus::Unavailable(r) = &o.status {
+            let name = Method::parse(&o.cell.config.algorithm)
+                .map(|m| m.name())
+                .unwrap_or_else(|_| o.cell.config.algorithm.clone());
+            m.entry(name).or_insert_with(|| r.clone());
+        }
+    }
+    m.into_iter().map(|(k, v)| format!("{k}: {v}")).collect()
+}
+
+/// Loads `results.json` of a run directory.
+pub fn load_results(out: &Path) -> Result<RunResults> {
+    let p = out.join("results.json");
+    let text = crate::error::read_to_string(&p)?;
+    serde_json::from_str(&text).map_err(|source| BenchError::Json {
+        what: p.display().to_string(),
+        source,
+    })
+}

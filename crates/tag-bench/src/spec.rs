@@ -1,0 +1,401 @@
+//! Experiment specs (`data/experiments/table-N.toml`): algorithms, envs, seeds, budgets, TAG parameters,
+//! network sizes, per preset.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{BenchError, Result, read_toml};
+
+/// A base learner.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Learner {
+    /// Vanilla policy gradient.
+    Vpg,
+    /// Proximal policy optimisation.
+    Ppo,
+    /// Deep deterministic policy gradient.
+    Ddpg,
+    /// Soft actor-critic.
+    Sac,
+}
+
+impl Learner {
+    /// Every learner, in the paper's order (Table I, Fig. 5 rows).
+    pub const ALL: [Learner; 4] = [Learner::Vpg, Learner::Ppo, Learner::Ddpg, Learner::Sac];
+
+    /// The id used in specs: `vpg`, `ppo`, `ddpg`, `sac`.
+    pub fn id(self) -> &'static str {
+        match self {
+            Learner::Vpg => "vpg",
+            Learner::Ppo => "ppo",
+            Learner::Ddpg => "ddpg",
+            Learner::Sac => "sac",
+        }
+    }
+
+    /// As the paper prints it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Learner::Vpg => "VPG",
+            Learner::Ppo => "PPO",
+            Learner::Ddpg => "DDPG",
+            Learner::Sac => "SAC",
+        }
+    }
+
+    fn parse(s: &str) -> Option<Self> {
+        Learner::ALL.into_iter().find(|l| l.id() == s)
+    }
+}
+
+/// What a cell runs: a learner alone, with TAG, with the Euclidean teacher (TAE), the teacher alone, or a
+/// learning-from-demonstration baseline.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "method", content = "learner")]
+pub enum Method {
+    /// The learner alone (`sac`).
+    Plain(Learner),
+    /// The learner inside TAG with the GP teacher (`tag-sac`).
+    Tag(Learner),
+    /// The learner inside the gated Euclidean-teacher mechanism of eq. 25 (`tae-sac`).
+    Tae(Learner),
+    /// The GP teacher alone, its mean action as the policy (`gp`, Table III).
+    TeacherOnly,
+    /// SAC from demonstrations (`sacfd`, Table II).
+    SacFd,
+    /// GAIL with a SAC generator (`gail-sac`, Table II).
+    GailSac,
+    /// VAIL with a SAC generator (`vail-sac`, Table II).
+    VailSac,
+}
+
+impl Method {
+    /// Parses an algorithm id.
+    pub fn parse(s: &str) -> Result<Self> {
+        let unknown = || BenchError::UnknownAlgorithm(s.to_string());
+        Ok(match s {
+            "gp" => Method::TeacherOnly,
+            "sacfd" => Method::SacFd,
+            "gail-sac" => Method::GailSac,
+            "vail-sac" => Method::VailSac,
+            _ => {
+                if let Some(l) = s.strip_prefix("tag-") {
+                    Method::Tag(Learner::parse(l).ok_or_else(unknown)?)
+                } else if let Some(l) = s.strip_prefix("tae-") {
+                    Method::Tae(Learner::parse(l).ok_or_else(unknown)?)
+                } else {
+                    Method::Plain(Learner::parse(s).ok_or_else(unknown)?)
+                }
+            }
+        })
+    }
+
+    /// The algorithm id (the inverse of [`Method::parse`]).
+    pub fn id(self) -> String {
+        match self {
+            Method::Plain(l) => l.id().to_string(),
+            Method::Tag(l) => format!("tag-{}", l.id()),
+            Method::Tae(l) => format!("tae-{}", l.id()),
+            Method::TeacherOnly => "gp".into(),
+            Method::SacFd => "sacfd".into(),
+            Method::GailSac => "gail-sac".into(),
+            Method::VailSac => "vail-sac".into(),
+        }
+    }
+
+    /// As the paper prints it.
+    pub fn name(self) -> String {
+        match self {
+            Method::Plain(l) => l.name().to_string(),
+            Method::Tag(l) => format!("TAG-{}", l.name()),
+            Method::Tae(l) => format!("TAE-{}", l.name()),
+            Method::TeacherOnly => "GP".into(),
+            Method::SacFd => "SACfD".into(),
+            Method::GailSac => "GAIL with SAC".into(),
+            Method::VailSac => "VAIL with SAC".into(),
+        }
+    }
+
+    /// The learner trained, if any.
+    pub fn learner(self) -> Option<Learner> {
+        match self {
+            Method::Plain(l) | Method::Tag(l) | Method::Tae(l) => Some(l),
+            Method::TeacherOnly => None,
+            Method::SacFd | Method::GailSac | Method::VailSac => Some(Learner::Sac),
+        }
+    }
+
+    /// The teacher it uses, if any.
+    pub fn teacher(self) -> Option<TeacherKind> {
+        match self {
+            Method::Tag(_) | Method::TeacherOnly => Some(TeacherKind::Gp),
+            Method::Tae(_) => Some(TeacherKind::Euclidean),
+            _ => None,
+        }
+    }
+
+    /// `Ok` when this build can run it; otherwise why not.
+    pub fn availability(self) -> std::result::Result<(), String> {
+        match self {
+            Method::SacFd | Method::GailSac | Method::VailSac => Err(
+                "the learning-from-demonstration baselines of Table II come in a later issue"
+                    .into(),
+            ),
+            Method::Plain(l) | Method::Tag(l) | Method::Tae(l) => {
+                crate::runner::learner_available(l)
+            }
+            Method::TeacherOnly => Ok(()),
+        }
+    }
+}
+
+/// Which teacher a method uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TeacherKind {
+    /// The GP teacher (eqs. 13–14).
+    Gp,
+    /// The Euclidean teacher (eq. 25).
+    Euclidean,
+}
+
+/// TAG parameters (Section V-A-2 and our choices, `docs/agents.md`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TagSpec {
+    /// β (paper: 0.5).
+    pub beta: f64,
+    /// T_gp (paper: 0.04 on sparse-reach).
+    pub t_gp: f64,
+    /// T_r (paper: 80 on sparse-reach).
+    pub t_r: f64,
+    /// δ of eq. 15 (ours: 0.1).
+    pub delta: f64,
+    /// c of eq. 24 for value-based learners (ours: 1).
+    pub shaping_c: f64,
+    /// T_eu of eq. 25 for TAE, in normalised state units.
+    pub t_eu: f64,
+    /// Demonstrations per size, relative to the workspace root; `{size}` is replaced by L.
+    pub demos: String,
+}
+
+/// Network sizes shared by every learner of a table (Section V-A-3: the same hidden layers).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetworkSpec {
+    /// Hidden widths.
+    pub hidden: Vec<usize>,
+    /// Adam learning rate (paper: 1e-3).
+    pub lr: f64,
+    /// Discount γ (paper: 0.99).
+    pub gamma: f64,
+}
+
+/// One preset: seeds and budgets.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PresetSpec {
+    /// What it is for.
+    #[serde(default)]
+    pub description: String,
+    /// Number of seeds (seeds `first_seed`, `first_seed + 1`, …).
+    pub seeds: u32,
+    /// The first seed.
+    #[serde(default)]
+    pub first_seed: u64,
+    /// Epochs per cell.
+    pub epochs: usize,
+    /// Env steps per epoch = this × the env's max episode length (paper: 10).
+    #[serde(default = "default_factor")]
+    pub steps_per_epoch_factor: usize,
+    /// Evaluation episodes after each epoch (paper: 10).
+    #[serde(default = "default_eval")]
+    pub eval_episodes: usize,
+    /// A subset of the spec's sizes (default: all).
+    #[serde(default)]
+    pub sizes: Option<Vec<u32>>,
+    /// A subset of the spec's algorithms (default: all).
+    #[serde(default)]
+    pub algorithms: Option<Vec<String>>,
+    /// Replaces the spec's network sizes.
+    #[serde(default)]
+    pub network: Option<NetworkSpec>,
+    /// Per-learner fields merged over the spec's `learners` tables.
+    #[serde(default)]
+    pub learners: BTreeMap<String, toml::Table>,
+}
+
+fn default_factor() -> usize {
+    10
+}
+fn default_eval() -> usize {
+    10
+}
+
+/// An experiment spec: one per table.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentSpec {
+    /// The paper table it reproduces (1 … 4).
+    pub table: u32,
+    /// What it is.
+    #[serde(default)]
+    pub description: String,
+    /// Algorithm ids (see [`Method::parse`]).
+    pub algorithms: Vec<String>,
+    /// Environment family (only `sparse-reach` so far).
+    pub env: String,
+    /// Sparse-reach sizes L.
+    pub sizes: Vec<u32>,
+    /// TAG parameters.
+    pub tag: TagSpec,
+    /// Network sizes.
+    pub network: NetworkSpec,
+    /// Extra fields per learner (`[learners.sac]` → `tag_agents::SacConfig` fields).
+    #[serde(default)]
+    pub learners: BTreeMap<String, toml::Table>,
+    /// Presets by name.
+    pub presets: BTreeMap<String, PresetSpec>,
+}
+
+/// The presets every spec must define.
+pub const PRESETS: [&str; 4] = ["smoke", "ci", "quick", "paper"];
+
+impl ExperimentSpec {
+    /// Loads and validates `path`.
+    pub fn load(path: &Path) -> Result<Self> {
+        let s: Self = read_toml(path)?;
+        s.validate(&path.display().to_string())?;
+        Ok(s)
+    }
+
+    /// Loads `data/experiments/table-{n}.toml` under `root`.
+    pub fn load_table(root: &Path, n: u32) -> Result<Self> {
+        Self::load(&root.join(format!("data/experiments/table-{n}.toml")))
+    }
+
+    /// Checks the spec; errors say which field is wrong.
+    pub fn validate(&self, file: &str) -> Result<()> {
+        let bad = |message: String| BenchError::Invalid {
+            file: file.to_string(),
+            message,
+        };
+        if self.env != "sparse-reach" {
+            return Err(bad(format!(
+                "env `{}`: only `sparse-reach` is supported so far",
+                self.env
+            )));
+        }
+        if self.algorithms.is_empty() {
+            return Err(bad("`algorithms` is empty; list at least one".into()));
+        }
+        for a in &self.algorithms {
+            Method::parse(a).map_err(|e| bad(e.to_string()))?;
+        }
+        if self.sizes.is_empty() || self.sizes.iter().any(|&l| l < 2) {
+            return Err(bad(format!(
+                "`sizes` {:?}: give at least one size, each >= 2",
+                self.sizes
+            )));
+        }
+        let t = &self.tag;
+        if !(0.0..=1.0).contains(&t.beta) {
+            return Err(bad(format!("tag.beta = {}: must lie in [0, 1]", t.beta)));
+        }
+        if !(t.t_gp > 0.0 && t.t_gp.is_finite()) {
+            return Err(bad(format!("tag.t_gp = {}: must be > 0", t.t_gp)));
+        }
+        if !(t.delta > 0.0 && t.delta < 1.0) {
+            return Err(bad(format!("tag.delta = {}: must lie in (0, 1)", t.delta)));
+        }
+        if !(t.t_eu > 0.0 && t.t_eu.is_finite()) {
+            return Err(bad(format!("tag.t_eu = {}: must be > 0", t.t_eu)));
+        }
+        if !t.demos.contains("{size}") {
+            return Err(bad(format!(
+                "tag.demos = `{}`: must contain `{{size}}`",
+                t.demos
+            )));
+        }
+        check_network(&self.network).map_err(|m| bad(format!("network: {m}")))?;
+        check_learner_keys(&self.learners).map_err(|m| bad(format!("learners: {m}")))?;
+        for name in PRESETS {
+            if !self.presets.contains_key(name) {
+                return Err(bad(format!(
+                    "preset `{name}` is missing; define [presets.{name}]"
+                )));
+            }
+        }
+        for (name, p) in &self.presets {
+            let bad = |m: String| bad(format!("presets.{name}: {m}"));
+            if p.seeds == 0
+                || p.epochs == 0
+                || p.steps_per_epoch_factor == 0
+                || p.eval_episodes == 0
+            {
+                return Err(bad(
+                    "seeds, epochs, steps_per_epoch_factor and eval_episodes must be >= 1".into(),
+                ));
+            }
+            if let Some(sizes) = &p.sizes
+                && let Some(l) = sizes.iter().find(|l| !self.sizes.contains(l))
+            {
+                return Err(bad(format!(
+                    "size {l} is not among the spec's sizes {:?}",
+                    self.sizes
+                )));
+            }
+            if let Some(algs) = &p.algorithms
+                && let Some(a) = algs.iter().find(|a| !self.algorithms.contains(a))
+            {
+                return Err(bad(format!(
+                    "algorithm `{a}` is not among the spec's algorithms {:?}",
+                    self.algorithms
+                )));
+            }
+            if let Some(n) = &p.network {
+                check_network(n).map_err(|m| bad(format!("network: {m}")))?;
+            }
+            check_learner_keys(&p.learners).map_err(|m| bad(format!("learners: {m}")))?;
+        }
+        Ok(())
+    }
+
+    /// The preset `name`.
+    pub fn preset(&self, name: &str) -> Result<&PresetSpec> {
+        self.presets
+            .get(name)
+            .ok_or_else(|| BenchError::UnknownPreset {
+                name: name.to_string(),
+                known: self.presets.keys().cloned().collect::<Vec<_>>().join(", "),
+            })
+    }
+}
+
+fn check_network(n: &NetworkSpec) -> std::result::Result<(), String> {
+    if n.hidden.is_empty() || n.hidden.contains(&0) {
+        return Err(format!(
+            "hidden {:?}: give at least one width, each >= 1",
+            n.hidden
+        ));
+    }
+    if !(n.lr > 0.0 && n.lr.is_finite()) {
+        return Err(format!("lr = {}: must be > 0", n.lr));
+    }
+    if !(0.0..=1.0).contains(&n.gamma) {
+        return Err(format!("gamma = {}: must lie in [0, 1]", n.gamma));
+    }
+    Ok(())
+}
+
+fn check_learner_keys(l: &BTreeMap<String, toml::Table>) -> std::result::Result<(), String> {
+    for k in l.keys() {
+        if Learner::parse(k).is_none() {
+            return Err(format!("`{k}` is not a learner (vpg, ppo, ddpg, sac)"));
+        }
+    }
+    Ok(())
+}

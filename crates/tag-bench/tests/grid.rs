@@ -1,0 +1,224 @@
+//! Grid expansion, stable cell ids, spec and paper-table validation.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use tag_bench::grid::{CellConfig, TeacherConfig};
+use tag_bench::paper::check_claim;
+use tag_bench::spec::{NetworkSpec, TeacherKind};
+use tag_bench::{ExperimentSpec, GridOverrides, PaperTable, expand};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn config() -> CellConfig {
+    CellConfig {
+        algorithm: "tag-sac".into(),
+        env: "sparse-reach".into(),
+        size: 10,
+        seed: 0,
+        epochs: 30,
+        steps_per_epoch: 200,
+        eval_episodes: 10,
+        eval_seed: 1_000_000_000,
+        network: Some(NetworkSpec {
+            hidden: vec![64, 64],
+            lr: 1e-3,
+            gamma: 0.99,
+        }),
+        learner: BTreeMap::from([
+            ("batch_size".to_string(), serde_json::json!(64)),
+            ("warmup_steps".to_string(), serde_json::json!(200)),
+        ]),
+        teacher: Some(TeacherConfig {
+            kind: TeacherKind::Gp,
+            demos: "data/demos/sparse-reach-L10.jsonl".into(),
+            beta: 0.5,
+            t_gp: 0.04,
+            t_r: 80.0,
+            delta: 0.1,
+            t_eu: None,
+            shaping_c: Some(1.0),
+        }),
+    }
+}
+
+#[test]
+fn cell_id_is_stable() {
+    let c = config();
+    // Literal: changing the canonical form or the hash breaks every committed result directory.
+    assert_eq!(c.id(), "760cb14685b6b7f9");
+    assert_eq!(c.id(), c.clone().id());
+    assert_eq!(c.id().len(), 16);
+    assert!(
+        c.canonical_json()
+            .starts_with("{\"algorithm\":\"tag-sac\",\"env\":")
+    );
+}
+
+#[test]
+fn cell_id_changes_with_every_field() {
+    let base = config();
+    let mut variants: Vec<CellConfig> = Vec::new();
+    let mut v = |f: &dyn Fn(&mut CellConfig)| {
+        let mut c = base.clone();
+        f(&mut c);
+        variants.push(c);
+    };
+    v(&|c| c.algorithm = "sac".into());
+    v(&|c| c.env = "other".into());
+    v(&|c| c.size = 20);
+    v(&|c| c.seed = 1);
+    v(&|c| c.epochs = 31);
+    v(&|c| c.steps_per_epoch = 201);
+    v(&|c| c.eval_episodes = 9);
+    v(&|c| c.eval_seed += 1);
+    v(&|c| c.network = None);
+    v(&|c| c.network.as_mut().unwrap().hidden = vec![64, 32]);
+    v(&|c| c.network.as_mut().unwrap().lr = 3e-4);
+    v(&|c| c.network.as_mut().unwrap().gamma = 0.98);
+    v(&|c| {
+        c.learner
+            .insert("batch_size".into(), serde_json::json!(128));
+    });
+    v(&|c| {
+        c.learner.insert("tau".into(), serde_json::json!(0.01));
+    });
+    v(&|c| c.teacher = None);
+    v(&|c| c.teacher.as_mut().unwrap().kind = TeacherKind::Euclidean);
+    v(&|c| c.teacher.as_mut().unwrap().demos = "x".into());
+    v(&|c| c.teacher.as_mut().unwrap().beta = 0.6);
+    v(&|c| c.teacher.as_mut().unwrap().t_gp = 0.05);
+    v(&|c| c.teacher.as_mut().unwrap().t_r = 81.0);
+    v(&|c| c.teacher.as_mut().unwrap().delta = 0.2);
+    v(&|c| c.teacher.as_mut().unwrap().t_eu = Some(0.1));
+    v(&|c| c.teacher.as_mut().unwrap().shaping_c = Some(0.5));
+    let mut ids: Vec<String> = variants.iter().map(|c| c.id()).collect();
+    ids.push(base.id());
+    let n = ids.len();
+    ids.sort();
+    ids.dedup();
+    assert_eq!(ids.len(), n, "every field must change the id");
+}
+
+#[test]
+fn specs_expand_into_the_expected_cells() {
+    let r = root();
+    let t1 = ExperimentSpec::load_table(&r, 1).unwrap();
+    let t2 = ExperimentSpec::load_table(&r, 2).unwrap();
+    let t3 = ExperimentSpec::load_table(&r, 3).unwrap();
+    let none = GridOverrides::default();
+    // quick: every algorithm × 5 sizes × 1 seed.
+    assert_eq!(expand(&t1, "quick", &none).unwrap().len(), 8 * 5);
+    assert_eq!(expand(&t3, "quick", &none).unwrap().len(), 4 * 5);
+    // --seeds replaces the preset's seeds.
+    let p = expand(&t1, "quick", &GridOverrides { seeds: Some(3) }).unwrap();
+    assert_eq!(p.len(), 8 * 5 * 3);
+    // ci: 4 algorithms × 2 sizes × 3 seeds.
+    let ci1 = expand(&t1, "ci", &none).unwrap();
+    assert_eq!(ci1.len(), 4 * 2 * 3);
+    // Steps per epoch: 10 × the max episode length 2L.
+    let c = ci1.iter().find(|c| c.config.size == 30).unwrap();
+    assert_eq!(c.config.steps_per_epoch, 10 * 60);
+    // Shared cells have the same id in every table, so they run once.
+    let ids1: Vec<&str> = ci1
+        .iter()
+        .filter(|c| c.config.algorithm == "sac" || c.config.algorithm == "tag-sac")
+        .map(|c| c.id.as_str())
+        .collect();
+    for t in [&t2, &t3] {
+        let cells = expand(t, "ci", &none).unwrap();
+        for c in cells
+            .iter()
+            .filter(|c| c.config.algorithm == "sac" || c.config.algorithm == "tag-sac")
+        {
+            assert!(ids1.contains(&c.id.as_str()), "{} differs", c.label());
+        }
+    }
+    // Value-based learners under TAG get shaping; the teacher alone has no learner and no budget.
+    let ci3 = expand(&t3, "ci", &none).unwrap();
+    let tag = ci3
+        .iter()
+        .find(|c| c.config.algorithm == "tag-sac")
+        .unwrap();
+    assert_eq!(tag.config.teacher.as_ref().unwrap().shaping_c, Some(1.0));
+    let gp = ci3.iter().find(|c| c.config.algorithm == "gp").unwrap();
+    assert_eq!((gp.config.epochs, gp.config.network.is_none()), (0, true));
+    let tae = ci3
+        .iter()
+        .find(|c| c.config.algorithm == "tae-sac")
+        .unwrap();
+    assert_eq!(
+        tae.config.teacher.as_ref().unwrap().kind,
+        TeacherKind::Euclidean
+    );
+    assert_eq!(tae.config.teacher.as_ref().unwrap().t_eu, Some(0.05));
+    // Every seed gets its own cell and id.
+    let seeds: std::collections::BTreeSet<u64> = ci1.iter().map(|c| c.config.seed).collect();
+    assert_eq!(seeds.len(), 3);
+}
+
+#[test]
+fn bad_specs_are_errors_that_say_what_is_wrong() {
+    let r = root();
+    let text = std::fs::read_to_string(r.join("data/experiments/table-1.toml")).unwrap();
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("bad-specs");
+    std::fs::create_dir_all(&dir).unwrap();
+    let try_spec = |name: &str, t: String| {
+        let p = dir.join(name);
+        std::fs::write(&p, t).unwrap();
+        ExperimentSpec::load(&p).unwrap_err().to_string()
+    };
+    let e = try_spec("typo.toml", text.replace("t_gp = 0.04", "t_gpp = 0.04"));
+    assert!(e.contains("t_gpp"), "{e}");
+    let e = try_spec("alg.toml", text.replace("\"tag-sac\"]", "\"tag-foo\"]"));
+    assert!(e.contains("tag-foo"), "{e}");
+    let e = try_spec("beta.toml", text.replace("beta = 0.5", "beta = 1.5"));
+    assert!(e.contains("beta"), "{e}");
+    let e = try_spec(
+        "preset.toml",
+        text.replace("[presets.paper]", "[presets.papers]"),
+    );
+    assert!(e.contains("paper"), "{e}");
+    let e = try_spec(
+        "size.toml",
+        text.replace("sizes = [10, 30]", "sizes = [10, 35]"),
+    );
+    assert!(e.contains("35"), "{e}");
+    let spec = ExperimentSpec::load_table(&r, 1).unwrap();
+    let e = expand(&spec, "fast", &GridOverrides::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("fast") && e.contains("quick"), "{e}");
+}
+
+#[test]
+fn paper_tables_load_and_every_claim_holds_on_the_papers_own_numbers() {
+    let r = root();
+    for n in 1..=4 {
+        let t = PaperTable::load_table(&r, n).unwrap();
+        assert_eq!(t.table, n);
+        assert!(!t.rows.is_empty() && !t.claims.is_empty());
+        let v = |a: &str, l: &str| t.value(a, l).map(|(m, _)| m);
+        for c in &t.claims {
+            let o = check_claim(&t, c, &v);
+            assert!(
+                o.held(),
+                "table {n}: `{}` on the paper's numbers: {o:?}",
+                c.text
+            );
+        }
+    }
+    // Spot checks of the transcription.
+    let t1 = PaperTable::load_table(&r, 1).unwrap();
+    assert_eq!(t1.value("tag-sac", "SR-S50"), Some((87.38, 10.38)));
+    assert_eq!(t1.value("ddpg", "SR-S40"), Some((-26.09, 16.02)));
+    let t3 = PaperTable::load_table(&r, 3).unwrap();
+    assert_eq!(t3.value("gp", "3"), Some((45.44, 49.86)));
+    let t4 = PaperTable::load_table(&r, 4).unwrap();
+    assert_eq!(
+        t4.value("tag-sac", "Delayed-HalfCheetah"),
+        Some((9441.17, 456.89))
+    );
+}

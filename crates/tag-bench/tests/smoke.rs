@@ -1,0 +1,247 @@
+//! The smoke preset end to end: every table, figures, README, files that parse; a rerun runs no finished cell;
+//! `--check` passes on its own run and fails on a doctored expected file.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use tag_bench::check::{Expected, check};
+use tag_bench::report::{ReproduceOptions, ReproduceReport, load_results, reproduce};
+use tag_bench::runner::{CSV_HEADER, CellSummary, cell_dir, load_records};
+use tag_bench::{CellStatus, ClaimOutcome};
+
+fn opts(out: &Path) -> ReproduceOptions {
+    ReproduceOptions {
+        root: Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."),
+        out: out.to_path_buf(),
+        tables: vec![1, 2, 3, 4],
+        preset: "smoke".into(),
+        jobs: 2,
+        seeds: None,
+        progress: false,
+    }
+}
+
+fn fresh(name: &str) -> PathBuf {
+    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&out);
+    out
+}
+
+/// One smoke run shared by the tests of this file.
+fn smoke() -> &'static (PathBuf, ReproduceReport) {
+    static RUN: OnceLock<(PathBuf, ReproduceReport)> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let out = fresh("smoke-shared");
+        let t = std::time::Instant::now();
+        let rep = reproduce(&opts(&out)).unwrap();
+        println!("smoke run: {:.1} s", t.elapsed().as_secs_f64());
+        (out, rep)
+    })
+}
+
+#[test]
+fn smoke_end_to_end_writes_tables_figures_and_parseable_records() {
+    let (out, rep) = smoke();
+    let failed: Vec<String> = rep
+        .outcomes
+        .iter()
+        .filter_map(|o| match &o.status {
+            CellStatus::Failed(e) => Some(format!("{}: {e}", o.cell.label())),
+            _ => None,
+        })
+        .collect();
+    assert!(failed.is_empty(), "{failed:?}");
+    // Every available method of the smoke grids ran: SAC, DDPG, their TAG forms, TAE-SAC, GP.
+    let ran: Vec<&str> = rep
+        .outcomes
+        .iter()
+        .filter(|o| matches!(o.status, CellStatus::Ran(_)))
+        .map(|o| o.cell.config.algorithm.as_str())
+        .collect();
+    for a in ["sac", "tag-sac", "ddpg", "tag-ddpg", "tae-sac", "gp"] {
+        assert!(ran.contains(&a), "{a} did not run: {ran:?}");
+    }
+    // The LfD baselines are reported as not available, never as numbers.
+    assert!(
+        rep.outcomes
+            .iter()
+            .any(|o| o.cell.config.algorithm == "sacfd"
+                && matches!(o.status, CellStatus::Unavailable(_)))
+    );
+    for t in 1..=4 {
+        let md = std::fs::read_to_string(out.join(format!("table-{t}.md"))).unwrap();
+        assert!(md.contains("|---|"), "table {t}");
+        assert!(md.contains("claims"), "table {t}");
+    }
+    let t1 = std::fs::read_to_string(out.join("table-1.md")).unwrap();
+    assert!(
+        t1.contains("| SR-S10 |") && t1.contains("(93.10 ± 16.12)"),
+        "{t1}"
+    );
+    assert!(t1.contains("TAG-SAC > SAC at L = 10 —"));
+    let t4 = std::fs::read_to_string(out.join("table-4.md")).unwrap();
+    assert!(t4.contains("Not reproduced yet"));
+    for f in ["fig-5.png", "fig-6.png"] {
+        let bytes = std::fs::read(out.join(f)).unwrap();
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{f}");
+        assert!(bytes.len() > 10_000, "{f} is suspiciously small");
+    }
+    let readme = std::fs::read_to_string(out.join("README.md")).unwrap();
+    for link in [
+        "table-1.md",
+        "table-4.md",
+        "fig-5.png",
+        "fig-6.png",
+        "records.csv",
+    ] {
+        assert!(readme.contains(link), "README lacks {link}");
+    }
+    let results = load_results(out).unwrap();
+    assert_eq!(results.tables.len(), 4);
+    for o in &rep.outcomes {
+        let Some(s) = o.status.summary() else {
+            continue;
+        };
+        let dir = cell_dir(out, &o.cell.id);
+        let summary: CellSummary =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(&summary, s);
+        assert_eq!(summary.id, o.cell.id);
+        assert!(summary.final_return.is_finite());
+        let csv = std::fs::read_to_string(dir.join("records.csv")).unwrap();
+        let mut lines = csv.lines();
+        assert_eq!(lines.next(), Some(CSV_HEADER));
+        let rows: Vec<Vec<f64>> = lines
+            .map(|l| l.split(',').map(|x| x.parse::<f64>().unwrap()).collect())
+            .collect();
+        assert_eq!(rows.len(), o.cell.config.epochs.max(1));
+        assert!(
+            rows.iter()
+                .all(|r| r.len() == CSV_HEADER.split(',').count())
+        );
+        let recs = load_records(out, &o.cell.id).unwrap();
+        assert_eq!(recs.last().unwrap().eval_mean, summary.final_return);
+    }
+}
+
+#[test]
+fn a_rerun_runs_no_finished_cell_and_a_killed_cell_resumes() {
+    let (shared, first) = smoke();
+    // Copy the shared run so that this test may delete files.
+    let out = fresh("smoke-resume");
+    copy_dir(shared, &out);
+    let again = reproduce(&opts(&out)).unwrap();
+    assert!(
+        again
+            .outcomes
+            .iter()
+            .all(|o| !matches!(o.status, CellStatus::Ran(_))),
+        "a rerun ran a finished cell"
+    );
+    let cached = again
+        .outcomes
+        .iter()
+        .filter(|o| matches!(o.status, CellStatus::Cached(_)))
+        .count();
+    let ran_first = first
+        .outcomes
+        .iter()
+        .filter(|o| matches!(o.status, CellStatus::Ran(_)))
+        .count();
+    assert_eq!(cached, ran_first);
+    // A cell killed mid-run has records but no summary: only it runs again.
+    let victim = first
+        .outcomes
+        .iter()
+        .find(|o| o.cell.config.algorithm == "tag-sac")
+        .unwrap();
+    std::fs::remove_file(cell_dir(&out, &victim.cell.id).join("summary.json")).unwrap();
+    let third = reproduce(&opts(&out)).unwrap();
+    let ran: Vec<&str> = third
+        .outcomes
+        .iter()
+        .filter(|o| matches!(o.status, CellStatus::Ran(_)))
+        .map(|o| o.cell.id.as_str())
+        .collect();
+    assert_eq!(ran, vec![victim.cell.id.as_str()]);
+    // Same seed, same numbers (one-thread GP fit).
+    let before = victim.status.summary().unwrap();
+    let after = third
+        .outcomes
+        .iter()
+        .find(|o| o.cell.id == victim.cell.id)
+        .and_then(|o| o.status.summary())
+        .unwrap();
+    assert_eq!(before.final_returns, after.final_returns);
+}
+
+#[test]
+fn check_passes_on_its_own_run_and_fails_on_a_doctored_expected_file() {
+    let (out, _) = smoke();
+    let results = load_results(out).unwrap();
+    let expected = Expected::from_run(&results);
+    assert!(!expected.cells.is_empty());
+    assert!(check(&expected, &results).is_empty());
+    // Round trip through TOML.
+    let text = expected.to_toml().unwrap();
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("doctored");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("ci.toml"), &text).unwrap();
+    let reloaded = Expected::load(&dir.join("ci.toml")).unwrap();
+    assert_eq!(reloaded, expected);
+    // Doctor a band: move it far above the value.
+    let mut bad = expected.clone();
+    bad.cells[0].lo += 1000.0;
+    bad.cells[0].hi += 1000.0;
+    let f = check(&bad, &results);
+    assert_eq!(f.len(), 1, "{f:?}");
+    assert!(
+        f[0].contains(&bad.cells[0].algorithm) && f[0].contains("left its band"),
+        "{f:?}"
+    );
+    // Doctor a claim: say that one that did not hold had held.
+    let mut bad = expected.clone();
+    let mut found = false;
+    for t in &results.tables {
+        for c in &t.claims {
+            if matches!(c.ours, ClaimOutcome::Failed(_)) && !found {
+                let e = bad
+                    .claims
+                    .iter_mut()
+                    .find(|e| e.text == c.claim.text && e.table == t.table)
+                    .unwrap();
+                e.held = true;
+                found = true;
+            }
+        }
+    }
+    if found {
+        let f = check(&bad, &results);
+        assert!(
+            f.iter().any(|l| l.contains("held in the committed run")),
+            "{f:?}"
+        );
+    }
+    // A missing cell is a failure too.
+    let mut bad = expected.clone();
+    bad.cells[0].size = 999;
+    assert!(
+        check(&bad, &results)
+            .iter()
+            .any(|l| l.contains("no result"))
+    );
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let p = e.path();
+        if p.is_dir() {
+            copy_dir(&p, &to.join(e.file_name()));
+        } else {
+            std::fs::copy(&p, to.join(e.file_name())).unwrap();
+        }
+    }
+}
