@@ -491,6 +491,71 @@ impl PgCore {
     }
 }
 
+/// The `Agent` impl VPG and PPO share: both hold `cfg` (with `rollout_steps`), `core: PgCore`, `opt_policy`,
+/// `opt_value` and a `learn()` that consumes the rollout; only the update rule differs.
+macro_rules! policy_gradient_agent {
+    ($ty:ty, $name:literal) => {
+        impl crate::agent::Agent for $ty {
+            fn name(&self) -> &'static str {
+                $name
+            }
+
+            fn kind(&self) -> crate::agent::LearnerKind {
+                crate::agent::LearnerKind::PolicyBased
+            }
+
+            fn select_action(&mut self, obs: &[f64]) -> crate::error::Result<Vec<f64>> {
+                self.core.select_action(obs)
+            }
+
+            fn act_deterministic(&self, obs: &[f64]) -> crate::error::Result<Vec<f64>> {
+                self.core.act_deterministic(obs)
+            }
+
+            fn observe(&mut self, t: &crate::agent::Transition) -> crate::error::Result<()> {
+                self.core.observe(t)
+            }
+
+            fn save_state(&self) -> crate::error::Result<crate::checkpoint::AgentState> {
+                let mut w = Vec::new();
+                let mut meta = self.core.save(&mut w);
+                let mut t = Vec::new();
+                self.opt_policy.named_moments("adam_policy", &mut t);
+                self.opt_value.named_moments("adam_value", &mut t);
+                meta["config"] = serde_json::to_value(&self.cfg).map_err(|e| {
+                    crate::AgentError::Checkpoint(format!(
+                        "could not serialise the {} config: {e}",
+                        $name
+                    ))
+                })?;
+                meta["adam_steps"] =
+                    serde_json::json!([self.opt_policy.steps(), self.opt_value.steps()]);
+                Ok(crate::checkpoint::AgentState::new(w, t, meta))
+            }
+
+            fn load_state(
+                &mut self,
+                s: &crate::checkpoint::AgentState,
+            ) -> crate::error::Result<()> {
+                s.check_config($name, &self.cfg)?;
+                self.core.load(s)?;
+                let [p, v]: [u64; 2] = s.meta_field("adam_steps")?;
+                self.opt_policy.load_moments("adam_policy", &s.tensors, p)?;
+                self.opt_value.load_moments("adam_value", &s.tensors, v)?;
+                Ok(())
+            }
+
+            fn update(&mut self) -> crate::error::Result<Option<crate::agent::Losses>> {
+                if self.core.len() < self.cfg.rollout_steps {
+                    return Ok(None);
+                }
+                self.learn().map(Some)
+            }
+        }
+    };
+}
+pub(crate) use policy_gradient_agent;
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,8 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::agent::{Agent, LearnerKind, Losses, Transition};
-use crate::checkpoint::AgentState;
+use crate::agent::Losses;
 use crate::error::Result;
 use crate::nn::Adam;
 use crate::offpolicy::finite_loss;
@@ -173,53 +172,4 @@ impl Vpg {
     }
 }
 
-impl Agent for Vpg {
-    fn name(&self) -> &'static str {
-        "VPG"
-    }
-
-    fn kind(&self) -> LearnerKind {
-        LearnerKind::PolicyBased
-    }
-
-    fn select_action(&mut self, obs: &[f64]) -> Result<Vec<f64>> {
-        self.core.select_action(obs)
-    }
-
-    fn act_deterministic(&self, obs: &[f64]) -> Result<Vec<f64>> {
-        self.core.act_deterministic(obs)
-    }
-
-    fn observe(&mut self, t: &Transition) -> Result<()> {
-        self.core.observe(t)
-    }
-
-    fn save_state(&self) -> Result<AgentState> {
-        let mut w = Vec::new();
-        let mut core = self.core.save(&mut w);
-        let mut t = Vec::new();
-        self.opt_policy.named_moments("adam_policy", &mut t);
-        self.opt_value.named_moments("adam_value", &mut t);
-        core["config"] = serde_json::to_value(&self.cfg).map_err(|e| {
-            crate::AgentError::Checkpoint(format!("could not serialise the VPG config: {e}"))
-        })?;
-        core["adam_steps"] = serde_json::json!([self.opt_policy.steps(), self.opt_value.steps()]);
-        Ok(AgentState::new(w, t, core))
-    }
-
-    fn load_state(&mut self, s: &AgentState) -> Result<()> {
-        s.check_config("VPG", &self.cfg)?;
-        self.core.load(s)?;
-        let [p, v]: [u64; 2] = s.meta_field("adam_steps")?;
-        self.opt_policy.load_moments("adam_policy", &s.tensors, p)?;
-        self.opt_value.load_moments("adam_value", &s.tensors, v)?;
-        Ok(())
-    }
-
-    fn update(&mut self) -> Result<Option<Losses>> {
-        if self.core.len() < self.cfg.rollout_steps {
-            return Ok(None);
-        }
-        self.learn().map(Some)
-    }
-}
+crate::policy_gradient::policy_gradient_agent!(Vpg, "VPG");

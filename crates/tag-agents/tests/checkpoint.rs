@@ -1,6 +1,8 @@
 //! Checkpoints: a run stopped after epoch k and resumed gives exactly the records of an uninterrupted run;
 //! checkpoint files are replaced atomically; bad checkpoints are errors.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 
 use tag_agents::{
@@ -8,8 +10,7 @@ use tag_agents::{
     PpoConfig, RecordSink, Sac, SacConfig, TrainConfig, Vpg, VpgConfig, checkpoint_epochs, train,
     train_with_checkpoints,
 };
-use tag_envs::Demonstrations;
-use tag_policy::{GpTeacher, GpTeacherConfig, GuidedParams, GuidedPolicy, RewardShaping};
+use tag_policy::{GpTeacher, GuidedPolicy, RewardShaping};
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("tag-agents-ckpt-{name}-{}", std::process::id()));
@@ -18,24 +19,7 @@ fn tmp(name: &str) -> PathBuf {
 }
 
 fn guide(seed: u64) -> GuidedPolicy<GpTeacher> {
-    let demos =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/demos/sparse-reach-L10.jsonl");
-    let demos = Demonstrations::load(&demos).unwrap();
-    let one = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .unwrap();
-    let teacher = one
-        .install(|| GpTeacher::fit(&demos, &GpTeacherConfig::default()))
-        .unwrap();
-    GuidedPolicy::new(
-        teacher,
-        &GuidedParams::paper_sparse_reach(0.1),
-        vec![-1.0; 2],
-        vec![1.0; 2],
-        seed,
-    )
-    .unwrap()
+    common::sparse_reach_guide(10, seed)
 }
 
 fn sac() -> Sac {

@@ -1,10 +1,10 @@
 //! TAG-SAC on sparse-reach L = 10 with the GP teacher fitted on the committed 50 demonstration pairs.
 
-use std::path::Path;
+mod common;
 
 use tag_agents::{EpochRecord, Guide, Sac, SacConfig, TrainConfig, train};
-use tag_envs::{Demonstrations, Env};
-use tag_policy::{GpTeacher, GpTeacherConfig, GuidedParams, GuidedPolicy, RewardShaping};
+use tag_envs::Env;
+use tag_policy::RewardShaping;
 
 fn run(seed: u64, guided: bool, epochs: usize) -> Vec<EpochRecord> {
     let mut env = tag_envs::sparse_reach(10).unwrap();
@@ -27,26 +27,7 @@ fn run(seed: u64, guided: bool, epochs: usize) -> Vec<EpochRecord> {
         shaping: Some(RewardShaping { c: 1.0 }),
         ..TrainConfig::default()
     };
-    let demos =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/demos/sparse-reach-L10.jsonl");
-    let demos = Demonstrations::load(&demos).unwrap();
-    // tag-gp's fit is parallel and, with more than one rayon thread, not bit-reproducible from run to run
-    // (measured 01:09 UTC 2026-12-13): fit on one thread so that a seed fixes the whole run.
-    let one = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .unwrap();
-    let teacher = one
-        .install(|| GpTeacher::fit(&demos, &GpTeacherConfig::default()))
-        .unwrap();
-    let mut policy = GuidedPolicy::new(
-        teacher,
-        &GuidedParams::paper_sparse_reach(0.1),
-        space.low().to_vec(),
-        space.high().to_vec(),
-        seed,
-    )
-    .unwrap();
+    let mut policy = common::sparse_reach_guide(10, seed);
     let guide: Option<&mut dyn Guide> = if guided { Some(&mut policy) } else { None };
     let mut records = Vec::new();
     train(&mut sac, &mut env, &mut test_env, guide, &cfg, &mut records).unwrap();

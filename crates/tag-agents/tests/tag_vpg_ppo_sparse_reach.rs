@@ -1,11 +1,10 @@
 //! TAG-VPG and TAG-PPO on sparse-reach L = 10 with the GP teacher fitted on the committed 50 demonstration
 //! pairs, the same learners without a teacher on the same budget, and determinism.
 
-use std::path::Path;
+mod common;
 
 use tag_agents::{Agent, EpochRecord, Guide, Ppo, PpoConfig, TrainConfig, Vpg, VpgConfig, train};
-use tag_envs::{Demonstrations, Env};
-use tag_policy::{GpTeacher, GpTeacherConfig, GuidedParams, GuidedPolicy};
+use tag_envs::Env;
 
 #[derive(Clone, Copy, Debug)]
 enum Learner {
@@ -56,25 +55,7 @@ fn run(learner: Learner, seed: u64, guided: bool, epochs: usize) -> Vec<EpochRec
         shaping: None,
         ..TrainConfig::default()
     };
-    let demos =
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/demos/sparse-reach-L10.jsonl");
-    let demos = Demonstrations::load(&demos).unwrap();
-    // The GP fit is bit-reproducible only on one rayon thread (see tag_sac_sparse_reach.rs).
-    let one = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .unwrap();
-    let teacher = one
-        .install(|| GpTeacher::fit(&demos, &GpTeacherConfig::default()))
-        .unwrap();
-    let mut policy = GuidedPolicy::new(
-        teacher,
-        &GuidedParams::paper_sparse_reach(0.1),
-        space.low().to_vec(),
-        space.high().to_vec(),
-        seed,
-    )
-    .unwrap();
+    let mut policy = common::sparse_reach_guide(10, seed);
     let guide: Option<&mut dyn Guide> = if guided { Some(&mut policy) } else { None };
     let mut records = Vec::new();
     train(

@@ -1,10 +1,10 @@
 //! DDPG and SAC on sparse-reach with and without the GP teacher (Table I's value-based rows).
 
-use std::path::Path;
+mod common;
 
 use tag_agents::{Agent, Ddpg, DdpgConfig, EpochRecord, Guide, Sac, SacConfig, TrainConfig, train};
-use tag_envs::{Demonstrations, Env};
-use tag_policy::{GpTeacher, GpTeacherConfig, GuidedParams, GuidedPolicy, RewardShaping};
+use tag_envs::Env;
+use tag_policy::RewardShaping;
 
 #[derive(Clone, Copy, Debug)]
 enum Algo {
@@ -62,24 +62,7 @@ fn run(algo: Algo, size: u32, seed: u64, guided: bool, epochs: usize) -> Vec<Epo
         shaping: Some(RewardShaping { c: 1.0 }),
         ..TrainConfig::default()
     };
-    let demos = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join(format!("../../data/demos/sparse-reach-L{size}.jsonl"));
-    let demos = Demonstrations::load(&demos).unwrap();
-    let one = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .unwrap();
-    let teacher = one
-        .install(|| GpTeacher::fit(&demos, &GpTeacherConfig::default()))
-        .unwrap();
-    let mut policy = GuidedPolicy::new(
-        teacher,
-        &GuidedParams::paper_sparse_reach(0.1),
-        vec![-1.0; 2],
-        vec![1.0; 2],
-        seed,
-    )
-    .unwrap();
+    let mut policy = common::sparse_reach_guide(size, seed);
     let guide: Option<&mut dyn Guide> = if guided { Some(&mut policy) } else { None };
     let mut records = Vec::new();
     train(
