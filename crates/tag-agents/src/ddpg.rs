@@ -170,8 +170,19 @@ impl Ddpg {
         Ok(net.forward(obs)?.tanh()?)
     }
 
+    /// μ(s) with the parameters detached (targets, acting).
+    fn mu_frozen(net: &Mlp, obs: &Tensor) -> Result<Tensor> {
+        Ok(net.forward_frozen(obs)?.tanh()?)
+    }
+
     fn q(net: &Mlp, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
         net.forward(&Tensor::cat(&[obs, act], 1)?)
+    }
+
+    /// Q(s, a) with the parameters detached: the gradient flows to `act` only (targets, and the actor's loss,
+    /// whose critic-parameter gradients would be discarded).
+    fn q_frozen(net: &Mlp, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
+        net.forward_frozen(&Tensor::cat(&[obs, act], 1)?)
     }
 
     fn finite(loss: &'static str, t: &Tensor) -> Result<f64> {
@@ -188,10 +199,10 @@ impl Ddpg {
         let rew = Tensor::from_slice(&b.reward, (n, 1), &self.dev)?;
         let next = Tensor::from_slice(&b.next_obs, (n, o), &self.dev)?;
         let term = Tensor::from_slice(&b.terminated, (n, 1), &self.dev)?;
-        let q_next = Self::q(
+        let q_next = Self::q_frozen(
             &self.critic_target,
             &next,
-            &Self::mu(&self.actor_target, &next)?,
+            &Self::mu_frozen(&self.actor_target, &next)?,
         )?;
         let y = (rew + (q_next * term.affine(-1.0, 1.0)?)?.affine(self.cfg.gamma, 0.0)?)?.detach();
         let critic_loss = (Self::q(&self.critic, &obs, &act)? - y)?
@@ -204,8 +215,9 @@ impl Ddpg {
         }
         self.opt_critic.step(&grads)?;
 
-        let actor_loss =
-            (Self::q(&self.critic, &obs, &Self::mu(&self.actor, &obs)?)?.mean_all()? * -1.0)?;
+        let actor_loss = (Self::q_frozen(&self.critic, &obs, &Self::mu(&self.actor, &obs)?)?
+            .mean_all()?
+            * -1.0)?;
         let actor = Self::finite("actor", &actor_loss)?;
         let mut grads = actor_loss.backward()?;
         if let Some(c) = self.cfg.max_grad_norm {
@@ -236,7 +248,9 @@ impl Agent for Ddpg {
                 .collect();
             return Ok(self.to_env(&a));
         }
-        let mu = Self::mu(&self.actor, &x)?.flatten_all()?.to_vec1::<f32>()?;
+        let mu = Self::mu_frozen(&self.actor, &x)?
+            .flatten_all()?
+            .to_vec1::<f32>()?;
         let a: Vec<f64> = mu
             .iter()
             .map(|&m| {
@@ -249,7 +263,9 @@ impl Agent for Ddpg {
 
     fn act_deterministic(&self, obs: &[f64]) -> Result<Vec<f64>> {
         let x = self.obs_tensor(obs)?;
-        let mu = Self::mu(&self.actor, &x)?.flatten_all()?.to_vec1::<f32>()?;
+        let mu = Self::mu_frozen(&self.actor, &x)?
+            .flatten_all()?
+            .to_vec1::<f32>()?;
         Ok(self.to_env(&mu.iter().map(|&m| m as f64).collect::<Vec<_>>()))
     }
 

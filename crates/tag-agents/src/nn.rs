@@ -2,9 +2,17 @@
 //!
 //! candle's CPU RNG cannot be seeded, so every weight here is drawn from a [`ChaCha8Rng`] on the host and
 //! copied into a [`Var`].
+//!
+//! For speed (`docs/performance.md`, "tag-agents: SAC update") a layer is one candle custom op (matmul, bias
+//! and ReLU fused, backward by two matmuls and a column sum, no transposed copies), and Adam and Polyak
+//! averaging are single host-side loops over the `f32` storage, in place, instead of a dozen tensor ops per
+//! parameter. The arithmetic is the same, element by element, and as deterministic.
 
+use std::cell::RefCell;
+
+use candle_core::backend::BackendStorage;
 use candle_core::backprop::GradStore;
-use candle_core::{Device, Tensor, Var};
+use candle_core::{CpuStorage, CustomOp3, Device, InplaceOp2, Layout, Shape, Storage, Tensor, Var};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
@@ -40,8 +48,136 @@ impl Linear {
 
     /// x Wᵀ + b for `x` of shape `[batch, in]`.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        Ok(x.matmul(&self.weight.as_tensor().t()?)?
-            .broadcast_add(self.bias.as_tensor())?)
+        self.apply(x, false, false)
+    }
+
+    /// x Wᵀ + b, then ReLU when `relu`; with `frozen` the parameters enter detached (gradients flow to `x`
+    /// only).
+    fn apply(&self, x: &Tensor, relu: bool, frozen: bool) -> Result<Tensor> {
+        let (w, b) = (self.weight.as_tensor(), self.bias.as_tensor());
+        let (w, b) = if frozen {
+            (w.detach(), b.detach())
+        } else {
+            (w.clone(), b.clone())
+        };
+        Ok(x.apply_op3(&w, &b, LinearOp { relu })?)
+    }
+}
+
+/// The fused layer y = x Wᵀ + b (then ReLU when `relu`) as one candle op. Forward: candle's own CPU matmul
+/// on W's storage read transposed, then bias and ReLU in one pass. Backward with g the output gradient
+/// (masked by y > 0 under ReLU): ∂x = g W, ∂W = gᵀ x, ∂b = column sums of g, each only when that input
+/// takes part in the gradient.
+struct LinearOp {
+    relu: bool,
+}
+
+fn cpu_f32<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]> {
+    match l.contiguous_offsets() {
+        Some((a, b)) => Ok(&s.as_slice::<f32>()?[a..b]),
+        None => candle_core::bail!("linear: expected a contiguous f32 tensor"),
+    }
+}
+
+/// `f` on the contiguous `f32` data of `t` (a CPU tensor).
+fn with_f32<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> candle_core::Result<R> {
+    let t = t.contiguous()?;
+    let (st, l) = t.storage_and_layout();
+    match &*st {
+        Storage::Cpu(cs) => Ok(f(cpu_f32(cs, l)?)),
+        _ => candle_core::bail!("tag-agents networks run on the CPU"),
+    }
+}
+
+impl CustomOp3 for LinearOp {
+    fn name(&self) -> &'static str {
+        "tag-linear"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let (&[n, k], &[m, k2], &[m2]) = (l1.dims(), l2.dims(), l3.dims()) else {
+            candle_core::bail!("linear: need x [batch, in], W [out, in], b [out]")
+        };
+        if k != k2 || m != m2 {
+            candle_core::bail!(
+                "linear: x {:?}, W {:?}, b {:?}",
+                l1.dims(),
+                l2.dims(),
+                l3.dims()
+            );
+        }
+        let y = s1.matmul(s2, (1, n, m, k), l1, &l2.transpose(0, 1)?)?;
+        let CpuStorage::F32(mut y) = y else {
+            candle_core::bail!("linear: f32 only")
+        };
+        let b = cpu_f32(s3, l3)?;
+        for row in y.chunks_exact_mut(m) {
+            for (v, &bj) in row.iter_mut().zip(b) {
+                *v += bj;
+                // `< 0` rather than `max`: a NaN stays a NaN and is reported as a non-finite loss.
+                if self.relu && *v < 0.0 {
+                    *v = 0.0;
+                }
+            }
+        }
+        Ok((CpuStorage::F32(y), Shape::from((n, m))))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        w: &Tensor,
+        b: &Tensor,
+        res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let (n, m) = res.dims2()?;
+        let g = if self.relu {
+            let masked = with_f32(grad, |g| {
+                with_f32(res, |y| {
+                    g.iter()
+                        .zip(y)
+                        .map(|(&g, &y)| if y > 0.0 { g } else { 0.0 })
+                        .collect::<Vec<f32>>()
+                })
+            })??;
+            Tensor::from_vec(masked, (n, m), grad.device())?
+        } else {
+            grad.contiguous()?.detach()
+        };
+        let dx = if x.track_op() {
+            Some(g.matmul(&w.detach())?)
+        } else {
+            None
+        };
+        let dw = if w.track_op() {
+            Some(g.t()?.matmul(&x.detach())?)
+        } else {
+            None
+        };
+        let db = if b.track_op() {
+            let sums = with_f32(&g, |g| {
+                let mut acc = vec![0.0f32; m];
+                for row in g.chunks_exact(m) {
+                    for (a, &v) in acc.iter_mut().zip(row) {
+                        *a += v;
+                    }
+                }
+                acc
+            })?;
+            Some(Tensor::from_vec(sums, m, grad.device())?)
+        } else {
+            None
+        };
+        Ok((dx, dw, db))
     }
 }
 
@@ -70,13 +206,21 @@ impl Mlp {
 
     /// The output for `x` of shape `[batch, in]`.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
+        self.run(x, false)
+    }
+
+    /// The same output with the parameters detached: a gradient reaches `x` but none of the parameters
+    /// (target networks, inference, and the critics inside the actor's loss, whose parameter gradients
+    /// would be thrown away).
+    pub fn forward_frozen(&self, x: &Tensor) -> Result<Tensor> {
+        self.run(x, true)
+    }
+
+    fn run(&self, x: &Tensor, frozen: bool) -> Result<Tensor> {
         let mut h = x.clone();
         let last = self.layers.len() - 1;
         for (i, l) in self.layers.iter().enumerate() {
-            h = l.forward(&h)?;
-            if i < last {
-                h = h.relu()?;
-            }
+            h = l.apply(&h, i < last, frozen)?;
         }
         Ok(h)
     }
@@ -104,11 +248,59 @@ impl Mlp {
         Ok(Self { layers })
     }
 
-    /// Polyak averaging θ_target ← (1 − τ) θ_target + τ θ (`self` is the target).
+    /// Polyak averaging θ_target ← (1 − τ) θ_target + τ θ (`self` is the target), in place.
     pub fn polyak_from(&self, online: &Mlp, tau: f64) -> Result<()> {
+        let k = PolyakKernel {
+            keep: (1.0 - tau) as f32,
+            take: tau as f32,
+        };
         for (t, o) in self.vars().iter().zip(online.vars()) {
-            let mixed = ((t.as_tensor() * (1.0 - tau))? + (o.as_tensor() * tau)?)?;
-            t.set(&mixed)?;
+            if t.dims() != o.dims() {
+                return Err(AgentError::InvalidConfig {
+                    name: "polyak_from",
+                    value: format!("{:?} vs {:?}", t.dims(), o.dims()),
+                    hint: "target and online networks must have the same sizes",
+                });
+            }
+            t.as_tensor().inplace_op2(o.as_tensor(), &k)?;
+        }
+        Ok(())
+    }
+}
+
+/// θ_t ← keep · θ_t + take · θ over the `f32` storage of a target parameter.
+struct PolyakKernel {
+    keep: f32,
+    take: f32,
+}
+
+/// The mutable contiguous `f32` data of a parameter's storage.
+fn cpu_f32_mut<'a>(s: &'a mut CpuStorage, l: &Layout) -> candle_core::Result<&'a mut [f32]> {
+    match (s, l.contiguous_offsets()) {
+        (CpuStorage::F32(v), Some((a, b))) => Ok(&mut v[a..b]),
+        _ => candle_core::bail!("expected a contiguous f32 parameter"),
+    }
+}
+
+impl InplaceOp2 for PolyakKernel {
+    fn name(&self) -> &'static str {
+        "tag-polyak"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &mut CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> candle_core::Result<()> {
+        let t = cpu_f32_mut(s1, l1)?;
+        let o = cpu_f32(s2, l2)?;
+        if t.len() != o.len() {
+            candle_core::bail!("polyak: {} vs {} elements", t.len(), o.len());
+        }
+        for (t, &o) in t.iter_mut().zip(o) {
+            *t = *t * self.keep + o * self.take;
         }
         Ok(())
     }
@@ -141,16 +333,67 @@ pub fn clip_grad_norm(grads: &mut GradStore, vars: &[Var], max_norm: f64) -> Res
 ///
 /// m ← β₁ m + (1 − β₁) g, v ← β₂ v + (1 − β₂) g², θ ← θ − lr · m̂ / (√v̂ + ε) with m̂ = m / (1 − β₁ᵗ),
 /// v̂ = v / (1 − β₂ᵗ).
+///
+/// The moments live on the host as `f32` arrays and one step is a single loop per parameter over θ, g, m and
+/// v in place (the arithmetic of the formula above, in `f32`, element by element).
 #[derive(Debug)]
 pub struct Adam {
     vars: Vec<Var>,
-    m: Vec<Tensor>,
-    v: Vec<Tensor>,
+    m: Vec<Vec<f32>>,
+    v: Vec<Vec<f32>>,
     t: u64,
     lr: f64,
     beta1: f64,
     beta2: f64,
     eps: f64,
+}
+
+/// One Adam update of a parameter from its gradient, with the moments borrowed from [`Adam`].
+struct AdamKernel<'a> {
+    m: RefCell<&'a mut [f32]>,
+    v: RefCell<&'a mut [f32]>,
+    beta1: f32,
+    one_minus_beta1: f32,
+    beta2: f32,
+    one_minus_beta2: f32,
+    /// lr / (1 − β₁ᵗ).
+    step: f32,
+    /// 1 / (1 − β₂ᵗ).
+    c2: f32,
+    eps: f32,
+}
+
+impl InplaceOp2 for AdamKernel<'_> {
+    fn name(&self) -> &'static str {
+        "tag-adam"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &mut CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> candle_core::Result<()> {
+        let theta = cpu_f32_mut(s1, l1)?;
+        let g = cpu_f32(s2, l2)?;
+        let (mut m, mut v) = (self.m.borrow_mut(), self.v.borrow_mut());
+        let n = theta.len();
+        if g.len() != n || m.len() != n || v.len() != n {
+            candle_core::bail!("adam: parameter, gradient and moments differ in size");
+        }
+        // Indexing over equal-length slices (rather than a zip of four iterators) lets the loop vectorise.
+        let (m, v, g) = (&mut m[..n], &mut v[..n], &g[..n]);
+        for i in 0..n {
+            let gi = g[i];
+            let mi = m[i] * self.beta1 + gi * self.one_minus_beta1;
+            let vi = v[i] * self.beta2 + (gi * gi) * self.one_minus_beta2;
+            m[i] = mi;
+            v[i] = vi;
+            theta[i] -= (mi * self.step) / ((vi * self.c2).sqrt() + self.eps);
+        }
+        Ok(())
+    }
 }
 
 impl Adam {
@@ -163,10 +406,7 @@ impl Adam {
                 hint: "the learning rate must be finite and > 0",
             });
         }
-        let m = vars
-            .iter()
-            .map(|v| Ok(v.as_tensor().zeros_like()?))
-            .collect::<Result<Vec<_>>>()?;
+        let m: Vec<Vec<f32>> = vars.iter().map(|v| vec![0.0; v.elem_count()]).collect();
         Ok(Self {
             v: m.clone(),
             m,
@@ -189,11 +429,19 @@ impl Adam {
             let Some(g) = grads.get(var.as_tensor()) else {
                 continue;
             };
-            *m = ((&*m * self.beta1)? + (g * (1.0 - self.beta1))?)?;
-            *v = ((&*v * self.beta2)? + (g.sqr()? * (1.0 - self.beta2))?)?;
-            let denom = (v.affine(c2, 0.0)?.sqrt()? + self.eps)?;
-            let delta = (m.affine(c1 * self.lr, 0.0)? / denom)?;
-            var.set(&var.as_tensor().sub(&delta)?)?;
+            let g = g.contiguous()?;
+            let k = AdamKernel {
+                m: RefCell::new(m),
+                v: RefCell::new(v),
+                beta1: self.beta1 as f32,
+                one_minus_beta1: (1.0 - self.beta1) as f32,
+                beta2: self.beta2 as f32,
+                one_minus_beta2: (1.0 - self.beta2) as f32,
+                step: (c1 * self.lr) as f32,
+                c2: c2 as f32,
+                eps: self.eps as f32,
+            };
+            var.as_tensor().inplace_op2(&g, &k)?;
         }
         Ok(())
     }
@@ -203,19 +451,37 @@ impl Adam {
         self.t
     }
 
-    /// The moments as named tensors `{prefix}.m.{i}`, `{prefix}.v.{i}`, for a checkpoint.
+    /// The moments as named tensors `{prefix}.m.{i}`, `{prefix}.v.{i}` (each shaped like its parameter), for
+    /// a checkpoint.
     pub fn named_moments(&self, prefix: &str, out: &mut Vec<(String, Tensor)>) {
-        for (i, (m, v)) in self.m.iter().zip(&self.v).enumerate() {
-            out.push((format!("{prefix}.m.{i}"), m.clone()));
-            out.push((format!("{prefix}.v.{i}"), v.clone()));
+        for (i, ((m, v), var)) in self.m.iter().zip(&self.v).zip(&self.vars).enumerate() {
+            let t = |x: &[f32]| {
+                Tensor::from_slice(x, var.shape(), var.device())
+                    .expect("moments are sized like their parameter")
+            };
+            out.push((format!("{prefix}.m.{i}"), t(m)));
+            out.push((format!("{prefix}.v.{i}"), t(v)));
         }
     }
 
     /// Restores moments saved by [`Adam::named_moments`] and the step count `t`.
     pub fn load_moments(&mut self, prefix: &str, map: &TensorMap, t: u64) -> Result<()> {
-        for (i, (m, v)) in self.m.iter_mut().zip(&mut self.v).enumerate() {
-            *m = map.get_like(&format!("{prefix}.m.{i}"), m)?;
-            *v = map.get_like(&format!("{prefix}.v.{i}"), v)?;
+        for (i, ((m, v), var)) in self
+            .m
+            .iter_mut()
+            .zip(&mut self.v)
+            .zip(&self.vars)
+            .enumerate()
+        {
+            let like = var.as_tensor();
+            *m = map
+                .get_like(&format!("{prefix}.m.{i}"), like)?
+                .flatten_all()?
+                .to_vec1::<f32>()?;
+            *v = map
+                .get_like(&format!("{prefix}.v.{i}"), like)?
+                .flatten_all()?
+                .to_vec1::<f32>()?;
         }
         self.t = t;
         Ok(())

@@ -239,7 +239,7 @@ impl Sac {
         check_finite("action", action)?;
         let a: Vec<f32> = self.mem.to_unit(action).iter().map(|&x| x as f32).collect();
         let a = Tensor::from_vec(a, (1, self.act_dim), &self.dev)?;
-        let q = Self::q(&self.q1, &x, &a)?.minimum(&Self::q(&self.q2, &x, &a)?)?;
+        let q = Self::q_frozen(&self.q1, &x, &a)?.minimum(&Self::q_frozen(&self.q2, &x, &a)?)?;
         Ok(q.flatten_all()?.to_vec1::<f32>()?[0] as f64)
     }
 
@@ -247,9 +247,13 @@ impl Sac {
         self.mem.obs_tensor(obs, &self.dev)
     }
 
-    /// (μ, log σ) of the pre-squash Gaussian, log σ clamped.
-    fn actor_heads(&self, obs: &Tensor) -> Result<(Tensor, Tensor)> {
-        let out = self.actor.forward(obs)?;
+    /// (μ, log σ) of the pre-squash Gaussian, log σ clamped; `frozen`: no gradient to the actor's parameters.
+    fn actor_heads(&self, obs: &Tensor, frozen: bool) -> Result<(Tensor, Tensor)> {
+        let out = if frozen {
+            self.actor.forward_frozen(obs)?
+        } else {
+            self.actor.forward(obs)?
+        };
         let mu = out.narrow(1, 0, self.act_dim)?;
         let log_std = out
             .narrow(1, self.act_dim, self.act_dim)?
@@ -259,8 +263,8 @@ impl Sac {
 
     /// a = tanh(μ + σ ε), ε ~ N(0, I) from the learner's RNG, and log π(a|s) with the tanh correction
     /// log π(a|s) = Σ_i [log N(u_i; μ_i, σ_i) − log(1 − tanh²(u_i))].
-    fn sample_squashed(&mut self, obs: &Tensor) -> Result<(Tensor, Tensor)> {
-        let (mu, log_std) = self.actor_heads(obs)?;
+    fn sample_squashed(&mut self, obs: &Tensor, frozen: bool) -> Result<(Tensor, Tensor)> {
+        let (mu, log_std) = self.actor_heads(obs, frozen)?;
         let n = mu.dims()[0] * self.act_dim;
         let eps: Vec<f32> = (0..n)
             .map(|_| self.rng.sample::<f32, _>(StandardNormal))
@@ -294,6 +298,12 @@ impl Sac {
         net.forward(&Tensor::cat(&[obs, act], 1)?)
     }
 
+    /// Q(s, a) with the critic's parameters detached (targets, diagnostics, and the actor's loss, whose
+    /// critic-parameter gradients would be discarded): the gradient still flows to `act`.
+    fn q_frozen(net: &Mlp, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
+        net.forward_frozen(&Tensor::cat(&[obs, act], 1)?)
+    }
+
     fn finite(&self, loss: &'static str, t: &Tensor) -> Result<f64> {
         finite_loss("SAC", loss, t)
     }
@@ -317,13 +327,10 @@ impl Sac {
         let [obs, act, rew, next_obs, term] = self.batch_tensors(&batch)?;
         let alpha = self.log_alpha.as_tensor().exp()?.detach();
 
-        // Critic target (no gradient).
-        let (a_next, logp_next) = self.sample_squashed(&next_obs)?;
-        let q_next = Self::q(&self.q1_target, &next_obs, &a_next)?.minimum(&Self::q(
-            &self.q2_target,
-            &next_obs,
-            &a_next,
-        )?)?;
+        // Critic target (no gradient: every network enters frozen).
+        let (a_next, logp_next) = self.sample_squashed(&next_obs, true)?;
+        let q_next = Self::q_frozen(&self.q1_target, &next_obs, &a_next)?
+            .minimum(&Self::q_frozen(&self.q2_target, &next_obs, &a_next)?)?;
         let soft = (q_next - logp_next.broadcast_mul(&alpha)?)?;
         let not_done = term.affine(-1.0, 1.0)?;
         let y = (rew + (soft * not_done)?.affine(self.cfg.gamma, 0.0)?)?.detach();
@@ -338,9 +345,10 @@ impl Sac {
             self.cfg.max_grad_norm,
         )?;
 
-        // Actor.
-        let (a_new, logp) = self.sample_squashed(&obs)?;
-        let q_new = Self::q(&self.q1, &obs, &a_new)?.minimum(&Self::q(&self.q2, &obs, &a_new)?)?;
+        // Actor (the critics enter frozen: only ∂Q/∂a is needed).
+        let (a_new, logp) = self.sample_squashed(&obs, false)?;
+        let q_new = Self::q_frozen(&self.q1, &obs, &a_new)?
+            .minimum(&Self::q_frozen(&self.q2, &obs, &a_new)?)?;
         let actor_loss = (logp.broadcast_mul(&alpha)? - q_new)?.mean_all()?;
         let actor = self.finite("actor", &actor_loss)?;
         Self::step(
@@ -390,13 +398,13 @@ impl Agent for Sac {
                 .collect();
             return Ok(self.to_env(&a));
         }
-        let (a, _) = self.sample_squashed(&x)?;
+        let (a, _) = self.sample_squashed(&x, true)?;
         Ok(self.to_env(&a.flatten_all()?.to_vec1::<f32>()?))
     }
 
     fn act_deterministic(&self, obs: &[f64]) -> Result<Vec<f64>> {
         let x = self.obs_tensor(obs)?;
-        let (mu, _) = self.actor_heads(&x)?;
+        let (mu, _) = self.actor_heads(&x, true)?;
         Ok(self.to_env(&mu.tanh()?.flatten_all()?.to_vec1::<f32>()?))
     }
 
