@@ -36,6 +36,9 @@ enum Cmd {
         /// Replaces the preset's number of seeds.
         #[arg(long)]
         seeds: Option<u32>,
+        /// Replaces the preset's epochs (timing probes; the cells get other ids).
+        #[arg(long)]
+        epochs: Option<usize>,
         /// Output directory (default: results/<preset>/).
         #[arg(long)]
         out: Option<std::path::PathBuf>,
@@ -128,6 +131,7 @@ fn run(cli: Cli) -> Result<()> {
             preset,
             jobs,
             seeds,
+            epochs,
             out,
             check,
             write_expected,
@@ -136,6 +140,7 @@ fn run(cli: Cli) -> Result<()> {
             preset,
             jobs,
             seeds,
+            epochs,
             out,
             check,
             write_expected,

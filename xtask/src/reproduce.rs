@@ -12,6 +12,7 @@ pub struct Args {
     pub preset: String,
     pub jobs: Option<usize>,
     pub seeds: Option<u32>,
+    pub epochs: Option<usize>,
     pub out: Option<PathBuf>,
     pub check: bool,
     pub write_expected: bool,
@@ -69,6 +70,7 @@ pub fn run(a: Args) -> Result<()> {
         preset: a.preset.clone(),
         jobs,
         seeds: a.seeds,
+        epochs: a.epochs,
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
     })?;
     let (mut ran, mut cached, mut failed) = (0, 0, Vec::new());

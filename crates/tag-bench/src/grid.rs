@@ -146,6 +146,8 @@ impl Cell {
 pub struct GridOverrides {
     /// Replaces the preset's number of seeds.
     pub seeds: Option<u32>,
+    /// Replaces the preset's epochs (timing probes; changes the cell ids).
+    pub epochs: Option<usize>,
 }
 
 /// The max episode length of sparse-reach L (its `TimeLimit`, 2L steps).
@@ -224,7 +226,11 @@ pub fn expand(spec: &ExperimentSpec, preset: &str, over: &GridOverrides) -> Resu
                     env: spec.env.clone(),
                     size,
                     seed,
-                    epochs: if teacher_only { 0 } else { p.epochs },
+                    epochs: if teacher_only {
+                        0
+                    } else {
+                        over.epochs.unwrap_or(p.epochs)
+                    },
                     steps_per_epoch: if teacher_only {
                         0
                     } else {

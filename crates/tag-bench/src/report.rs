@@ -236,6 +236,8 @@ pub struct ReproduceOptions {
     pub jobs: usize,
     /// Replaces the preset's number of seeds.
     pub seeds: Option<u32>,
+    /// Replaces the preset's epochs (timing probes).
+    pub epochs: Option<usize>,
     /// Draw progress bars.
     pub progress: bool,
 }
@@ -268,7 +270,10 @@ pub struct RunResults {
 /// `opts.out`.
 pub fn reproduce(opts: &ReproduceOptions) -> Result<ReproduceReport> {
     let git_commit = crate::runner::git_commit(&opts.root);
-    let over = GridOverrides { seeds: opts.seeds };
+    let over = GridOverrides {
+        seeds: opts.seeds,
+        epochs: opts.epochs,
+    };
     let mut specs: Vec<(u32, Option<ExperimentSpec>)> = Vec::new();
     let mut all_cells = Vec::new();
     for &t in &opts.tables {

@@ -11,7 +11,10 @@ use std::time::{Duration, Instant};
 
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::{Deserialize, Serialize, de::DeserializeOwned};
-use tag_agents::{Agent, Ddpg, DdpgConfig, EpochRecord, Guide, RecordSink, Sac, SacConfig};
+use tag_agents::{
+    Agent, Ddpg, DdpgConfig, EpochRecord, Guide, Ppo, PpoConfig, RecordSink, Sac, SacConfig, Vpg,
+    VpgConfig,
+};
 use tag_envs::{Demonstrations, Env};
 use tag_policy::{
     EuclideanTeacher, GpTeacher, GpTeacherConfig, GuidedParams, GuidedPolicy, RewardShaping,
@@ -25,11 +28,7 @@ use crate::spec::{Learner, Method};
 /// `Ok` when `learner` is in this build; otherwise why not. One arm per learner.
 pub fn learner_available(learner: Learner) -> std::result::Result<(), String> {
     match learner {
-        Learner::Sac | Learner::Ddpg => Ok(()),
-        Learner::Vpg | Learner::Ppo => Err(format!(
-            "tag_agents has no {} yet (issue 5 brings VPG and PPO)",
-            learner.name()
-        )),
+        Learner::Vpg | Learner::Ppo | Learner::Sac | Learner::Ddpg => Ok(()),
     }
 }
 
@@ -117,11 +116,19 @@ fn build_agent(
                 v,
             )
         }
-        Learner::Vpg | Learner::Ppo => {
-            return Err(BenchError::NotAvailable {
-                algorithm: learner.name().into(),
-                reason: "not in tag_agents yet".into(),
-            });
+        Learner::Vpg => {
+            let (c, v) = learner_config::<VpgConfig>(cfg, "VpgConfig", label)?;
+            (
+                Box::new(Vpg::new(obs_dim, low, high, c).map_err(agent_err)?),
+                v,
+            )
+        }
+        Learner::Ppo => {
+            let (c, v) = learner_config::<PpoConfig>(cfg, "PpoConfig", label)?;
+            (
+                Box::new(Ppo::new(obs_dim, low, high, c).map_err(agent_err)?),
+                v,
+            )
         }
     })
 }

@@ -113,11 +113,19 @@ fn specs_expand_into_the_expected_cells() {
     assert_eq!(expand(&t1, "quick", &none).unwrap().len(), 8 * 5);
     assert_eq!(expand(&t3, "quick", &none).unwrap().len(), 4 * 5);
     // --seeds replaces the preset's seeds.
-    let p = expand(&t1, "quick", &GridOverrides { seeds: Some(3) }).unwrap();
+    let p = expand(
+        &t1,
+        "quick",
+        &GridOverrides {
+            seeds: Some(3),
+            epochs: None,
+        },
+    )
+    .unwrap();
     assert_eq!(p.len(), 8 * 5 * 3);
-    // ci: 4 algorithms × 2 sizes × 3 seeds.
+    // ci: 8 algorithms × 2 sizes × 3 seeds.
     let ci1 = expand(&t1, "ci", &none).unwrap();
-    assert_eq!(ci1.len(), 4 * 2 * 3);
+    assert_eq!(ci1.len(), 8 * 2 * 3);
     // Steps per epoch: 10 × the max episode length 2L.
     let c = ci1.iter().find(|c| c.config.size == 30).unwrap();
     assert_eq!(c.config.steps_per_epoch, 10 * 60);
@@ -153,7 +161,7 @@ fn specs_expand_into_the_expected_cells() {
         tae.config.teacher.as_ref().unwrap().kind,
         TeacherKind::Euclidean
     );
-    assert_eq!(tae.config.teacher.as_ref().unwrap().t_eu, Some(0.05));
+    assert_eq!(tae.config.teacher.as_ref().unwrap().t_eu, Some(0.1));
     // Every seed gets its own cell and id.
     let seeds: std::collections::BTreeSet<u64> = ci1.iter().map(|c| c.config.seed).collect();
     assert_eq!(seeds.len(), 3);

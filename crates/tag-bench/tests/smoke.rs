@@ -17,6 +17,7 @@ fn opts(out: &Path) -> ReproduceOptions {
         preset: "smoke".into(),
         jobs: 2,
         seeds: None,
+        epochs: None,
         progress: false,
     }
 }
@@ -51,14 +52,16 @@ fn smoke_end_to_end_writes_tables_figures_and_parseable_records() {
         })
         .collect();
     assert!(failed.is_empty(), "{failed:?}");
-    // Every available method of the smoke grids ran: SAC, DDPG, their TAG forms, TAE-SAC, GP.
+    // Every available method of the smoke grids ran: the four learners, their TAG forms, TAE-SAC, GP.
     let ran: Vec<&str> = rep
         .outcomes
         .iter()
         .filter(|o| matches!(o.status, CellStatus::Ran(_)))
         .map(|o| o.cell.config.algorithm.as_str())
         .collect();
-    for a in ["sac", "tag-sac", "ddpg", "tag-ddpg", "tae-sac", "gp"] {
+    for a in [
+        "vpg", "tag-vpg", "ppo", "tag-ppo", "sac", "tag-sac", "ddpg", "tag-ddpg", "tae-sac", "gp",
+    ] {
         assert!(ran.contains(&a), "{a} did not run: {ran:?}");
     }
     // The LfD baselines are reported as not available, never as numbers.
