@@ -162,7 +162,7 @@ pub fn table_report(
     }
     let _ = writeln!(md);
     let _ = writeln!(md, "|---|{}", "---|".repeat(paper.columns.len()));
-    let mut reasons: BTreeMap<String, String> = BTreeMap::new();
+    let mut reasons: BTreeMap<(usize, String), Vec<String>> = BTreeMap::new();
     for (ri, r) in paper.rows.iter().enumerate() {
         let _ = write!(md, "| {} |", r.label);
         for (ci, c) in paper.columns.iter().enumerate() {
@@ -181,7 +181,7 @@ pub fn table_report(
                     let why = status_of(&c.algorithm, row_size(&r.env))
                         .or_else(|| no_spec_reason.map(str::to_string))
                         .unwrap_or_else(|| "not run".into());
-                    reasons.entry(c.name.clone()).or_insert(why);
+                    reasons.entry((ci, why)).or_default().push(r.label.clone());
                     let _ = write!(md, " n/a ({pm:.2} ± {ps:.2}) |");
                 }
             }
@@ -191,8 +191,14 @@ pub fn table_report(
     }
     if !reasons.is_empty() {
         let _ = writeln!(md);
-        for (name, why) in &reasons {
-            let _ = writeln!(md, "- n/a {name}: {why}");
+        for ((ci, why), rows) in &reasons {
+            let _ = writeln!(
+                md,
+                "- n/a {} ({} {}): {why}",
+                paper.columns[*ci].name,
+                paper.row_header,
+                rows.join(", ")
+            );
         }
     }
     let mut claims = Vec::new();
