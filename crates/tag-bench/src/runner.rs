@@ -162,6 +162,29 @@ pub struct CellSummary {
     pub final_returns: Vec<f64>,
     /// The guided ratio over the whole run (share of env steps whose action came from the teacher).
     pub guided_ratio: f64,
+    /// The fitted GP teacher's hyperparameters per output (length-scales, noise σ_n², amplitude, log
+    /// marginal likelihood), for cells with a GP teacher.
+    #[serde(default)]
+    pub teacher: Option<serde_json::Value>,
+}
+
+/// The fitted hyperparameters of a GP teacher, per output, as JSON.
+fn teacher_json(t: &GpTeacher) -> serde_json::Value {
+    let outputs: Vec<serde_json::Value> = t
+        .model()
+        .gps()
+        .iter()
+        .map(|gp| {
+            serde_json::json!({
+                "length_scales": gp.kernel().length_scales(),
+                "amplitude": gp.kernel().amplitude(),
+                "noise": gp.noise(),
+                "jitter": gp.jitter(),
+                "log_marginal_likelihood": gp.log_marginal_likelihood(),
+            })
+        })
+        .collect();
+    serde_json::json!({ "kind": "gp", "outputs": outputs })
 }
 
 /// How a cell of a run ended.
@@ -449,6 +472,7 @@ pub fn run_cell(
     let dir = cell_dir(out, &cell.id);
     let mut sink = CellSink::create(&dir, on_epoch)?;
     let mut learner_json = None;
+    let mut teacher_info = None;
     match method {
         Method::TeacherOnly => {
             let t = cfg.teacher.as_ref().ok_or_else(|| BenchError::Invalid {
@@ -458,6 +482,7 @@ pub fn run_cell(
             let demos = load_demos(root, t, &label)?;
             let mut teacher =
                 GpTeacher::fit(&demos, &GpTeacherConfig::default()).map_err(policy_err)?;
+            teacher_info = Some(teacher_json(&teacher));
             let r = evaluate_teacher(&mut teacher, &mut test_env, cfg, &label)?;
             sink.record(&r).map_err(agent_err)?;
         }
@@ -485,6 +510,7 @@ pub fn run_cell(
                     let demos = load_demos(root, t, &label)?;
                     let teacher =
                         GpTeacher::fit(&demos, &GpTeacherConfig::default()).map_err(policy_err)?;
+                    teacher_info = Some(teacher_json(&teacher));
                     gp_guide = guided(teacher, t, space.low(), space.high(), cfg.seed, &label)?;
                     Some(&mut gp_guide)
                 }
@@ -558,6 +584,7 @@ pub fn run_cell(
         } else {
             guided_steps / steps as f64
         },
+        teacher: teacher_info,
     };
     let text = serde_json::to_string_pretty(&summary).map_err(|source| BenchError::Json {
         what: "summary".into(),
