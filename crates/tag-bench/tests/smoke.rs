@@ -248,3 +248,28 @@ fn copy_dir(from: &Path, to: &Path) {
         }
     }
 }
+
+#[test]
+fn a_learner_field_the_config_lacks_is_an_error_naming_it() {
+    use tag_bench::grid::{Cell, CellConfig};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let spec = tag_bench::ExperimentSpec::load_table(&root, 1).unwrap();
+    let cells = tag_bench::expand(&spec, "smoke", &Default::default()).unwrap();
+    let sac = cells.iter().find(|c| c.config.algorithm == "sac").unwrap();
+    let mut cfg: CellConfig = sac.config.clone();
+    cfg.learner
+        .insert("bach_size".into(), serde_json::json!(32));
+    let cell = Cell::new(cfg);
+    let out = fresh("bad-learner-field");
+    let e = tag_bench::runner::run_cell(&cell, &root, &out, "test", &|_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("bach_size") && e.contains("batch_size"), "{e}");
+    // A method that is not available is an error that says so, not a number.
+    let mut cfg = sac.config.clone();
+    cfg.algorithm = "gail-sac".into();
+    let e = tag_bench::runner::run_cell(&Cell::new(cfg), &root, &out, "test", &|_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("not available"), "{e}");
+}
