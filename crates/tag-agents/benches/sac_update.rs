@@ -97,6 +97,17 @@ fn anchors(c: &mut Criterion) {
         c.bench_function(&format!("anchor_candle_matmul_{m}x{k}x{n}"), |bch| {
             bch.iter(|| black_box(a.matmul(&b).unwrap()))
         });
+        // The layouts the layer uses: x Wᵀ (forward, W stored [out, in]) and gᵀ x (∂W).
+        let bt = b.t().unwrap().contiguous().unwrap();
+        c.bench_function(
+            &format!("anchor_candle_matmul_{m}x{k}x{n}_rhs_transposed"),
+            |bch| bch.iter(|| black_box(a.matmul(&bt.t().unwrap()).unwrap())),
+        );
+        let at = a.t().unwrap().contiguous().unwrap();
+        c.bench_function(
+            &format!("anchor_candle_matmul_{m}x{k}x{n}_lhs_transposed"),
+            |bch| bch.iter(|| black_box(at.t().unwrap().matmul(&b).unwrap())),
+        );
     }
 }
 
