@@ -137,7 +137,7 @@ pub fn run(a: Args) -> Result<()> {
             );
         }
         println!(
-            "check: every cell within its band and every claim that held still holds ({})",
+            "check: every cell within its band and every enforced claim (one that held beyond the bands) still holds ({})",
             expected_path.display()
         );
     }

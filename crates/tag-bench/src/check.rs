@@ -37,6 +37,12 @@ pub struct ExpectedClaim {
     pub text: String,
     /// Whether it held.
     pub held: bool,
+    /// Whether `--check` holds a later run to it: only a claim that held by more than the noise, i.e. still
+    /// holds with every cell it involves moved to the unfavourable edge of its band (`a` at `lo`, the others
+    /// at `hi`). A claim that held only inside the seed noise could flip on another machine's rounding
+    /// without any regression; its cells are still held to their bands. `decreasing` claims are not enforced.
+    #[serde(default)]
+    pub enforced: bool,
 }
 
 /// `data/expected/ci.toml`.
@@ -90,10 +96,12 @@ impl Expected {
                 if let crate::paper::ClaimOutcome::NotAvailable(_) = c.ours {
                     continue;
                 }
+                let held = c.ours.held();
                 claims.push(ExpectedClaim {
                     table: t.table,
                     text: c.claim.text.clone(),
-                    held: c.ours.held(),
+                    held,
+                    enforced: held && holds_beyond_bands(&c.claim, &t.values),
                 });
             }
         }
@@ -117,8 +125,54 @@ impl Expected {
     }
 }
 
+/// Whether `claim` holds with `a` at the lower edge of its band and every other algorithm at the upper edge
+/// of its band (bands as in [`Expected::from_run`]). Rows are sparse-reach labels `SR-S<L>`.
+fn holds_beyond_bands(
+    claim: &crate::paper::Claim,
+    values: &[((String, u32), crate::report::Aggregate)],
+) -> bool {
+    use crate::paper::ClaimKind;
+    let band = |alg: &str, size: u32| {
+        values
+            .iter()
+            .find(|((a, s), _)| a == alg && *s == size)
+            .map(|(_, v)| {
+                let h = (SEED_STDS * v.seed_std).max(MIN_HALF_WIDTH);
+                (v.mean - h, v.mean + h)
+            })
+    };
+    let rows = claim.row_labels();
+    if rows.is_empty() {
+        return false;
+    }
+    rows.iter().all(|label| {
+        let Some(size) = label
+            .strip_prefix("SR-S")
+            .and_then(|s| s.parse::<u32>().ok())
+        else {
+            return false;
+        };
+        let Some((a_lo, _)) = band(&claim.a, size) else {
+            return false;
+        };
+        match claim.kind {
+            ClaimKind::Greater => claim
+                .b
+                .as_deref()
+                .and_then(|b| band(b, size))
+                .is_some_and(|(_, b_hi)| a_lo > b_hi),
+            ClaimKind::Best => values
+                .iter()
+                .filter(|((alg, s), _)| *s == size && alg != &claim.a)
+                .all(|((alg, _), _)| band(alg, size).is_some_and(|(_, hi)| a_lo > hi)),
+            ClaimKind::Decreasing => false,
+        }
+    })
+}
+
 /// Compares a run with the expected file; returns one line per cell outside its band, per cell missing, and
-/// per claim that held in the committed run and does not now. Empty: the check passed.
+/// per enforced claim (one that held beyond the bands in the committed run) that does not hold now. Empty: the
+/// check passed.
 pub fn check(expected: &Expected, run: &RunResults) -> Vec<String> {
     let mut failures = Vec::new();
     if expected.preset != run.preset {
@@ -146,7 +200,7 @@ pub fn check(expected: &Expected, run: &RunResults) -> Vec<String> {
             Some(_) => {}
         }
     }
-    for c in expected.claims.iter().filter(|c| c.held) {
+    for c in expected.claims.iter().filter(|c| c.held && c.enforced) {
         let now = run
             .tables
             .iter()
@@ -166,4 +220,60 @@ pub fn check(expected: &Expected, run: &RunResults) -> Vec<String> {
         }
     }
     failures
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::paper::{Claim, ClaimKind};
+    use crate::report::Aggregate;
+
+    fn agg(mean: f64, seed_std: f64) -> Aggregate {
+        Aggregate {
+            seeds: 3,
+            mean,
+            seed_std,
+            pooled_std: 0.0,
+            finals: vec![mean; 3],
+            wall_time_s: 0.0,
+        }
+    }
+
+    fn greater(a: &str, b: &str) -> Claim {
+        Claim {
+            text: format!("{a} > {b} at L = 10"),
+            kind: ClaimKind::Greater,
+            a: a.into(),
+            b: Some(b.into()),
+            row: Some("SR-S10".into()),
+            rows: vec![],
+        }
+    }
+
+    #[test]
+    fn a_claim_is_enforced_only_when_it_holds_beyond_the_bands() {
+        let values = vec![
+            (("tag-sac".to_string(), 10), agg(90.0, 3.0)), // band [84, 96]
+            (("sac".to_string(), 10), agg(70.0, 5.0)),     // band [60, 80]
+            (("ddpg".to_string(), 10), agg(85.0, 1.0)),    // band [83, 87]
+        ];
+        assert!(holds_beyond_bands(&greater("tag-sac", "sac"), &values));
+        // 90 > 85 holds, but inside the noise: 84 < 87.
+        assert!(!holds_beyond_bands(&greater("tag-sac", "ddpg"), &values));
+        let best = Claim {
+            kind: ClaimKind::Best,
+            b: None,
+            ..greater("tag-sac", "")
+        };
+        assert!(!holds_beyond_bands(&best, &values));
+        let values = &values[..2];
+        assert!(holds_beyond_bands(&best, values));
+        // A missing algorithm or a row that is not sparse-reach is never enforced.
+        assert!(!holds_beyond_bands(&greater("tag-sac", "vpg"), values));
+        let other_row = Claim {
+            row: Some("Hopper".into()),
+            ..greater("tag-sac", "sac")
+        };
+        assert!(!holds_beyond_bands(&other_row, values));
+    }
 }

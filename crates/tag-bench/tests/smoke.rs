@@ -203,7 +203,7 @@ fn check_passes_on_its_own_run_and_fails_on_a_doctored_expected_file() {
         f[0].contains(&bad.cells[0].algorithm) && f[0].contains("left its band"),
         "{f:?}"
     );
-    // Doctor a claim: say that one that did not hold had held.
+    // Doctor a claim: say that one that did not hold had held (by more than the noise, so it is enforced).
     let mut bad = expected.clone();
     let mut found = false;
     for t in &results.tables {
@@ -215,6 +215,7 @@ fn check_passes_on_its_own_run_and_fails_on_a_doctored_expected_file() {
                     .find(|e| e.text == c.claim.text && e.table == t.table)
                     .unwrap();
                 e.held = true;
+                e.enforced = true;
                 found = true;
             }
         }
@@ -226,6 +227,16 @@ fn check_passes_on_its_own_run_and_fails_on_a_doctored_expected_file() {
             "{f:?}"
         );
     }
+    // A claim that held only inside the noise is reported in the run but not enforced by --check.
+    let mut lenient = bad.clone();
+    for c in &mut lenient.claims {
+        c.enforced = false;
+    }
+    assert!(
+        check(&lenient, &results)
+            .iter()
+            .all(|l| !l.contains("held in the committed run")),
+    );
     // A missing cell is a failure too.
     let mut bad = expected.clone();
     bad.cells[0].size = 999;
