@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::agent::{Agent, LearnerKind, Losses, Transition};
 use crate::checkpoint::AgentState;
-use crate::error::{AgentError, Result, check_finite, check_len};
+use crate::error::{AgentError, Result, check_network, check_spaces};
 use crate::nn::{Adam, Mlp, clip_grad_norm};
 use crate::offpolicy::{OffPolicyMemory, finite_loss};
 
@@ -86,16 +86,7 @@ impl Ddpg {
             value: value.to_string(),
             hint,
         };
-        if !(cfg.lr.is_finite() && cfg.lr > 0.0) {
-            return Err(bad(
-                "lr",
-                cfg.lr,
-                "the learning rate must be finite and > 0",
-            ));
-        }
-        if !(0.0..=1.0).contains(&cfg.gamma) {
-            return Err(bad("gamma", cfg.gamma, "gamma must lie in [0, 1]"));
-        }
+        check_network(cfg.lr, cfg.gamma, &cfg.hidden, cfg.max_grad_norm)?;
         if !(cfg.tau > 0.0 && cfg.tau <= 1.0) {
             return Err(bad("tau", cfg.tau, "tau must lie in (0, 1]"));
         }
@@ -113,22 +104,7 @@ impl Ddpg {
                 "batch_size must be >= 1 and <= buffer_capacity",
             ));
         }
-        if let Some(g) = cfg.max_grad_norm
-            && !(g.is_finite() && g > 0.0)
-        {
-            return Err(bad("max_grad_norm", g, "the clip must be finite and > 0"));
-        }
-        let act_dim = low.len();
-        check_len("action space high", high, act_dim)?;
-        check_finite("action space low", low)?;
-        check_finite("action space high", high)?;
-        if act_dim == 0 || obs_dim == 0 || low.iter().zip(high).any(|(l, h)| l >= h) {
-            return Err(AgentError::InvalidConfig {
-                name: "spaces",
-                value: format!("obs_dim {obs_dim}, low {low:?}, high {high:?}"),
-                hint: "DDPG needs obs_dim >= 1 and a bounded action box with low < high in every component",
-            });
-        }
+        let act_dim = check_spaces("DDPG", obs_dim, low, high)?;
         let dev = Device::Cpu;
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         let sizes = |i: usize, o: usize| {

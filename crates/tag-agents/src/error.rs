@@ -132,3 +132,59 @@ pub(crate) fn check_len(what: &'static str, xs: &[f64], expected: usize) -> Resu
         })
     }
 }
+
+/// The spaces every learner needs: `obs_dim ≥ 1` and a bounded action box with `low < high` in every component.
+/// Returns the action dimension.
+pub(crate) fn check_spaces(
+    learner: &str,
+    obs_dim: usize,
+    low: &[f64],
+    high: &[f64],
+) -> Result<usize> {
+    let act_dim = low.len();
+    check_len("action space high", high, act_dim)?;
+    check_finite("action space low", low)?;
+    check_finite("action space high", high)?;
+    if act_dim == 0 || obs_dim == 0 || low.iter().zip(high).any(|(l, h)| l >= h) {
+        return Err(AgentError::InvalidConfig {
+            name: "spaces",
+            value: format!("{learner}: obs_dim {obs_dim}, low {low:?}, high {high:?}"),
+            hint: "a learner needs obs_dim >= 1 and a bounded action box with low < high in every component",
+        });
+    }
+    Ok(act_dim)
+}
+
+/// The hyperparameters every learner shares: Adam's learning rate (finite, > 0), γ ∈ [0, 1], at least one
+/// hidden width, each ≥ 1, and an optional gradient-norm clip (finite, > 0).
+pub(crate) fn check_network(
+    lr: f64,
+    gamma: f64,
+    hidden: &[usize],
+    max_grad_norm: Option<f64>,
+) -> Result<()> {
+    let bad = |name, value: f64, hint| AgentError::InvalidConfig {
+        name,
+        value: value.to_string(),
+        hint,
+    };
+    if !(lr.is_finite() && lr > 0.0) {
+        return Err(bad("lr", lr, "the learning rate must be finite and > 0"));
+    }
+    if !(0.0..=1.0).contains(&gamma) {
+        return Err(bad("gamma", gamma, "gamma must lie in [0, 1]"));
+    }
+    if hidden.is_empty() || hidden.contains(&0) {
+        return Err(AgentError::InvalidConfig {
+            name: "hidden",
+            value: format!("{hidden:?}"),
+            hint: "give at least one hidden width, each >= 1",
+        });
+    }
+    if let Some(g) = max_grad_norm
+        && !(g.is_finite() && g > 0.0)
+    {
+        return Err(bad("max_grad_norm", g, "the clip must be finite and > 0"));
+    }
+    Ok(())
+}

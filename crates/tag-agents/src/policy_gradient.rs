@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 use crate::agent::Transition;
-use crate::error::{AgentError, Result, check_finite, check_len};
+use crate::error::{AgentError, Result, check_finite, check_len, check_network, check_spaces};
 use crate::nn::{Adam, Mlp, clip_grad_norm};
 
 /// Generalised advantage estimation (Schulman et al. 2016) over one rollout in time order.
@@ -100,16 +100,7 @@ pub(crate) fn bad(name: &'static str, value: impl ToString, hint: &'static str) 
 
 impl Common<'_> {
     pub(crate) fn validate(&self) -> Result<()> {
-        if !(self.lr.is_finite() && self.lr > 0.0) {
-            return Err(bad(
-                "lr",
-                self.lr,
-                "the learning rate must be finite and > 0",
-            ));
-        }
-        if !(0.0..=1.0).contains(&self.gamma) {
-            return Err(bad("gamma", self.gamma, "gamma must lie in [0, 1]"));
-        }
+        check_network(self.lr, self.gamma, self.hidden, self.max_grad_norm)?;
         if !(0.0..=1.0).contains(&self.gae_lambda) {
             return Err(bad(
                 "gae_lambda",
@@ -123,18 +114,6 @@ impl Common<'_> {
                 self.rollout_steps,
                 "rollout_steps must be >= 1 (set it to TrainConfig::steps_per_epoch)",
             ));
-        }
-        if self.hidden.is_empty() || self.hidden.contains(&0) {
-            return Err(bad(
-                "hidden",
-                format!("{:?}", self.hidden),
-                "give at least one hidden width, each >= 1",
-            ));
-        }
-        if let Some(g) = self.max_grad_norm
-            && !(g.is_finite() && g > 0.0)
-        {
-            return Err(bad("max_grad_norm", g, "the clip must be finite and > 0"));
         }
         if !(self.log_std_init.is_finite() && (-20.0..=2.0).contains(&self.log_std_init)) {
             return Err(bad(
@@ -193,18 +172,7 @@ impl PgCore {
         log_std_init: f64,
         seed: u64,
     ) -> Result<Self> {
-        let act_dim = low.len();
-        check_len("action space high", high, act_dim)?;
-        check_finite("action space low", low)?;
-        check_finite("action space high", high)?;
-        if act_dim == 0 || obs_dim == 0 || low.iter().zip(high).any(|(l, h)| l >= h) {
-            return Err(AgentError::InvalidConfig {
-                name: "spaces",
-                value: format!("obs_dim {obs_dim}, low {low:?}, high {high:?}"),
-                hint: "a policy-gradient learner needs obs_dim >= 1 and a bounded action box with \
-                       low < high in every component",
-            });
-        }
+        let act_dim = check_spaces(learner, obs_dim, low, high)?;
         let dev = Device::Cpu;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let sizes = |i: usize, o: usize| {

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::agent::{Agent, LearnerKind, Losses, Transition};
 use crate::buffer::{Batch, ReplayBuffer};
 use crate::checkpoint::AgentState;
-use crate::error::{AgentError, Result, check_finite, check_len};
+use crate::error::{AgentError, Result, check_finite, check_len, check_network, check_spaces};
 use crate::nn::{Adam, Mlp, clip_grad_norm};
 use crate::offpolicy::{OffPolicyMemory, finite_loss};
 
@@ -77,16 +77,7 @@ impl SacConfig {
             value: value.to_string(),
             hint,
         };
-        if !(self.lr.is_finite() && self.lr > 0.0) {
-            return Err(bad(
-                "lr",
-                self.lr,
-                "the learning rate must be finite and > 0",
-            ));
-        }
-        if !(0.0..=1.0).contains(&self.gamma) {
-            return Err(bad("gamma", self.gamma, "gamma must lie in [0, 1]"));
-        }
+        check_network(self.lr, self.gamma, &self.hidden, self.max_grad_norm)?;
         if !(self.tau > 0.0 && self.tau <= 1.0) {
             return Err(bad("tau", self.tau, "tau must lie in (0, 1]"));
         }
@@ -104,24 +95,12 @@ impl SacConfig {
                 "batch_size must be >= 1 and <= buffer_capacity",
             ));
         }
-        if self.hidden.is_empty() || self.hidden.contains(&0) {
-            return Err(AgentError::InvalidConfig {
-                name: "hidden",
-                value: format!("{:?}", self.hidden),
-                hint: "give at least one hidden width, each >= 1",
-            });
-        }
         if self.log_std_min.partial_cmp(&self.log_std_max) != Some(std::cmp::Ordering::Less) {
             return Err(bad(
                 "log_std_min",
                 self.log_std_min,
                 "need log_std_min < log_std_max",
             ));
-        }
-        if let Some(g) = self.max_grad_norm
-            && !(g.is_finite() && g > 0.0)
-        {
-            return Err(bad("max_grad_norm", g, "the clip must be finite and > 0"));
         }
         if let Some(h) = self.target_entropy
             && !h.is_finite()
@@ -163,17 +142,7 @@ impl Sac {
     /// A fresh SAC learner for an env with `obs_dim`-D observations and the action box [`low`, `high`].
     pub fn new(obs_dim: usize, low: &[f64], high: &[f64], cfg: SacConfig) -> Result<Self> {
         cfg.validate()?;
-        let act_dim = low.len();
-        check_len("action space high", high, act_dim)?;
-        check_finite("action space low", low)?;
-        check_finite("action space high", high)?;
-        if act_dim == 0 || obs_dim == 0 || low.iter().zip(high).any(|(l, h)| l >= h) {
-            return Err(AgentError::InvalidConfig {
-                name: "spaces",
-                value: format!("obs_dim {obs_dim}, low {low:?}, high {high:?}"),
-                hint: "SAC needs obs_dim >= 1 and a bounded action box with low < high in every component",
-            });
-        }
+        let act_dim = check_spaces("SAC", obs_dim, low, high)?;
         let dev = Device::Cpu;
         let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         let sizes = |i: usize, o: usize| {
