@@ -31,6 +31,7 @@ pub struct SparseReach {
     id: String,
     agent: [f64; 2],
     target: [f64; 2],
+    fixed_target: Option<[f64; 2]>,
     rng: ChaCha8Rng,
     observation_space: BoxSpace,
     action_space: BoxSpace,
@@ -56,11 +57,35 @@ impl SparseReach {
             id: format!("SparseReach-L{size}"),
             agent: [0.0; 2],
             target: [0.0; 2],
+            fixed_target: None,
             rng: ChaCha8Rng::seed_from_u64(0),
             observation_space: BoxSpace::uniform(4, 0.0, 1.0)?,
             action_space: BoxSpace::uniform(2, -1.0, 1.0)?,
             phase: Phase::NeverReset,
         })
+    }
+
+    /// A variant whose target is the same point, `target` (arena units), in every episode; only the agent's
+    /// start is drawn (and redrawn while within the reach radius of the target). Not the variant the tables use
+    /// (theirs draws the target too, `docs/environments.md`): the paper's text leaves open whether its target
+    /// moves, and this variant tests that reading (`docs/reproduction.md`, the teacher-alone study).
+    pub fn with_fixed_target(mut self, target: [f64; 2]) -> Result<Self> {
+        let l = f64::from(self.size);
+        if !target
+            .iter()
+            .all(|c| c.is_finite() && (0.0..=l).contains(c))
+        {
+            return Err(EnvError::Config(format!(
+                "fixed target {target:?} outside the arena [0, {l}]²; give both coordinates in [0, L]"
+            )));
+        }
+        self.fixed_target = Some(target);
+        Ok(self)
+    }
+
+    /// The fixed target, when [`SparseReach::with_fixed_target`] set one.
+    pub fn fixed_target(&self) -> Option<[f64; 2]> {
+        self.fixed_target
     }
 
     /// The arena size L.
@@ -126,9 +151,16 @@ impl Env for SparseReach {
             self.rng = ChaCha8Rng::seed_from_u64(s);
         }
         self.agent = self.draw_point();
-        self.target = self.draw_point();
-        while self.distance() <= REACH_RADIUS {
+        if let Some(target) = self.fixed_target {
+            self.target = target;
+            while self.distance() <= REACH_RADIUS {
+                self.agent = self.draw_point();
+            }
+        } else {
             self.target = self.draw_point();
+            while self.distance() <= REACH_RADIUS {
+                self.target = self.draw_point();
+            }
         }
         self.phase = Phase::Running;
         Ok(self.obs())

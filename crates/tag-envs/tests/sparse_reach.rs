@@ -199,3 +199,37 @@ fn bad_input_is_an_error() {
     assert!(matches!(SparseReach::new(1), Err(EnvError::Config(_))));
     assert!(SparseReachExpert.act(&[0.1, 0.2]).is_err());
 }
+
+#[test]
+fn fixed_target_variant_keeps_the_target_and_draws_the_start() {
+    let mut env = SparseReach::new(10)
+        .unwrap()
+        .with_fixed_target([5.0, 5.0])
+        .unwrap();
+    assert_eq!(env.fixed_target(), Some([5.0, 5.0]));
+    let mut starts = Vec::new();
+    for seed in 0..20 {
+        let obs = env.reset(Some(seed)).unwrap();
+        assert_eq!(
+            &obs[..2],
+            &[0.5, 0.5],
+            "the target is the fixed point, normalised"
+        );
+        assert!(
+            env.distance() > 1.0,
+            "the start is outside the reach radius"
+        );
+        starts.push([obs[2], obs[3]]);
+    }
+    starts.dedup();
+    assert_eq!(starts.len(), 20, "every seed draws its own start");
+    // Same seed, same start.
+    let a = env.reset(Some(3)).unwrap();
+    let b = env.reset(Some(3)).unwrap();
+    assert_eq!(a, b);
+    // Bad targets are configuration errors, not panics.
+    for bad in [[-0.1, 5.0], [5.0, 10.5], [f64::NAN, 1.0]] {
+        let err = SparseReach::new(10).unwrap().with_fixed_target(bad);
+        assert!(matches!(err, Err(EnvError::Config(_))), "{bad:?}");
+    }
+}

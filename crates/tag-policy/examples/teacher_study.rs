@@ -1,0 +1,99 @@
+//! Why is the GP teacher alone weak on our sparse-reach (Table III's "GP" column: paper 98.8 at L = 10)?
+//! Tests two readings of the paper's environment and data against ours, with the same teacher
+//! (`GpTeacherConfig::default()`, ML-II fit) and the scripted expert:
+//!
+//! - `random target, 50 pairs`: ours (the committed demonstrations; the tables use this);
+//! - `random target, 500 pairs`: ten times the data;
+//! - `fixed target, 50 pairs`: the target is the arena's centre in every episode, only the start is drawn.
+//!
+//! `cargo run --release -p tag-policy --example teacher_study -- [SIZES, default 10,20,30,40,50]`. Prints, per
+//! size and variant, the mean return of 50 test episodes (seeds 10⁹ + i), the share of visited states with
+//! σ² < T_gp = 0.04, and the fitted per-output length-scales. Results: `docs/reproduction.md`.
+
+use tag_envs::{Demonstrations, Env, SparseReach, SparseReachExpert, TimeLimit};
+use tag_policy::{GpTeacher, GpTeacherConfig, Teacher};
+
+type Res<T> = Result<T, Box<dyn std::error::Error>>;
+
+fn env(size: u32, fixed: bool) -> Res<TimeLimit<SparseReach>> {
+    let mut e = SparseReach::new(size)?;
+    if fixed {
+        let c = f64::from(size) / 2.0;
+        e = e.with_fixed_target([c, c])?;
+    }
+    Ok(TimeLimit::new(e, 2 * size as usize)?)
+}
+
+fn main() -> Res<()> {
+    let sizes: Vec<u32> = match std::env::args().nth(1) {
+        Some(s) => s.split(',').map(str::parse).collect::<Result<_, _>>()?,
+        None => vec![10, 20, 30, 40, 50],
+    };
+    let cmd = "cargo run --release -p tag-policy --example teacher_study";
+    for &size in &sizes {
+        let committed = Demonstrations::load(std::path::Path::new(&format!(
+            "data/demos/sparse-reach-L{size}.jsonl"
+        )))?;
+        let variants: Vec<(&str, bool, Demonstrations)> = vec![
+            ("random target, 50 pairs", false, committed),
+            (
+                "random target, 500 pairs",
+                false,
+                Demonstrations::record(
+                    &mut env(size, false)?,
+                    &mut SparseReachExpert,
+                    500,
+                    1_000_000,
+                    "-",
+                    cmd,
+                )?,
+            ),
+            (
+                "fixed target, 50 pairs",
+                true,
+                Demonstrations::record(
+                    &mut env(size, true)?,
+                    &mut SparseReachExpert,
+                    50,
+                    1_000_000,
+                    "-",
+                    cmd,
+                )?,
+            ),
+        ];
+        for (name, fixed, demos) in variants {
+            let mut teacher = GpTeacher::fit(&demos, &GpTeacherConfig::default())?;
+            let mut test_env = env(size, fixed)?;
+            let (mut total, mut confident, mut steps, mut reached) = (0.0, 0usize, 0usize, 0usize);
+            let episodes = 50;
+            for ep in 0..episodes {
+                let mut obs = test_env.reset(Some(1_000_000_000 + ep))?;
+                loop {
+                    let (a, s2) = teacher.advise(&obs)?.ok_or("no advice")?;
+                    confident += usize::from(s2 < 0.04);
+                    steps += 1;
+                    let st = test_env.step(&a)?;
+                    total += st.reward;
+                    if st.done() {
+                        reached += usize::from(st.terminated);
+                        break;
+                    }
+                    obs = st.obs;
+                }
+            }
+            let ls: Vec<String> = teacher
+                .model()
+                .gps()
+                .iter()
+                .map(|g| format!("{:.2}", g.kernel().length_scales()[0]))
+                .collect();
+            println!(
+                "L={size:2} {name:26} return {:7.2}  reached {reached:2}/{episodes}  sigma2<T_gp on {:5.1}% of states  l [{}]",
+                total / episodes as f64,
+                100.0 * confident as f64 / steps as f64,
+                ls.join(", ")
+            );
+        }
+    }
+    Ok(())
+}
