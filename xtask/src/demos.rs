@@ -3,22 +3,37 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use tag_envs::{Demonstrations, SparseReachExpert, sparse_reach};
+use tag_envs::{Demonstrations, SparseReachExpert, SparseReachFamily};
 
 /// Default base seed: episode `i` of every size is reset with `DEFAULT_SEED + i`. Far from the small seeds
 /// that tests and evaluation use.
 pub const DEFAULT_SEED: u64 = 1_000_000;
 
-/// Records `pairs` pairs per size into `<out>/sparse-reach-L<size>.jsonl`.
-pub fn run(sizes: &[u32], pairs: usize, seed: u64, out: Option<PathBuf>) -> Result<()> {
+/// Records `pairs` pairs per size into `<out>/<family>-L<size>.jsonl` (`sparse-reach` or `sparse-reach-fixed`).
+pub fn run(
+    family: &str,
+    sizes: &[u32],
+    pairs: usize,
+    seed: u64,
+    out: Option<PathBuf>,
+) -> Result<()> {
+    let family = SparseReachFamily::parse(family)?;
     if sizes.is_empty() {
         bail!("no sizes given; pass e.g. --sizes 10,20,30,40,50");
     }
     let out = out.unwrap_or_else(|| crate::workspace_root().join("data/demos"));
     let date = utc_date();
     for &l in sizes {
-        let mut env = sparse_reach(l).with_context(|| format!("sparse-reach L = {l}"))?;
-        let command = format!("cargo xtask demos --sizes {l} --pairs {pairs} --seed {seed}");
+        let mut env = family
+            .make(l)
+            .with_context(|| format!("{} L = {l}", family.name()))?;
+        // The default family's command keeps its old spelling (the committed files' provenance).
+        let env_arg = match family {
+            SparseReachFamily::RandomTarget => String::new(),
+            f => format!(" --env {}", f.name()),
+        };
+        let command =
+            format!("cargo xtask demos{env_arg} --sizes {l} --pairs {pairs} --seed {seed}");
         let demos = Demonstrations::record(
             &mut env,
             &mut SparseReachExpert,
@@ -27,7 +42,7 @@ pub fn run(sizes: &[u32], pairs: usize, seed: u64, out: Option<PathBuf>) -> Resu
             &date,
             &command,
         )?;
-        let path = out.join(format!("sparse-reach-L{l}.jsonl"));
+        let path = out.join(format!("{}-L{l}.jsonl", family.name()));
         demos.save(&path)?;
         println!(
             "{}: {} pairs in {} episodes, best return {:.2}",

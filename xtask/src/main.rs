@@ -39,7 +39,12 @@ enum Cmd {
         /// Replaces the preset's epochs (timing probes; the cells get other ids).
         #[arg(long)]
         epochs: Option<usize>,
-        /// Output directory (default: results/<preset>/).
+        /// Env family for every table: sparse-reach (random target, the default) or sparse-reach-fixed (the
+        /// target at the centre in every episode; docs/reproduction.md). Another family's run is named
+        /// <preset>-<env> (its results directory and expected file).
+        #[arg(long)]
+        env: Option<String>,
+        /// Output directory (default: results/<preset>/, or results/<preset>-<env>/ with --env).
         #[arg(long)]
         out: Option<std::path::PathBuf>,
         /// Compare the finals with data/expected/<preset>.toml; exit non-zero on a regression.
@@ -53,6 +58,9 @@ enum Cmd {
     Setup,
     /// Record the scripted sparse-reach expert's demonstrations into `data/demos/`.
     Demos {
+        /// `sparse-reach` (random target, the tables' default) or `sparse-reach-fixed` (target at the centre).
+        #[arg(long, default_value = "sparse-reach")]
+        env: String,
         /// Arena sizes L, comma-separated.
         #[arg(long, value_delimiter = ',', default_value = "10,20,30,40,50")]
         sizes: Vec<u32>,
@@ -132,6 +140,7 @@ fn run(cli: Cli) -> Result<()> {
             jobs,
             seeds,
             epochs,
+            env,
             out,
             check,
             write_expected,
@@ -141,6 +150,7 @@ fn run(cli: Cli) -> Result<()> {
             jobs,
             seeds,
             epochs,
+            env,
             out,
             check,
             write_expected,
@@ -161,11 +171,12 @@ fn run(cli: Cli) -> Result<()> {
             seed,
         } => guidelines::t_gp(size, &noise, return_fraction, seed),
         Cmd::Demos {
+            env,
             sizes,
             pairs,
             seed,
             out,
-        } => demos::run(&sizes, pairs, seed, out),
+        } => demos::run(&env, &sizes, pairs, seed, out),
         Cmd::Test { args } => {
             setup::run()?;
             let status = Command::new(env!("CARGO"))

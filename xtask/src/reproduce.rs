@@ -13,6 +13,7 @@ pub struct Args {
     pub jobs: Option<usize>,
     pub seeds: Option<u32>,
     pub epochs: Option<usize>,
+    pub env: Option<String>,
     pub out: Option<PathBuf>,
     pub check: bool,
     pub write_expected: bool,
@@ -35,10 +36,15 @@ fn tables(s: &str) -> Result<Vec<u32>> {
 
 pub fn run(a: Args) -> Result<()> {
     let root = crate::workspace_root();
+    // Another env family than the specs' own gets its own results and expected file: `<preset>-<env>`.
+    let run_name = match a.env.as_deref() {
+        None | Some("sparse-reach") => a.preset.clone(),
+        Some(env) => format!("{}-{env}", a.preset),
+    };
     let out = a
         .out
         .clone()
-        .unwrap_or_else(|| root.join("results").join(&a.preset));
+        .unwrap_or_else(|| root.join("results").join(&run_name));
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let log_path = out.join("run.log");
     let log = std::fs::OpenOptions::new()
@@ -71,6 +77,7 @@ pub fn run(a: Args) -> Result<()> {
         jobs,
         seeds: a.seeds,
         epochs: a.epochs,
+        env: a.env.clone(),
         progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
     })?;
     let (mut ran, mut cached, mut failed) = (0, 0, Vec::new());
@@ -115,7 +122,7 @@ pub fn run(a: Args) -> Result<()> {
         eprintln!("failed: {f}");
     }
     let results = load_results(&out)?;
-    let expected_path = root.join(format!("data/expected/{}.toml", a.preset));
+    let expected_path = root.join(format!("data/expected/{run_name}.toml"));
     if a.write_expected {
         let e = Expected::from_run(&results);
         std::fs::create_dir_all(expected_path.parent().unwrap_or(&root))?;

@@ -148,9 +148,20 @@ pub struct GridOverrides {
     pub seeds: Option<u32>,
     /// Replaces the preset's epochs (timing probes; changes the cell ids).
     pub epochs: Option<usize>,
+    /// Replaces the spec's env family (`sparse-reach-fixed`: the fixed-target reading; changes the cell ids and,
+    /// through `{env}` in `tag.demos`, the demonstrations).
+    pub env: Option<String>,
 }
 
-/// The max episode length of sparse-reach L (its `TimeLimit`, 2L steps).
+/// The env of a cell: family (`sparse-reach` or `sparse-reach-fixed`) and size L, with its time limit.
+pub fn make_env(
+    family: &str,
+    size: u32,
+) -> std::result::Result<tag_envs::TimeLimit<tag_envs::SparseReach>, tag_envs::EnvError> {
+    tag_envs::SparseReachFamily::parse(family)?.make(size)
+}
+
+/// The max episode length of sparse-reach L (its `TimeLimit`, 2L steps; the same in both families).
 pub fn sparse_reach_max_steps(size: u32) -> Result<usize> {
     use tag_envs::Env;
     let env = tag_envs::sparse_reach(size).map_err(|e| BenchError::Env {
@@ -176,6 +187,11 @@ pub fn expand(spec: &ExperimentSpec, preset: &str, over: &GridOverrides) -> Resu
         });
     }
     let network = p.network.clone().unwrap_or_else(|| spec.network.clone());
+    let env = over.env.as_deref().unwrap_or(&spec.env);
+    make_env(env, 2).map_err(|e| BenchError::Invalid {
+        file: "--env".into(),
+        message: e.to_string(),
+    })?;
     let mut cells = Vec::new();
     for a in algorithms {
         let method = Method::parse(a)?;
@@ -185,7 +201,11 @@ pub fn expand(spec: &ExperimentSpec, preset: &str, over: &GridOverrides) -> Resu
                 let seed = p.first_seed + k;
                 let teacher = method.teacher().map(|kind| TeacherConfig {
                     kind,
-                    demos: spec.tag.demos.replace("{size}", &size.to_string()),
+                    demos: spec
+                        .tag
+                        .demos
+                        .replace("{env}", env)
+                        .replace("{size}", &size.to_string()),
                     beta: spec.tag.beta,
                     t_gp: spec.tag.t_gp,
                     t_r: spec.tag.t_r,
@@ -223,7 +243,7 @@ pub fn expand(spec: &ExperimentSpec, preset: &str, over: &GridOverrides) -> Resu
                 let teacher_only = method == Method::TeacherOnly;
                 cells.push(Cell::new(CellConfig {
                     algorithm: method.id(),
-                    env: spec.env.clone(),
+                    env: env.to_string(),
                     size,
                     seed,
                     epochs: if teacher_only {

@@ -244,6 +244,8 @@ pub struct ReproduceOptions {
     pub seeds: Option<u32>,
     /// Replaces the preset's epochs (timing probes).
     pub epochs: Option<usize>,
+    /// Replaces every spec's env family ([`GridOverrides::env`]).
+    pub env: Option<String>,
     /// Draw progress bars.
     pub progress: bool,
 }
@@ -279,6 +281,7 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<ReproduceReport> {
     let over = GridOverrides {
         seeds: opts.seeds,
         epochs: opts.epochs,
+        env: opts.env.clone(),
     };
     let mut specs: Vec<(u32, Option<ExperimentSpec>)> = Vec::new();
     let mut all_cells = Vec::new();

@@ -465,8 +465,8 @@ pub fn run_cell(
         cell: label.clone(),
         source: e,
     };
-    let mut env = tag_envs::sparse_reach(cfg.size).map_err(env_err)?;
-    let mut test_env = tag_envs::sparse_reach(cfg.size).map_err(env_err)?;
+    let mut env = crate::grid::make_env(&cfg.env, cfg.size).map_err(env_err)?;
+    let mut test_env = crate::grid::make_env(&cfg.env, cfg.size).map_err(env_err)?;
     let space = env.action_space().clone();
     let obs_dim = env.observation_space().dim();
     let dir = cell_dir(out, &cell.id);

@@ -246,7 +246,7 @@ pub struct ExperimentSpec {
     pub description: String,
     /// Algorithm ids (see [`Method::parse`]).
     pub algorithms: Vec<String>,
-    /// Environment family (only `sparse-reach` so far).
+    /// Environment family: `sparse-reach` (random target) or `sparse-reach-fixed` (target at the centre).
     pub env: String,
     /// Sparse-reach sizes L.
     pub sizes: Vec<u32>,
@@ -283,9 +283,9 @@ impl ExperimentSpec {
             file: file.to_string(),
             message,
         };
-        if self.env != "sparse-reach" {
+        if tag_envs::SparseReachFamily::parse(&self.env).is_err() {
             return Err(bad(format!(
-                "env `{}`: only `sparse-reach` is supported so far",
+                "env `{}`: only `sparse-reach` and `sparse-reach-fixed` are supported so far",
                 self.env
             )));
         }

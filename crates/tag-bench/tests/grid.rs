@@ -118,7 +118,7 @@ fn specs_expand_into_the_expected_cells() {
         "quick",
         &GridOverrides {
             seeds: Some(3),
-            epochs: None,
+            ..GridOverrides::default()
         },
     )
     .unwrap();

@@ -18,6 +18,7 @@ fn opts(out: &Path) -> ReproduceOptions {
         jobs: 2,
         seeds: None,
         epochs: None,
+        env: None,
         progress: false,
     }
 }

@@ -24,5 +24,5 @@ pub use env::{Env, Info, StepResult};
 pub use error::{EnvError, Result};
 pub use pendulum::{Pendulum, pendulum};
 pub use space::BoxSpace;
-pub use sparse_reach::{SparseReach, SparseReachExpert, sparse_reach};
+pub use sparse_reach::{SparseReach, SparseReachExpert, SparseReachFamily, sparse_reach};
 pub use wrappers::{DelayedReward, EpisodeStatistics, EpisodeStats, TimeLimit};

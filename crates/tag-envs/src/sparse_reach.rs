@@ -44,6 +44,49 @@ pub fn sparse_reach(size: u32) -> Result<TimeLimit<SparseReach>> {
     TimeLimit::new(env, 2 * size as usize)
 }
 
+/// The two readings of the paper's sparse-reach (Section V-A-1 gives the state as "the location of the target
+/// point and the location of the agent" and does not say whether the target moves between episodes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SparseReachFamily {
+    /// `sparse-reach`: agent and target both drawn at every reset (ours; the tables' default).
+    RandomTarget,
+    /// `sparse-reach-fixed`: the target is the arena's centre `(L/2, L/2)` in every episode; only the start is
+    /// drawn. Under this reading the GP teacher alone matches the paper's Table III column (`docs/reproduction.md`).
+    FixedCentre,
+}
+
+impl SparseReachFamily {
+    /// Both families.
+    pub const ALL: [Self; 2] = [Self::RandomTarget, Self::FixedCentre];
+
+    /// The family's name in experiment specs and demonstration file names.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::RandomTarget => "sparse-reach",
+            Self::FixedCentre => "sparse-reach-fixed",
+        }
+    }
+
+    /// Parses [`SparseReachFamily::name`].
+    pub fn parse(name: &str) -> Result<Self> {
+        Self::ALL.into_iter().find(|f| f.name() == name).ok_or_else(|| {
+            EnvError::Config(format!(
+                "sparse-reach family `{name}`; give `sparse-reach` (random target) or `sparse-reach-fixed` (target at the centre)"
+            ))
+        })
+    }
+
+    /// The family's env of size L with its time limit of 2L steps (see [`sparse_reach`]).
+    pub fn make(self, size: u32) -> Result<TimeLimit<SparseReach>> {
+        let mut env = SparseReach::new(size)?;
+        if self == Self::FixedCentre {
+            let c = f64::from(size) / 2.0;
+            env = env.with_fixed_target([c, c])?;
+        }
+        TimeLimit::new(env, 2 * size as usize)
+    }
+}
+
 impl SparseReach {
     /// A sparse-reach arena `[0, size]²`; `size` must be at least 2 (the reach radius is 1) and at most 10⁶.
     pub fn new(size: u32) -> Result<Self> {
@@ -80,6 +123,10 @@ impl SparseReach {
             )));
         }
         self.fixed_target = Some(target);
+        self.id = format!(
+            "SparseReach-L{}-target({},{})",
+            self.size, target[0], target[1]
+        );
         Ok(self)
     }
 

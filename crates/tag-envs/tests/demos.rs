@@ -1,6 +1,6 @@
 //! Demonstrations: recording, the JSON Lines round trip, validation that names the bad line.
 
-use tag_envs::{Demonstrations, EnvError, SparseReachExpert, sparse_reach};
+use tag_envs::{Demonstrations, Env, EnvError, SparseReachExpert, sparse_reach};
 
 fn sample() -> Demonstrations {
     let mut env = sparse_reach(10).unwrap();
@@ -121,12 +121,15 @@ fn validation_names_the_bad_line() {
 #[test]
 fn committed_demos_load_and_match_a_fresh_recording() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/demos");
-    for l in tag_envs::sparse_reach::PAPER_SIZES {
-        let path = dir.join(format!("sparse-reach-L{l}.jsonl"));
+    for (family, l) in tag_envs::SparseReachFamily::ALL
+        .into_iter()
+        .flat_map(|f| tag_envs::sparse_reach::PAPER_SIZES.map(|l| (f, l)))
+    {
+        let path = dir.join(format!("{}-L{l}.jsonl", family.name()));
         let d = Demonstrations::load(&path).unwrap();
         assert_eq!(d.len(), 50, "{}", path.display());
-        assert_eq!(d.provenance.env, format!("SparseReach-L{l}"));
-        let mut env = sparse_reach(l).unwrap();
+        let mut env = family.make(l).unwrap();
+        assert_eq!(d.provenance.env, env.id());
         let fresh = Demonstrations::record(
             &mut env,
             &mut SparseReachExpert,

@@ -227,6 +227,19 @@ fn fixed_target_variant_keeps_the_target_and_draws_the_start() {
     let a = env.reset(Some(3)).unwrap();
     let b = env.reset(Some(3)).unwrap();
     assert_eq!(a, b);
+    // The family names, and the family's env: the centre, 2L steps.
+    for f in tag_envs::SparseReachFamily::ALL {
+        assert_eq!(tag_envs::SparseReachFamily::parse(f.name()).unwrap(), f);
+    }
+    assert!(tag_envs::SparseReachFamily::parse("sparse-reach-moving").is_err());
+    let mut fam = tag_envs::SparseReachFamily::FixedCentre.make(20).unwrap();
+    assert_eq!(fam.max_episode_steps(), Some(40));
+    assert_eq!(&fam.reset(Some(0)).unwrap()[..2], &[0.5, 0.5]);
+    assert_ne!(
+        env.id(),
+        sparse_reach(10).unwrap().id(),
+        "the variant has its own id"
+    );
     // Bad targets are configuration errors, not panics.
     for bad in [[-0.1, 5.0], [5.0, 10.5], [f64::NAN, 1.0]] {
         let err = SparseReach::new(10).unwrap().with_fixed_target(bad);

@@ -10,18 +10,18 @@
 //! size and variant, the mean return of 50 test episodes (seeds 10⁹ + i), the share of visited states with
 //! σ² < T_gp = 0.04, and the fitted per-output length-scales. Results: `docs/reproduction.md`.
 
-use tag_envs::{Demonstrations, Env, SparseReach, SparseReachExpert, TimeLimit};
+use tag_envs::{Demonstrations, Env, SparseReach, SparseReachExpert, SparseReachFamily, TimeLimit};
 use tag_policy::{GpTeacher, GpTeacherConfig, Teacher};
 
 type Res<T> = Result<T, Box<dyn std::error::Error>>;
 
 fn env(size: u32, fixed: bool) -> Res<TimeLimit<SparseReach>> {
-    let mut e = SparseReach::new(size)?;
-    if fixed {
-        let c = f64::from(size) / 2.0;
-        e = e.with_fixed_target([c, c])?;
-    }
-    Ok(TimeLimit::new(e, 2 * size as usize)?)
+    let family = if fixed {
+        SparseReachFamily::FixedCentre
+    } else {
+        SparseReachFamily::RandomTarget
+    };
+    Ok(family.make(size)?)
 }
 
 fn main() -> Res<()> {
