@@ -2,9 +2,11 @@
 //! `cargo run --release -p tag-policy --example teacher_alone -- [SIZE]`. Prints the mean return of 50 test
 //! episodes, the share of states with σ² < T_gp = 0.04, and the fitted hyperparameters.
 
-use tag_envs::{Demonstrations, Env};
+mod support;
+
+use tag_envs::Demonstrations;
 use tag_gp::FitOptions;
-use tag_policy::{GpTeacher, GpTeacherConfig, KernelConfig, Teacher};
+use tag_policy::{GpTeacher, GpTeacherConfig, KernelConfig};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let size: u32 = std::env::args().nth(1).map_or(Ok(10), |s| s.parse())?;
@@ -31,23 +33,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     for (name, cfg) in configs {
         let mut teacher = GpTeacher::fit(&demos, &cfg)?;
-        let mut env = tag_envs::sparse_reach(size)?;
-        let (mut total, mut confident, mut steps) = (0.0, 0usize, 0usize);
-        let episodes = 50;
-        for ep in 0..episodes {
-            let mut obs = env.reset(Some(1_000_000_000 + ep))?;
-            loop {
-                let (a, s2) = teacher.advise(&obs)?.ok_or("no advice")?;
-                confident += usize::from(s2 < 0.04);
-                steps += 1;
-                let st = env.step(&a)?;
-                total += st.reward;
-                if st.done() {
-                    break;
-                }
-                obs = st.obs;
-            }
-        }
+        let r = support::run_alone(&mut teacher, &mut tag_envs::sparse_reach(size)?, 50, 0.04)?;
         let ls: Vec<Vec<f64>> = teacher
             .model()
             .gps()
@@ -55,9 +41,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .map(|g| g.kernel().length_scales())
             .collect();
         println!(
-            "L={size} {name:22} return {:7.2}  sigma2<T_gp on {:5.1}% of states  l {ls:?}",
-            total / episodes as f64,
-            100.0 * confident as f64 / steps as f64
+            "L={size} {name:22} return {:7.2}  reached {:2}/50  sigma2<T_gp on {:5.1}% of states  l {ls:?}",
+            r.mean_return,
+            r.reached,
+            100.0 * r.confident_share
         );
     }
     Ok(())

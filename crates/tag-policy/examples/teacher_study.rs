@@ -10,8 +10,10 @@
 //! size and variant, the mean return of 50 test episodes (seeds 10⁹ + i), the share of visited states with
 //! σ² < T_gp = 0.04, and the fitted per-output length-scales. Results: `docs/reproduction.md`.
 
-use tag_envs::{Demonstrations, Env, SparseReach, SparseReachExpert, SparseReachFamily, TimeLimit};
-use tag_policy::{GpTeacher, GpTeacherConfig, Teacher};
+mod support;
+
+use tag_envs::{Demonstrations, SparseReach, SparseReachExpert, SparseReachFamily, TimeLimit};
+use tag_policy::{GpTeacher, GpTeacherConfig};
 
 type Res<T> = Result<T, Box<dyn std::error::Error>>;
 
@@ -63,24 +65,8 @@ fn main() -> Res<()> {
         ];
         for (name, fixed, demos) in variants {
             let mut teacher = GpTeacher::fit(&demos, &GpTeacherConfig::default())?;
-            let mut test_env = env(size, fixed)?;
-            let (mut total, mut confident, mut steps, mut reached) = (0.0, 0usize, 0usize, 0usize);
             let episodes = 50;
-            for ep in 0..episodes {
-                let mut obs = test_env.reset(Some(1_000_000_000 + ep))?;
-                loop {
-                    let (a, s2) = teacher.advise(&obs)?.ok_or("no advice")?;
-                    confident += usize::from(s2 < 0.04);
-                    steps += 1;
-                    let st = test_env.step(&a)?;
-                    total += st.reward;
-                    if st.done() {
-                        reached += usize::from(st.terminated);
-                        break;
-                    }
-                    obs = st.obs;
-                }
-            }
+            let r = support::run_alone(&mut teacher, &mut env(size, fixed)?, episodes, 0.04)?;
             let ls: Vec<String> = teacher
                 .model()
                 .gps()
@@ -88,9 +74,10 @@ fn main() -> Res<()> {
                 .map(|g| format!("{:.2}", g.kernel().length_scales()[0]))
                 .collect();
             println!(
-                "L={size:2} {name:26} return {:7.2}  reached {reached:2}/{episodes}  sigma2<T_gp on {:5.1}% of states  l [{}]",
-                total / episodes as f64,
-                100.0 * confident as f64 / steps as f64,
+                "L={size:2} {name:26} return {:7.2}  reached {:2}/{episodes}  sigma2<T_gp on {:5.1}% of states  l [{}]",
+                r.mean_return,
+                r.reached,
+                100.0 * r.confident_share,
                 ls.join(", ")
             );
         }
