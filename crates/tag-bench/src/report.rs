@@ -274,6 +274,13 @@ pub struct RunResults {
     pub tables: Vec<TableReport>,
 }
 
+impl ReproduceOptions {
+    /// The env family replacing the specs' own, when it is not the default `sparse-reach`.
+    pub fn env_override(&self) -> Option<&str> {
+        self.env.as_deref().filter(|e| *e != "sparse-reach")
+    }
+}
+
 /// Runs the tables' grids at a preset and writes tables, figures, `results.json` and `README.md` under
 /// `opts.out`.
 pub fn reproduce(opts: &ReproduceOptions) -> Result<ReproduceReport> {
@@ -329,7 +336,11 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<ReproduceReport> {
             "no experiment spec for this table yet (delayed MuJoCo needs the MuJoCo experts and the \
              learning-from-demonstration baselines, later issues)",
         );
-        let rep = table_report(&paper, &mine, &opts.preset, &git_commit, reason);
+        let label = match opts.env_override() {
+            Some(env) => format!("{}` on `{env}", opts.preset),
+            None => opts.preset.clone(),
+        };
+        let rep = table_report(&paper, &mine, &label, &git_commit, reason);
         write_atomic(
             &opts.out.join(format!("table-{t}.md")),
             rep.markdown.as_bytes(),
@@ -379,13 +390,17 @@ fn render_readme(
     figures: &[PathBuf],
 ) -> String {
     let mut md = String::new();
-    let _ = writeln!(md, "# TAG reproduction: preset `{}`\n", opts.preset);
+    let (on_env, env_arg) = match opts.env_override() {
+        Some(env) => (format!(" on `{env}`"), format!(" --env {env}")),
+        None => (String::new(), String::new()),
+    };
+    let _ = writeln!(md, "# TAG reproduction: preset `{}`{on_env}\n", opts.preset);
     let _ = writeln!(
         md,
-        "Made by `cargo xtask reproduce-table --preset {}` at commit `{git_commit}`. Tables: ours beside the \
-         paper's; figures: learning curves (mean over seeds, smoothed with a window of 3). Per-cell records: \
-         `cells/<id>/records.csv` (one row per epoch), `records.jsonl`, `summary.json`. Log: `run.log`. \
-         Budgets and findings: `docs/reproduction.md`.\n",
+        "Made by `cargo xtask reproduce-table --preset {}{env_arg}` at commit `{git_commit}`. Tables: ours \
+         beside the paper's; figures: learning curves (mean over seeds, smoothed with a window of 3). Per-cell \
+         records: `cells/<id>/records.csv` (one row per epoch), `records.jsonl`, `summary.json`. Log: \
+         `run.log`. Budgets and findings: `docs/reproduction.md`.\n",
         opts.preset
     );
     for t in tables {
