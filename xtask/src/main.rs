@@ -41,18 +41,24 @@ enum Cmd {
         epochs: Option<usize>,
         /// Env family for every table: sparse-reach (random target, the default) or sparse-reach-fixed (the
         /// target at the centre in every episode; docs/reproduction.md). Another family's run is named
-        /// <preset>-<env> (its results directory and expected file).
+        /// <preset>-<env> (its default results directory).
         #[arg(long)]
         env: Option<String>,
         /// Output directory (default: results/<preset>/, or results/<preset>-<env>/ with --env).
         #[arg(long)]
         out: Option<std::path::PathBuf>,
-        /// Compare the finals with data/expected/<preset>.toml; exit non-zero on a regression.
+        /// Compare the finals with data/expected/<preset>.toml; exit non-zero on a regression. With
+        /// --seeds, --epochs, --table or --env the run is another grid: name its bands with --expected.
         #[arg(long)]
         check: bool,
-        /// Write data/expected/<preset>.toml from this run (bands from the seed spread).
+        /// Write data/expected/<preset>.toml from this run (bands from the seed spread). With overrides,
+        /// --expected FILE must name another file.
         #[arg(long)]
         write_expected: bool,
+        /// The expected file of --check or --write-expected (default: data/expected/<preset>.toml, refused
+        /// with overrides).
+        #[arg(long)]
+        expected: Option<std::path::PathBuf>,
     },
     /// Fetch what the optional features need (MuJoCo's library and model files) under `target/`.
     Setup,
@@ -144,6 +150,7 @@ fn run(cli: Cli) -> Result<()> {
             out,
             check,
             write_expected,
+            expected,
         } => reproduce::run(reproduce::Args {
             table,
             preset,
@@ -154,6 +161,7 @@ fn run(cli: Cli) -> Result<()> {
             out,
             check,
             write_expected,
+            expected,
         }),
         Cmd::Setup => setup::run(),
         Cmd::GuidelineDatasetSize {

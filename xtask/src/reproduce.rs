@@ -3,8 +3,9 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
+use tag_bench::ResultsLock;
 use tag_bench::check::{Expected, check};
-use tag_bench::report::{ReproduceOptions, load_results, reproduce, unavailable_summary};
+use tag_bench::report::{ReproduceOptions, load_results, reproduce_locked, unavailable_summary};
 
 /// The options of the subcommand.
 pub struct Args {
@@ -17,6 +18,7 @@ pub struct Args {
     pub out: Option<PathBuf>,
     pub check: bool,
     pub write_expected: bool,
+    pub expected: Option<PathBuf>,
 }
 
 fn tables(s: &str) -> Result<Vec<u32>> {
@@ -34,9 +36,90 @@ fn tables(s: &str) -> Result<Vec<u32>> {
         .collect()
 }
 
+/// The overrides of a run that make its numbers another preset's than the committed one: with any of them, the
+/// default expected file (`data/expected/<preset>.toml`) neither describes the run nor may be overwritten by it.
+fn overrides(a: &Args) -> Result<Vec<String>> {
+    let mut v = Vec::new();
+    if let Some(s) = a.seeds {
+        v.push(format!("--seeds {s}"));
+    }
+    if let Some(e) = a.epochs {
+        v.push(format!("--epochs {e}"));
+    }
+    let mut asked = tables(&a.table)?;
+    asked.sort_unstable();
+    asked.dedup();
+    if asked != tag_bench::report::TABLES {
+        v.push(format!("--table {}", a.table));
+    }
+    if let Some(env) = a.env.as_deref().filter(|e| *e != "sparse-reach") {
+        v.push(format!("--env {env}"));
+    }
+    Ok(v)
+}
+
+/// The expected file of `--check` / `--write-expected`, after refusing the combinations that would compare a
+/// run with bands of another grid, or overwrite committed bands with them. Checked before any cell runs.
+fn expected_file(a: &Args, root: &std::path::Path) -> Result<Option<PathBuf>> {
+    if !a.check && !a.write_expected && a.expected.is_none() {
+        return Ok(None);
+    }
+    if a.check && a.write_expected {
+        bail!(
+            "--check and --write-expected together: a run checked against bands written from itself always \
+             passes; write the bands in one run, check later runs against them"
+        );
+    }
+    if !a.check && !a.write_expected {
+        bail!("--expected FILE is the file of --check or --write-expected; give one of them");
+    }
+    let over = overrides(a)?;
+    let path = match &a.expected {
+        Some(p) => p.clone(),
+        None if over.is_empty() => root.join(format!("data/expected/{}.toml", a.preset)),
+        None => {
+            let what = if a.check {
+                "--check"
+            } else {
+                "--write-expected"
+            };
+            bail!(
+                "{what} with {}: the bands of data/expected/{}.toml are those of the preset as committed \
+                 (every table, its seeds, epochs and env); {} Drop the overrides, or name another file with \
+                 --expected FILE",
+                over.join(" "),
+                a.preset,
+                if a.check {
+                    "this run's grid is another one, so every cell would be compared with the wrong band."
+                } else {
+                    "this run's bands would replace them."
+                }
+            )
+        }
+    };
+    if a.check {
+        let e = Expected::load(&path).with_context(|| {
+            format!(
+                "--check needs the expected file {} (write it with --write-expected)",
+                path.display()
+            )
+        })?;
+        if e.preset != a.preset {
+            bail!(
+                "{} holds the bands of preset `{}`, this run is preset `{}`",
+                path.display(),
+                e.preset,
+                a.preset
+            );
+        }
+    }
+    Ok(Some(path))
+}
+
 pub fn run(a: Args) -> Result<()> {
     let root = crate::workspace_root();
-    // Another env family than the specs' own gets its own results and expected file: `<preset>-<env>`.
+    let expected_path = expected_file(&a, &root)?;
+    // Another env family than the specs' own gets its own results directory: `<preset>-<env>`.
     let run_name = match a.env.as_deref() {
         None | Some("sparse-reach") => a.preset.clone(),
         Some(env) => format!("{}-{env}", a.preset),
@@ -45,7 +128,8 @@ pub fn run(a: Args) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| root.join("results").join(&run_name));
-    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    // One writer per results directory: taken before anything is written there, the log included.
+    let lock = ResultsLock::acquire(&out)?;
     let log_path = out.join("run.log");
     let log = std::fs::OpenOptions::new()
         .create(true)
@@ -61,6 +145,9 @@ pub fn run(a: Args) -> Result<()> {
             .map(|n| n.get())
             .unwrap_or(1)
     });
+    if jobs == 0 {
+        bail!("--jobs 0: give at least 1");
+    }
     let tables = tables(&a.table)?;
     eprintln!(
         "reproduce-table: tables {tables:?}, preset {}, {jobs} jobs, out {} (log: {})",
@@ -69,19 +156,29 @@ pub fn run(a: Args) -> Result<()> {
         log_path.display()
     );
     let t0 = std::time::Instant::now();
-    let rep = reproduce(&ReproduceOptions {
-        root: root.clone(),
-        out: out.clone(),
-        tables,
-        preset: a.preset.clone(),
-        jobs,
-        seeds: a.seeds,
-        epochs: a.epochs,
-        env: a.env.clone(),
-        progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
-    })?;
+    let rep = reproduce_locked(
+        &ReproduceOptions {
+            root: root.clone(),
+            out: out.clone(),
+            tables,
+            preset: a.preset.clone(),
+            jobs,
+            seeds: a.seeds,
+            epochs: a.epochs,
+            env: a.env.clone(),
+            progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        },
+        &lock,
+    )?;
     let (mut ran, mut cached, mut failed) = (0, 0, Vec::new());
     for o in &rep.outcomes {
+        if let Some(why) = &o.rerun_because {
+            println!(
+                "rerun {} ({}): its files on disk were not reused: {why}",
+                o.cell.label(),
+                o.cell.id
+            );
+        }
         match &o.status {
             tag_bench::CellStatus::Ran(_) => ran += 1,
             tag_bench::CellStatus::Cached(_) => cached += 1,
@@ -122,16 +219,16 @@ pub fn run(a: Args) -> Result<()> {
         eprintln!("failed: {f}");
     }
     let results = load_results(&out)?;
-    let expected_path = root.join(format!("data/expected/{run_name}.toml"));
-    if a.write_expected {
+    if let Some(path) = expected_path.as_ref().filter(|_| a.write_expected) {
         let e = Expected::from_run(&results);
-        std::fs::create_dir_all(expected_path.parent().unwrap_or(&root))?;
-        std::fs::write(&expected_path, e.to_toml()?)
-            .with_context(|| format!("writing {}", expected_path.display()))?;
-        println!("wrote {}", expected_path.display());
-    }
-    if a.check {
-        let e = Expected::load(&expected_path)?;
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir)?;
+        }
+        std::fs::write(path, e.to_toml()?)
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!("wrote {}", path.display());
+    } else if let Some(path) = &expected_path {
+        let e = Expected::load(path)?;
         let failures = check(&e, &results);
         if !failures.is_empty() {
             for f in &failures {
@@ -140,12 +237,12 @@ pub fn run(a: Args) -> Result<()> {
             bail!(
                 "{} regression(s) against {}",
                 failures.len(),
-                expected_path.display()
+                path.display()
             );
         }
         println!(
             "check: every cell within its band and every enforced claim (one that held beyond the bands) still holds ({})",
-            expected_path.display()
+            path.display()
         );
     }
     if !failed.is_empty() {

@@ -58,7 +58,7 @@ pub enum BenchError {
     NotAvailable {
         /// The algorithm's display name.
         algorithm: String,
-        /// Why, and which issue brings it.
+        /// Why.
         reason: String,
     },
     /// A learner or the training loop failed.
@@ -96,6 +96,18 @@ pub enum BenchError {
         /// The cause.
         message: String,
     },
+    /// Another run holds the results directory.
+    #[error(
+        "{}: another reproduce-table run is writing here, {holder}; wait for it to finish, or give this run \
+         another --out",
+        dir.display()
+    )]
+    Locked {
+        /// The results directory.
+        dir: std::path::PathBuf,
+        /// Who holds it.
+        holder: String,
+    },
     /// A worker thread panicked or could not be started.
     #[error("runner: {0}")]
     Runner(String),
@@ -113,12 +125,67 @@ pub(crate) fn read_to_string(path: &std::path::Path) -> Result<String> {
     std::fs::read_to_string(path).map_err(io_err(path))
 }
 
+/// Reads a TOML file into `T`. Every float in it must be finite: TOML allows `nan` and `inf`, but no spec,
+/// paper table or expected file has a use for them, and JSON (the cell ids, `summary.json`) cannot hold them.
 pub(crate) fn read_toml<T: serde::de::DeserializeOwned>(path: &std::path::Path) -> Result<T> {
     let text = read_to_string(path)?;
-    toml::from_str(&text).map_err(|source| BenchError::Toml {
+    let toml_err = |source| BenchError::Toml {
         path: path.to_path_buf(),
         source,
+    };
+    let doc: toml::Table = toml::from_str(&text).map_err(toml_err)?;
+    if let Some((field, x)) = non_finite(&doc, "") {
+        return Err(BenchError::Invalid {
+            file: path.display().to_string(),
+            message: format!("{field} = {x}: every number must be finite; give a finite value"),
+        });
+    }
+    toml::from_str(&text).map_err(toml_err)
+}
+
+/// The first non-finite float of a TOML table, with its dotted path (`tag.shaping_c`, `rows[2].mean[1]`).
+pub(crate) fn non_finite(t: &toml::Table, prefix: &str) -> Option<(String, f64)> {
+    fn walk(v: &toml::Value, path: String) -> Option<(String, f64)> {
+        match v {
+            toml::Value::Float(x) if !x.is_finite() => Some((path, *x)),
+            toml::Value::Table(t) => non_finite(t, &path),
+            toml::Value::Array(a) => a
+                .iter()
+                .enumerate()
+                .find_map(|(i, x)| walk(x, format!("{path}[{i}]"))),
+            _ => None,
+        }
+    }
+    t.iter().find_map(|(k, v)| {
+        let path = if prefix.is_empty() {
+            k.clone()
+        } else {
+            format!("{prefix}.{k}")
+        };
+        walk(v, path)
     })
+}
+
+/// `Err` naming `what` when a value serialised from `x` holds a non-finite float (checked through TOML, which,
+/// unlike JSON, keeps NaN and ±inf). Used before a value is hashed or written as JSON, where NaN would become
+/// `null`.
+pub(crate) fn check_finite<T: serde::Serialize>(what: &str, x: &T) -> Result<()> {
+    let v = toml::Value::try_from(x).map_err(|e| BenchError::Invalid {
+        file: what.to_string(),
+        message: format!("could not check the value for non-finite numbers: {e}"),
+    })?;
+    let found = match &v {
+        toml::Value::Table(t) => non_finite(t, what),
+        toml::Value::Float(x) if !x.is_finite() => Some((what.to_string(), *x)),
+        _ => None,
+    };
+    match found {
+        Some((field, x)) => Err(BenchError::Invalid {
+            file: what.to_string(),
+            message: format!("{field} = {x}: must be a finite number"),
+        }),
+        None => Ok(()),
+    }
 }
 
 /// Writes `contents` to `path` through a temporary file and a rename, so that a killed run never leaves a

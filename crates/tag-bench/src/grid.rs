@@ -2,11 +2,16 @@
 
 use std::collections::BTreeMap;
 
+use std::path::Path;
+
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
+use tag_agents::TrainConfig;
+use tag_envs::{Demonstrations, Env};
+use tag_policy::{GpTeacherConfig, RewardShaping};
 
-use crate::error::{BenchError, Result};
-use crate::spec::{ExperimentSpec, Method, NetworkSpec, TeacherKind};
+use crate::error::{BenchError, Result, check_finite, io_err};
+use crate::spec::{ExperimentSpec, MAX_SEEDS, Method, TeacherKind};
 
 /// The teacher part of a cell's config.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -16,61 +21,64 @@ pub struct TeacherConfig {
     pub kind: TeacherKind,
     /// Demonstrations, relative to the workspace root.
     pub demos: String,
-    /// β.
+    /// SHA-256 (hex) of the demonstrations file's bytes: a cell id follows the file's content, not its name,
+    /// and a cell refuses to run when the file changed after the grid was expanded.
+    pub demos_sha256: String,
+    /// β of eq. 16.
     pub beta: f64,
-    /// T_gp.
+    /// T_gp of eq. 16.
     pub t_gp: f64,
-    /// T_r.
+    /// T_r of eq. 16.
     pub t_r: f64,
-    /// δ.
+    /// δ of eq. 15.
     pub delta: f64,
-    /// T_eu (Euclidean teacher only).
+    /// T_eu of eq. 25 (Euclidean teacher only).
     pub t_eu: Option<f64>,
-    /// c of eq. 24 (value-based learners only).
-    pub shaping_c: Option<f64>,
+    /// How the GP teacher is built and fitted (GP teacher only).
+    pub gp: Option<GpTeacherConfig>,
 }
 
-/// Everything that determines a cell's result. Its canonical JSON is hashed into the cell id.
+/// Everything that determines a cell's result, resolved: defaults filled in, input files by content. Its
+/// canonical JSON is hashed into the cell id, so a cell on disk is reused only when all of it is unchanged.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CellConfig {
     /// Algorithm id, e.g. `tag-sac`.
     pub algorithm: String,
-    /// Env family, `sparse-reach`.
+    /// Env family, `sparse-reach` or `sparse-reach-fixed`.
     pub env: String,
     /// Arena size L.
     pub size: u32,
-    /// Seed of the learner, the guided policy and the training env.
+    /// Seed of the learner, the guided policy and the training env (`train.train_seed`).
     pub seed: u64,
-    /// Epochs (0 for the teacher alone, which only evaluates).
-    pub epochs: usize,
-    /// Env steps per epoch.
-    pub steps_per_epoch: usize,
-    /// Evaluation episodes per epoch.
-    pub eval_episodes: usize,
-    /// Evaluation episode i is reset with `eval_seed + i`.
-    pub eval_seed: u64,
-    /// Network sizes (none for the teacher alone).
-    pub network: Option<NetworkSpec>,
-    /// Extra learner fields (merged into the learner's config).
-    pub learner: BTreeMap<String, serde_json::Value>,
+    /// The training loop's config as run, every field (`epochs = 0` for the teacher alone, which only
+    /// evaluates: it uses `eval_episodes` and `eval_seed`). Eq. 24's c is `train.shaping`.
+    pub train: TrainConfig,
+    /// The learner's config as built, defaults included ([`crate::learner::resolve_config`]); none for the
+    /// teacher alone.
+    pub learner: Option<serde_json::Value>,
     /// The teacher, when the method has one.
     pub teacher: Option<TeacherConfig>,
 }
 
 impl CellConfig {
-    /// The canonical JSON: object keys sorted, no whitespace.
-    pub fn canonical_json(&self) -> String {
-        let v = serde_json::to_value(self).unwrap_or(serde_json::Value::Null);
+    /// The canonical JSON: object keys sorted, no whitespace. `Err` when a float is not finite (JSON would
+    /// hold it as `null`, and two different configs would hash alike).
+    pub fn canonical_json(&self) -> Result<String> {
+        self.check()?;
+        let v = serde_json::to_value(self).map_err(|source| BenchError::Json {
+            what: "cell config".into(),
+            source,
+        })?;
         let mut out = String::new();
         write_canonical(&v, &mut out);
-        out
+        Ok(out)
     }
 
     /// The stable id: the first 16 hex digits of SHA-256 over the canonical JSON.
-    pub fn id(&self) -> String {
-        let digest = Sha256::digest(self.canonical_json().as_bytes());
-        digest[..8].iter().map(|b| format!("{b:02x}")).collect()
+    pub fn id(&self) -> Result<String> {
+        let digest = Sha256::digest(self.canonical_json()?.as_bytes());
+        Ok(digest[..8].iter().map(|b| format!("{b:02x}")).collect())
     }
 
     /// The method.
@@ -80,7 +88,32 @@ impl CellConfig {
 
     /// Env steps of the whole run.
     pub fn total_steps(&self) -> usize {
-        self.epochs * self.steps_per_epoch
+        self.train.epochs * self.train.steps_per_epoch
+    }
+
+    /// Epoch records a finished cell has: one per epoch, one for the teacher alone's evaluation.
+    pub fn expected_records(&self) -> usize {
+        self.train.epochs.max(1)
+    }
+
+    /// Checks what the id cannot see: non-finite floats in the typed parts, a learner config that is not a JSON
+    /// object of finite numbers, and `seed` equal to the loop's `train_seed`.
+    fn check(&self) -> Result<()> {
+        let what = format!("cell {} L={} seed {}", self.algorithm, self.size, self.seed);
+        check_finite(&format!("{what}: train"), &self.train)?;
+        if let Some(t) = &self.teacher {
+            check_finite(&format!("{what}: teacher"), t)?;
+        }
+        if self.train.train_seed != self.seed {
+            return Err(BenchError::Invalid {
+                file: what,
+                message: format!(
+                    "train.train_seed {} differs from the cell's seed {}",
+                    self.train.train_seed, self.seed
+                ),
+            });
+        }
+        Ok(())
     }
 }
 
@@ -124,12 +157,12 @@ pub struct Cell {
 }
 
 impl Cell {
-    /// Wraps a config.
-    pub fn new(config: CellConfig) -> Self {
-        Self {
-            id: config.id(),
+    /// Wraps a config; `Err` when it cannot be hashed ([`CellConfig::id`]).
+    pub fn new(config: CellConfig) -> Result<Self> {
+        Ok(Self {
+            id: config.id()?,
             config,
-        }
+        })
     }
 
     /// A short label, e.g. `TAG-SAC L=10 seed 0`.
@@ -174,16 +207,45 @@ pub fn sparse_reach_max_steps(size: u32) -> Result<usize> {
     })
 }
 
-/// Expands `spec` at `preset` into its cells, in spec order (algorithm, size, seed).
-pub fn expand(spec: &ExperimentSpec, preset: &str, over: &GridOverrides) -> Result<Vec<Cell>> {
+/// The most cells one grid may have: the `paper` preset of all tables is a few hundred; far more is almost surely
+/// a wrong `--seeds`, and would build the grid (and hash and check it) before any output.
+pub const MAX_CELLS: usize = 20_000;
+
+/// Expands `spec` at `preset` into its cells, in spec order (algorithm, size, seed). `root` is the workspace
+/// root: demonstration files are read (and checked) here, so that a cell id hashes their content.
+pub fn expand(
+    spec: &ExperimentSpec,
+    preset: &str,
+    over: &GridOverrides,
+    root: &Path,
+) -> Result<Vec<Cell>> {
     let p = spec.preset(preset)?;
     let algorithms = p.algorithms.as_ref().unwrap_or(&spec.algorithms);
     let sizes = p.sizes.as_ref().unwrap_or(&spec.sizes);
     let seeds = over.seeds.unwrap_or(p.seeds);
-    if seeds == 0 {
+    if seeds == 0 || seeds > MAX_SEEDS {
         return Err(BenchError::Invalid {
             file: "--seeds".into(),
-            message: "give at least 1 seed".into(),
+            message: format!("{seeds}: give between 1 and {MAX_SEEDS} seeds"),
+        });
+    }
+    let n_cells = algorithms.len() * sizes.len() * seeds as usize;
+    if n_cells > MAX_CELLS {
+        return Err(BenchError::Invalid {
+            file: "--seeds".into(),
+            message: format!(
+                "{} algorithms × {} sizes × {seeds} seeds = {n_cells} cells, more than the {MAX_CELLS} a grid \
+                 may have; ask for fewer seeds",
+                algorithms.len(),
+                sizes.len()
+            ),
+        });
+    }
+    let epochs = over.epochs.unwrap_or(p.epochs);
+    if epochs == 0 {
+        return Err(BenchError::Invalid {
+            file: "--epochs".into(),
+            message: "give at least 1 epoch".into(),
         });
     }
     let network = p.network.clone().unwrap_or_else(|| spec.network.clone());
@@ -192,78 +254,146 @@ pub fn expand(spec: &ExperimentSpec, preset: &str, over: &GridOverrides) -> Resu
         file: "--env".into(),
         message: e.to_string(),
     })?;
-    let mut cells = Vec::new();
+    let mut demos = DemoDigests::default();
+    let mut cells = Vec::with_capacity(n_cells);
     for a in algorithms {
         let method = Method::parse(a)?;
+        let teacher_only = method == Method::TeacherOnly;
+        let learner = method.learner().filter(|_| !teacher_only);
+        // The spec's fields for this learner, then the preset's.
+        let mut fields: BTreeMap<String, serde_json::Value> = BTreeMap::new();
+        if let Some(l) = learner {
+            for table in [spec.learners.get(l.id()), p.learners.get(l.id())]
+                .into_iter()
+                .flatten()
+            {
+                for (k, v) in table {
+                    let v = serde_json::to_value(v).map_err(|source| BenchError::Json {
+                        what: format!("learners.{}.{k}", l.id()),
+                        source,
+                    })?;
+                    fields.insert(k.clone(), v);
+                }
+            }
+        }
         for &size in sizes {
             let max_steps = sparse_reach_max_steps(size)?;
+            let steps_per_epoch = p.steps_per_epoch_factor * max_steps;
             for k in 0..seeds as u64 {
                 let seed = p.first_seed + k;
-                let teacher = method.teacher().map(|kind| TeacherConfig {
-                    kind,
-                    demos: spec
-                        .tag
-                        .demos
-                        .replace("{env}", env)
-                        .replace("{size}", &size.to_string()),
-                    beta: spec.tag.beta,
-                    t_gp: spec.tag.t_gp,
-                    t_r: spec.tag.t_r,
-                    delta: spec.tag.delta,
-                    t_eu: (kind == TeacherKind::Euclidean).then_some(spec.tag.t_eu),
-                    shaping_c: match method.learner() {
-                        Some(l)
-                            if crate::runner::value_based(l) && method != Method::TeacherOnly =>
-                        {
-                            Some(spec.tag.shaping_c)
-                        }
-                        _ => None,
-                    },
-                });
-                let learner = match method.learner() {
-                    Some(l) if method != Method::TeacherOnly => {
-                        let mut m: BTreeMap<String, serde_json::Value> = BTreeMap::new();
-                        for table in [spec.learners.get(l.id()), p.learners.get(l.id())]
-                            .into_iter()
-                            .flatten()
-                        {
-                            for (k, v) in table {
-                                let v =
-                                    serde_json::to_value(v).map_err(|source| BenchError::Json {
-                                        what: format!("learners.{}.{k}", l.id()),
-                                        source,
-                                    })?;
-                                m.insert(k.clone(), v);
-                            }
-                        }
-                        m
+                let label = format!("{} L={size} seed {seed}", method.name());
+                let teacher = match method.teacher() {
+                    Some(kind) => {
+                        let path = spec
+                            .tag
+                            .demos
+                            .replace("{env}", env)
+                            .replace("{size}", &size.to_string());
+                        let demos_sha256 = demos.digest(root, &path, env, size)?;
+                        Some(TeacherConfig {
+                            kind,
+                            demos: path,
+                            demos_sha256,
+                            beta: spec.tag.beta,
+                            t_gp: spec.tag.t_gp,
+                            t_r: spec.tag.t_r,
+                            delta: spec.tag.delta,
+                            t_eu: (kind == TeacherKind::Euclidean).then_some(spec.tag.t_eu),
+                            gp: (kind == TeacherKind::Gp).then(|| spec.tag.gp.clone()),
+                        })
                     }
-                    _ => BTreeMap::new(),
+                    None => None,
                 };
-                let teacher_only = method == Method::TeacherOnly;
+                // Eq. 24 shaping: value-based learners under a teacher only.
+                let shaping = match learner {
+                    Some(l) if crate::learner::value_based(l) && method.teacher().is_some() => {
+                        Some(RewardShaping {
+                            c: spec.tag.shaping_c,
+                        })
+                    }
+                    _ => None,
+                };
+                let train = TrainConfig {
+                    epochs: if teacher_only { 0 } else { epochs },
+                    steps_per_epoch: if teacher_only { 0 } else { steps_per_epoch },
+                    eval_episodes: p.eval_episodes,
+                    train_seed: seed,
+                    eval_seed: 1_000_000_000 + 1000 * seed,
+                    shaping,
+                    ..TrainConfig::default()
+                };
+                let learner_config = match learner {
+                    Some(l) => Some(crate::learner::resolve_config(
+                        l,
+                        &crate::learner::LearnerInputs {
+                            network: &network,
+                            seed,
+                            rollout_steps: steps_per_epoch,
+                            fields: &fields,
+                            label: &label,
+                        },
+                    )?),
+                    None => None,
+                };
                 cells.push(Cell::new(CellConfig {
                     algorithm: method.id(),
                     env: env.to_string(),
                     size,
                     seed,
-                    epochs: if teacher_only {
-                        0
-                    } else {
-                        over.epochs.unwrap_or(p.epochs)
-                    },
-                    steps_per_epoch: if teacher_only {
-                        0
-                    } else {
-                        p.steps_per_epoch_factor * max_steps
-                    },
-                    eval_episodes: p.eval_episodes,
-                    eval_seed: 1_000_000_000 + 1000 * seed,
-                    network: (!teacher_only).then(|| network.clone()),
-                    learner,
+                    train,
+                    learner: learner_config,
                     teacher,
-                }));
+                })?);
             }
         }
     }
     Ok(cells)
+}
+
+/// The SHA-256 of each demonstrations file a grid uses, each file read and checked once.
+#[derive(Default)]
+struct DemoDigests(BTreeMap<String, String>);
+
+impl DemoDigests {
+    /// The digest of `path` (relative to `root`), after checking that it parses as demonstrations whose
+    /// dimensions fit the env family `env` at size L.
+    fn digest(&mut self, root: &Path, path: &str, env: &str, size: u32) -> Result<String> {
+        if let Some(d) = self.0.get(path) {
+            return Ok(d.clone());
+        }
+        let full = root.join(path);
+        let bytes = std::fs::read(&full).map_err(io_err(&full))?;
+        let env_err = |source| BenchError::Env {
+            cell: format!("demonstrations {}", full.display()),
+            source,
+        };
+        let text = std::str::from_utf8(&bytes).map_err(|e| BenchError::Invalid {
+            file: full.display().to_string(),
+            message: format!("not UTF-8 text ({e}); demonstrations are JSON Lines"),
+        })?;
+        let demos = Demonstrations::parse(text, &full.display().to_string()).map_err(env_err)?;
+        let e = make_env(env, size).map_err(env_err)?;
+        let (obs, act) = (e.observation_space().dim(), e.action_space().dim());
+        if demos.state_dim != obs || demos.action_dim != act {
+            return Err(BenchError::Invalid {
+                file: full.display().to_string(),
+                message: format!(
+                    "demonstrations of state dim {} and action dim {}, but {env} L={size} has {obs} and {act}; \
+                     record them for this env (`cargo xtask demos --env {env}`)",
+                    demos.state_dim, demos.action_dim
+                ),
+            });
+        }
+        let d = sha256_hex(&bytes);
+        self.0.insert(path.to_string(), d.clone());
+        Ok(d)
+    }
+}
+
+/// SHA-256 of `bytes`, lower-case hex.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }

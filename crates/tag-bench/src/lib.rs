@@ -5,8 +5,10 @@
 //! * [`paper`]: the published Tables I–IV (`data/paper/table-N.toml`) and the paper's claims about them;
 //! * [`spec`]: experiment specs (`data/experiments/table-N.toml`) with presets `smoke`, `ci`, `quick`, `paper`;
 //! * [`grid`]: a spec × preset expands into cells (algorithm × env × seed), each with a stable id (SHA-256
-//!   of its canonical config);
-//! * [`runner`]: a local worker pool, one thread per cell, finished cells skipped on a rerun;
+//!   of its fully resolved config, input files by content);
+//! * [`learner`]: a learner's config resolved from a spec (hashed into the cell id) and the agent built from it;
+//! * [`runner`]: a local worker pool, one thread per cell; a finished cell is reused only while its files
+//!   check out ([`runner::cached`]); [`lock`]: one writer per results directory;
 //! * [`report`]: Markdown tables "ours (paper)", claims, the combined README; [`plot`]: Figs. 5 and 6;
 //! * [`check`]: the CI regression of the `ci` preset against `data/expected/ci.toml`.
 //!
@@ -15,6 +17,8 @@
 pub mod check;
 mod error;
 pub mod grid;
+pub mod learner;
+pub mod lock;
 pub mod paper;
 pub mod plot;
 pub mod report;
@@ -23,6 +27,7 @@ pub mod spec;
 
 pub use error::{BenchError, Result};
 pub use grid::{Cell, CellConfig, GridOverrides, expand};
+pub use lock::ResultsLock;
 pub use paper::{Claim, ClaimOutcome, PaperTable};
-pub use runner::{CellOutcome, CellStatus, CellSummary, RunOptions, run_grid};
+pub use runner::{Cached, CellOutcome, CellStatus, CellSummary, RunOptions, run_grid};
 pub use spec::{ExperimentSpec, Learner, Method};

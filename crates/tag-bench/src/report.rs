@@ -9,12 +9,17 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{BenchError, Result, write_atomic};
 use crate::grid::{GridOverrides, expand};
+use crate::lock::ResultsLock;
 use crate::paper::{Claim, ClaimOutcome, PaperTable, check_claim};
 use crate::runner::{CellOutcome, CellStatus, RunOptions, run_grid};
 use crate::spec::{ExperimentSpec, Method};
 
-/// The tables this build knows: 1–3 have specs, 4 only the paper's numbers.
+/// The tables this build knows.
 pub const TABLES: [u32; 4] = [1, 2, 3, 4];
+
+/// The tables with an experiment spec (`data/experiments/table-N.toml`); a missing spec of one of them is an
+/// error. The others are printed with the paper's numbers only.
+pub const SPEC_TABLES: [u32; 3] = [1, 2, 3];
 
 /// One (algorithm, size) over its seeds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -45,7 +50,7 @@ pub fn aggregate(outcomes: &[CellOutcome]) -> BTreeMap<(String, u32), Aggregate>
     }
     by.into_iter()
         .map(|(k, ss)| {
-            let finals: Vec<f64> = ss.iter().map(|s| s.final_return).collect();
+            let finals: Vec<f64> = ss.iter().map(|s| s.outcome.final_return).collect();
             let n = finals.len() as f64;
             let mean = finals.iter().sum::<f64>() / n;
             let seed_std = if finals.len() > 1 {
@@ -53,7 +58,10 @@ pub fn aggregate(outcomes: &[CellOutcome]) -> BTreeMap<(String, u32), Aggregate>
             } else {
                 0.0
             };
-            let pooled: Vec<f64> = ss.iter().flat_map(|s| s.final_returns.clone()).collect();
+            let pooled: Vec<f64> = ss
+                .iter()
+                .flat_map(|s| s.outcome.final_returns.clone())
+                .collect();
             let (_, pooled_std) = tag_agents::mean_std(&pooled);
             (
                 k,
@@ -282,32 +290,83 @@ impl ReproduceOptions {
 }
 
 /// Runs the tables' grids at a preset and writes tables, figures, `results.json` and `README.md` under
-/// `opts.out`.
+/// `opts.out`, holding the results directory's lock for the whole run ([`reproduce_locked`]).
 pub fn reproduce(opts: &ReproduceOptions) -> Result<ReproduceReport> {
-    let git_commit = crate::runner::git_commit(&opts.root);
-    let over = GridOverrides {
-        seeds: opts.seeds,
-        epochs: opts.epochs,
-        env: opts.env.clone(),
-    };
-    let mut specs: Vec<(u32, Option<ExperimentSpec>)> = Vec::new();
-    let mut all_cells = Vec::new();
-    for &t in &opts.tables {
-        if !TABLES.contains(&t) {
-            return Err(BenchError::Invalid {
-                file: "--table".into(),
-                message: format!("table {t}: the paper has tables 1, 2, 3, 4"),
-            });
+    let lock = ResultsLock::acquire(&opts.out)?;
+    reproduce_locked(opts, &lock)
+}
+
+/// The tables of a run, loaded and checked before any cell runs: each asked-for table's paper file and, for
+/// the tables that have one, its spec, expanded into cells.
+pub struct Plan {
+    /// Per table: its number, the paper's table, and its spec with its cells (`None` for a table without one).
+    pub tables: Vec<(
+        u32,
+        PaperTable,
+        Option<(ExperimentSpec, Vec<crate::grid::Cell>)>,
+    )>,
+}
+
+impl Plan {
+    /// Loads every input of a run: bad paper files, specs and demonstrations are errors here, before work.
+    pub fn load(opts: &ReproduceOptions) -> Result<Self> {
+        let over = GridOverrides {
+            seeds: opts.seeds,
+            epochs: opts.epochs,
+            env: opts.env.clone(),
+        };
+        let mut tables = Vec::new();
+        let mut n_cells = 0;
+        for &t in &opts.tables {
+            if !TABLES.contains(&t) {
+                return Err(BenchError::Invalid {
+                    file: "--table".into(),
+                    message: format!("table {t}: the paper has tables 1, 2, 3, 4"),
+                });
+            }
+            let paper = PaperTable::load_table(&opts.root, t)?;
+            let spec = if SPEC_TABLES.contains(&t) {
+                let spec = ExperimentSpec::load_table(&opts.root, t)?;
+                if spec.table != t {
+                    return Err(BenchError::Invalid {
+                        file: format!("data/experiments/table-{t}.toml"),
+                        message: format!(
+                            "`table = {}` in the spec of table {t}; the field must match the file name",
+                            spec.table
+                        ),
+                    });
+                }
+                let cells = expand(&spec, &opts.preset, &over, &opts.root)?;
+                n_cells += cells.len();
+                if n_cells > crate::grid::MAX_CELLS {
+                    return Err(BenchError::Invalid {
+                        file: "--seeds".into(),
+                        message: format!(
+                            "the tables' grids have more than {} cells; ask for fewer seeds or tables",
+                            crate::grid::MAX_CELLS
+                        ),
+                    });
+                }
+                Some((spec, cells))
+            } else {
+                None
+            };
+            tables.push((t, paper, spec));
         }
-        let path = opts.root.join(format!("data/experiments/table-{t}.toml"));
-        if path.exists() {
-            let spec = ExperimentSpec::load(&path)?;
-            all_cells.extend(expand(&spec, &opts.preset, &over)?);
-            specs.push((t, Some(spec)));
-        } else {
-            specs.push((t, None));
-        }
+        Ok(Self { tables })
     }
+}
+
+/// [`reproduce`] under a lock the caller already holds on `opts.out`.
+pub fn reproduce_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<ReproduceReport> {
+    let git_commit = crate::runner::git_commit(&opts.root);
+    let plan = Plan::load(opts)?;
+    let all_cells: Vec<crate::grid::Cell> = plan
+        .tables
+        .iter()
+        .filter_map(|(_, _, s)| s.as_ref())
+        .flat_map(|(_, cells)| cells.iter().cloned())
+        .collect();
     std::fs::create_dir_all(&opts.out).map_err(crate::error::io_err(&opts.out))?;
     let outcomes = run_grid(
         &all_cells,
@@ -318,15 +377,15 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<ReproduceReport> {
             progress: opts.progress,
             git_commit: git_commit.clone(),
         },
+        lock,
     )?;
     let by_id: BTreeMap<&str, &CellOutcome> =
         outcomes.iter().map(|o| (o.cell.id.as_str(), o)).collect();
     let mut tables = Vec::new();
     let mut per_table: BTreeMap<u32, Vec<CellOutcome>> = BTreeMap::new();
-    for (t, spec) in &specs {
-        let paper = PaperTable::load_table(&opts.root, *t)?;
+    for (t, paper, spec) in &plan.tables {
         let mine: Vec<CellOutcome> = match spec {
-            Some(s) => expand(s, &opts.preset, &over)?
+            Some((_, cells)) => cells
                 .iter()
                 .filter_map(|c| by_id.get(c.id.as_str()).map(|o| (*o).clone()))
                 .collect(),
@@ -334,13 +393,13 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<ReproduceReport> {
         };
         let reason = spec.is_none().then_some(
             "no experiment spec for this table yet (delayed MuJoCo needs the MuJoCo experts and the \
-             learning-from-demonstration baselines, later issues)",
+             learning-from-demonstration baselines)",
         );
         let label = match opts.env_override() {
             Some(env) => format!("{}` on `{env}", opts.preset),
             None => opts.preset.clone(),
         };
-        let rep = table_report(&paper, &mine, &label, &git_commit, reason);
+        let rep = table_report(paper, &mine, &label, &git_commit, reason);
         write_atomic(
             &opts.out.join(format!("table-{t}.md")),
             rep.markdown.as_bytes(),
@@ -429,6 +488,33 @@ fn render_readme(
         let _ = writeln!(md);
     }
     let _ = writeln!(md, "## Cells\n");
+    let mut commits: BTreeMap<&str, usize> = BTreeMap::new();
+    for s in outcomes.iter().filter_map(|o| o.status.summary()) {
+        *commits.entry(s.git_commit.as_str()).or_default() += 1;
+    }
+    if !commits.is_empty() {
+        let list: Vec<String> = commits
+            .iter()
+            .map(|(c, n)| format!("`{c}` ({n})"))
+            .collect();
+        let _ = writeln!(
+            md,
+            "The cells ran at commit(s) {} (each cell's `summary.json` records its own).\n",
+            list.join(", ")
+        );
+    }
+    let migrated = outcomes
+        .iter()
+        .filter_map(|o| o.status.summary())
+        .filter(|s| s.migrated.is_some())
+        .count();
+    if migrated > 0 {
+        let _ = writeln!(
+            md,
+            "{migrated} cell(s) were carried over from an older id scheme after checking that they ran the same \
+             config on the same input files (`migrated` in their `summary.json`).\n"
+        );
+    }
     let _ = writeln!(
         md,
         "| cell | id | status | final return | guided ratio | wall s | records |"
@@ -438,14 +524,14 @@ fn render_readme(
         let (status, fin, guided, wall) = match &o.status {
             CellStatus::Ran(s) => (
                 "ran",
-                format!("{:.2}", s.final_return),
-                format!("{:.3}", s.guided_ratio),
+                format!("{:.2}", s.outcome.final_return),
+                format!("{:.3}", s.outcome.guided_ratio),
                 format!("{:.1}", s.wall_time_s),
             ),
             CellStatus::Cached(s) => (
                 "earlier run",
-                format!("{:.2}", s.final_return),
-                format!("{:.3}", s.guided_ratio),
+                format!("{:.2}", s.outcome.final_return),
+                format!("{:.3}", s.outcome.guided_ratio),
                 format!("{:.1}", s.wall_time_s),
             ),
             CellStatus::Unavailable(_) => ("not available", "".into(), "".into(), "".into()),

@@ -10,130 +10,17 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
-use serde::{Deserialize, Serialize, de::DeserializeOwned};
-use tag_agents::{
-    Agent, Ddpg, DdpgConfig, EpochRecord, Guide, Ppo, PpoConfig, RecordSink, Sac, SacConfig, Vpg,
-    VpgConfig,
-};
+use serde::{Deserialize, Serialize};
+use tag_agents::{EpochRecord, Guide, RecordSink};
 use tag_envs::{Demonstrations, Env};
-use tag_policy::{
-    EuclideanTeacher, GpTeacher, GpTeacherConfig, GuidedParams, GuidedPolicy, RewardShaping,
-    Teacher,
-};
+use tag_policy::{EuclideanTeacher, GpTeacher, GuidedParams, GuidedPolicy, Teacher};
 
 use crate::error::{BenchError, Result, io_err, write_atomic};
-use crate::grid::{Cell, CellConfig, TeacherConfig};
-use crate::spec::{Learner, Method};
+use crate::grid::{Cell, CellConfig, TeacherConfig, sha256_hex};
+use crate::spec::Method;
 
-/// `Ok` when `learner` is in this build; otherwise why not. One arm per learner.
-pub fn learner_available(learner: Learner) -> std::result::Result<(), String> {
-    match learner {
-        Learner::Vpg | Learner::Ppo | Learner::Sac | Learner::Ddpg => Ok(()),
-    }
-}
-
-/// Whether the loop shapes its rewards under TAG (eq. 24): the replay-buffer learners.
-pub fn value_based(learner: Learner) -> bool {
-    matches!(learner, Learner::Ddpg | Learner::Sac)
-}
-
-/// A learner's config: its `Default`, then the cell's network sizes and seed (for the fields the config
-/// has), then the cell's extra learner fields (each must be a field of the config).
-fn learner_config<C: Serialize + DeserializeOwned + Default>(
-    cfg: &CellConfig,
-    type_name: &str,
-    label: &str,
-) -> Result<(C, serde_json::Value)> {
-    let json_err = |source| BenchError::Json {
-        what: format!("{label}: {type_name}"),
-        source,
-    };
-    let mut v = serde_json::to_value(C::default()).map_err(json_err)?;
-    let obj = v.as_object_mut().ok_or_else(|| BenchError::Invalid {
-        file: label.to_string(),
-        message: format!("{type_name} does not serialize to an object"),
-    })?;
-    let mut set = |k: &str, x: serde_json::Value| {
-        if obj.contains_key(k) {
-            obj.insert(k.to_string(), x);
-        }
-    };
-    if let Some(n) = &cfg.network {
-        set("hidden", serde_json::json!(n.hidden));
-        set("lr", serde_json::json!(n.lr));
-        set("gamma", serde_json::json!(n.gamma));
-    }
-    set("seed", serde_json::json!(cfg.seed));
-    // On-policy learners collect one epoch per update (paper: steps per epoch = 10 × the max episode length).
-    set("rollout_steps", serde_json::json!(cfg.steps_per_epoch));
-    for (k, x) in &cfg.learner {
-        if !obj.contains_key(k) {
-            return Err(BenchError::Invalid {
-                file: label.to_string(),
-                message: format!(
-                    "learner field `{k}` is not a field of {type_name}; its fields: {}",
-                    obj.keys().cloned().collect::<Vec<_>>().join(", ")
-                ),
-            });
-        }
-        obj.insert(k.clone(), x.clone());
-    }
-    let c: C = serde_json::from_value(v.clone()).map_err(json_err)?;
-    Ok((c, v))
-}
-
-type BoxedAgent = Box<dyn Agent + Send>;
-
-/// Builds the learner of a cell. One match arm per learner.
-fn build_agent(
-    learner: Learner,
-    cfg: &CellConfig,
-    obs_dim: usize,
-    low: &[f64],
-    high: &[f64],
-    label: &str,
-) -> Result<(BoxedAgent, serde_json::Value)> {
-    let agent_err = |source| BenchError::Agent {
-        cell: label.to_string(),
-        source,
-    };
-    learner_available(learner).map_err(|reason| BenchError::NotAvailable {
-        algorithm: learner.name().into(),
-        reason,
-    })?;
-    Ok(match learner {
-        Learner::Sac => {
-            let (c, v) = learner_config::<SacConfig>(cfg, "SacConfig", label)?;
-            (
-                Box::new(Sac::new(obs_dim, low, high, c).map_err(agent_err)?),
-                v,
-            )
-        }
-        Learner::Ddpg => {
-            let (c, v) = learner_config::<DdpgConfig>(cfg, "DdpgConfig", label)?;
-            (
-                Box::new(Ddpg::new(obs_dim, low, high, c).map_err(agent_err)?),
-                v,
-            )
-        }
-        Learner::Vpg => {
-            let (c, v) = learner_config::<VpgConfig>(cfg, "VpgConfig", label)?;
-            (
-                Box::new(Vpg::new(obs_dim, low, high, c).map_err(agent_err)?),
-                v,
-            )
-        }
-        Learner::Ppo => {
-            let (c, v) = learner_config::<PpoConfig>(cfg, "PpoConfig", label)?;
-            (
-                Box::new(Ppo::new(obs_dim, low, high, c).map_err(agent_err)?),
-                v,
-            )
-        }
-    })
-}
-
-/// What a finished cell wrote to `summary.json`.
+/// What a finished cell wrote to `summary.json`. (No `deny_unknown_fields`: serde does not combine it with
+/// `flatten`; a summary of another schema fails on its `config`, which denies them.)
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CellSummary {
     /// The cell id.
@@ -142,14 +29,29 @@ pub struct CellSummary {
     pub label: String,
     /// The full config (hashed into the id).
     pub config: CellConfig,
-    /// The learner's full config as built (defaults included), when there is a learner.
-    pub learner_config: Option<serde_json::Value>,
     /// `git rev-parse HEAD` of the workspace, with `-dirty` when the tree had changes.
     pub git_commit: String,
     /// Seconds since the Unix epoch when the cell started.
     pub started_unix_s: u64,
     /// Wall time of the cell, seconds.
     pub wall_time_s: f64,
+    /// What the records say, and their files' digests (checked before the cell is reused).
+    #[serde(flatten)]
+    pub outcome: RecordsSummary,
+    /// The fitted GP teacher's hyperparameters per output (length-scales, noise σ_n², amplitude, log
+    /// marginal likelihood), for cells with a GP teacher.
+    #[serde(default)]
+    pub teacher: Option<serde_json::Value>,
+    /// Set when the cell was not run under this id but carried over from a results directory of an older id
+    /// scheme, after checking that it ran the same config on the same input files: how, and from which id.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub migrated: Option<String>,
+}
+
+/// What a cell's epoch records say, derived from them alone ([`RecordsSummary::of`]): a summary is trusted
+/// only while its records still give the same numbers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RecordsSummary {
     /// Epochs run.
     pub epochs: usize,
     /// Env steps taken.
@@ -162,10 +64,44 @@ pub struct CellSummary {
     pub final_returns: Vec<f64>,
     /// The guided ratio over the whole run (share of env steps whose action came from the teacher).
     pub guided_ratio: f64,
-    /// The fitted GP teacher's hyperparameters per output (length-scales, noise σ_n², amplitude, log
-    /// marginal likelihood), for cells with a GP teacher.
-    #[serde(default)]
-    pub teacher: Option<serde_json::Value>,
+    /// SHA-256 of `records.csv`.
+    pub records_csv_sha256: String,
+    /// SHA-256 of `records.jsonl`.
+    pub records_jsonl_sha256: String,
+}
+
+impl RecordsSummary {
+    /// The summary of `records` (the cell's records, in order) and its two records files' bytes.
+    pub fn of(cfg: &CellConfig, records: &[EpochRecord], csv: &[u8], jsonl: &[u8]) -> Result<Self> {
+        let last = records.last().ok_or_else(|| BenchError::Invalid {
+            file: format!("cell {} L={} seed {}", cfg.algorithm, cfg.size, cfg.seed),
+            message: "the run produced no epoch record".into(),
+        })?;
+        let steps = records.len() * cfg.train.steps_per_epoch;
+        let guided_steps: f64 = records
+            .iter()
+            .map(|r| r.guided_ratio * cfg.train.steps_per_epoch as f64)
+            .sum();
+        Ok(Self {
+            epochs: records.len(),
+            env_steps: last.env_steps,
+            final_return: last.eval_mean,
+            final_std: last.eval_std,
+            final_returns: last.eval_returns.clone(),
+            guided_ratio: if steps == 0 {
+                // The teacher alone takes every action; a learner with no steps had no guidance.
+                if cfg.method().ok() == Some(Method::TeacherOnly) {
+                    1.0
+                } else {
+                    0.0
+                }
+            } else {
+                guided_steps / steps as f64
+            },
+            records_csv_sha256: sha256_hex(csv),
+            records_jsonl_sha256: sha256_hex(jsonl),
+        })
+    }
 }
 
 /// The fitted hyperparameters of a GP teacher, per output, as JSON.
@@ -217,6 +153,8 @@ pub struct CellOutcome {
     pub cell: Cell,
     /// How it ended.
     pub status: CellStatus,
+    /// Why files found on disk for it were not reused ([`Cached::Stale`]), when they were not.
+    pub rerun_because: Option<String>,
 }
 
 /// Runner settings.
@@ -239,11 +177,87 @@ pub fn cell_dir(out: &Path, id: &str) -> PathBuf {
     out.join("cells").join(id)
 }
 
-/// The summary of a finished cell, when `summary.json` exists, parses and matches the cell's id and config.
-pub fn finished(out: &Path, cell: &Cell) -> Option<CellSummary> {
-    let text = std::fs::read_to_string(cell_dir(out, &cell.id).join("summary.json")).ok()?;
-    let s: CellSummary = serde_json::from_str(&text).ok()?;
-    (s.id == cell.id && s.config == cell.config).then_some(s)
+/// What a results directory holds for a cell.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Cached {
+    /// Finished, and its records still give its summary: reuse it.
+    Finished(CellSummary),
+    /// Never finished here (no `summary.json`; a cell killed mid-run has records but no summary).
+    Absent,
+    /// Something is on disk but cannot be trusted; the cell runs again. Why.
+    Stale(String),
+}
+
+/// Whether the cell's files under `out` can be reused: `summary.json` parses and matches the cell's id and
+/// config, both records files are there with the digests the summary recorded, `records.jsonl` parses into one
+/// record per epoch, and the records give the summary's numbers again.
+pub fn cached(out: &Path, cell: &Cell) -> Cached {
+    let dir = cell_dir(out, &cell.id);
+    let text = match std::fs::read_to_string(dir.join("summary.json")) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Cached::Absent,
+        Err(e) => return Cached::Stale(format!("summary.json cannot be read: {e}")),
+    };
+    let s: CellSummary = match serde_json::from_str(&text) {
+        Ok(s) => s,
+        Err(e) => {
+            return Cached::Stale(format!(
+                "summary.json does not parse as this version's summary ({e})"
+            ));
+        }
+    };
+    if s.id != cell.id || s.config != cell.config {
+        return Cached::Stale("summary.json is of another cell config".into());
+    }
+    let read = |name: &str| std::fs::read(dir.join(name)).map_err(|e| format!("{name}: {e}"));
+    let (csv, jsonl) = match (read("records.csv"), read("records.jsonl")) {
+        (Ok(c), Ok(j)) => (c, j),
+        (Err(e), _) | (_, Err(e)) => return Cached::Stale(format!("cannot read {e}")),
+    };
+    let records = match parse_records(&jsonl, "records.jsonl") {
+        Ok(r) => r,
+        Err(e) => return Cached::Stale(e.to_string()),
+    };
+    if records.len() != cell.config.expected_records() {
+        return Cached::Stale(format!(
+            "records.jsonl has {} epoch records, the config has {} epochs",
+            records.len(),
+            cell.config.expected_records()
+        ));
+    }
+    match RecordsSummary::of(&cell.config, &records, &csv, &jsonl) {
+        Ok(derived) if derived == s.outcome => Cached::Finished(s),
+        Ok(derived) => Cached::Stale(summary_mismatch(&s.outcome, &derived)),
+        Err(e) => Cached::Stale(e.to_string()),
+    }
+}
+
+/// Says which of a summary's numbers its records do not give.
+fn summary_mismatch(saved: &RecordsSummary, derived: &RecordsSummary) -> String {
+    let mut what = Vec::new();
+    if saved.records_csv_sha256 != derived.records_csv_sha256 {
+        what.push("records.csv's digest".to_string());
+    }
+    if saved.records_jsonl_sha256 != derived.records_jsonl_sha256 {
+        what.push("records.jsonl's digest".to_string());
+    }
+    if saved.final_return != derived.final_return || saved.final_returns != derived.final_returns {
+        what.push(format!(
+            "the final return ({} in summary.json, {} in the records)",
+            saved.final_return, derived.final_return
+        ));
+    }
+    if saved.final_std != derived.final_std
+        || saved.epochs != derived.epochs
+        || saved.env_steps != derived.env_steps
+        || saved.guided_ratio != derived.guided_ratio
+    {
+        what.push("the epochs, env steps, final std or guided ratio".to_string());
+    }
+    format!(
+        "summary.json and the records disagree on {}",
+        what.join(", ")
+    )
 }
 
 /// The commit of the workspace at `root` (`unknown` without git).
@@ -270,7 +284,6 @@ pub fn git_commit(root: &Path) -> String {
 struct CellSink<'a> {
     csv: BufWriter<File>,
     jsonl: BufWriter<File>,
-    records: Vec<EpochRecord>,
     error: Option<BenchError>,
     csv_path: PathBuf,
     on_epoch: &'a (dyn Fn(&EpochRecord) + Sync),
@@ -283,6 +296,11 @@ pub const CSV_HEADER: &str =
 impl<'a> CellSink<'a> {
     fn create(dir: &Path, on_epoch: &'a (dyn Fn(&EpochRecord) + Sync)) -> Result<Self> {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        // A summary left from an earlier, untrusted run must not outlive the records it described.
+        let summary = dir.join("summary.json");
+        if summary.exists() {
+            std::fs::remove_file(&summary).map_err(io_err(&summary))?;
+        }
         let open = |name: &str| {
             let p = dir.join(name);
             File::create(&p).map(BufWriter::new).map_err(io_err(&p))
@@ -293,7 +311,6 @@ impl<'a> CellSink<'a> {
         Ok(Self {
             csv,
             jsonl: open("records.jsonl")?,
-            records: Vec::new(),
             error: None,
             csv_path,
             on_epoch,
@@ -333,16 +350,37 @@ impl RecordSink for CellSink<'_> {
         {
             self.error = Some(e);
         }
-        self.records.push(r.clone());
         (self.on_epoch)(r);
         Ok(())
     }
 }
 
+/// The cell's demonstrations, refused when the file's content is not the one the cell id hashed.
 fn load_demos(root: &Path, t: &TeacherConfig, label: &str) -> Result<Demonstrations> {
-    Demonstrations::load(&root.join(&t.demos)).map_err(|e| BenchError::Env {
+    let path = root.join(&t.demos);
+    let bytes = std::fs::read(&path).map_err(io_err(&path))?;
+    if sha256_hex(&bytes) != t.demos_sha256 {
+        return Err(BenchError::Invalid {
+            file: path.display().to_string(),
+            message: format!(
+                "{label}: the file changed since the grid was expanded (its SHA-256 is not the cell's {}); \
+                 run again to expand the grid on its new content",
+                t.demos_sha256
+            ),
+        });
+    }
+    let text = String::from_utf8_lossy(&bytes);
+    Demonstrations::parse(&text, &path.display().to_string()).map_err(|e| BenchError::Env {
         cell: label.to_string(),
         source: e,
+    })
+}
+
+/// The GP teacher's config of a GP cell.
+fn gp_config<'a>(t: &'a TeacherConfig, label: &str) -> Result<&'a tag_policy::GpTeacherConfig> {
+    t.gp.as_ref().ok_or_else(|| BenchError::Invalid {
+        file: label.to_string(),
+        message: "a GP teacher cell needs `teacher.gp`".into(),
     })
 }
 
@@ -385,14 +423,14 @@ fn evaluate_teacher<E: Env>(
         env.action_space().low().to_vec(),
         env.action_space().high().to_vec(),
     );
-    let mut returns = Vec::with_capacity(cfg.eval_episodes);
+    let mut returns = Vec::with_capacity(cfg.train.eval_episodes);
     let mut action = vec![0.0; low.len()];
-    for i in 0..cfg.eval_episodes {
+    for i in 0..cfg.train.eval_episodes {
         let mut obs = env
-            .reset(Some(cfg.eval_seed.wrapping_add(i as u64)))
+            .reset(Some(cfg.train.eval_seed.wrapping_add(i as u64)))
             .map_err(env_err)?;
         let mut ret = 0.0;
-        for _ in 0..10_000_000usize {
+        for _ in 0..cfg.train.max_eval_episode_steps {
             let advised =
                 teacher
                     .advise_into(&obs, &mut action)
@@ -471,7 +509,6 @@ pub fn run_cell(
     let obs_dim = env.observation_space().dim();
     let dir = cell_dir(out, &cell.id);
     let mut sink = CellSink::create(&dir, on_epoch)?;
-    let mut learner_json = None;
     let mut teacher_info = None;
     match method {
         Method::TeacherOnly => {
@@ -480,36 +517,31 @@ pub fn run_cell(
                 message: "the teacher alone needs a teacher config".into(),
             })?;
             let demos = load_demos(root, t, &label)?;
-            let mut teacher =
-                GpTeacher::fit(&demos, &GpTeacherConfig::default()).map_err(policy_err)?;
+            let mut teacher = GpTeacher::fit(&demos, gp_config(t, &label)?).map_err(policy_err)?;
             teacher_info = Some(teacher_json(&teacher));
             let r = evaluate_teacher(&mut teacher, &mut test_env, cfg, &label)?;
             sink.record(&r).map_err(agent_err)?;
         }
         Method::Plain(l) | Method::Tag(l) | Method::Tae(l) => {
-            let (mut agent, json) =
-                build_agent(l, cfg, obs_dim, space.low(), space.high(), &label)?;
-            learner_json = Some(json);
-            let train_cfg = tag_agents::TrainConfig {
-                epochs: cfg.epochs,
-                steps_per_epoch: cfg.steps_per_epoch,
-                eval_episodes: cfg.eval_episodes,
-                train_seed: cfg.seed,
-                eval_seed: cfg.eval_seed,
-                shaping: cfg
-                    .teacher
-                    .as_ref()
-                    .and_then(|t| t.shaping_c)
-                    .map(|c| RewardShaping { c }),
-                ..tag_agents::TrainConfig::default()
-            };
+            let learner_cfg = cfg.learner.as_ref().ok_or_else(|| BenchError::Invalid {
+                file: label.clone(),
+                message: "a learner cell needs a learner config".into(),
+            })?;
+            let mut agent = crate::learner::build_agent(
+                l,
+                learner_cfg,
+                obs_dim,
+                space.low(),
+                space.high(),
+                &label,
+            )?;
             let mut gp_guide;
             let mut eu_guide;
             let guide: Option<&mut dyn Guide> = match (method, &cfg.teacher) {
                 (Method::Tag(_), Some(t)) => {
                     let demos = load_demos(root, t, &label)?;
                     let teacher =
-                        GpTeacher::fit(&demos, &GpTeacherConfig::default()).map_err(policy_err)?;
+                        GpTeacher::fit(&demos, gp_config(t, &label)?).map_err(policy_err)?;
                     teacher_info = Some(teacher_json(&teacher));
                     gp_guide = guided(teacher, t, space.low(), space.high(), cfg.seed, &label)?;
                     Some(&mut gp_guide)
@@ -537,7 +569,7 @@ pub fn run_cell(
                 &mut env,
                 &mut test_env,
                 guide,
-                &train_cfg,
+                &cfg.train,
                 &mut sink,
             )
             .map_err(agent_err)?;
@@ -545,72 +577,83 @@ pub fn run_cell(
         Method::SacFd | Method::GailSac | Method::VailSac => {
             return Err(BenchError::NotAvailable {
                 algorithm: method.name(),
-                reason: "comes in a later issue".into(),
+                reason: "not implemented yet".into(),
             });
         }
     }
     if let Some(e) = sink.error.take() {
         return Err(e);
     }
-    let last = sink.records.last().ok_or_else(|| BenchError::Invalid {
-        file: label.clone(),
-        message: "the run produced no epoch record (epochs = 0?)".into(),
-    })?;
-    let steps: usize = sink.records.iter().map(|_| cfg.steps_per_epoch).sum();
-    let guided_steps: f64 = sink
-        .records
-        .iter()
-        .map(|r| r.guided_ratio * cfg.steps_per_epoch as f64)
-        .sum();
+    drop(sink);
+    // The summary is derived from the records as written, exactly as a later run's reuse check derives it.
+    let read = |name: &str| {
+        let p = dir.join(name);
+        std::fs::read(&p).map_err(io_err(&p))
+    };
+    let (csv, jsonl) = (read("records.csv")?, read("records.jsonl")?);
+    let records = parse_records(&jsonl, &dir.join("records.jsonl").display().to_string())?;
     let summary = CellSummary {
         id: cell.id.clone(),
         label: cell.label(),
         config: cfg.clone(),
-        learner_config: learner_json,
         git_commit: git_commit.to_string(),
         started_unix_s,
         wall_time_s: start.elapsed().as_secs_f64(),
-        epochs: sink.records.len(),
-        env_steps: last.env_steps,
-        final_return: last.eval_mean,
-        final_std: last.eval_std,
-        final_returns: last.eval_returns.clone(),
-        guided_ratio: if steps == 0 {
-            if method == Method::TeacherOnly {
-                1.0
-            } else {
-                0.0
-            }
-        } else {
-            guided_steps / steps as f64
-        },
+        outcome: RecordsSummary::of(cfg, &records, &csv, &jsonl)?,
         teacher: teacher_info,
+        migrated: None,
     };
-    let text = serde_json::to_string_pretty(&summary).map_err(|source| BenchError::Json {
-        what: "summary".into(),
-        source,
-    })?;
-    write_atomic(&dir.join("summary.json"), text.as_bytes())?;
+    write_summary(&dir, &summary)?;
     Ok(summary)
 }
 
-/// Runs `cells` (duplicates by id once) on `opts.jobs` worker threads, skipping finished ones. Returns one
-/// outcome per distinct cell, in the order given. Cells that fail or are unavailable do not stop the others.
-pub fn run_grid(cells: &[Cell], opts: &RunOptions) -> Result<Vec<CellOutcome>> {
+/// Writes a cell's `summary.json` (atomically: it marks the cell finished).
+pub fn write_summary(dir: &Path, summary: &CellSummary) -> Result<()> {
+    let text = serde_json::to_string_pretty(summary).map_err(|source| BenchError::Json {
+        what: "summary".into(),
+        source,
+    })?;
+    write_atomic(&dir.join("summary.json"), text.as_bytes())
+}
+
+/// Runs `cells` (duplicates by id once) on `opts.jobs` worker threads, reusing finished ones ([`cached`]).
+/// `lock` must be the lock of `opts.out`: one writer per results directory. Returns one outcome per distinct
+/// cell, in the order given. Cells that fail or are unavailable do not stop the others.
+pub fn run_grid(
+    cells: &[Cell],
+    opts: &RunOptions,
+    lock: &crate::lock::ResultsLock,
+) -> Result<Vec<CellOutcome>> {
+    if lock.dir() != opts.out {
+        return Err(BenchError::Runner(format!(
+            "the lock held is on {}, the results go to {}; lock the results directory",
+            lock.dir().display(),
+            opts.out.display()
+        )));
+    }
     let mut seen = HashSet::new();
     let cells: Vec<&Cell> = cells.iter().filter(|c| seen.insert(c.id.clone())).collect();
     let mut outcomes: Vec<Option<CellStatus>> = vec![None; cells.len()];
+    let mut rerun_because: Vec<Option<String>> = vec![None; cells.len()];
     let mut pending = Vec::new();
     for (i, c) in cells.iter().enumerate() {
         let method = c.config.method()?;
         if let Err(reason) = method.availability() {
             tracing::info!(cell = %c.id, "{}: not available: {reason}", c.label());
             outcomes[i] = Some(CellStatus::Unavailable(reason));
-        } else if let Some(s) = finished(&opts.out, c) {
-            tracing::info!(cell = %c.id, "{}: finished earlier, skipped", c.label());
-            outcomes[i] = Some(CellStatus::Cached(s));
-        } else {
-            pending.push(i);
+            continue;
+        }
+        match cached(&opts.out, c) {
+            Cached::Finished(s) => {
+                tracing::info!(cell = %c.id, "{}: finished earlier, skipped", c.label());
+                outcomes[i] = Some(CellStatus::Cached(s));
+            }
+            Cached::Absent => pending.push(i),
+            Cached::Stale(why) => {
+                tracing::warn!(cell = %c.id, "{}: found on disk but rerun: {why}", c.label());
+                rerun_because[i] = Some(why);
+                pending.push(i);
+            }
         }
     }
     // Longest first: better packing of the pool.
@@ -678,10 +721,10 @@ pub fn run_grid(cells: &[Cell], opts: &RunOptions) -> Result<Vec<CellOutcome>> {
                             return Ok(());
                         };
                         let cell = cells[i];
-                        let bar = mp.add(ProgressBar::new(cell.config.epochs.max(1) as u64));
+                        let bar = mp.add(ProgressBar::new(cell.config.expected_records() as u64));
                         bar.set_style(cell_style.clone());
                         bar.set_prefix(cell.label());
-                        let steps = cell.config.steps_per_epoch as u64;
+                        let steps = cell.config.train.steps_per_epoch as u64;
                         let on_epoch = |r: &EpochRecord| {
                             bar.inc(1);
                             bar.set_message(format!("last eval {:.1}", r.eval_mean));
@@ -698,7 +741,7 @@ pub fn run_grid(cells: &[Cell], opts: &RunOptions) -> Result<Vec<CellOutcome>> {
                                     cell = %cell.id,
                                     "{}: final return {:.2} in {:.1} s",
                                     cell.label(),
-                                    s.final_return,
+                                    s.outcome.final_return,
                                     s.wall_time_s
                                 );
                                 CellStatus::Ran(s)
@@ -740,22 +783,34 @@ pub fn run_grid(cells: &[Cell], opts: &RunOptions) -> Result<Vec<CellOutcome>> {
     Ok(cells
         .iter()
         .zip(outcomes)
-        .map(|(c, s)| CellOutcome {
+        .zip(rerun_because)
+        .map(|((c, s), rerun_because)| CellOutcome {
             cell: (*c).clone(),
             status: s.unwrap_or_else(|| CellStatus::Failed("not run".into())),
+            rerun_because,
         })
         .collect())
 }
 
-/// Reads the epoch records of a finished cell.
+/// Reads the epoch records of a cell.
 pub fn load_records(out: &Path, id: &str) -> Result<Vec<EpochRecord>> {
     let p = cell_dir(out, id).join("records.jsonl");
-    let text = crate::error::read_to_string(&p)?;
+    let bytes = std::fs::read(&p).map_err(io_err(&p))?;
+    parse_records(&bytes, &p.display().to_string())
+}
+
+/// Parses `records.jsonl` bytes, one epoch record per line; `origin` names them in errors.
+fn parse_records(bytes: &[u8], origin: &str) -> Result<Vec<EpochRecord>> {
+    let text = std::str::from_utf8(bytes).map_err(|e| BenchError::Invalid {
+        file: origin.to_string(),
+        message: format!("not UTF-8 text: {e}"),
+    })?;
     text.lines()
-        .filter(|l| !l.trim().is_empty())
-        .map(|l| {
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
             serde_json::from_str(l).map_err(|source| BenchError::Json {
-                what: p.display().to_string(),
+                what: format!("{origin} line {}", i + 1),
                 source,
             })
         })

@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
+use tag_policy::GpTeacherConfig;
 
 use crate::error::{BenchError, Result, read_toml};
 
@@ -141,11 +142,11 @@ impl Method {
     pub fn availability(self) -> std::result::Result<(), String> {
         match self {
             Method::SacFd | Method::GailSac | Method::VailSac => Err(
-                "the learning-from-demonstration baselines of Table II come in a later issue"
+                "the learning-from-demonstration baselines of Table II are not implemented yet"
                     .into(),
             ),
             Method::Plain(l) | Method::Tag(l) | Method::Tae(l) => {
-                crate::runner::learner_available(l)
+                crate::learner::learner_available(l)
             }
             Method::TeacherOnly => Ok(()),
         }
@@ -180,6 +181,10 @@ pub struct TagSpec {
     pub t_eu: f64,
     /// Demonstrations per size, relative to the workspace root; `{size}` is replaced by L.
     pub demos: String,
+    /// How the GP teacher is built and fitted (`[tag.gp]`, fields of `tag_policy::GpTeacherConfig`; omitted
+    /// fields take its defaults).
+    #[serde(default)]
+    pub gp: GpTeacherConfig,
 }
 
 /// Network sizes shared by every learner of a table (Section V-A-3: the same hidden layers).
@@ -264,6 +269,10 @@ pub struct ExperimentSpec {
 /// The presets every spec must define.
 pub const PRESETS: [&str; 4] = ["smoke", "ci", "quick", "paper"];
 
+/// The most seeds a preset or `--seeds` may ask for: the paper runs 5, and 1000 seeds of the `paper` preset
+/// would already take months on one machine. A larger number is almost surely a typo.
+pub const MAX_SEEDS: u32 = 1000;
+
 impl ExperimentSpec {
     /// Loads and validates `path`.
     pub fn load(path: &Path) -> Result<Self> {
@@ -314,6 +323,22 @@ impl ExperimentSpec {
         if !(t.t_eu > 0.0 && t.t_eu.is_finite()) {
             return Err(bad(format!("tag.t_eu = {}: must be > 0", t.t_eu)));
         }
+        // T_r is a test return below which the teacher is asked (eq. 16); on every env of the paper the
+        // returns the teacher should help reach are positive (sparse-reach ≤ 100, T_r = 0.8 · r_max on MuJoCo),
+        // so a T_r ≤ 0 would silently switch the teacher off for good.
+        if !(t.t_r > 0.0 && t.t_r.is_finite()) {
+            return Err(bad(format!(
+                "tag.t_r = {}: must be a finite return > 0 (the paper: 80 on sparse-reach)",
+                t.t_r
+            )));
+        }
+        if !(t.shaping_c >= 0.0 && t.shaping_c.is_finite()) {
+            return Err(bad(format!(
+                "tag.shaping_c = {}: the eq. 24 bonus c must be finite and >= 0 (0: no shaping)",
+                t.shaping_c
+            )));
+        }
+        crate::error::check_finite("tag.gp", &t.gp).map_err(|e| bad(e.to_string()))?;
         if !t.demos.contains("{size}") {
             return Err(bad(format!(
                 "tag.demos = `{}`: must contain `{{size}}`",
@@ -331,6 +356,9 @@ impl ExperimentSpec {
         }
         for (name, p) in &self.presets {
             let bad = |m: String| bad(format!("presets.{name}: {m}"));
+            if p.seeds > MAX_SEEDS {
+                return Err(bad(format!("seeds = {}: at most {MAX_SEEDS}", p.seeds)));
+            }
             if p.seeds == 0
                 || p.epochs == 0
                 || p.steps_per_epoch_factor == 0

@@ -1,12 +1,13 @@
 //! Grid expansion, stable cell ids, spec and paper-table validation.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use tag_agents::TrainConfig;
 use tag_bench::grid::{CellConfig, TeacherConfig};
 use tag_bench::paper::check_claim;
-use tag_bench::spec::{NetworkSpec, TeacherKind};
+use tag_bench::spec::TeacherKind;
 use tag_bench::{ExperimentSpec, GridOverrides, PaperTable, expand};
+use tag_policy::{GpTeacherConfig, RewardShaping};
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -18,28 +19,28 @@ fn config() -> CellConfig {
         env: "sparse-reach".into(),
         size: 10,
         seed: 0,
-        epochs: 30,
-        steps_per_epoch: 200,
-        eval_episodes: 10,
-        eval_seed: 1_000_000_000,
-        network: Some(NetworkSpec {
-            hidden: vec![64, 64],
-            lr: 1e-3,
-            gamma: 0.99,
-        }),
-        learner: BTreeMap::from([
-            ("batch_size".to_string(), serde_json::json!(64)),
-            ("warmup_steps".to_string(), serde_json::json!(200)),
-        ]),
+        train: TrainConfig {
+            epochs: 30,
+            steps_per_epoch: 200,
+            eval_episodes: 10,
+            train_seed: 0,
+            eval_seed: 1_000_000_000,
+            shaping: Some(RewardShaping { c: 1.0 }),
+            ..TrainConfig::default()
+        },
+        learner: Some(
+            serde_json::json!({"batch_size": 64, "warmup_steps": 200, "hidden": [64, 64]}),
+        ),
         teacher: Some(TeacherConfig {
             kind: TeacherKind::Gp,
             demos: "data/demos/sparse-reach-L10.jsonl".into(),
+            demos_sha256: "00".repeat(32),
             beta: 0.5,
             t_gp: 0.04,
             t_r: 80.0,
             delta: 0.1,
             t_eu: None,
-            shaping_c: Some(1.0),
+            gp: Some(GpTeacherConfig::default()),
         }),
     }
 }
@@ -47,12 +48,14 @@ fn config() -> CellConfig {
 #[test]
 fn cell_id_is_stable() {
     let c = config();
-    // Literal: changing the canonical form or the hash breaks every committed result directory.
-    assert_eq!(c.id(), "760cb14685b6b7f9");
-    assert_eq!(c.id(), c.clone().id());
-    assert_eq!(c.id().len(), 16);
+    // Literal: changing the canonical form or the hash changes every cell id, and every results directory
+    // must then be rerun or migrated (`cargo xtask migrate-results`).
+    assert_eq!(c.id().unwrap(), "0ba2bc5184f1cdf8");
+    assert_eq!(c.id().unwrap(), c.clone().id().unwrap());
+    assert_eq!(c.id().unwrap().len(), 16);
     assert!(
         c.canonical_json()
+            .unwrap()
             .starts_with("{\"algorithm\":\"tag-sac\",\"env\":")
     );
 }
@@ -69,37 +72,80 @@ fn cell_id_changes_with_every_field() {
     v(&|c| c.algorithm = "sac".into());
     v(&|c| c.env = "other".into());
     v(&|c| c.size = 20);
-    v(&|c| c.seed = 1);
-    v(&|c| c.epochs = 31);
-    v(&|c| c.steps_per_epoch = 201);
-    v(&|c| c.eval_episodes = 9);
-    v(&|c| c.eval_seed += 1);
-    v(&|c| c.network = None);
-    v(&|c| c.network.as_mut().unwrap().hidden = vec![64, 32]);
-    v(&|c| c.network.as_mut().unwrap().lr = 3e-4);
-    v(&|c| c.network.as_mut().unwrap().gamma = 0.98);
     v(&|c| {
-        c.learner
-            .insert("batch_size".into(), serde_json::json!(128));
+        c.seed = 1;
+        c.train.train_seed = 1;
     });
-    v(&|c| {
-        c.learner.insert("tau".into(), serde_json::json!(0.01));
-    });
+    v(&|c| c.train.epochs = 31);
+    v(&|c| c.train.steps_per_epoch = 201);
+    v(&|c| c.train.eval_episodes = 9);
+    v(&|c| c.train.eval_seed += 1);
+    v(&|c| c.train.max_eval_episode_steps += 1);
+    v(&|c| c.train.shaping = Some(RewardShaping { c: 0.5 }));
+    v(&|c| c.train.shaping = None);
+    v(&|c| c.learner = None);
+    v(&|c| c.learner.as_mut().unwrap()["hidden"] = serde_json::json!([64, 32]));
+    v(&|c| c.learner.as_mut().unwrap()["batch_size"] = serde_json::json!(128));
+    v(&|c| c.learner.as_mut().unwrap()["tau"] = serde_json::json!(0.01));
     v(&|c| c.teacher = None);
     v(&|c| c.teacher.as_mut().unwrap().kind = TeacherKind::Euclidean);
     v(&|c| c.teacher.as_mut().unwrap().demos = "x".into());
+    v(&|c| c.teacher.as_mut().unwrap().demos_sha256 = "11".repeat(32));
     v(&|c| c.teacher.as_mut().unwrap().beta = 0.6);
     v(&|c| c.teacher.as_mut().unwrap().t_gp = 0.05);
     v(&|c| c.teacher.as_mut().unwrap().t_r = 81.0);
     v(&|c| c.teacher.as_mut().unwrap().delta = 0.2);
     v(&|c| c.teacher.as_mut().unwrap().t_eu = Some(0.1));
-    v(&|c| c.teacher.as_mut().unwrap().shaping_c = Some(0.5));
-    let mut ids: Vec<String> = variants.iter().map(|c| c.id()).collect();
-    ids.push(base.id());
+    v(&|c| c.teacher.as_mut().unwrap().gp = None);
+    v(&|c| {
+        c.teacher
+            .as_mut()
+            .unwrap()
+            .gp
+            .as_mut()
+            .unwrap()
+            .kernel
+            .length_scale = 0.5;
+    });
+    v(&|c| {
+        c.teacher
+            .as_mut()
+            .unwrap()
+            .gp
+            .as_mut()
+            .unwrap()
+            .fit
+            .n_restarts = 3
+    });
+    let mut ids: Vec<String> = variants.iter().map(|c| c.id().unwrap()).collect();
+    ids.push(base.id().unwrap());
     let n = ids.len();
     ids.sort();
     ids.dedup();
     assert_eq!(ids.len(), n, "every field must change the id");
+}
+
+#[test]
+fn a_non_finite_value_cannot_be_hashed() {
+    let mut c = config();
+    c.teacher.as_mut().unwrap().beta = f64::NAN;
+    let e = c.id().unwrap_err().to_string();
+    assert!(e.contains("beta") && e.contains("NaN"), "{e}");
+    let mut c = config();
+    c.train.shaping = Some(RewardShaping { c: f64::INFINITY });
+    let e = c.id().unwrap_err().to_string();
+    assert!(e.contains("shaping") && e.contains("inf"), "{e}");
+    let mut c = config();
+    c.teacher
+        .as_mut()
+        .unwrap()
+        .gp
+        .as_mut()
+        .unwrap()
+        .kernel
+        .length_scale = f64::NAN;
+    let e = c.id().unwrap_err().to_string();
+    assert!(e.contains("length_scale"), "{e}");
 }
 
 #[test]
@@ -110,8 +156,8 @@ fn specs_expand_into_the_expected_cells() {
     let t3 = ExperimentSpec::load_table(&r, 3).unwrap();
     let none = GridOverrides::default();
     // quick: every algorithm × 5 sizes × 1 seed.
-    assert_eq!(expand(&t1, "quick", &none).unwrap().len(), 8 * 5);
-    assert_eq!(expand(&t3, "quick", &none).unwrap().len(), 4 * 5);
+    assert_eq!(expand(&t1, "quick", &none, &r).unwrap().len(), 8 * 5);
+    assert_eq!(expand(&t3, "quick", &none, &r).unwrap().len(), 4 * 5);
     // --seeds replaces the preset's seeds.
     let p = expand(
         &t1,
@@ -120,15 +166,16 @@ fn specs_expand_into_the_expected_cells() {
             seeds: Some(3),
             ..GridOverrides::default()
         },
+        &r,
     )
     .unwrap();
     assert_eq!(p.len(), 8 * 5 * 3);
     // ci: 8 algorithms × 2 sizes × 3 seeds.
-    let ci1 = expand(&t1, "ci", &none).unwrap();
+    let ci1 = expand(&t1, "ci", &none, &r).unwrap();
     assert_eq!(ci1.len(), 8 * 2 * 3);
     // Steps per epoch: 10 × the max episode length 2L.
     let c = ci1.iter().find(|c| c.config.size == 30).unwrap();
-    assert_eq!(c.config.steps_per_epoch, 10 * 60);
+    assert_eq!(c.config.train.steps_per_epoch, 10 * 60);
     // Shared cells have the same id in every table, so they run once.
     let ids1: Vec<&str> = ci1
         .iter()
@@ -136,7 +183,7 @@ fn specs_expand_into_the_expected_cells() {
         .map(|c| c.id.as_str())
         .collect();
     for t in [&t2, &t3] {
-        let cells = expand(t, "ci", &none).unwrap();
+        let cells = expand(t, "ci", &none, &r).unwrap();
         for c in cells
             .iter()
             .filter(|c| c.config.algorithm == "sac" || c.config.algorithm == "tag-sac")
@@ -145,14 +192,26 @@ fn specs_expand_into_the_expected_cells() {
         }
     }
     // Value-based learners under TAG get shaping; the teacher alone has no learner and no budget.
-    let ci3 = expand(&t3, "ci", &none).unwrap();
+    let ci3 = expand(&t3, "ci", &none, &r).unwrap();
     let tag = ci3
         .iter()
         .find(|c| c.config.algorithm == "tag-sac")
         .unwrap();
-    assert_eq!(tag.config.teacher.as_ref().unwrap().shaping_c, Some(1.0));
+    assert_eq!(tag.config.train.shaping, Some(RewardShaping { c: 1.0 }));
     let gp = ci3.iter().find(|c| c.config.algorithm == "gp").unwrap();
-    assert_eq!((gp.config.epochs, gp.config.network.is_none()), (0, true));
+    assert_eq!(
+        (gp.config.train.epochs, gp.config.learner.is_none()),
+        (0, true)
+    );
+    // The learner's config is resolved: defaults, the spec's network and fields, the cell's seed.
+    let l = tag.config.learner.as_ref().unwrap();
+    assert_eq!(l["batch_size"], serde_json::json!(64));
+    assert_eq!(l["hidden"], serde_json::json!([64, 64]));
+    assert_eq!(l["seed"], serde_json::json!(tag.config.seed));
+    assert_eq!(
+        l["tau"],
+        serde_json::json!(tag_agents::SacConfig::default().tau)
+    );
     let tae = ci3
         .iter()
         .find(|c| c.config.algorithm == "tae-sac")
@@ -195,7 +254,7 @@ fn bad_specs_are_errors_that_say_what_is_wrong() {
     );
     assert!(e.contains("35"), "{e}");
     let spec = ExperimentSpec::load_table(&r, 1).unwrap();
-    let e = expand(&spec, "fast", &GridOverrides::default())
+    let e = expand(&spec, "fast", &GridOverrides::default(), &r)
         .unwrap_err()
         .to_string();
     assert!(e.contains("fast") && e.contains("quick"), "{e}");

@@ -112,20 +112,20 @@ fn smoke_end_to_end_writes_tables_figures_and_parseable_records() {
                 .unwrap();
         assert_eq!(&summary, s);
         assert_eq!(summary.id, o.cell.id);
-        assert!(summary.final_return.is_finite());
+        assert!(summary.outcome.final_return.is_finite());
         let csv = std::fs::read_to_string(dir.join("records.csv")).unwrap();
         let mut lines = csv.lines();
         assert_eq!(lines.next(), Some(CSV_HEADER));
         let rows: Vec<Vec<f64>> = lines
             .map(|l| l.split(',').map(|x| x.parse::<f64>().unwrap()).collect())
             .collect();
-        assert_eq!(rows.len(), o.cell.config.epochs.max(1));
+        assert_eq!(rows.len(), o.cell.config.expected_records());
         assert!(
             rows.iter()
                 .all(|r| r.len() == CSV_HEADER.split(',').count())
         );
         let recs = load_records(out, &o.cell.id).unwrap();
-        assert_eq!(recs.last().unwrap().eval_mean, summary.final_return);
+        assert_eq!(recs.last().unwrap().eval_mean, summary.outcome.final_return);
     }
 }
 
@@ -177,7 +177,9 @@ fn a_rerun_runs_no_finished_cell_and_a_killed_cell_resumes() {
         .find(|o| o.cell.id == victim.cell.id)
         .and_then(|o| o.status.summary())
         .unwrap();
-    assert_eq!(before.final_returns, after.final_returns);
+    // (The records' digests differ: each epoch record holds its wall time.)
+    assert_eq!(before.outcome.final_returns, after.outcome.final_returns);
+    assert_eq!(before.outcome.guided_ratio, after.outcome.guided_ratio);
 }
 
 #[test]
@@ -262,26 +264,36 @@ fn copy_dir(from: &Path, to: &Path) {
 }
 
 #[test]
-fn a_learner_field_the_config_lacks_is_an_error_naming_it() {
-    use tag_bench::grid::{Cell, CellConfig};
+fn a_learner_field_the_config_lacks_is_an_error_naming_it_before_any_cell_runs() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let spec = tag_bench::ExperimentSpec::load_table(&root, 1).unwrap();
-    let cells = tag_bench::expand(&spec, "smoke", &Default::default()).unwrap();
-    let sac = cells.iter().find(|c| c.config.algorithm == "sac").unwrap();
-    let mut cfg: CellConfig = sac.config.clone();
-    cfg.learner
-        .insert("bach_size".into(), serde_json::json!(32));
-    let cell = Cell::new(cfg);
-    let out = fresh("bad-learner-field");
-    let e = tag_bench::runner::run_cell(&cell, &root, &out, "test", &|_| {})
+    let text = std::fs::read_to_string(root.join("data/experiments/table-1.toml")).unwrap();
+    let dir = fresh("bad-learner-field");
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("table-1.toml");
+    std::fs::write(
+        &p,
+        text.replace("[learners.sac]\n", "[learners.sac]\nbach_size = 32\n"),
+    )
+    .unwrap();
+    let spec = tag_bench::ExperimentSpec::load(&p).unwrap();
+    let e = tag_bench::expand(&spec, "smoke", &Default::default(), &root)
         .unwrap_err()
         .to_string();
     assert!(e.contains("bach_size") && e.contains("batch_size"), "{e}");
     // A method that is not available is an error that says so, not a number.
+    let spec = tag_bench::ExperimentSpec::load_table(&root, 1).unwrap();
+    let cells = tag_bench::expand(&spec, "smoke", &Default::default(), &root).unwrap();
+    let sac = cells.iter().find(|c| c.config.algorithm == "sac").unwrap();
     let mut cfg = sac.config.clone();
     cfg.algorithm = "gail-sac".into();
-    let e = tag_bench::runner::run_cell(&Cell::new(cfg), &root, &out, "test", &|_| {})
-        .unwrap_err()
-        .to_string();
+    let e = tag_bench::runner::run_cell(
+        &tag_bench::grid::Cell::new(cfg).unwrap(),
+        &root,
+        &dir,
+        "test",
+        &|_| {},
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("not available"), "{e}");
 }
