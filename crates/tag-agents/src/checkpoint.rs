@@ -12,13 +12,17 @@
 //! Every file is written to a temporary name and renamed; the manifest is renamed last, so a reader sees
 //! either the old checkpoint or the new one, never half of one. Files of older checkpoints are deleted after
 //! the manifest switched.
+//!
+//! Reading checks what it reads: a tensor file that is not valid safetensors, a float tensor holding NaN or
+//! ±inf and a non-finite observation or episode return in the loop state are errors naming the file (and
+//! tensor), never a resumed run on damaged state.
 
 use std::collections::HashMap;
 use std::fs;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use candle_core::{Device, Tensor};
+use candle_core::{DType, Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -131,6 +135,13 @@ fn write_tensors(path: &Path, map: &TensorMap) -> Result<()> {
     fs::rename(&tmp, path).map_err(io(path))
 }
 
+/// Reads a tensor file of a checkpoint and checks it: a file that is not valid safetensors (truncated by a
+/// crash or a full disk, overwritten) and a float tensor holding NaN or ±inf are both errors naming the file,
+/// the latter also every such tensor and how many of its values are not finite. Training stops at the first
+/// non-finite loss, so a non-finite tensor means the file was damaged or the run diverged just before it was
+/// written; either way resuming would train on garbage. Every float tensor (weights, optimiser moments,
+/// replay contents) is checked in one pass over its values; integer tensors cannot hold non-finite values
+/// and are skipped.
 fn read_tensors(path: &Path) -> Result<TensorMap> {
     if !path.exists() {
         return Err(AgentError::Checkpoint(format!(
@@ -138,10 +149,72 @@ fn read_tensors(path: &Path) -> Result<TensorMap> {
             path.display()
         )));
     }
-    Ok(TensorMap(candle_core::safetensors::load(
-        path,
-        &Device::Cpu,
-    )?))
+    let bytes = fs::read(path).map_err(io(path))?;
+    let map = candle_core::safetensors::load_buffer(&bytes, &Device::Cpu).map_err(|e| {
+        AgentError::Checkpoint(format!(
+            "{} is not a valid safetensors file ({e}); it is truncated or corrupt, delete the checkpoint \
+             directory to start afresh",
+            path.display()
+        ))
+    })?;
+    let mut names: Vec<&String> = map.keys().collect();
+    names.sort();
+    let mut bad = Vec::new();
+    for name in names {
+        let (count, total) = non_finite(&map[name]).map_err(|e| {
+            AgentError::Checkpoint(format!(
+                "{}: tensor {name} could not be checked for NaN or inf ({e}); the file is corrupt or was \
+                 not written by tag-agents, delete the checkpoint directory to start afresh",
+                path.display()
+            ))
+        })?;
+        if count > 0 {
+            bad.push(format!("{name} ({count} of {total} values)"));
+        }
+    }
+    if !bad.is_empty() {
+        return Err(AgentError::Checkpoint(format!(
+            "{} holds NaN or inf in tensor {}; the file is corrupt or the run diverged before it was written, \
+             delete the checkpoint directory to start afresh",
+            path.display(),
+            bad.join(", tensor ")
+        )));
+    }
+    Ok(TensorMap(map))
+}
+
+/// How many values of `t` are NaN or ±inf, and how many values it has (integer tensors: none).
+fn non_finite(t: &Tensor) -> Result<(usize, usize)> {
+    let total = t.elem_count();
+    let count = match t.dtype() {
+        d if d.is_int() => 0,
+        DType::F32 => count_non_finite(&t.flatten_all()?.to_vec1::<f32>()?),
+        DType::F64 => count_non_finite(&t.flatten_all()?.to_vec1::<f64>()?),
+        _ => count_non_finite(&t.flatten_all()?.to_dtype(DType::F64)?.to_vec1::<f64>()?),
+    };
+    Ok((count, total))
+}
+
+fn count_non_finite<T: Copy + Into<f64>>(xs: &[T]) -> usize {
+    xs.iter().filter(|&&x| !x.into().is_finite()).count()
+}
+
+/// Errors unless the loop state's observation and episode return are finite: the loop would carry a NaN
+/// into the learner's first step. κ is not checked, it is −∞ until the first evaluation. JSON cannot hold
+/// NaN or ±inf, so a manifest edited to hold one is refused by the parser already (`1e999` does not parse
+/// either); this check keeps the guarantee independent of the manifest's format.
+fn check_loop_state(path: &Path, l: &LoopState) -> Result<()> {
+    let obs_bad = l.obs.iter().filter(|x| !x.is_finite()).count();
+    if obs_bad > 0 || !l.episode_return.is_finite() {
+        return Err(AgentError::Checkpoint(format!(
+            "{}: the loop state holds NaN or inf (obs {:?}, episode_return {}); the manifest is corrupt, \
+             delete the checkpoint directory to start afresh",
+            path.display(),
+            l.obs,
+            l.episode_return
+        )));
+    }
+    Ok(())
 }
 
 /// Writes a checkpoint atomically (see the module docs).
@@ -212,6 +285,7 @@ pub(crate) fn read(dir: &Path) -> Result<Option<(Manifest, AgentState)>> {
             m.format
         )));
     }
+    check_loop_state(&path, &m.loop_state)?;
     let state = AgentState {
         weights: read_tensors(&dir.join(&m.weights_file))?,
         tensors: read_tensors(&dir.join(&m.state_file))?,
@@ -223,4 +297,54 @@ pub(crate) fn read(dir: &Path) -> Result<Option<(Manifest, AgentState)>> {
 /// How many epochs the checkpoint in `dir` has done, `None` when there is none.
 pub fn checkpoint_epochs(dir: &Path) -> Result<Option<usize>> {
     Ok(read(dir)?.map(|(m, _)| m.epochs_done))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn loop_state(obs: Vec<f64>, episode_return: f64, kappa: f64) -> LoopState {
+        LoopState {
+            env_steps: 3,
+            obs,
+            episode_return,
+            kappa_bits: kappa.to_bits(),
+            env: serde_json::Value::Null,
+            guide_rng: None,
+        }
+    }
+
+    #[test]
+    fn a_non_finite_obs_or_episode_return_is_an_error_naming_the_manifest() {
+        let path = Path::new("/ckpt/checkpoint.json");
+        assert!(
+            check_loop_state(path, &loop_state(vec![0.5, -1.0], 2.0, f64::NEG_INFINITY)).is_ok()
+        );
+        for l in [
+            loop_state(vec![0.5, f64::NAN], 2.0, 0.0),
+            loop_state(vec![f64::INFINITY], 2.0, 0.0),
+            loop_state(vec![0.5], f64::NEG_INFINITY, 0.0),
+        ] {
+            let msg = check_loop_state(path, &l).unwrap_err().to_string();
+            assert!(msg.contains("/ckpt/checkpoint.json"), "{msg}");
+            assert!(msg.contains("delete the checkpoint directory"), "{msg}");
+        }
+    }
+
+    #[test]
+    fn non_finite_counts_float_values_and_skips_integer_tensors() {
+        let dev = Device::Cpu;
+        let t =
+            Tensor::from_vec(vec![1.0f32, f32::NAN, f32::INFINITY, -2.0], (2, 2), &dev).unwrap();
+        assert_eq!(non_finite(&t).unwrap(), (2, 4));
+        let t = Tensor::from_vec(vec![f64::NEG_INFINITY, 0.0], 2, &dev).unwrap();
+        assert_eq!(non_finite(&t).unwrap(), (1, 2));
+        let t = Tensor::new(f32::NAN, &dev)
+            .unwrap()
+            .to_dtype(DType::BF16)
+            .unwrap();
+        assert_eq!(non_finite(&t).unwrap(), (1, 1));
+        let t = Tensor::from_vec(vec![7u32, 8], 2, &dev).unwrap();
+        assert_eq!(non_finite(&t).unwrap(), (0, 2));
+    }
 }

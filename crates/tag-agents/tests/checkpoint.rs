@@ -330,3 +330,152 @@ fn csv_sink_writes_rows_and_drops_rows_past_a_checkpoint_on_resume() {
     assert!(CsvSink::resume(&path, 1).is_err());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A one-epoch SAC checkpoint (weights, Adam moments and a non-empty replay buffer) in a fresh directory.
+fn sac_checkpoint(name: &str) -> CheckpointConfig {
+    let c = CheckpointConfig {
+        dir: tmp(name),
+        every_epochs: 1,
+    };
+    let mut env = tag_envs::sparse_reach(10).unwrap();
+    let mut test_env = tag_envs::sparse_reach(10).unwrap();
+    train_with_checkpoints(
+        &mut sac(),
+        &mut env,
+        &mut test_env,
+        None,
+        &cfg(1),
+        &mut Vec::new(),
+        &c,
+    )
+    .unwrap();
+    c
+}
+
+/// Resuming the checkpoint of [`sac_checkpoint`] for one more epoch; its error.
+fn resume_err(c: &CheckpointConfig) -> AgentError {
+    let mut env = tag_envs::sparse_reach(10).unwrap();
+    let mut test_env = tag_envs::sparse_reach(10).unwrap();
+    train_with_checkpoints(
+        &mut sac(),
+        &mut env,
+        &mut test_env,
+        None,
+        &cfg(2),
+        &mut Vec::new(),
+        c,
+    )
+    .unwrap_err()
+}
+
+/// Replaces the first values of tensor `name` (one whose name ends with `name` when `suffix`) in the
+/// safetensors file `path` with `values`; returns the full tensor name.
+fn poison(path: &Path, name: &str, suffix: bool, values: &[f32]) -> String {
+    let dev = candle_core::Device::Cpu;
+    let mut map = candle_core::safetensors::load(path, &dev).unwrap();
+    let full = map
+        .keys()
+        .find(|k| {
+            if suffix {
+                k.ends_with(name)
+            } else {
+                *k == name
+            }
+        })
+        .unwrap_or_else(|| panic!("no tensor {name} in {}: {:?}", path.display(), map.keys()))
+        .clone();
+    let t = &map[&full];
+    let mut v = t.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+    assert!(v.len() >= values.len() && v.iter().all(|x| x.is_finite()));
+    v[..values.len()].copy_from_slice(values);
+    let poisoned = candle_core::Tensor::from_vec(v, t.shape(), &dev).unwrap();
+    map.insert(full.clone(), poisoned);
+    candle_core::safetensors::save(&map, path).unwrap();
+    full
+}
+
+#[test]
+fn a_truncated_weights_file_is_an_error_naming_it() {
+    let c = sac_checkpoint("truncated");
+    let path = c.dir.join("weights-000001.safetensors");
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+    let err = resume_err(&c);
+    let msg = err.to_string();
+    assert!(matches!(err, AgentError::Checkpoint(_)), "{msg}");
+    assert!(msg.contains(&path.display().to_string()), "{msg}");
+    assert!(msg.contains("truncated or corrupt"), "{msg}");
+    assert!(msg.contains("delete the checkpoint directory"), "{msg}");
+    std::fs::remove_dir_all(&c.dir).unwrap();
+}
+
+#[test]
+fn a_garbage_state_file_is_an_error_naming_it() {
+    let c = sac_checkpoint("garbage");
+    let path = c.dir.join("state-000001.safetensors");
+    std::fs::write(
+        &path,
+        b"\x07\x00\x00\x00\x00\x00\x00\x00not a safetensors header at all",
+    )
+    .unwrap();
+    let err = resume_err(&c);
+    let msg = err.to_string();
+    assert!(matches!(err, AgentError::Checkpoint(_)), "{msg}");
+    assert!(msg.contains(&path.display().to_string()), "{msg}");
+    assert!(msg.contains("delete the checkpoint directory"), "{msg}");
+    // Not even a header length.
+    std::fs::write(&path, b"xyz").unwrap();
+    let msg = resume_err(&c).to_string();
+    assert!(msg.contains(&path.display().to_string()), "{msg}");
+    std::fs::remove_dir_all(&c.dir).unwrap();
+}
+
+#[test]
+fn a_nan_in_a_weight_tensor_is_an_error_naming_the_file_and_tensor() {
+    let c = sac_checkpoint("nan-weights");
+    let path = c.dir.join("weights-000001.safetensors");
+    let tensor = poison(&path, "actor.0.weight", false, &[f32::NAN]);
+    let err = resume_err(&c);
+    let msg = err.to_string();
+    assert!(matches!(err, AgentError::Checkpoint(_)), "{msg}");
+    assert!(msg.contains(&path.display().to_string()), "{msg}");
+    assert!(msg.contains(&format!("tensor {tensor} (1 of ")), "{msg}");
+    assert!(msg.contains("delete the checkpoint directory"), "{msg}");
+    std::fs::remove_dir_all(&c.dir).unwrap();
+}
+
+#[test]
+fn an_inf_in_a_replay_or_optimiser_tensor_is_an_error_naming_the_file_and_tensors() {
+    let c = sac_checkpoint("inf-state");
+    let path = c.dir.join("state-000001.safetensors");
+    let replay = poison(&path, ".reward", true, &[f32::INFINITY, f32::NAN]);
+    let moment = poison(&path, "adam_critic.v.0", false, &[f32::NEG_INFINITY]);
+    let err = resume_err(&c);
+    let msg = err.to_string();
+    assert!(matches!(err, AgentError::Checkpoint(_)), "{msg}");
+    assert!(msg.contains(&path.display().to_string()), "{msg}");
+    assert!(
+        msg.contains(&format!("tensor {replay} (2 of 150 values)")),
+        "{msg}"
+    );
+    assert!(msg.contains(&format!("tensor {moment} (1 of ")), "{msg}");
+    std::fs::remove_dir_all(&c.dir).unwrap();
+}
+
+#[test]
+fn a_manifest_with_an_out_of_range_loop_state_is_an_error_naming_it() {
+    let c = sac_checkpoint("manifest-range");
+    let path = c.dir.join("checkpoint.json");
+    let mut m: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    assert!(m["loop_state"]["episode_return"].is_number(), "{m}");
+    m["loop_state"]["episode_return"] = serde_json::json!("PLACEHOLDER");
+    let text = serde_json::to_string(&m)
+        .unwrap()
+        .replace("\"PLACEHOLDER\"", "1e999");
+    std::fs::write(&path, text).unwrap();
+    let err = resume_err(&c);
+    let msg = err.to_string();
+    assert!(matches!(err, AgentError::Checkpoint(_)), "{msg}");
+    assert!(msg.contains(&path.display().to_string()), "{msg}");
+    std::fs::remove_dir_all(&c.dir).unwrap();
+}
