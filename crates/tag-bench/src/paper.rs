@@ -101,9 +101,20 @@ impl PaperTable {
         Ok(t)
     }
 
-    /// Loads `data/paper/table-{n}.toml` under `root`.
+    /// Loads `data/paper/table-{n}.toml` under `root`; its `table` field must be `n`.
     pub fn load_table(root: &Path, n: u32) -> Result<Self> {
-        Self::load(&root.join(format!("data/paper/table-{n}.toml")))
+        let path = root.join(format!("data/paper/table-{n}.toml"));
+        let t = Self::load(&path)?;
+        if t.table != n {
+            return Err(BenchError::Invalid {
+                file: path.display().to_string(),
+                message: format!(
+                    "`table = {}` in the file of table {n}; the field must match the file name",
+                    t.table
+                ),
+            });
+        }
+        Ok(t)
     }
 
     fn validate(&self, file: &str) -> Result<()> {
@@ -111,6 +122,22 @@ impl PaperTable {
             file: file.to_string(),
             message,
         };
+        if self.columns.is_empty() || self.rows.is_empty() {
+            return Err(bad("a table needs at least one column and one row".into()));
+        }
+        for (i, c) in self.columns.iter().enumerate() {
+            if self.columns[..i].iter().any(|d| d.algorithm == c.algorithm) {
+                return Err(bad(format!(
+                    "two columns with algorithm `{}`; give each column its own",
+                    c.algorithm
+                )));
+            }
+        }
+        for (i, r) in self.rows.iter().enumerate() {
+            if self.rows[..i].iter().any(|q| q.label == r.label) {
+                return Err(bad(format!("two rows labelled `{}`", r.label)));
+            }
+        }
         for r in &self.rows {
             if r.mean.len() != self.columns.len() || r.std.len() != self.columns.len() {
                 return Err(bad(format!(

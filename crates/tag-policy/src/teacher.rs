@@ -34,9 +34,9 @@ pub trait Teacher {
     }
 }
 
-/// The GP kernel of a teacher, as configuration.
+/// The GP kernel of a teacher, as configuration (omitted fields take the defaults).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct KernelConfig {
     /// Squared exponential (eq. 7, the default) or a Matérn ν (eq. 8).
     pub family: Family,
