@@ -2,6 +2,7 @@
 
 mod demos;
 mod guidelines;
+mod migrate;
 mod reproduce;
 mod setup;
 
@@ -59,6 +60,25 @@ enum Cmd {
         /// with overrides).
         #[arg(long)]
         expected: Option<std::path::PathBuf>,
+    },
+    /// Carry a results directory of the first cell-id scheme over to today's ids, cell by cell, after checking
+    /// that each cell ran what today's grid would run (then rerun reproduce-table on it to redraw the tables).
+    MigrateResults {
+        /// The preset the directory was run at.
+        #[arg(long)]
+        preset: String,
+        /// The --seeds it was run with.
+        #[arg(long)]
+        seeds: Option<u32>,
+        /// The --epochs it was run with.
+        #[arg(long)]
+        epochs: Option<usize>,
+        /// The --env it was run with.
+        #[arg(long)]
+        env: Option<String>,
+        /// The results directory.
+        #[arg(long)]
+        out: std::path::PathBuf,
     },
     /// Fetch what the optional features need (MuJoCo's library and model files) under `target/`.
     Setup,
@@ -162,6 +182,19 @@ fn run(cli: Cli) -> Result<()> {
             check,
             write_expected,
             expected,
+        }),
+        Cmd::MigrateResults {
+            preset,
+            seeds,
+            epochs,
+            env,
+            out,
+        } => migrate::run(migrate::Args {
+            preset,
+            seeds,
+            epochs,
+            env,
+            out,
         }),
         Cmd::Setup => setup::run(),
         Cmd::GuidelineDatasetSize {
