@@ -49,8 +49,7 @@ pub fn run(a: Args) -> Result<()> {
     let mut cells: Vec<Cell> = plan
         .tables
         .iter()
-        .filter_map(|(_, _, s)| s.as_ref())
-        .flat_map(|(_, c)| c.iter().cloned())
+        .flat_map(|t| t.cells.iter().cloned())
         .collect();
     cells.sort_by(|x, y| x.id.cmp(&y.id));
     cells.dedup_by(|x, y| x.id == y.id);
@@ -117,10 +116,10 @@ fn migrate_cell(
         .iter()
         .find(|n| {
             let k = &n.config;
-            field(c, "algorithm") == Value::from(k.algorithm.clone())
-                && field(c, "env") == Value::from(k.env.clone())
-                && field(c, "size") == Value::from(k.size)
-                && field(c, "seed") == Value::from(k.seed)
+            c["algorithm"] == k.algorithm.as_str()
+                && c["env"] == k.env.as_str()
+                && c["size"] == k.size
+                && c["seed"] == k.seed
         })
         .context("no cell of today's grid has its algorithm, env, size and seed")?;
     let k = &cell.config;

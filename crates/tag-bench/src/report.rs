@@ -296,15 +296,23 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<ReproduceReport> {
     reproduce_locked(opts, &lock)
 }
 
+/// One table of a run: the paper's table and, for a table with a spec, the spec and its cells.
+pub struct PlannedTable {
+    /// 1 … 4.
+    pub table: u32,
+    /// The paper's numbers and claims.
+    pub paper: PaperTable,
+    /// The spec (`None` for a table without one).
+    pub spec: Option<ExperimentSpec>,
+    /// The spec's grid at the run's preset (empty without a spec).
+    pub cells: Vec<crate::grid::Cell>,
+}
+
 /// The tables of a run, loaded and checked before any cell runs: each asked-for table's paper file and, for
 /// the tables that have one, its spec, expanded into cells.
 pub struct Plan {
-    /// Per table: its number, the paper's table, and its spec with its cells (`None` for a table without one).
-    pub tables: Vec<(
-        u32,
-        PaperTable,
-        Option<(ExperimentSpec, Vec<crate::grid::Cell>)>,
-    )>,
+    /// In the order asked for.
+    pub tables: Vec<PlannedTable>,
 }
 
 impl Plan {
@@ -325,7 +333,7 @@ impl Plan {
                 });
             }
             let paper = PaperTable::load_table(&opts.root, t)?;
-            let spec = if SPEC_TABLES.contains(&t) {
+            let (spec, cells) = if SPEC_TABLES.contains(&t) {
                 let spec = ExperimentSpec::load_table(&opts.root, t)?;
                 if spec.table != t {
                     return Err(BenchError::Invalid {
@@ -347,11 +355,16 @@ impl Plan {
                         ),
                     });
                 }
-                Some((spec, cells))
+                (Some(spec), cells)
             } else {
-                None
+                (None, Vec::new())
             };
-            tables.push((t, paper, spec));
+            tables.push(PlannedTable {
+                table: t,
+                paper,
+                spec,
+                cells,
+            });
         }
         Ok(Self { tables })
     }
@@ -364,8 +377,7 @@ pub fn reproduce_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<R
     let all_cells: Vec<crate::grid::Cell> = plan
         .tables
         .iter()
-        .filter_map(|(_, _, s)| s.as_ref())
-        .flat_map(|(_, cells)| cells.iter().cloned())
+        .flat_map(|t| t.cells.iter().cloned())
         .collect();
     std::fs::create_dir_all(&opts.out).map_err(crate::error::io_err(&opts.out))?;
     let outcomes = run_grid(
@@ -383,14 +395,17 @@ pub fn reproduce_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<R
         outcomes.iter().map(|o| (o.cell.id.as_str(), o)).collect();
     let mut tables = Vec::new();
     let mut per_table: BTreeMap<u32, Vec<CellOutcome>> = BTreeMap::new();
-    for (t, paper, spec) in &plan.tables {
-        let mine: Vec<CellOutcome> = match spec {
-            Some((_, cells)) => cells
-                .iter()
-                .filter_map(|c| by_id.get(c.id.as_str()).map(|o| (*o).clone()))
-                .collect(),
-            None => Vec::new(),
-        };
+    for PlannedTable {
+        table: t,
+        paper,
+        spec,
+        cells,
+    } in &plan.tables
+    {
+        let mine: Vec<CellOutcome> = cells
+            .iter()
+            .filter_map(|c| by_id.get(c.id.as_str()).map(|o| (*o).clone()))
+            .collect();
         let reason = spec.is_none().then_some(
             "no experiment spec for this table yet (delayed MuJoCo needs the MuJoCo experts and the \
              learning-from-demonstration baselines)",
@@ -449,14 +464,20 @@ fn render_readme(
     figures: &[PathBuf],
 ) -> String {
     let mut md = String::new();
-    let (on_env, env_arg) = match opts.env_override() {
+    let (on_env, mut args) = match opts.env_override() {
         Some(env) => (format!(" on `{env}`"), format!(" --env {env}")),
         None => (String::new(), String::new()),
     };
+    if let Some(n) = opts.seeds {
+        args.push_str(&format!(" --seeds {n}"));
+    }
+    if let Some(n) = opts.epochs {
+        args.push_str(&format!(" --epochs {n}"));
+    }
     let _ = writeln!(md, "# TAG reproduction: preset `{}`{on_env}\n", opts.preset);
     let _ = writeln!(
         md,
-        "Made by `cargo xtask reproduce-table --preset {}{env_arg}` at commit `{git_commit}`. Tables: ours \
+        "Made by `cargo xtask reproduce-table --preset {}{args}` at commit `{git_commit}`. Tables: ours \
          beside the paper's; figures: learning curves (mean over seeds, smoothed with a window of 3). Per-cell \
          records: `cells/<id>/records.csv` (one row per epoch), `records.jsonl`, `summary.json`. Log: \
          `run.log`. Budgets and findings: `docs/reproduction.md`.\n",

@@ -181,7 +181,7 @@ pub fn cell_dir(out: &Path, id: &str) -> PathBuf {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Cached {
     /// Finished, and its records still give its summary: reuse it.
-    Finished(CellSummary),
+    Finished(Box<CellSummary>),
     /// Never finished here (no `summary.json`; a cell killed mid-run has records but no summary).
     Absent,
     /// Something is on disk but cannot be trusted; the cell runs again. Why.
@@ -226,7 +226,7 @@ pub fn cached(out: &Path, cell: &Cell) -> Cached {
         ));
     }
     match RecordsSummary::of(&cell.config, &records, &csv, &jsonl) {
-        Ok(derived) if derived == s.outcome => Cached::Finished(s),
+        Ok(derived) if derived == s.outcome => Cached::Finished(Box::new(s)),
         Ok(derived) => Cached::Stale(summary_mismatch(&s.outcome, &derived)),
         Err(e) => Cached::Stale(e.to_string()),
     }
@@ -646,7 +646,7 @@ pub fn run_grid(
         match cached(&opts.out, c) {
             Cached::Finished(s) => {
                 tracing::info!(cell = %c.id, "{}: finished earlier, skipped", c.label());
-                outcomes[i] = Some(CellStatus::Cached(s));
+                outcomes[i] = Some(CellStatus::Cached(*s));
             }
             Cached::Absent => pending.push(i),
             Cached::Stale(why) => {

@@ -282,7 +282,7 @@ fn a_gp_config_in_the_spec_reaches_the_cells_and_their_ids() {
         )
     });
     let tuned = tag_bench::report::Plan::load(&opts(&root, &out, &[3])).unwrap();
-    let cells = |p: &tag_bench::report::Plan| p.tables[0].2.as_ref().unwrap().1.clone();
+    let cells = |p: &tag_bench::report::Plan| p.tables[0].cells.clone();
     for (a, b) in cells(&plain).iter().zip(cells(&tuned).iter()) {
         let gp = |c: &tag_bench::grid::Cell| {
             c.config
@@ -323,4 +323,44 @@ fn absurd_seed_counts_fail_at_once() {
     .unwrap_err()
     .to_string();
     assert!(e.contains("cells"), "{e}");
+}
+
+#[test]
+fn every_committed_run_is_reusable_under_todays_grid() {
+    // docs/results/ holds runs with provenance; each must still be found, cell by cell, by the grid that made
+    // it (a change to the id scheme must migrate them: `cargo xtask migrate-results`).
+    let root = workspace();
+    for (dir, preset, seeds, env) in [
+        ("ci", "ci", None, None),
+        ("quick", "quick", None, None),
+        (
+            "quick-sparse-reach-fixed",
+            "quick",
+            None,
+            Some("sparse-reach-fixed"),
+        ),
+        ("paper", "paper", Some(3), None),
+    ] {
+        let out = root.join("docs/results").join(dir);
+        let plan = tag_bench::report::Plan::load(&ReproduceOptions {
+            seeds,
+            env: env.map(str::to_string),
+            preset: preset.into(),
+            ..opts(&root, &out, &[1, 2, 3, 4])
+        })
+        .unwrap();
+        let mut n = 0;
+        for t in &plan.tables {
+            for c in &t.cells {
+                if c.config.method().unwrap().availability().is_err() {
+                    continue;
+                }
+                match tag_bench::runner::cached(&out, c) {
+                    tag_bench::Cached::Finished(_) => n += 1,
+                    other => panic!("{dir}: {} ({}) is not reusable: {other:?}", c.label(), c.id),
+                }
+            }
+        }
+        assert!(n > 0, "{dir}: no cells");
+    }
 }

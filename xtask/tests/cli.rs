@@ -1,0 +1,156 @@
+//! `cargo xtask reproduce-table`'s refusals: combinations that would compare a run with the wrong bands, or
+//! overwrite the committed bands, fail before any cell runs and leave every file as it was.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn xtask(args: &[&str]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args(args)
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (out.status.success(), text)
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let p = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("cli")
+        .join(name);
+    let _ = std::fs::remove_dir_all(&p);
+    p
+}
+
+fn committed_bands() -> Vec<u8> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/expected/ci.toml");
+    std::fs::read(p).unwrap()
+}
+
+/// Runs `args` (with `--out` a fresh directory) and returns the message; asserts it failed before any cell
+/// ran and that the committed bands are untouched.
+fn refused(name: &str, args: &[&str]) -> String {
+    let out = scratch(name);
+    let before = committed_bands();
+    let t = std::time::Instant::now();
+    let mut all = vec!["reproduce-table", "--out", out.to_str().unwrap()];
+    all.extend_from_slice(args);
+    let (ok, text) = xtask(&all);
+    assert!(!ok, "{args:?} succeeded: {text}");
+    assert!(
+        t.elapsed().as_secs_f64() < 30.0,
+        "{args:?} did not fail at once"
+    );
+    assert!(!out.join("cells").exists(), "{args:?} ran cells: {text}");
+    assert_eq!(
+        committed_bands(),
+        before,
+        "{args:?} changed data/expected/ci.toml"
+    );
+    text
+}
+
+#[test]
+fn write_expected_with_overrides_is_refused_and_leaves_the_bands_unchanged() {
+    for (name, extra) in [
+        ("we-seeds", vec!["--seeds", "1"]),
+        ("we-epochs", vec!["--epochs", "1"]),
+        ("we-table", vec!["--table", "1"]),
+        ("we-env", vec!["--env", "sparse-reach-fixed"]),
+    ] {
+        let mut args = vec!["--preset", "ci", "--write-expected"];
+        args.extend(extra.iter().copied());
+        let e = refused(name, &args);
+        assert!(
+            e.contains("--write-expected with") && e.contains("--expected FILE"),
+            "{name}: {e}"
+        );
+    }
+}
+
+#[test]
+fn check_with_overrides_or_without_its_file_is_refused_before_any_cell_runs() {
+    let e = refused(
+        "check-epochs",
+        &["--preset", "ci", "--check", "--epochs", "1"],
+    );
+    assert!(e.contains("--check with --epochs 1"), "{e}");
+    let e = refused(
+        "check-missing",
+        &[
+            "--preset",
+            "ci",
+            "--check",
+            "--expected",
+            "/nonexistent/ci.toml",
+        ],
+    );
+    assert!(e.contains("/nonexistent/ci.toml"), "{e}");
+    // Bands of another preset.
+    let ci = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/expected/ci.toml");
+    let e = refused(
+        "check-other-preset",
+        &[
+            "--preset",
+            "smoke",
+            "--check",
+            "--expected",
+            ci.to_str().unwrap(),
+        ],
+    );
+    assert!(e.contains("preset `ci`") && e.contains("`smoke`"), "{e}");
+    let e = refused(
+        "check-and-write",
+        &["--preset", "ci", "--check", "--write-expected"],
+    );
+    assert!(e.contains("always"), "{e}");
+}
+
+#[test]
+fn an_absurd_seed_count_fails_at_once() {
+    let e = refused("seeds", &["--preset", "quick", "--seeds", "1000000"]);
+    assert!(e.contains("--seeds") && e.contains("1000000"), "{e}");
+}
+
+#[test]
+fn write_expected_into_a_named_file_with_overrides_is_allowed() {
+    let out = scratch("we-named");
+    let file = out.join("bands.toml");
+    let before = committed_bands();
+    let (ok, text) = xtask(&[
+        "reproduce-table",
+        "--preset",
+        "smoke",
+        "--table",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+        "--write-expected",
+        "--expected",
+        file.to_str().unwrap(),
+    ]);
+    assert!(ok, "{text}");
+    assert!(
+        std::fs::read_to_string(&file)
+            .unwrap()
+            .contains("preset = \"smoke\"")
+    );
+    assert_eq!(committed_bands(), before);
+    // And a later run checks against it.
+    let (ok, text) = xtask(&[
+        "reproduce-table",
+        "--preset",
+        "smoke",
+        "--table",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+        "--check",
+        "--expected",
+        file.to_str().unwrap(),
+    ]);
+    assert!(ok && text.contains("0 ran"), "{text}");
+}
