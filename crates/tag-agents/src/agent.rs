@@ -51,7 +51,8 @@ pub trait Agent {
     fn update(&mut self) -> Result<Option<Losses>>;
     /// Everything needed to continue exactly from here (weights, optimiser moments, buffers, RNG, counters,
     /// config), for [`crate::train_with_checkpoints`]. The default says the learner cannot be checkpointed.
-    fn save_state(&self) -> Result<AgentState> {
+    /// (`&mut`: a learner lists its parts once, mutably, for both saving and loading.)
+    fn save_state(&mut self) -> Result<AgentState> {
         Err(AgentError::CheckpointUnsupported {
             learner: self.name(),
         })

@@ -22,12 +22,12 @@ use std::fs;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use candle_core::{DType, Device, Tensor};
+use candle_core::{DType, Device, Tensor, Var};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{AgentError, Result};
-use crate::nn::TensorMap;
+use crate::nn::{Adam, Mlp, TensorMap};
 use crate::train::TrainConfig;
 
 /// What a learner saves to continue exactly where it stopped.
@@ -76,6 +76,81 @@ impl AgentState {
                 "the checkpoint was written by a {learner} with config {saved}, this one has {ours}; resume \
                  with the same config or start in a fresh directory"
             )));
+        }
+        Ok(())
+    }
+}
+
+/// A learner's networks, loose parameters and optimisers, listed once (by the learner's `parts`): saving and
+/// loading a checkpoint both walk this list, so a part cannot be saved and forgotten on load, or the reverse.
+/// Tensor names: `{net}.{layer}.weight` / `.bias`, `{var}`, `{adam}.m.{i}` / `.v.{i}`.
+#[derive(Default)]
+pub struct Parts<'a> {
+    nets: Vec<(&'static str, &'a Mlp)>,
+    vars: Vec<(&'static str, &'a Var)>,
+    opts: Vec<(&'static str, &'a mut Adam)>,
+}
+
+impl<'a> Parts<'a> {
+    /// An empty list.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// A network (its weights go to the weights file).
+    pub fn net(mut self, name: &'static str, net: &'a Mlp) -> Self {
+        self.nets.push((name, net));
+        self
+    }
+
+    /// A parameter outside a network, e.g. SAC's log α (weights file).
+    pub fn var(mut self, name: &'static str, var: &'a Var) -> Self {
+        self.vars.push((name, var));
+        self
+    }
+
+    /// An optimiser (its moments go to the state file, its step count to the manifest).
+    pub fn adam(mut self, name: &'static str, opt: &'a mut Adam) -> Self {
+        self.opts.push((name, opt));
+        self
+    }
+
+    /// Appends the weights and the optimiser moments; returns the step counts, by optimiser name.
+    pub(crate) fn save(
+        self,
+        weights: &mut Vec<(String, Tensor)>,
+        tensors: &mut Vec<(String, Tensor)>,
+    ) -> serde_json::Value {
+        for (name, net) in &self.nets {
+            net.named_tensors(name, weights);
+        }
+        for (name, var) in &self.vars {
+            weights.push((name.to_string(), var.as_tensor().clone()));
+        }
+        let mut steps = serde_json::Map::new();
+        for (name, opt) in &self.opts {
+            opt.named_moments(name, tensors);
+            steps.insert(name.to_string(), serde_json::json!(opt.steps()));
+        }
+        serde_json::Value::Object(steps)
+    }
+
+    /// Restores what [`Parts::save`] wrote.
+    pub(crate) fn load(self, s: &AgentState, steps: &serde_json::Value) -> Result<()> {
+        for (name, net) in &self.nets {
+            net.load_named(name, &s.weights)?;
+        }
+        for (name, var) in &self.vars {
+            var.set(&s.weights.get_like(name, var.as_tensor())?)?;
+        }
+        for (name, opt) in self.opts {
+            let t = steps.get(name).and_then(serde_json::Value::as_u64).ok_or_else(|| {
+                AgentError::Checkpoint(format!(
+                    "the manifest lacks the step count of optimiser {name}; the checkpoint is from another \
+                     learner or version"
+                ))
+            })?;
+            opt.load_moments(name, &s.tensors, t)?;
         }
         Ok(())
     }

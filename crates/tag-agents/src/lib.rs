@@ -26,6 +26,7 @@ mod buffer;
 mod checkpoint;
 mod ddpg;
 mod error;
+mod lfd;
 pub mod nn;
 mod offpolicy;
 mod policy_gradient;
@@ -37,12 +38,17 @@ mod vpg;
 
 pub use agent::{Agent, LearnerKind, Losses, Transition};
 pub use buffer::{Batch, ReplayBuffer};
-pub use checkpoint::{AgentState, CheckpointConfig, checkpoint_epochs};
-pub use ddpg::{Ddpg, DdpgConfig};
+pub use checkpoint::{AgentState, CheckpointConfig, Parts, checkpoint_epochs};
+pub use ddpg::{Ddpg, DdpgConfig, DdpgCore};
 pub use error::{AgentError, Result};
+pub use lfd::{
+    AdversarialConfig, AdversarialCore, Bottleneck, DemoBuffer, Discriminator, DiscriminatorConfig,
+    DiscriminatorStep, GailSac, SacFd, SacFdConfig, SacFdCore, VailSac, dual_step,
+};
+pub use offpolicy::{OffPolicy, OffPolicyCore, Schedule};
 pub use policy_gradient::gae;
 pub use ppo::{Ppo, PpoConfig};
-pub use sac::{Sac, SacConfig};
+pub use sac::{Sac, SacConfig, SacCore};
 pub use sink::{CSV_HEADER, CsvSink};
 pub use train::{
     EpochRecord, Guide, RecordSink, TrainConfig, evaluate, mean_std, train, train_with_checkpoints,

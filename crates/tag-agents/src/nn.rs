@@ -12,7 +12,9 @@ use std::cell::RefCell;
 
 use candle_core::backend::BackendStorage;
 use candle_core::backprop::GradStore;
-use candle_core::{CpuStorage, CustomOp3, Device, InplaceOp2, Layout, Shape, Storage, Tensor, Var};
+use candle_core::{
+    CpuStorage, CustomOp3, DType, Device, InplaceOp2, Layout, Shape, Storage, Tensor, Var,
+};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
@@ -223,6 +225,38 @@ impl Mlp {
             h = l.apply(&h, i < last, frozen)?;
         }
         Ok(h)
+    }
+
+    /// ∂f/∂x per row for a network with one output: row i is the gradient of f(x_i) with respect to x_i, built
+    /// from candle ops so that it is itself differentiable in the parameters (for a gradient penalty). The
+    /// ReLU masks 1{z > 0} are held constant, as the exact derivative of a ReLU network is almost everywhere.
+    pub fn input_gradient(&self, x: &Tensor) -> Result<Tensor> {
+        let last = self.layers.len() - 1;
+        if self.layers[last].weight.dims()[0] != 1 {
+            return Err(AgentError::InvalidConfig {
+                name: "input_gradient",
+                value: format!("{} outputs", self.layers[last].weight.dims()[0]),
+                hint: "the input gradient is defined here for a network with one output",
+            });
+        }
+        // Forward, keeping the masks of the hidden layers.
+        let mut h = x.clone();
+        let mut masks = Vec::with_capacity(last);
+        for l in &self.layers[..last] {
+            let z = h
+                .matmul(&l.weight.as_tensor().t()?)?
+                .broadcast_add(l.bias.as_tensor())?;
+            masks.push(z.gt(0f64)?.to_dtype(DType::F32)?.detach());
+            h = z.relu()?;
+        }
+        // Backward by hand: g ← (g ⊙ mask_l) W_l from the output layer down.
+        let n = x.dims()[0];
+        let mut g = Tensor::ones((n, 1), DType::F32, x.device())?
+            .matmul(self.layers[last].weight.as_tensor())?;
+        for (l, m) in self.layers[..last].iter().zip(&masks).rev() {
+            g = (g * m)?.matmul(l.weight.as_tensor())?;
+        }
+        Ok(g)
     }
 
     /// The parameters, in layer order (W, b, W, b, …).

@@ -1,11 +1,205 @@
-//! What the off-policy learners (SAC, DDPG) share: the map between the env's action box and [−1, 1]^m, the
-//! replay memory with its warm-up count, and the check that a loss is finite.
+//! The off-policy shell (in the spirit of Stable-Baselines3's `OffPolicyAlgorithm`): [`OffPolicy`] owns the
+//! replay memory, the warm-up, the update loop, the map between the env's action box and [−1, 1]^m, the RNG
+//! and checkpointing; a learner ([`OffPolicyCore`]: SAC, DDPG, and the learning-from-demonstration learners
+//! built on SAC) supplies only its networks, its actions and one gradient step.
 
 use candle_core::{Device, Tensor};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Serialize, de::DeserializeOwned};
 
-use crate::agent::Transition;
-use crate::buffer::ReplayBuffer;
+use crate::agent::{Agent, LearnerKind, Losses, Transition};
+use crate::buffer::{Batch, ReplayBuffer};
+use crate::checkpoint::{AgentState, Parts};
 use crate::error::{AgentError, Result, check_finite, check_len};
+
+/// When and how much an off-policy learner learns.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Schedule {
+    /// Transitions observed before learning starts; actions are uniform over the box until then.
+    pub warmup_steps: usize,
+    /// Transitions needed before the first update (with `warmup_steps`): the minibatch size.
+    pub batch_size: usize,
+    /// Transitions drawn from the replay memory per gradient step (`batch_size`, unless the learner mixes
+    /// in samples of its own, as SACfD mixes in demonstrations).
+    pub replay_batch: usize,
+    /// Gradient steps per observed transition once learning has started.
+    pub updates_per_step: usize,
+}
+
+/// What an off-policy learner supplies to [`OffPolicy`]. Actions are in [−1, 1]^m; the shell maps them to the
+/// env's box. Every random draw comes from the shell's RNG, passed in, so one seed fixes the whole run.
+pub trait OffPolicyCore: Send {
+    /// A short name for records and errors, e.g. `SAC`.
+    fn name(&self) -> &'static str;
+    /// The learner's config (saved in checkpoints; a resumed run must have the same).
+    type Config: Serialize + DeserializeOwned + Clone + PartialEq;
+    /// The config.
+    fn config(&self) -> &Self::Config;
+    /// Warm-up, batch and update ratio.
+    fn schedule(&self) -> Schedule;
+    /// A uniform action during the warm-up.
+    fn random_action(&self, act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<f64>;
+    /// An exploration action for a 1 × obs_dim observation.
+    fn explore(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>>;
+    /// The deterministic action for a 1 × obs_dim observation (evaluation).
+    fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>>;
+    /// One gradient step on a minibatch of `schedule().replay_batch` replay transitions.
+    fn gradient_step(&mut self, batch: &Batch, rng: &mut ChaCha8Rng) -> Result<Losses>;
+    /// Every network, parameter and optimiser, listed once: checkpoints save and load by walking it.
+    fn parts(&mut self) -> Parts<'_>;
+    /// State beyond [`OffPolicyCore::parts`] (e.g. a dual variable kept on the host); `Null` when none.
+    fn extra_state(&self) -> serde_json::Value {
+        serde_json::Value::Null
+    }
+    /// Restores [`OffPolicyCore::extra_state`].
+    fn load_extra_state(&mut self, v: &serde_json::Value) -> Result<()> {
+        let _ = v;
+        Ok(())
+    }
+}
+
+/// An off-policy learner: a core ([`OffPolicyCore`]) inside the shell that collects, replays and saves.
+pub struct OffPolicy<C> {
+    pub(crate) core: C,
+    pub(crate) dev: Device,
+    mem: OffPolicyMemory,
+    rng: ChaCha8Rng,
+}
+
+impl<C: OffPolicyCore> OffPolicy<C> {
+    /// A shell around a core built by `build` from the learner's seeded RNG (network initialisation draws
+    /// from it first, then exploration and minibatch sampling continue the same stream).
+    pub(crate) fn build(
+        obs_dim: usize,
+        low: &[f64],
+        high: &[f64],
+        seed: u64,
+        capacity: usize,
+        build: impl FnOnce(&mut ChaCha8Rng, &Device) -> Result<C>,
+    ) -> Result<Self> {
+        let dev = Device::Cpu;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let core = build(&mut rng, &dev)?;
+        Ok(Self {
+            core,
+            dev,
+            mem: OffPolicyMemory::new(obs_dim, low, high, capacity)?,
+            rng,
+        })
+    }
+
+    /// The learner's part inside the shell.
+    pub fn core(&self) -> &C {
+        &self.core
+    }
+
+    /// The learner's config.
+    pub fn config(&self) -> &C::Config {
+        self.core.config()
+    }
+
+    /// The replay buffer.
+    pub fn buffer(&self) -> &ReplayBuffer {
+        self.mem.buffer()
+    }
+
+    /// One gradient step on a minibatch drawn from the replay memory (whether or not the warm-up is over).
+    pub fn gradient_step(&mut self) -> Result<Losses> {
+        let batch = self
+            .mem
+            .sample(self.core.schedule().replay_batch, &mut self.rng)?;
+        self.core.gradient_step(&batch, &mut self.rng)
+    }
+
+    /// Env units → [−1, 1]^m.
+    pub(crate) fn to_unit(&self, a: &[f64]) -> Vec<f64> {
+        self.mem.to_unit(a)
+    }
+
+    /// One observation as a checked 1 × obs_dim tensor.
+    pub(crate) fn obs_tensor(&self, obs: &[f64]) -> Result<Tensor> {
+        self.mem.obs_tensor(obs, &self.dev)
+    }
+}
+
+impl<C: OffPolicyCore> Agent for OffPolicy<C> {
+    fn name(&self) -> &'static str {
+        self.core.name()
+    }
+
+    fn kind(&self) -> LearnerKind {
+        LearnerKind::ValueBased
+    }
+
+    fn select_action(&mut self, obs: &[f64]) -> Result<Vec<f64>> {
+        let x = self.obs_tensor(obs)?;
+        let a = if self.mem.warming_up(self.core.schedule().warmup_steps) {
+            self.core.random_action(self.mem.act_dim(), &mut self.rng)
+        } else {
+            self.core.explore(&x, &mut self.rng)?
+        };
+        Ok(self.mem.to_env(a))
+    }
+
+    fn act_deterministic(&self, obs: &[f64]) -> Result<Vec<f64>> {
+        let x = self.obs_tensor(obs)?;
+        Ok(self.mem.to_env(self.core.deterministic(&x)?))
+    }
+
+    fn observe(&mut self, t: &Transition) -> Result<()> {
+        self.mem.observe(t)
+    }
+
+    /// `updates_per_step` gradient steps once the warm-up is over; the losses are their means.
+    fn update(&mut self) -> Result<Option<Losses>> {
+        let s = self.core.schedule();
+        if !self.mem.ready(s.warmup_steps, s.batch_size) {
+            return Ok(None);
+        }
+        let mut sum: Losses = Vec::new();
+        for _ in 0..s.updates_per_step {
+            let losses = self.gradient_step()?;
+            if sum.is_empty() {
+                sum = losses;
+            } else {
+                for ((_, acc), (_, x)) in sum.iter_mut().zip(losses) {
+                    *acc += x;
+                }
+            }
+        }
+        if s.updates_per_step > 1 {
+            let n = s.updates_per_step as f64;
+            sum.iter_mut().for_each(|(_, x)| *x /= n);
+        }
+        Ok(Some(sum))
+    }
+
+    fn save_state(&mut self) -> Result<AgentState> {
+        let (mut w, mut t) = (Vec::new(), Vec::new());
+        let memory = self.mem.save(&mut t)?;
+        let extra = self.core.extra_state();
+        let adam_steps = self.core.parts().save(&mut w, &mut t);
+        let meta = serde_json::json!({
+            "config": self.core.config(),
+            "rng": self.rng,
+            "adam_steps": adam_steps,
+            "memory": memory,
+            "extra": extra,
+        });
+        Ok(AgentState::new(w, t, meta))
+    }
+
+    fn load_state(&mut self, s: &AgentState) -> Result<()> {
+        s.check_config(self.core.name(), self.core.config())?;
+        let adam_steps: serde_json::Value = s.meta_field("adam_steps")?;
+        self.core.parts().load(s, &adam_steps)?;
+        self.core.load_extra_state(&s.meta_field("extra")?)?;
+        self.mem.load(&s.tensors, &s.meta_field("memory")?)?;
+        self.rng = s.meta_field("rng")?;
+        Ok(())
+    }
+}
 
 /// Replay memory of an off-policy learner, storing actions in [−1, 1]^m.
 pub(crate) struct OffPolicyMemory {
@@ -32,6 +226,11 @@ impl OffPolicyMemory {
     /// The replay buffer.
     pub(crate) fn buffer(&self) -> &ReplayBuffer {
         &self.buffer
+    }
+
+    /// The action dimension m.
+    pub(crate) fn act_dim(&self) -> usize {
+        self.scale.len()
     }
 
     /// [−1, 1]^m → env units.
@@ -80,16 +279,10 @@ impl OffPolicyMemory {
     }
 
     /// A minibatch drawn with the learner's RNG.
-    pub(crate) fn sample(
-        &self,
-        batch: usize,
-        rng: &mut rand_chacha::ChaCha8Rng,
-    ) -> Result<crate::buffer::Batch> {
+    pub(crate) fn sample(&self, batch: usize, rng: &mut ChaCha8Rng) -> Result<Batch> {
         self.buffer.sample(batch, rng)
     }
-}
 
-impl OffPolicyMemory {
     /// The replay contents (tensors under `replay.*`) and the counters, for a checkpoint.
     pub(crate) fn save(&self, out: &mut Vec<(String, Tensor)>) -> Result<serde_json::Value> {
         let pos = self.buffer.save("replay", out)?;
@@ -129,4 +322,18 @@ pub(crate) fn finite_loss(learner: &'static str, loss: &'static str, t: &Tensor)
             value: v,
         })
     }
+}
+
+/// The five tensors of a minibatch: obs, action, reward (n × 1), next obs, terminated (n × 1).
+pub(crate) fn batch_tensors(b: &Batch, dev: &Device) -> Result<[Tensor; 5]> {
+    let n = b.len;
+    let o = b.obs.len() / n.max(1);
+    let a = b.action.len() / n.max(1);
+    Ok([
+        Tensor::from_slice(&b.obs, (n, o), dev)?,
+        Tensor::from_slice(&b.action, (n, a), dev)?,
+        Tensor::from_slice(&b.reward, (n, 1), dev)?,
+        Tensor::from_slice(&b.next_obs, (n, o), dev)?,
+        Tensor::from_slice(&b.terminated, (n, 1), dev)?,
+    ])
 }

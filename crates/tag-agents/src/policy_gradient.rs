@@ -484,7 +484,7 @@ macro_rules! policy_gradient_agent {
                 self.core.observe(t)
             }
 
-            fn save_state(&self) -> crate::error::Result<crate::checkpoint::AgentState> {
+            fn save_state(&mut self) -> crate::error::Result<crate::checkpoint::AgentState> {
                 let mut w = Vec::new();
                 let mut meta = self.core.save(&mut w);
                 let mut t = Vec::new();

@@ -2,17 +2,17 @@
 //! learner that TAG wraps as TAG-SAC (Section IV-E, Algorithm 2).
 
 use candle_core::{D, Device, Tensor, Var};
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use crate::agent::{Agent, LearnerKind, Losses, Transition};
-use crate::buffer::{Batch, ReplayBuffer};
-use crate::checkpoint::AgentState;
+use crate::agent::Losses;
+use crate::buffer::Batch;
+use crate::checkpoint::Parts;
 use crate::error::{AgentError, Result, check_finite, check_len, check_network, check_spaces};
 use crate::nn::{Adam, Mlp, clip_grad_norm};
-use crate::offpolicy::{OffPolicyMemory, finite_loss};
+use crate::offpolicy::{OffPolicy, OffPolicyCore, Schedule, batch_tensors, finite_loss};
 
 /// SAC hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; the rest are our choices
 /// (`docs/agents.md`).
@@ -71,7 +71,7 @@ impl Default for SacConfig {
 }
 
 impl SacConfig {
-    fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self) -> Result<()> {
         let bad = |name, value: f64, hint| AgentError::InvalidConfig {
             name,
             value: value.to_string(),
@@ -116,11 +116,14 @@ impl SacConfig {
 }
 
 /// SAC: a tanh-squashed diagonal Gaussian actor, twin critics Q_1, Q_2 with Polyak-averaged targets, and a
-/// learned temperature α. Actions are learned in [−1, 1]^m and mapped affinely to the env's box.
-pub struct Sac {
+/// learned temperature α, inside the off-policy shell. Actions are learned in [−1, 1]^m and mapped affinely to
+/// the env's box.
+pub type Sac = OffPolicy<SacCore>;
+
+/// SAC's networks and its gradient step (the part of [`Sac`] that is not the off-policy shell).
+pub struct SacCore {
     cfg: SacConfig,
     dev: Device,
-    obs_dim: usize,
     act_dim: usize,
     actor: Mlp,
     q1: Mlp,
@@ -134,8 +137,6 @@ pub struct Sac {
     critic_vars: Vec<Var>,
     actor_vars: Vec<Var>,
     target_entropy: f64,
-    mem: OffPolicyMemory,
-    rng: ChaCha8Rng,
 }
 
 impl Sac {
@@ -143,32 +144,60 @@ impl Sac {
     pub fn new(obs_dim: usize, low: &[f64], high: &[f64], cfg: SacConfig) -> Result<Self> {
         cfg.validate()?;
         let act_dim = check_spaces("SAC", obs_dim, low, high)?;
-        let dev = Device::Cpu;
-        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        let (seed, capacity) = (cfg.seed, cfg.buffer_capacity);
+        OffPolicy::build(obs_dim, low, high, seed, capacity, |rng, dev| {
+            SacCore::new(obs_dim, act_dim, cfg, rng, dev)
+        })
+    }
+
+    /// The current temperature α = exp(log α).
+    pub fn alpha(&self) -> Result<f64> {
+        self.core.alpha()
+    }
+
+    /// min_j Q_j(s, a) for one state and one action in env units (a diagnostic).
+    pub fn q_value(&self, obs: &[f64], action: &[f64]) -> Result<f64> {
+        let x = self.obs_tensor(obs)?;
+        check_len("action", action, self.core.act_dim)?;
+        check_finite("action", action)?;
+        let a: Vec<f32> = self.to_unit(action).iter().map(|&x| x as f32).collect();
+        let a = Tensor::from_vec(a, (1, self.core.act_dim), &self.dev)?;
+        let q = self.core.q_min_frozen(&x, &a)?;
+        Ok(q.flatten_all()?.to_vec1::<f32>()?[0] as f64)
+    }
+}
+
+impl SacCore {
+    /// SAC's networks, initialised from `rng` (actor, then Q_1, then Q_2).
+    pub(crate) fn new(
+        obs_dim: usize,
+        act_dim: usize,
+        cfg: SacConfig,
+        rng: &mut ChaCha8Rng,
+        dev: &Device,
+    ) -> Result<Self> {
         let sizes = |i: usize, o: usize| {
             let mut s = vec![i];
             s.extend(&cfg.hidden);
             s.push(o);
             s
         };
-        let actor = Mlp::new(&sizes(obs_dim, 2 * act_dim), &mut rng, &dev)?;
-        let q1 = Mlp::new(&sizes(obs_dim + act_dim, 1), &mut rng, &dev)?;
-        let q2 = Mlp::new(&sizes(obs_dim + act_dim, 1), &mut rng, &dev)?;
+        let actor = Mlp::new(&sizes(obs_dim, 2 * act_dim), rng, dev)?;
+        let q1 = Mlp::new(&sizes(obs_dim + act_dim, 1), rng, dev)?;
+        let q2 = Mlp::new(&sizes(obs_dim + act_dim, 1), rng, dev)?;
         let q1_target = q1.deep_clone()?;
         let q2_target = q2.deep_clone()?;
-        let log_alpha = Var::from_vec(vec![cfg.init_alpha.ln() as f32], 1, &dev)?;
+        let log_alpha = Var::from_vec(vec![cfg.init_alpha.ln() as f32], 1, dev)?;
         let actor_vars = actor.vars();
         let mut critic_vars = q1.vars();
         critic_vars.extend(q2.vars());
         let opt_actor = Adam::new(actor_vars.clone(), cfg.lr)?;
         let opt_critic = Adam::new(critic_vars.clone(), cfg.lr)?;
         let opt_alpha = Adam::new(vec![log_alpha.clone()], cfg.lr)?;
-        let mem = OffPolicyMemory::new(obs_dim, low, high, cfg.buffer_capacity)?;
         Ok(Self {
             target_entropy: cfg.target_entropy.unwrap_or(-(act_dim as f64)),
             cfg,
-            dev,
-            obs_dim,
+            dev: dev.clone(),
             act_dim,
             actor,
             q1,
@@ -181,39 +210,12 @@ impl Sac {
             opt_alpha,
             critic_vars,
             actor_vars,
-            mem,
-            rng,
         })
-    }
-
-    /// The configuration.
-    pub fn config(&self) -> &SacConfig {
-        &self.cfg
     }
 
     /// The current temperature α = exp(log α).
     pub fn alpha(&self) -> Result<f64> {
         Ok(self.log_alpha.as_tensor().to_vec1::<f32>()?[0].exp() as f64)
-    }
-
-    /// The replay buffer.
-    pub fn buffer(&self) -> &ReplayBuffer {
-        self.mem.buffer()
-    }
-
-    /// min_j Q_j(s, a) for one state and one action in env units (a diagnostic).
-    pub fn q_value(&self, obs: &[f64], action: &[f64]) -> Result<f64> {
-        let x = self.obs_tensor(obs)?;
-        check_len("action", action, self.act_dim)?;
-        check_finite("action", action)?;
-        let a: Vec<f32> = self.mem.to_unit(action).iter().map(|&x| x as f32).collect();
-        let a = Tensor::from_vec(a, (1, self.act_dim), &self.dev)?;
-        let q = Self::q_frozen(&self.q1, &x, &a)?.minimum(&Self::q_frozen(&self.q2, &x, &a)?)?;
-        Ok(q.flatten_all()?.to_vec1::<f32>()?[0] as f64)
-    }
-
-    fn obs_tensor(&self, obs: &[f64]) -> Result<Tensor> {
-        self.mem.obs_tensor(obs, &self.dev)
     }
 
     /// (μ, log σ) of the pre-squash Gaussian, log σ clamped; `frozen`: no gradient to the actor's parameters.
@@ -230,13 +232,24 @@ impl Sac {
         Ok((mu, log_std))
     }
 
-    /// a = tanh(μ + σ ε), ε ~ N(0, I) from the learner's RNG, and log π(a|s) with the tanh correction
+    /// The deterministic action tanh(μ(s)) for a batch of states, with the gradient to the actor's
+    /// parameters (SACfD's behaviour-cloning term).
+    pub(crate) fn mean_action(&self, obs: &Tensor) -> Result<Tensor> {
+        Ok(self.actor_heads(obs, false)?.0.tanh()?)
+    }
+
+    /// a = tanh(μ + σ ε), ε ~ N(0, I) from `rng`, and log π(a|s) with the tanh correction
     /// log π(a|s) = Σ_i [log N(u_i; μ_i, σ_i) − log(1 − tanh²(u_i))].
-    fn sample_squashed(&mut self, obs: &Tensor, frozen: bool) -> Result<(Tensor, Tensor)> {
+    pub(crate) fn sample_squashed(
+        &self,
+        obs: &Tensor,
+        frozen: bool,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<(Tensor, Tensor)> {
         let (mu, log_std) = self.actor_heads(obs, frozen)?;
         let n = mu.dims()[0] * self.act_dim;
         let eps: Vec<f32> = (0..n)
-            .map(|_| self.rng.sample::<f32, _>(StandardNormal))
+            .map(|_| rng.sample::<f32, _>(StandardNormal))
             .collect();
         let eps = Tensor::from_vec(eps, mu.shape(), &self.dev)?;
         let u = (&mu + (log_std.exp()? * &eps)?)?;
@@ -246,21 +259,6 @@ impl Sac {
         let log_jac = (a.sqr()?.affine(-1.0, 1.0 + 1e-6)?).log()?;
         let logp = (log_n - log_jac)?.sum_keepdim(D::Minus1)?;
         Ok((a, logp))
-    }
-
-    fn to_env(&self, a: &[f32]) -> Vec<f64> {
-        self.mem.to_env(a.iter().map(|&x| x as f64))
-    }
-
-    fn batch_tensors(&self, b: &Batch) -> Result<[Tensor; 5]> {
-        let (n, o, a) = (b.len, self.obs_dim, self.act_dim);
-        Ok([
-            Tensor::from_slice(&b.obs, (n, o), &self.dev)?,
-            Tensor::from_slice(&b.action, (n, a), &self.dev)?,
-            Tensor::from_slice(&b.reward, (n, 1), &self.dev)?,
-            Tensor::from_slice(&b.next_obs, (n, o), &self.dev)?,
-            Tensor::from_slice(&b.terminated, (n, 1), &self.dev)?,
-        ])
     }
 
     fn q(net: &Mlp, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
@@ -273,8 +271,9 @@ impl Sac {
         net.forward_frozen(&Tensor::cat(&[obs, act], 1)?)
     }
 
-    fn finite(&self, loss: &'static str, t: &Tensor) -> Result<f64> {
-        finite_loss("SAC", loss, t)
+    /// min_j Q_j(s, a), parameters detached.
+    pub(crate) fn q_min_frozen(&self, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
+        Ok(Self::q_frozen(&self.q1, obs, act)?.minimum(&Self::q_frozen(&self.q2, obs, act)?)?)
     }
 
     fn step(opt: &mut Adam, loss: &Tensor, vars: &[Var], clip: Option<f64>) -> Result<()> {
@@ -286,18 +285,24 @@ impl Sac {
         Ok(())
     }
 
-    /// One gradient step on critics, actor and temperature from a sampled minibatch.
+    /// One gradient step on critics, actor and temperature from a minibatch; `actor_extra`, when given, is a
+    /// term added to the actor's loss (SACfD's behaviour cloning, a function of the actor's parameters),
+    /// returned as a named loss.
     ///
     /// Critics: y = r + γ (1 − terminated) (min_j Q̄_j(s', a') − α log π(a'|s')), a' ~ π(·|s');
     /// L_Q = ½ Σ_j mean (Q_j(s, a) − y)². Actor: L_π = mean(α log π(ã|s) − min_j Q_j(s, ã)).
     /// Temperature: L_α = −mean(log α · (log π(ã|s) + H̄)). Then Polyak: Q̄_j ← (1 − τ) Q̄_j + τ Q_j.
-    pub fn gradient_step(&mut self) -> Result<Losses> {
-        let batch = self.mem.sample(self.cfg.batch_size, &mut self.rng)?;
-        let [obs, act, rew, next_obs, term] = self.batch_tensors(&batch)?;
+    pub(crate) fn step_on(
+        &mut self,
+        name: &'static str,
+        [obs, act, rew, next_obs, term]: [Tensor; 5],
+        rng: &mut ChaCha8Rng,
+        actor_extra: Option<(&'static str, Tensor)>,
+    ) -> Result<Losses> {
         let alpha = self.log_alpha.as_tensor().exp()?.detach();
 
         // Critic target (no gradient: every network enters frozen).
-        let (a_next, logp_next) = self.sample_squashed(&next_obs, true)?;
+        let (a_next, logp_next) = self.sample_squashed(&next_obs, true, rng)?;
         let q_next = Self::q_frozen(&self.q1_target, &next_obs, &a_next)?
             .minimum(&Self::q_frozen(&self.q2_target, &next_obs, &a_next)?)?;
         let soft = (q_next - logp_next.broadcast_mul(&alpha)?)?;
@@ -306,7 +311,7 @@ impl Sac {
         let l1 = (Self::q(&self.q1, &obs, &act)? - &y)?.sqr()?.mean_all()?;
         let l2 = (Self::q(&self.q2, &obs, &act)? - &y)?.sqr()?.mean_all()?;
         let critic_loss = ((l1 + l2)? * 0.5)?;
-        let critic = self.finite("critic", &critic_loss)?;
+        let critic = finite_loss(name, "critic", &critic_loss)?;
         Self::step(
             &mut self.opt_critic,
             &critic_loss,
@@ -315,11 +320,15 @@ impl Sac {
         )?;
 
         // Actor (the critics enter frozen: only ∂Q/∂a is needed).
-        let (a_new, logp) = self.sample_squashed(&obs, false)?;
-        let q_new = Self::q_frozen(&self.q1, &obs, &a_new)?
-            .minimum(&Self::q_frozen(&self.q2, &obs, &a_new)?)?;
-        let actor_loss = (logp.broadcast_mul(&alpha)? - q_new)?.mean_all()?;
-        let actor = self.finite("actor", &actor_loss)?;
+        let (a_new, logp) = self.sample_squashed(&obs, false, rng)?;
+        let q_new = self.q_min_frozen(&obs, &a_new)?;
+        let mut actor_loss = (logp.broadcast_mul(&alpha)? - q_new)?.mean_all()?;
+        let mut extra = None;
+        if let Some((extra_name, t)) = actor_extra {
+            extra = Some((extra_name, finite_loss(name, extra_name, &t)?));
+            actor_loss = (actor_loss + t)?;
+        }
+        let actor = finite_loss(name, "actor", &actor_loss)?;
         Self::step(
             &mut self.opt_actor,
             &actor_loss,
@@ -330,7 +339,7 @@ impl Sac {
         // Temperature.
         let gap = logp.detach().affine(1.0, self.target_entropy)?;
         let alpha_loss = (gap.broadcast_mul(self.log_alpha.as_tensor())?.mean_all()? * -1.0)?;
-        let alpha_l = self.finite("alpha", &alpha_loss)?;
+        let alpha_l = finite_loss(name, "alpha", &alpha_loss)?;
         let la = [self.log_alpha.clone()];
         Self::step(
             &mut self.opt_alpha,
@@ -341,96 +350,107 @@ impl Sac {
 
         self.q1_target.polyak_from(&self.q1, self.cfg.tau)?;
         self.q2_target.polyak_from(&self.q2, self.cfg.tau)?;
-        Ok(vec![
+        let mut losses = vec![
             ("critic", critic),
             ("actor", actor),
             ("alpha_loss", alpha_l),
             ("alpha", self.alpha()?),
-        ])
+        ];
+        losses.extend(extra);
+        Ok(losses)
+    }
+
+    /// SAC's parts, with a name prefix for learners that hold more than one SAC (none do) left out.
+    pub(crate) fn parts(&mut self) -> Parts<'_> {
+        Parts::new()
+            .net("actor", &self.actor)
+            .net("q1", &self.q1)
+            .net("q2", &self.q2)
+            .net("q1_target", &self.q1_target)
+            .net("q2_target", &self.q2_target)
+            .var("log_alpha", &self.log_alpha)
+            .adam("adam_actor", &mut self.opt_actor)
+            .adam("adam_critic", &mut self.opt_critic)
+            .adam("adam_alpha", &mut self.opt_alpha)
+    }
+
+    /// The schedule of its config.
+    pub(crate) fn schedule(&self) -> Schedule {
+        Schedule {
+            warmup_steps: self.cfg.warmup_steps,
+            batch_size: self.cfg.batch_size,
+            replay_batch: self.cfg.batch_size,
+            updates_per_step: self.cfg.updates_per_step,
+        }
+    }
+
+    /// A uniform warm-up action (drawn in f32: runs recorded before the off-policy shell keep their numbers).
+    pub(crate) fn random_action(act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
+        (0..act_dim)
+            .map(|_| rng.random_range(-1.0f32..1.0) as f64)
+            .collect()
+    }
+
+    /// A sampled action for one state.
+    pub(crate) fn explore(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
+        let (a, _) = self.sample_squashed(obs, true, rng)?;
+        to_f64(&a)
+    }
+
+    /// tanh(μ(s)) for one state.
+    pub(crate) fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>> {
+        let (mu, _) = self.actor_heads(obs, true)?;
+        to_f64(&mu.tanh()?)
+    }
+
+    /// The device of its tensors.
+    pub(crate) fn device(&self) -> &Device {
+        &self.dev
     }
 }
 
-impl Agent for Sac {
+/// A tensor's values as f64.
+pub(crate) fn to_f64(t: &Tensor) -> Result<Vec<f64>> {
+    Ok(t.flatten_all()?
+        .to_vec1::<f32>()?
+        .into_iter()
+        .map(|x| x as f64)
+        .collect())
+}
+
+impl OffPolicyCore for SacCore {
+    type Config = SacConfig;
+
     fn name(&self) -> &'static str {
         "SAC"
     }
 
-    fn kind(&self) -> LearnerKind {
-        LearnerKind::ValueBased
+    fn config(&self) -> &SacConfig {
+        &self.cfg
     }
 
-    fn select_action(&mut self, obs: &[f64]) -> Result<Vec<f64>> {
-        let x = self.obs_tensor(obs)?;
-        if self.mem.warming_up(self.cfg.warmup_steps) {
-            let a: Vec<f32> = (0..self.act_dim)
-                .map(|_| self.rng.random_range(-1.0f32..1.0))
-                .collect();
-            return Ok(self.to_env(&a));
-        }
-        let (a, _) = self.sample_squashed(&x, true)?;
-        Ok(self.to_env(&a.flatten_all()?.to_vec1::<f32>()?))
+    fn schedule(&self) -> Schedule {
+        SacCore::schedule(self)
     }
 
-    fn act_deterministic(&self, obs: &[f64]) -> Result<Vec<f64>> {
-        let x = self.obs_tensor(obs)?;
-        let (mu, _) = self.actor_heads(&x, true)?;
-        Ok(self.to_env(&mu.tanh()?.flatten_all()?.to_vec1::<f32>()?))
+    fn random_action(&self, act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
+        SacCore::random_action(act_dim, rng)
     }
 
-    fn observe(&mut self, t: &Transition) -> Result<()> {
-        self.mem.observe(t)
+    fn explore(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
+        SacCore::explore(self, obs, rng)
     }
 
-    fn save_state(&self) -> Result<AgentState> {
-        let mut w = Vec::new();
-        self.actor.named_tensors("actor", &mut w);
-        self.q1.named_tensors("q1", &mut w);
-        self.q2.named_tensors("q2", &mut w);
-        self.q1_target.named_tensors("q1_target", &mut w);
-        self.q2_target.named_tensors("q2_target", &mut w);
-        w.push(("log_alpha".into(), self.log_alpha.as_tensor().clone()));
-        let mut t = Vec::new();
-        self.opt_actor.named_moments("adam_actor", &mut t);
-        self.opt_critic.named_moments("adam_critic", &mut t);
-        self.opt_alpha.named_moments("adam_alpha", &mut t);
-        let memory = self.mem.save(&mut t)?;
-        let meta = serde_json::json!({
-            "config": self.cfg,
-            "rng": self.rng,
-            "adam_steps": [self.opt_actor.steps(), self.opt_critic.steps(), self.opt_alpha.steps()],
-            "memory": memory,
-        });
-        Ok(AgentState::new(w, t, meta))
+    fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>> {
+        SacCore::deterministic(self, obs)
     }
 
-    fn load_state(&mut self, s: &AgentState) -> Result<()> {
-        s.check_config("SAC", &self.cfg)?;
-        self.actor.load_named("actor", &s.weights)?;
-        self.q1.load_named("q1", &s.weights)?;
-        self.q2.load_named("q2", &s.weights)?;
-        self.q1_target.load_named("q1_target", &s.weights)?;
-        self.q2_target.load_named("q2_target", &s.weights)?;
-        self.log_alpha.set(
-            &s.weights
-                .get_like("log_alpha", self.log_alpha.as_tensor())?,
-        )?;
-        let [a, c, t]: [u64; 3] = s.meta_field("adam_steps")?;
-        self.opt_actor.load_moments("adam_actor", &s.tensors, a)?;
-        self.opt_critic.load_moments("adam_critic", &s.tensors, c)?;
-        self.opt_alpha.load_moments("adam_alpha", &s.tensors, t)?;
-        self.mem.load(&s.tensors, &s.meta_field("memory")?)?;
-        self.rng = s.meta_field("rng")?;
-        Ok(())
+    fn gradient_step(&mut self, batch: &Batch, rng: &mut ChaCha8Rng) -> Result<Losses> {
+        let t = batch_tensors(batch, &self.dev)?;
+        self.step_on("SAC", t, rng, None)
     }
 
-    fn update(&mut self) -> Result<Option<Losses>> {
-        if !self.mem.ready(self.cfg.warmup_steps, self.cfg.batch_size) {
-            return Ok(None);
-        }
-        let mut last = None;
-        for _ in 0..self.cfg.updates_per_step {
-            last = Some(self.gradient_step()?);
-        }
-        Ok(last)
+    fn parts(&mut self) -> Parts<'_> {
+        SacCore::parts(self)
     }
 }
