@@ -432,7 +432,6 @@ pub struct AdversarialConfig {
     pub disc: DiscriminatorConfig,
 }
 
-
 /// Which discriminator.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Bottleneck {

@@ -186,6 +186,108 @@ fn tag_vpg_and_tag_ppo_resumed_runs_equal_uninterrupted_runs() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+fn sparse_reach_demos() -> tag_envs::Demonstrations {
+    tag_envs::Demonstrations::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data/demos/sparse-reach-L10.jsonl"),
+    )
+    .unwrap()
+}
+
+#[test]
+fn sacfd_gail_sac_and_vail_sac_resumed_runs_equal_uninterrupted_runs() {
+    use tag_agents::{
+        AdversarialConfig, AdversarialCore, Bottleneck, DiscriminatorConfig, SacFd, SacFdConfig,
+    };
+    let small = SacConfig {
+        hidden: vec![32, 32],
+        batch_size: 32,
+        warmup_steps: 50,
+        seed: 8,
+        ..SacConfig::default()
+    };
+    let demos = sparse_reach_demos();
+    let sacfd = || {
+        let cfg = SacFdConfig {
+            sac: small.clone(),
+            ..SacFdConfig::default()
+        };
+        SacFd::new(4, &[-1.0; 2], &[1.0; 2], cfg, &demos).unwrap()
+    };
+    let dir = tmp("sacfd");
+    let (a, b) = straight_and_resumed(&sacfd, false, 3, 5, 1, &dir);
+    assert_eq!(key(&a), key(&b));
+    assert!(
+        a[4].losses.iter().any(|(n, _)| *n == "bc"),
+        "{:?}",
+        a[4].losses
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+    for kind in [Bottleneck::None, Bottleneck::Variational] {
+        let make = || {
+            let cfg = AdversarialConfig {
+                sac: small.clone(),
+                disc: DiscriminatorConfig {
+                    hidden: vec![16, 16],
+                    batch_size: 32,
+                    // A visible β within a few epochs, so that its restore is tested.
+                    beta_lr: 1e-2,
+                    ..DiscriminatorConfig::default()
+                },
+            };
+            AdversarialCore::learner(kind, 4, &[-1.0; 2], &[1.0; 2], cfg, &demos).unwrap()
+        };
+        let dir = tmp(&format!("{kind:?}"));
+        let (a, b) = straight_and_resumed(&make, false, 3, 5, 1, &dir);
+        assert_eq!(key(&a), key(&b), "{kind:?}");
+        if kind == Bottleneck::Variational {
+            let beta = a[4].losses.iter().find(|(n, _)| *n == "beta").unwrap().1;
+            assert!(beta > 0.0, "β {beta}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+    // Other demonstrations than the checkpoint's are an error.
+    let dir = tmp("sacfd-demos");
+    let c = CheckpointConfig {
+        dir: dir.clone(),
+        every_epochs: 1,
+    };
+    let (mut env, mut test_env) = (
+        tag_envs::sparse_reach(10).unwrap(),
+        tag_envs::sparse_reach(10).unwrap(),
+    );
+    let mut recs = Vec::new();
+    train_with_checkpoints(
+        &mut sacfd(),
+        &mut env,
+        &mut test_env,
+        None,
+        &cfg(1),
+        &mut recs,
+        &c,
+    )
+    .unwrap();
+    let mut other = demos.clone();
+    other.episodes[0].actions[0][0] *= 0.5;
+    let cfg_fd = SacFdConfig {
+        sac: small.clone(),
+        ..SacFdConfig::default()
+    };
+    let mut moved = SacFd::new(4, &[-1.0; 2], &[1.0; 2], cfg_fd, &other).unwrap();
+    let e = train_with_checkpoints(
+        &mut moved,
+        &mut env,
+        &mut test_env,
+        None,
+        &cfg(2),
+        &mut recs,
+        &c,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("other demonstrations"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn resuming_with_another_config_or_guide_is_an_error() {
     let dir = tmp("mismatch");

@@ -59,6 +59,20 @@ pub struct CellConfig {
     pub learner: Option<serde_json::Value>,
     /// The teacher, when the method has one.
     pub teacher: Option<TeacherConfig>,
+    /// The demonstrations a learning-from-demonstration learner learns from (absent, and so outside the
+    /// hash, for every other method).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub demos: Option<DemoFile>,
+}
+
+/// A demonstrations file, by path and content.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DemoFile {
+    /// Relative to the workspace root.
+    pub path: String,
+    /// SHA-256 (hex) of its bytes.
+    pub sha256: String,
 }
 
 impl CellConfig {
@@ -259,20 +273,20 @@ pub fn expand(
     for a in algorithms {
         let method = Method::parse(a)?;
         let teacher_only = method == Method::TeacherOnly;
-        let learner = method.learner().filter(|_| !teacher_only);
-        // The spec's fields for this learner, then the preset's.
+        let learner = method.trained();
+        // The fields of the learner's spec tables (a SAC-based baseline: `sac`'s, then its own), spec then
+        // preset.
         let mut fields: BTreeMap<String, serde_json::Value> = BTreeMap::new();
         if let Some(l) = learner {
-            for table in [spec.learners.get(l.id()), p.learners.get(l.id())]
-                .into_iter()
-                .flatten()
-            {
-                for (k, v) in table {
-                    let v = serde_json::to_value(v).map_err(|source| BenchError::Json {
-                        what: format!("learners.{}.{k}", l.id()),
-                        source,
-                    })?;
-                    fields.insert(k.clone(), v);
+            for source in [&spec.learners, &p.learners] {
+                for table in l.tables.iter().filter_map(|t| source.get(*t)) {
+                    for (k, v) in table {
+                        let v = serde_json::to_value(v).map_err(|source| BenchError::Json {
+                            what: format!("learners.{}.{k}", l.id),
+                            source,
+                        })?;
+                        fields.insert(k.clone(), v);
+                    }
                 }
             }
         }
@@ -282,13 +296,14 @@ pub fn expand(
             for k in 0..seeds as u64 {
                 let seed = p.first_seed + k;
                 let label = format!("{} L={size} seed {seed}", method.name());
+                let demos_path = spec
+                    .tag
+                    .demos
+                    .replace("{env}", env)
+                    .replace("{size}", &size.to_string());
                 let teacher = match method.teacher() {
                     Some(kind) => {
-                        let path = spec
-                            .tag
-                            .demos
-                            .replace("{env}", env)
-                            .replace("{size}", &size.to_string());
+                        let path = demos_path.clone();
                         let demos_sha256 = demos.digest(root, &path, env, size)?;
                         Some(TeacherConfig {
                             kind,
@@ -306,7 +321,7 @@ pub fn expand(
                 };
                 // Eq. 24 shaping: value-based learners under a teacher only.
                 let shaping = match learner {
-                    Some(l) if crate::learner::value_based(l) && method.teacher().is_some() => {
+                    Some(l) if l.value_based() && method.teacher().is_some() => {
                         Some(RewardShaping {
                             c: spec.tag.shaping_c,
                         })
@@ -323,16 +338,20 @@ pub fn expand(
                     ..TrainConfig::default()
                 };
                 let learner_config = match learner {
-                    Some(l) => Some(crate::learner::resolve_config(
-                        l,
-                        &crate::learner::LearnerInputs {
-                            network: &network,
-                            seed,
-                            rollout_steps: steps_per_epoch,
-                            fields: &fields,
-                            label: &label,
-                        },
-                    )?),
+                    Some(l) => Some(l.resolve_config(&crate::learner::LearnerInputs {
+                        network: &network,
+                        seed,
+                        rollout_steps: steps_per_epoch,
+                        fields: &fields,
+                        label: &label,
+                    })?),
+                    None => None,
+                };
+                let lfd_demos = match learner.filter(|l| l.uses_demos) {
+                    Some(_) => Some(DemoFile {
+                        sha256: demos.digest(root, &demos_path, env, size)?,
+                        path: demos_path.clone(),
+                    }),
                     None => None,
                 };
                 cells.push(Cell::new(CellConfig {
@@ -343,6 +362,7 @@ pub fn expand(
                     train,
                     learner: learner_config,
                     teacher,
+                    demos: lfd_demos,
                 })?);
             }
         }

@@ -1,25 +1,19 @@
-//! The learners a cell can train: a learner's config resolved from a spec (what a cell id hashes), and the
-//! agent built from that config (what a cell runs). One match arm per learner in each.
+//! The learner registry: every learner a cell can train, one entry each: its id, its display name, the spec
+//! tables its fields come from, how its config is resolved from a spec (what a cell id hashes) and how the
+//! agent is built from that config (what a cell runs). Adding a learner to the grid is one entry here, its
+//! `Method` and its experiment fields.
 
 use std::collections::BTreeMap;
 
 use serde::{Serialize, de::DeserializeOwned};
-use tag_agents::{Agent, Ddpg, DdpgConfig, Ppo, PpoConfig, Sac, SacConfig, Vpg, VpgConfig};
+use tag_agents::{
+    AdversarialConfig, AdversarialCore, Agent, Bottleneck, Ddpg, DdpgConfig, LearnerKind, Ppo,
+    PpoConfig, Sac, SacConfig, SacFd, SacFdConfig, Vpg, VpgConfig,
+};
+use tag_envs::Demonstrations;
 
 use crate::error::{BenchError, Result};
-use crate::spec::{Learner, NetworkSpec};
-
-/// `Ok` when `learner` is in this build; otherwise why not. One arm per learner.
-pub fn learner_available(learner: Learner) -> std::result::Result<(), String> {
-    match learner {
-        Learner::Vpg | Learner::Ppo | Learner::Sac | Learner::Ddpg => Ok(()),
-    }
-}
-
-/// Whether the loop shapes its rewards under TAG (eq. 24): the replay-buffer learners.
-pub fn value_based(learner: Learner) -> bool {
-    matches!(learner, Learner::Ddpg | Learner::Sac)
-}
+use crate::spec::NetworkSpec;
 
 /// What a spec says about one learner of one cell, before defaults.
 pub struct LearnerInputs<'a> {
@@ -29,60 +23,204 @@ pub struct LearnerInputs<'a> {
     pub seed: u64,
     /// Env steps per epoch: on-policy learners collect one epoch per update (the paper's protocol).
     pub rollout_steps: usize,
-    /// The spec's `[learners.<id>]` fields, then the preset's, merged.
+    /// The fields of the entry's spec tables ([`LearnerEntry::tables`]), spec then preset, merged.
     pub fields: &'a BTreeMap<String, serde_json::Value>,
     /// Names the cell in error messages.
     pub label: &'a str,
 }
 
-/// The learner's full config as JSON: its `Default`, then the network sizes and seed (for the fields the
-/// config has), then the spec's extra fields (each must be a field of the config), normalised by a round trip
-/// through the typed config, so that two specs that mean the same config give the same JSON.
-pub fn resolve_config(learner: Learner, inputs: &LearnerInputs) -> Result<serde_json::Value> {
-    match learner {
-        Learner::Sac => resolve::<SacConfig>("SacConfig", inputs),
-        Learner::Ddpg => resolve::<DdpgConfig>("DdpgConfig", inputs),
-        Learner::Vpg => resolve::<VpgConfig>("VpgConfig", inputs),
-        Learner::Ppo => resolve::<PpoConfig>("PpoConfig", inputs),
+/// What building an agent needs besides its config.
+pub struct BuildInputs<'a> {
+    /// Observation dimension.
+    pub obs_dim: usize,
+    /// The action box.
+    pub low: &'a [f64],
+    /// The action box.
+    pub high: &'a [f64],
+    /// The demonstrations, for a learner that learns from them ([`LearnerEntry::uses_demos`]).
+    pub demos: Option<&'a Demonstrations>,
+    /// Names the cell in error messages.
+    pub label: &'a str,
+}
+
+type Resolve = fn(&LearnerInputs) -> Result<serde_json::Value>;
+type Build = fn(&serde_json::Value, &BuildInputs) -> Result<Box<dyn Agent + Send>>;
+
+/// One learner.
+pub struct LearnerEntry {
+    /// The id in specs and algorithm ids: `sac`, `sacfd`, ….
+    pub id: &'static str,
+    /// As the paper prints it.
+    pub name: &'static str,
+    /// The `[learners.<table>]` spec tables whose fields it takes, in order. A SAC-based baseline takes
+    /// `sac`'s first: every SAC of a table runs with the same SAC settings.
+    pub tables: &'static [&'static str],
+    /// It learns from the demonstrations itself (the learning-from-demonstration baselines).
+    pub uses_demos: bool,
+    /// Its `kind()`: a value-based learner's rewards are shaped under a teacher (eq. 24). Checked against the
+    /// built agent's `kind()` when a cell runs.
+    pub kind: LearnerKind,
+    resolve: Resolve,
+    build: Build,
+}
+
+impl LearnerEntry {
+    /// The learner's full config as JSON: its `Default`, then the network sizes and seed (for the fields the
+    /// config has), then the spec's fields (each must be a field of the config), normalised by a round trip
+    /// through the typed config, so that two specs that mean the same config give the same JSON.
+    pub fn resolve_config(&self, inputs: &LearnerInputs) -> Result<serde_json::Value> {
+        (self.resolve)(inputs)
+    }
+
+    /// The agent of a resolved config.
+    pub fn build(
+        &self,
+        config: &serde_json::Value,
+        inputs: &BuildInputs,
+    ) -> Result<Box<dyn Agent + Send>> {
+        let agent = (self.build)(config, inputs)?;
+        if agent.kind() != self.kind {
+            return Err(BenchError::Runner(format!(
+                "{}: the registry says {:?}, the agent is {:?}",
+                self.id,
+                self.kind,
+                agent.kind()
+            )));
+        }
+        Ok(agent)
+    }
+
+    /// Whether eq. 24 shapes its rewards under a teacher.
+    pub fn value_based(&self) -> bool {
+        self.kind == LearnerKind::ValueBased
     }
 }
 
-/// A learner built from its resolved config ([`resolve_config`]) for an env's spaces.
-pub fn build_agent(
-    learner: Learner,
-    config: &serde_json::Value,
-    obs_dim: usize,
-    low: &[f64],
-    high: &[f64],
-    label: &str,
+/// Every learner, in the paper's order.
+pub const LEARNERS: &[LearnerEntry] = &[
+    LearnerEntry {
+        id: "vpg",
+        name: "VPG",
+        tables: &["vpg"],
+        uses_demos: false,
+        kind: LearnerKind::PolicyBased,
+        resolve: |i| resolve::<VpgConfig>("VpgConfig", i),
+        build: |v, b| {
+            Ok(Box::new(
+                Vpg::new(b.obs_dim, b.low, b.high, typed(v, b)?).map_err(agent(b))?,
+            ))
+        },
+    },
+    LearnerEntry {
+        id: "ppo",
+        name: "PPO",
+        tables: &["ppo"],
+        uses_demos: false,
+        kind: LearnerKind::PolicyBased,
+        resolve: |i| resolve::<PpoConfig>("PpoConfig", i),
+        build: |v, b| {
+            Ok(Box::new(
+                Ppo::new(b.obs_dim, b.low, b.high, typed(v, b)?).map_err(agent(b))?,
+            ))
+        },
+    },
+    LearnerEntry {
+        id: "ddpg",
+        name: "DDPG",
+        tables: &["ddpg"],
+        uses_demos: false,
+        kind: LearnerKind::ValueBased,
+        resolve: |i| resolve::<DdpgConfig>("DdpgConfig", i),
+        build: |v, b| {
+            Ok(Box::new(
+                Ddpg::new(b.obs_dim, b.low, b.high, typed(v, b)?).map_err(agent(b))?,
+            ))
+        },
+    },
+    LearnerEntry {
+        id: "sac",
+        name: "SAC",
+        tables: &["sac"],
+        uses_demos: false,
+        kind: LearnerKind::ValueBased,
+        resolve: |i| resolve::<SacConfig>("SacConfig", i),
+        build: |v, b| {
+            Ok(Box::new(
+                Sac::new(b.obs_dim, b.low, b.high, typed(v, b)?).map_err(agent(b))?,
+            ))
+        },
+    },
+    LearnerEntry {
+        id: "sacfd",
+        name: "SACfD",
+        tables: &["sac", "sacfd"],
+        uses_demos: true,
+        kind: LearnerKind::ValueBased,
+        resolve: |i| resolve::<SacFdConfig>("SacFdConfig", i),
+        build: |v, b| {
+            let d = demos(b)?;
+            Ok(Box::new(
+                SacFd::new(b.obs_dim, b.low, b.high, typed(v, b)?, d).map_err(agent(b))?,
+            ))
+        },
+    },
+    LearnerEntry {
+        id: "gail-sac",
+        name: "GAIL with SAC",
+        tables: &["sac", "gail-sac"],
+        uses_demos: true,
+        kind: LearnerKind::ValueBased,
+        resolve: |i| resolve::<AdversarialConfig>("AdversarialConfig", i),
+        build: |v, b| adversarial(Bottleneck::None, v, b),
+    },
+    LearnerEntry {
+        id: "vail-sac",
+        name: "VAIL with SAC",
+        tables: &["sac", "vail-sac"],
+        uses_demos: true,
+        kind: LearnerKind::ValueBased,
+        resolve: |i| resolve::<AdversarialConfig>("AdversarialConfig", i),
+        build: |v, b| adversarial(Bottleneck::Variational, v, b),
+    },
+];
+
+/// The entry of `id`.
+pub fn entry(id: &str) -> Option<&'static LearnerEntry> {
+    LEARNERS.iter().find(|e| e.id == id)
+}
+
+/// The ids of every entry, comma-separated (for messages).
+pub fn ids() -> String {
+    LEARNERS.iter().map(|e| e.id).collect::<Vec<_>>().join(", ")
+}
+
+fn adversarial(
+    kind: Bottleneck,
+    v: &serde_json::Value,
+    b: &BuildInputs,
 ) -> Result<Box<dyn Agent + Send>> {
-    learner_available(learner).map_err(|reason| BenchError::NotAvailable {
-        algorithm: learner.name().into(),
-        reason,
-    })?;
-    let agent_err = |source| BenchError::Agent {
-        cell: label.to_string(),
-        source,
-    };
-    Ok(match learner {
-        Learner::Sac => {
-            Box::new(Sac::new(obs_dim, low, high, typed(config, label)?).map_err(agent_err)?)
-        }
-        Learner::Ddpg => {
-            Box::new(Ddpg::new(obs_dim, low, high, typed(config, label)?).map_err(agent_err)?)
-        }
-        Learner::Vpg => {
-            Box::new(Vpg::new(obs_dim, low, high, typed(config, label)?).map_err(agent_err)?)
-        }
-        Learner::Ppo => {
-            Box::new(Ppo::new(obs_dim, low, high, typed(config, label)?).map_err(agent_err)?)
-        }
+    let d = demos(b)?;
+    Ok(Box::new(
+        AdversarialCore::learner(kind, b.obs_dim, b.low, b.high, typed(v, b)?, d)
+            .map_err(agent(b))?,
+    ))
+}
+
+fn demos<'a>(b: &BuildInputs<'a>) -> Result<&'a Demonstrations> {
+    b.demos.ok_or_else(|| BenchError::Invalid {
+        file: b.label.to_string(),
+        message: "this learner learns from demonstrations; the cell has none".into(),
     })
 }
 
-fn typed<C: DeserializeOwned>(v: &serde_json::Value, label: &str) -> Result<C> {
+fn agent(b: &BuildInputs) -> impl FnOnce(tag_agents::AgentError) -> BenchError {
+    let cell = b.label.to_string();
+    move |source| BenchError::Agent { cell, source }
+}
+
+fn typed<C: DeserializeOwned>(v: &serde_json::Value, b: &BuildInputs) -> Result<C> {
     serde_json::from_value(v.clone()).map_err(|source| BenchError::Json {
-        what: format!("{label}: the learner's config"),
+        what: format!("{}: the learner's config", b.label),
         source,
     })
 }

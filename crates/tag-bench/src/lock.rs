@@ -45,9 +45,24 @@ impl ResultsLock {
             .truncate(false)
             .open(&path)
             .map_err(io_err(&path))?;
-        match file.try_lock() {
-            Ok(()) => {}
-            Err(TryLockError::WouldBlock) => {
+        // A lock just released can stay held for a moment: a process that forks (to run `git`, say) while
+        // the lock file is open lends the child its descriptor until the child's exec closes it. So a busy
+        // lock is tried again for up to a second before the run gives up.
+        let mut tries = 0;
+        let busy = loop {
+            match file.try_lock() {
+                Ok(()) => break false,
+                Err(TryLockError::WouldBlock) if tries < 50 => {
+                    tries += 1;
+                    std::thread::sleep(std::time::Duration::from_millis(20));
+                }
+                Err(TryLockError::WouldBlock) => break true,
+                Err(TryLockError::Error(e)) => return Err(io_err(&path)(e)),
+            }
+        };
+        match busy {
+            false => {}
+            true => {
                 let mut text = String::new();
                 let _ = file.read_to_string(&mut text);
                 let holder = match serde_json::from_str::<LockHolder>(&text) {
@@ -62,7 +77,6 @@ impl ResultsLock {
                     holder,
                 });
             }
-            Err(TryLockError::Error(e)) => return Err(io_err(&path)(e)),
         }
         let me = LockHolder {
             pid: std::process::id(),

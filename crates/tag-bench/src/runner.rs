@@ -355,17 +355,21 @@ impl RecordSink for CellSink<'_> {
     }
 }
 
-/// The cell's demonstrations, refused when the file's content is not the one the cell id hashed.
+/// The teacher's demonstrations of a cell ([`load_demo_file`]).
 fn load_demos(root: &Path, t: &TeacherConfig, label: &str) -> Result<Demonstrations> {
-    let path = root.join(&t.demos);
+    load_demo_file(root, &t.demos, &t.demos_sha256, label)
+}
+
+/// A cell's demonstrations, refused when the file's content is not the one the cell id hashed.
+fn load_demo_file(root: &Path, rel: &str, sha256: &str, label: &str) -> Result<Demonstrations> {
+    let path = root.join(rel);
     let bytes = std::fs::read(&path).map_err(io_err(&path))?;
-    if sha256_hex(&bytes) != t.demos_sha256 {
+    if sha256_hex(&bytes) != sha256 {
         return Err(BenchError::Invalid {
             file: path.display().to_string(),
             message: format!(
-                "{label}: the file changed since the grid was expanded (its SHA-256 is not the cell's {}); \
-                 run again to expand the grid on its new content",
-                t.demos_sha256
+                "{label}: the file changed since the grid was expanded (its SHA-256 is not the cell's \
+                 {sha256}); run again to expand the grid on its new content"
             ),
         });
     }
@@ -522,18 +526,42 @@ pub fn run_cell(
             let r = evaluate_teacher(&mut teacher, &mut test_env, cfg, &label)?;
             sink.record(&r).map_err(agent_err)?;
         }
-        Method::Plain(l) | Method::Tag(l) | Method::Tae(l) => {
+        _ => {
+            let entry = method.trained().ok_or_else(|| BenchError::NotAvailable {
+                algorithm: method.name(),
+                reason: "not in the learner registry".into(),
+            })?;
             let learner_cfg = cfg.learner.as_ref().ok_or_else(|| BenchError::Invalid {
                 file: label.clone(),
                 message: "a learner cell needs a learner config".into(),
             })?;
-            let mut agent = crate::learner::build_agent(
-                l,
+            let own_demos = match (&cfg.demos, entry.uses_demos) {
+                (Some(d), true) => Some(load_demo_file(root, &d.path, &d.sha256, &label)?),
+                (None, false) => None,
+                _ => {
+                    return Err(BenchError::Invalid {
+                        file: label.clone(),
+                        message: format!(
+                            "{} {} demonstrations of its own",
+                            entry.name,
+                            if entry.uses_demos {
+                                "needs"
+                            } else {
+                                "takes no"
+                            }
+                        ),
+                    });
+                }
+            };
+            let mut agent = entry.build(
                 learner_cfg,
-                obs_dim,
-                space.low(),
-                space.high(),
-                &label,
+                &crate::learner::BuildInputs {
+                    obs_dim,
+                    low: space.low(),
+                    high: space.high(),
+                    demos: own_demos.as_ref(),
+                    label: &label,
+                },
             )?;
             let mut gp_guide;
             let mut eu_guide;
@@ -556,13 +584,13 @@ pub fn run_cell(
                     eu_guide = guided(teacher, t, space.low(), space.high(), cfg.seed, &label)?;
                     Some(&mut eu_guide)
                 }
-                (Method::Plain(_), _) => None,
-                _ => {
+                (Method::Tag(_) | Method::Tae(_), None) => {
                     return Err(BenchError::Invalid {
                         file: label.clone(),
                         message: "a TAG or TAE cell needs a teacher config".into(),
                     });
                 }
+                _ => None,
             };
             tag_agents::train(
                 &mut *agent,
@@ -573,12 +601,6 @@ pub fn run_cell(
                 &mut sink,
             )
             .map_err(agent_err)?;
-        }
-        Method::SacFd | Method::GailSac | Method::VailSac => {
-            return Err(BenchError::NotAvailable {
-                algorithm: method.name(),
-                reason: "not implemented yet".into(),
-            });
         }
     }
     if let Some(e) = sink.error.take() {

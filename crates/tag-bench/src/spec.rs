@@ -120,13 +120,16 @@ impl Method {
         }
     }
 
-    /// The learner trained, if any.
-    pub fn learner(self) -> Option<Learner> {
-        match self {
-            Method::Plain(l) | Method::Tag(l) | Method::Tae(l) => Some(l),
-            Method::TeacherOnly => None,
-            Method::SacFd | Method::GailSac | Method::VailSac => Some(Learner::Sac),
-        }
+    /// The learner trained, if any: its registry entry.
+    pub fn trained(self) -> Option<&'static crate::learner::LearnerEntry> {
+        let id = match self {
+            Method::Plain(l) | Method::Tag(l) | Method::Tae(l) => l.id(),
+            Method::TeacherOnly => return None,
+            Method::SacFd => "sacfd",
+            Method::GailSac => "gail-sac",
+            Method::VailSac => "vail-sac",
+        };
+        crate::learner::entry(id)
     }
 
     /// The teacher it uses, if any.
@@ -141,14 +144,13 @@ impl Method {
     /// `Ok` when this build can run it; otherwise why not.
     pub fn availability(self) -> std::result::Result<(), String> {
         match self {
-            Method::SacFd | Method::GailSac | Method::VailSac => Err(
-                "the learning-from-demonstration baselines of Table II are not implemented yet"
-                    .into(),
-            ),
-            Method::Plain(l) | Method::Tag(l) | Method::Tae(l) => {
-                crate::learner::learner_available(l)
-            }
             Method::TeacherOnly => Ok(()),
+            _ => self.trained().map(|_| ()).ok_or_else(|| {
+                format!(
+                    "{} is not in the learner registry of this build",
+                    self.name()
+                )
+            }),
         }
     }
 }
@@ -259,7 +261,8 @@ pub struct ExperimentSpec {
     pub tag: TagSpec,
     /// Network sizes.
     pub network: NetworkSpec,
-    /// Extra fields per learner (`[learners.sac]` → `tag_agents::SacConfig` fields).
+    /// Extra fields per learner (`[learners.sac]` → `tag_agents::SacConfig` fields; a SAC-based baseline takes
+    /// `[learners.sac]`, then its own table).
     #[serde(default)]
     pub learners: BTreeMap<String, toml::Table>,
     /// Presets by name.
@@ -421,8 +424,11 @@ fn check_network(n: &NetworkSpec) -> std::result::Result<(), String> {
 
 fn check_learner_keys(l: &BTreeMap<String, toml::Table>) -> std::result::Result<(), String> {
     for k in l.keys() {
-        if Learner::parse(k).is_none() {
-            return Err(format!("`{k}` is not a learner (vpg, ppo, ddpg, sac)"));
+        if crate::learner::entry(k).is_none() {
+            return Err(format!(
+                "`{k}` is not a learner ({})",
+                crate::learner::ids()
+            ));
         }
     }
     Ok(())

@@ -42,6 +42,7 @@ fn config() -> CellConfig {
             t_eu: None,
             gp: Some(GpTeacherConfig::default()),
         }),
+        demos: None,
     }
 }
 

@@ -62,16 +62,25 @@ fn smoke_end_to_end_writes_tables_figures_and_parseable_records() {
         .collect();
     for a in [
         "vpg", "tag-vpg", "ppo", "tag-ppo", "sac", "tag-sac", "ddpg", "tag-ddpg", "tae-sac", "gp",
+        "sacfd", "gail-sac", "vail-sac",
     ] {
         assert!(ran.contains(&a), "{a} did not run: {ran:?}");
     }
-    // The LfD baselines are reported as not available, never as numbers.
-    assert!(
-        rep.outcomes
-            .iter()
-            .any(|o| o.cell.config.algorithm == "sacfd"
-                && matches!(o.status, CellStatus::Unavailable(_)))
-    );
+    // The learning-from-demonstration baselines learn from the same demonstrations as TAG, by content.
+    let sacfd = rep
+        .outcomes
+        .iter()
+        .find(|o| o.cell.config.algorithm == "sacfd")
+        .unwrap();
+    let tag = rep
+        .outcomes
+        .iter()
+        .find(|o| o.cell.config.algorithm == "tag-sac")
+        .unwrap();
+    let d = sacfd.cell.config.demos.as_ref().unwrap();
+    let t = tag.cell.config.teacher.as_ref().unwrap();
+    assert_eq!((&d.path, &d.sha256), (&t.demos, &t.demos_sha256));
+    assert!(tag.cell.config.demos.is_none() && sacfd.cell.config.teacher.is_none());
     for t in 1..=4 {
         let md = std::fs::read_to_string(out.join(format!("table-{t}.md"))).unwrap();
         assert!(md.contains("|---|"), "table {t}");
@@ -280,7 +289,7 @@ fn a_learner_field_the_config_lacks_is_an_error_naming_it_before_any_cell_runs()
         .unwrap_err()
         .to_string();
     assert!(e.contains("bach_size") && e.contains("batch_size"), "{e}");
-    // A method that is not available is an error that says so, not a number.
+    // A cell whose config does not fit its method is an error that says so, not a number.
     let spec = tag_bench::ExperimentSpec::load_table(&root, 1).unwrap();
     let cells = tag_bench::expand(&spec, "smoke", &Default::default(), &root).unwrap();
     let sac = cells.iter().find(|c| c.config.algorithm == "sac").unwrap();
@@ -295,5 +304,5 @@ fn a_learner_field_the_config_lacks_is_an_error_naming_it_before_any_cell_runs()
     )
     .unwrap_err()
     .to_string();
-    assert!(e.contains("not available"), "{e}");
+    assert!(e.contains("needs demonstrations"), "{e}");
 }

@@ -327,8 +327,9 @@ fn absurd_seed_counts_fail_at_once() {
 
 #[test]
 fn every_committed_run_is_reusable_under_todays_grid() {
-    // docs/results/ holds runs with provenance; each must still be found, cell by cell, by the grid that made
-    // it (a change to the id scheme must migrate them: `cargo xtask migrate-results`).
+    // docs/results/ holds runs with provenance; each of their cells must still be a cell of the grid that made
+    // it, and pass the reuse check (a change to the id scheme must migrate them: `cargo xtask
+    // migrate-results`). Cells the grid has gained since (new methods) may be missing.
     let root = workspace();
     for (dir, preset, seeds, env) in [
         ("ci", "ci", None, None),
@@ -349,16 +350,21 @@ fn every_committed_run_is_reusable_under_todays_grid() {
             ..opts(&root, &out, &[1, 2, 3, 4])
         })
         .unwrap();
+        let grid: std::collections::BTreeMap<&str, &tag_bench::grid::Cell> = plan
+            .tables
+            .iter()
+            .flat_map(|t| &t.cells)
+            .map(|c| (c.id.as_str(), c))
+            .collect();
         let mut n = 0;
-        for t in &plan.tables {
-            for c in &t.cells {
-                if c.config.method().unwrap().availability().is_err() {
-                    continue;
-                }
-                match tag_bench::runner::cached(&out, c) {
-                    tag_bench::Cached::Finished(_) => n += 1,
-                    other => panic!("{dir}: {} ({}) is not reusable: {other:?}", c.label(), c.id),
-                }
+        for e in std::fs::read_dir(out.join("cells")).unwrap() {
+            let id = e.unwrap().file_name().to_string_lossy().into_owned();
+            let c = grid
+                .get(id.as_str())
+                .unwrap_or_else(|| panic!("{dir}: cell {id} is not in today's grid"));
+            match tag_bench::runner::cached(&out, c) {
+                tag_bench::Cached::Finished(_) => n += 1,
+                other => panic!("{dir}: {} ({id}) is not reusable: {other:?}", c.label()),
             }
         }
         assert!(n > 0, "{dir}: no cells");
