@@ -44,6 +44,11 @@ pub trait Agent {
     fn select_action(&mut self, obs: &[f64]) -> Result<Vec<f64>>;
     /// The deterministic action for `obs` (evaluation), in env units.
     fn act_deterministic(&self, obs: &[f64]) -> Result<Vec<f64>>;
+    /// The standard deviations, in env action units, of the policy when it is a state-independent diagonal
+    /// Gaussian (VPG, PPO), for Lemma 1's check in the training loop; `None` for any other policy.
+    fn gaussian_std(&self) -> Result<Option<Vec<f64>>> {
+        Ok(None)
+    }
     /// Records one transition.
     fn observe(&mut self, t: &Transition) -> Result<()>;
     /// Called after every env step; the learner decides whether to learn now. Returns the losses of the

@@ -447,6 +447,16 @@ impl PgCore {
         Ok((self.v(obs)? - ret)?.sqr()?.mean_all()?)
     }
 
+    /// σ of the Gaussian in env action units: the policy acts in [−1, 1]^m and the box map scales it.
+    pub(crate) fn gaussian_std(&self) -> Result<Vec<f64>> {
+        Ok(self
+            .log_std_values()?
+            .iter()
+            .zip(&self.scale)
+            .map(|(l, s)| l.exp() * s)
+            .collect())
+    }
+
     /// The current log σ (a diagnostic).
     pub(crate) fn log_std_values(&self) -> Result<Vec<f64>> {
         Ok(self
@@ -482,6 +492,10 @@ macro_rules! policy_gradient_agent {
 
             fn observe(&mut self, t: &crate::agent::Transition) -> crate::error::Result<()> {
                 self.core.observe(t)
+            }
+
+            fn gaussian_std(&self) -> crate::error::Result<Option<Vec<f64>>> {
+                self.core.gaussian_std().map(Some)
             }
 
             fn save_state(&mut self) -> crate::error::Result<crate::checkpoint::AgentState> {

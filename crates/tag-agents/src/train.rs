@@ -5,7 +5,7 @@ use std::time::Instant;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tag_envs::Env;
-use tag_policy::{Decision, GuidedPolicy, GuidedStats, RewardShaping, Teacher};
+use tag_policy::{Advice, GuidedPolicy, GuidedStats, RewardShaping, Teacher};
 
 use crate::agent::{Agent, LearnerKind, Transition};
 use crate::checkpoint::{self, CheckpointConfig, LoopState};
@@ -13,29 +13,25 @@ use crate::error::{AgentError, Result};
 
 /// The guided policy π_θ^h of eq. 16 as the loop sees it: object-safe, so the loop need not name the teacher.
 pub trait Guide {
-    /// The action at `s` given κ(π_θ); `agent` is called only when the teacher is not followed.
-    fn decide(
-        &mut self,
-        s: &[f64],
-        kappa: f64,
-        agent: &mut dyn FnMut(&[f64]) -> Result<Vec<f64>>,
-    ) -> Result<Decision>;
+    /// The teacher's action at `s` given κ(π_θ), or `None` when the agent is to act (eq. 16; the loop then
+    /// asks the agent itself, so an agent's error keeps its type).
+    fn advise(&mut self, s: &[f64], kappa: f64) -> Result<Option<Vec<f64>>>;
     /// The guided-decision counts since the last call.
     fn take_stats(&mut self) -> GuidedStats;
     /// The state of the RNG that draws ξ (eq. 16), for checkpoints.
     fn rng_state(&self) -> ChaCha8Rng;
     /// Restores the ξ RNG from a checkpoint.
     fn set_rng_state(&mut self, rng: ChaCha8Rng);
+    /// δ of eq. 15 per action component, in env units (for Lemma 1's check).
+    fn delta(&self) -> &[f64];
 }
 
 impl<T: Teacher> Guide for GuidedPolicy<T> {
-    fn decide(
-        &mut self,
-        s: &[f64],
-        kappa: f64,
-        agent: &mut dyn FnMut(&[f64]) -> Result<Vec<f64>>,
-    ) -> Result<Decision> {
-        Ok(GuidedPolicy::decide(self, s, kappa, |x| agent(x))?)
+    fn advise(&mut self, s: &[f64], kappa: f64) -> Result<Option<Vec<f64>>> {
+        Ok(match GuidedPolicy::advise(self, s, kappa)? {
+            Advice::Teacher { action, .. } => Some(action),
+            Advice::AskAgent { .. } => None,
+        })
     }
     fn take_stats(&mut self) -> GuidedStats {
         GuidedPolicy::take_stats(self)
@@ -46,6 +42,36 @@ impl<T: Teacher> Guide for GuidedPolicy<T> {
     fn set_rng_state(&mut self, rng: ChaCha8Rng) {
         self.set_rng(rng);
     }
+    fn delta(&self) -> &[f64] {
+        GuidedPolicy::delta(self)
+    }
+}
+
+/// Lemma 1's premise for a Gaussian policy (δ ≤ ½√(2π)|Σ|^{1/(2m)}), checked once per epoch under a guide;
+/// Proposition 1 (the guided policy favours the teacher's trajectories) rests on it. Returns whether it
+/// failed, after a `tracing` warning the first time it does in a run (`warned`).
+fn check_lemma1<A: Agent + ?Sized>(
+    agent: &A,
+    guide: &dyn Guide,
+    epoch: usize,
+    warned: &mut bool,
+) -> Result<bool> {
+    let Some(std) = agent.gaussian_std()? else {
+        return Ok(false);
+    };
+    let holds = tag_policy::lemma1_holds_diag(guide.delta(), &std);
+    if !holds && !*warned {
+        *warned = true;
+        tracing::warn!(
+            epoch,
+            delta = ?guide.delta(),
+            policy_std = ?std,
+            bound = tag_policy::lemma1_delta_bound(std.iter().map(|s| 2.0 * s.ln()).sum(), std.len()),
+            "Lemma 1's premise fails: δ exceeds ½√(2π)|Σ|^(1/2m), so Proposition 1 (π_θ^h ≥ π_θ on guided \
+             trajectories) is not guaranteed; a smaller δ restores it"
+        );
+    }
+    Ok(!holds)
 }
 
 /// Loop settings.
@@ -310,6 +336,7 @@ where
     if let Some(g) = guide.as_deref_mut() {
         g.take_stats();
     }
+    let mut lemma1_warned = false;
     for epoch in start_epoch..cfg.epochs {
         let in_epoch = |e: AgentError| AgentError::InEpoch {
             epoch,
@@ -318,14 +345,16 @@ where
         let start = Instant::now();
         let mut train_returns = Vec::new();
         let mut loss_sums: Vec<(&'static str, f64, usize)> = Vec::new();
+        if let Some(g) = guide.as_deref() {
+            check_lemma1(&*agent, g, epoch, &mut lemma1_warned).map_err(in_epoch)?;
+        }
         for _ in 0..cfg.steps_per_epoch {
-            let (action, guided) = match guide.as_deref_mut() {
-                Some(g) => {
-                    let mut ask = |s: &[f64]| agent.select_action(s);
-                    let d = g.decide(&obs, kappa, &mut ask).map_err(in_epoch)?;
-                    let guided = d.guided();
-                    (d.action, guided)
-                }
+            let advice = match guide.as_deref_mut() {
+                Some(g) => g.advise(&obs, kappa).map_err(in_epoch)?,
+                None => None,
+            };
+            let (action, guided) = match advice {
+                Some(a) => (a, true),
                 None => (agent.select_action(&obs).map_err(in_epoch)?, false),
             };
             let step = env.step(&action).map_err(|e| in_epoch(e.into()))?;
@@ -417,4 +446,54 @@ where
         }
     }
     Ok(start_epoch)
+}
+
+#[cfg(test)]
+mod lemma1_tests {
+    use super::*;
+    use crate::{Vpg, VpgConfig};
+
+    /// A guide that never advises, with a given δ.
+    struct Fixed(Vec<f64>);
+
+    impl Guide for Fixed {
+        fn advise(&mut self, _: &[f64], _: f64) -> Result<Option<Vec<f64>>> {
+            Ok(None)
+        }
+        fn take_stats(&mut self) -> GuidedStats {
+            GuidedStats::default()
+        }
+        fn rng_state(&self) -> ChaCha8Rng {
+            rand::SeedableRng::seed_from_u64(0)
+        }
+        fn set_rng_state(&mut self, _: ChaCha8Rng) {}
+        fn delta(&self) -> &[f64] {
+            &self.0
+        }
+    }
+
+    #[test]
+    fn lemma1_fails_for_a_narrow_gaussian_and_warns_once() {
+        let vpg = |log_std_init: f64| {
+            let cfg = VpgConfig {
+                hidden: vec![8],
+                log_std_init,
+                ..VpgConfig::default()
+            };
+            Vpg::new(4, &[-2.0; 2], &[2.0; 2], cfg).unwrap()
+        };
+        // σ = 2 · e^{−3} ≈ 0.0996 in env units (box half-width 2): the bound is ½√(2π) σ ≈ 0.125.
+        let narrow = vpg(-3.0);
+        let std = narrow.gaussian_std().unwrap().unwrap();
+        assert!((std[0] - 2.0 * (-3.0f64).exp()).abs() < 1e-6, "{std:?}");
+        let mut warned = false;
+        assert!(!check_lemma1(&narrow, &Fixed(vec![0.1; 2]), 0, &mut warned).unwrap());
+        assert!(!warned);
+        assert!(check_lemma1(&narrow, &Fixed(vec![0.2; 2]), 0, &mut warned).unwrap());
+        assert!(warned);
+        // A wide Gaussian satisfies it; a learner that is not Gaussian is not checked.
+        assert!(!check_lemma1(&vpg(0.0), &Fixed(vec![0.2; 2]), 1, &mut warned).unwrap());
+        let sac = crate::Sac::new(4, &[-1.0; 2], &[1.0; 2], crate::SacConfig::default()).unwrap();
+        assert!(!check_lemma1(&sac, &Fixed(vec![10.0; 2]), 1, &mut warned).unwrap());
+    }
 }

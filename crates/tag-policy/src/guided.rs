@@ -288,17 +288,14 @@ impl<T: Teacher> GuidedPolicy<T> {
         self.rng = rng;
     }
 
-    /// Decides the action at state `s`, given κ(π_θ) (the average test return of the last evaluation).
+    /// Eq. 16 at state `s`, given κ(π_θ) (the average test return of the last evaluation): the teacher's
+    /// action when all three gates pass, `None` when the agent is to act (the caller asks it).
     ///
     /// Draws ξ ~ U(0, 1) every call (so the random stream does not depend on the teacher). The cheap gates
-    /// ξ < β and κ < T_r are checked before the teacher is asked for σ²(s). When all three gates of eq. 16
-    /// pass, the action is drawn from U(f(s) − δ, f(s) + δ) (eq. 15) and clipped to the action space;
-    /// otherwise `agent(s)` is called and its action used as is.
-    pub fn decide<F, E>(&mut self, s: &[f64], kappa: f64, agent: F) -> Result<Decision>
-    where
-        F: FnOnce(&[f64]) -> std::result::Result<Vec<f64>, E>,
-        E: std::fmt::Display,
-    {
+    /// ξ < β and κ < T_r are checked before the teacher is asked for σ²(s). When all three gates pass, the
+    /// action is drawn from U(f(s) − δ, f(s) + δ) (eq. 15) and clipped to the action space. A `None` counts
+    /// as an agent step in [`GuidedPolicy::take_stats`].
+    pub fn advise(&mut self, s: &[f64], kappa: f64) -> Result<Advice> {
         check_finite("state", s)?;
         let xi: f64 = self.rng.random();
         self.stats.steps += 1;
@@ -324,20 +321,48 @@ impl<T: Teacher> GuidedPolicy<T> {
                         .collect(),
                 };
                 self.stats.guided += 1;
-                return Ok(Decision {
-                    action,
-                    source: Source::Teacher,
-                    sigma2,
-                });
+                return Ok(Advice::Teacher { action, sigma2: v });
             }
         }
-        let action = agent(s).map_err(|e| PolicyError::Agent(e.to_string()))?;
-        Ok(Decision {
-            action,
-            source: Source::Agent,
-            sigma2,
+        Ok(Advice::AskAgent { sigma2 })
+    }
+
+    /// [`GuidedPolicy::advise`], with `agent(s)` called for the action when the teacher is not followed.
+    pub fn decide<F, E>(&mut self, s: &[f64], kappa: f64, agent: F) -> Result<Decision>
+    where
+        F: FnOnce(&[f64]) -> std::result::Result<Vec<f64>, E>,
+        E: std::fmt::Display,
+    {
+        Ok(match self.advise(s, kappa)? {
+            Advice::Teacher { action, sigma2 } => Decision {
+                action,
+                source: Source::Teacher,
+                sigma2: Some(sigma2),
+            },
+            Advice::AskAgent { sigma2 } => Decision {
+                action: agent(s).map_err(|e| PolicyError::Agent(e.to_string()))?,
+                source: Source::Agent,
+                sigma2,
+            },
         })
     }
+}
+
+/// What eq. 16 says at a state: follow the teacher, or ask the agent.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Advice {
+    /// The teacher's action (eq. 15), with the teacher's σ²(s).
+    Teacher {
+        /// In the env's action units, inside the box.
+        action: Vec<f64>,
+        /// σ²(s).
+        sigma2: f64,
+    },
+    /// The agent acts; σ²(s) when the teacher was asked (the ξ and κ gates passed).
+    AskAgent {
+        /// σ²(s), when asked.
+        sigma2: Option<f64>,
+    },
 }
 
 /// Reward shaping of eq. 24 for value-based learners: r⁺ = r + c · 1{guided}.
@@ -360,7 +385,8 @@ pub fn lemma1_delta_bound(log_det_sigma: f64, m: usize) -> f64 {
 }
 
 /// Whether every δ_i satisfies Lemma 1 (δ ≤ ½√(2π)|Σ|^{1/(2m)}) for a diagonal Gaussian policy with standard
-/// deviations `std` (|Σ| = Π std_i²). When it fails, Proposition 1's premise is broken: the loop should warn.
+/// deviations `std` (|Σ| = Π std_i²). When it fails, Proposition 1's premise is broken; `tag-agents`' training
+/// loop checks it every epoch for Gaussian policies and warns (once per run).
 pub fn lemma1_holds_diag(delta: &[f64], std: &[f64]) -> bool {
     let log_det: f64 = std.iter().map(|s| 2.0 * s.ln()).sum();
     let bound = lemma1_delta_bound(log_det, std.len());

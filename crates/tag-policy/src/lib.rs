@@ -47,7 +47,7 @@ mod teacher;
 
 pub use error::{PolicyError, Result};
 pub use guided::{
-    Decision, GuidedParams, GuidedPolicy, GuidedStats, RewardShaping, RewardThreshold, Rule,
-    Source, lemma1_delta_bound, lemma1_holds_diag, t_r_from_demos,
+    Advice, Decision, GuidedParams, GuidedPolicy, GuidedStats, RewardShaping, RewardThreshold,
+    Rule, Source, lemma1_delta_bound, lemma1_holds_diag, t_r_from_demos,
 };
 pub use teacher::{Advised, EuclideanTeacher, GpTeacher, GpTeacherConfig, KernelConfig, Teacher};
