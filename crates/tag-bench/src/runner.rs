@@ -410,8 +410,9 @@ fn guided<T: Teacher>(
     })
 }
 
-/// Evaluates the GP teacher alone: its mean action f(s), clipped to the action box, as a deterministic
-/// policy, for `cfg.eval_episodes` episodes (episode i reset with `eval_seed + i`). One record, epoch 0.
+/// Evaluates the GP teacher alone ([`tag_policy::teacher_episode`]: f(s) clipped to the box, as a
+/// deterministic policy) for `cfg.eval_episodes` episodes (episode i reset with `eval_seed + i`). One record,
+/// epoch 0.
 fn evaluate_teacher<E: Env>(
     teacher: &mut GpTeacher,
     env: &mut E,
@@ -419,44 +420,20 @@ fn evaluate_teacher<E: Env>(
     label: &str,
 ) -> Result<EpochRecord> {
     let start = Instant::now();
-    let env_err = |e| BenchError::Env {
-        cell: label.to_string(),
-        source: e,
-    };
-    let (low, high) = (
-        env.action_space().low().to_vec(),
-        env.action_space().high().to_vec(),
-    );
-    let mut returns = Vec::with_capacity(cfg.train.eval_episodes);
-    let mut action = vec![0.0; low.len()];
-    for i in 0..cfg.train.eval_episodes {
-        let mut obs = env
-            .reset(Some(cfg.train.eval_seed.wrapping_add(i as u64)))
-            .map_err(env_err)?;
-        let mut ret = 0.0;
-        for _ in 0..cfg.train.max_eval_episode_steps {
-            let advised =
-                teacher
-                    .advise_into(&obs, &mut action)
-                    .map_err(|e| BenchError::Policy {
-                        cell: label.to_string(),
-                        source: e,
-                    })?;
-            if advised.is_none() {
-                action.iter_mut().for_each(|a| *a = 0.0);
-            }
-            for (k, a) in action.iter_mut().enumerate() {
-                *a = a.clamp(low[k], high[k]);
-            }
-            let step = env.step(&action).map_err(env_err)?;
-            ret += step.dense_reward();
-            if step.done() {
-                break;
-            }
-            obs = step.obs;
-        }
-        returns.push(ret);
-    }
+    let t = &cfg.train;
+    let returns = (0..t.eval_episodes)
+        .map(|i| {
+            let seed = t.eval_seed.wrapping_add(i as u64);
+            tag_policy::teacher_episode(teacher, env, Some(seed), t.max_eval_episode_steps, |o| {
+                o.to_vec()
+            })
+            .map(|ep| ep.ret)
+            .map_err(|e| BenchError::Policy {
+                cell: label.to_string(),
+                source: e,
+            })
+        })
+        .collect::<Result<Vec<f64>>>()?;
     let (eval_mean, eval_std) = tag_agents::mean_std(&returns);
     Ok(EpochRecord {
         epoch: 0,

@@ -10,7 +10,7 @@ use tag_gp::Kernel;
 
 use crate::error::{PolicyError, Result};
 use crate::guided::{GuidedParams, GuidedPolicy};
-use crate::teacher::{GpTeacher, GpTeacherConfig, Teacher};
+use crate::teacher::{GpTeacher, GpTeacherConfig};
 
 /// One row of the Appendix A table.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -174,10 +174,6 @@ pub fn t_gp_guideline<E: Env + ?Sized>(
         .ok_or_else(|| PolicyError::Demonstrations("episode 0 has no recorded seed".into()))?;
     let target = ep.episode_return();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let (low, high) = (
-        env.action_space().low().to_vec(),
-        env.action_space().high().to_vec(),
-    );
     let mut rows = Vec::new();
     for &eta in noise_levels {
         if !(eta.is_finite() && eta >= 0.0) {
@@ -193,39 +189,28 @@ pub fn t_gp_guideline<E: Env + ?Sized>(
                 value: eta,
                 hint: "noise levels must be finite and >= 0",
             })?;
-        let mut obs = env.reset(Some(start_seed))?;
-        let (mut ret, mut sum_s2, mut max_s2, mut n) = (0.0, 0.0, 0.0f64, 0usize);
-        let terminated;
-        loop {
-            let noisy: Vec<f64> = obs
-                .iter()
-                .map(|v| {
-                    if eta > 0.0 {
-                        v + normal.sample(&mut rng)
-                    } else {
-                        *v
-                    }
-                })
-                .collect();
-            let (a, s2) = teacher.advise(&noisy)?.ok_or_else(|| {
-                PolicyError::Demonstrations("the GP teacher gave no advice".into())
+        let max_steps = env.max_episode_steps().unwrap_or(1_000_000);
+        let run =
+            crate::rollout::teacher_episode(teacher, env, Some(start_seed), max_steps, |obs| {
+                obs.iter()
+                    .map(|v| {
+                        if eta > 0.0 {
+                            v + normal.sample(&mut rng)
+                        } else {
+                            *v
+                        }
+                    })
+                    .collect()
             })?;
-            sum_s2 += s2;
-            max_s2 = max_s2.max(s2);
-            n += 1;
-            let a: Vec<f64> = a
-                .iter()
-                .enumerate()
-                .map(|(i, v)| v.clamp(low[i], high[i]))
-                .collect();
-            let step = env.step(&a)?;
-            ret += step.dense_reward();
-            if step.done() {
-                terminated = step.terminated;
-                break;
-            }
-            obs = step.obs;
+        if run.unadvised > 0 {
+            return Err(PolicyError::Demonstrations(
+                "the GP teacher gave no advice".into(),
+            ));
         }
+        let (ret, terminated) = (run.ret, run.terminated);
+        let n = run.sigma2.len().max(1);
+        let sum_s2: f64 = run.sigma2.iter().sum();
+        let max_s2 = run.sigma2.iter().copied().fold(0.0f64, f64::max);
         let success = terminated == ep.terminated && ret >= return_fraction * target;
         rows.push(TgpRow {
             noise: eta,

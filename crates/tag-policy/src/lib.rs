@@ -43,6 +43,7 @@
 mod error;
 mod guided;
 pub mod guidelines;
+mod rollout;
 mod teacher;
 
 pub use error::{PolicyError, Result};
@@ -50,4 +51,5 @@ pub use guided::{
     Advice, Decision, GuidedParams, GuidedPolicy, GuidedStats, RewardShaping, RewardThreshold,
     Rule, Source, lemma1_delta_bound, lemma1_holds_diag, t_r_from_demos,
 };
+pub use rollout::{TeacherEpisode, teacher_episode};
 pub use teacher::{Advised, EuclideanTeacher, GpTeacher, GpTeacherConfig, KernelConfig, Teacher};

@@ -22,19 +22,17 @@ pub fn run_alone(
 ) -> Result<Alone, Box<dyn std::error::Error>> {
     let (mut total, mut confident, mut steps, mut reached) = (0.0, 0usize, 0usize, 0usize);
     for ep in 0..episodes {
-        let mut obs = env.reset(Some(1_000_000_000 + ep))?;
-        loop {
-            let (a, s2) = teacher.advise(&obs)?.ok_or("the teacher gave no advice")?;
-            confident += usize::from(s2 < t_gp);
-            steps += 1;
-            let st = env.step(&a)?;
-            total += st.reward;
-            if st.done() {
-                reached += usize::from(st.terminated);
-                break;
-            }
-            obs = st.obs;
+        let run =
+            tag_policy::teacher_episode(teacher, env, Some(1_000_000_000 + ep), 1_000_000, |o| {
+                o.to_vec()
+            })?;
+        if run.unadvised > 0 {
+            return Err("the teacher gave no advice".into());
         }
+        total += run.ret;
+        reached += usize::from(run.terminated);
+        confident += run.sigma2.iter().filter(|&&s2| s2 < t_gp).count();
+        steps += run.steps();
     }
     Ok(Alone {
         mean_return: total / episodes as f64,
