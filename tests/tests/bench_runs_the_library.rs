@@ -6,7 +6,8 @@
 use std::path::{Path, PathBuf};
 
 use tag_agents::{EpochRecord, SacFd, SacFdConfig, train};
-use tag_bench::runner::{load_records, run_cell};
+use tag_bench::cell::load_records;
+use tag_bench::runner::run_cell;
 use tag_envs::{Demonstrations, Env};
 
 fn root() -> PathBuf {

@@ -18,9 +18,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use serde_json::Value;
+use tag_bench::cell::{CellSummary, RecordsSummary, cell_dir, write_summary};
 use tag_bench::grid::{Cell, sha256_hex};
 use tag_bench::report::{Plan, ReproduceOptions};
-use tag_bench::runner::{CellSummary, RecordsSummary, cell_dir, write_summary};
 use tag_bench::{Cached, ResultsLock};
 
 /// The options of the subcommand.
@@ -68,7 +68,7 @@ pub fn run(a: Args) -> Result<()> {
             .unwrap_or_default()
             .to_string();
         if cells.iter().any(|c| {
-            c.id == old_id && matches!(tag_bench::runner::cached(&a.out, c), Cached::Finished(_))
+            c.id == old_id && matches!(tag_bench::cell::cached(&a.out, c), Cached::Finished(_))
         }) {
             current += 1;
             continue;
@@ -248,7 +248,7 @@ fn migrate_cell(
     std::fs::write(new_dir.join("records.csv"), &csv)?;
     std::fs::write(new_dir.join("records.jsonl"), &jsonl)?;
     write_summary(&new_dir, &summary)?;
-    if !matches!(tag_bench::runner::cached(out, cell), Cached::Finished(_)) {
+    if !matches!(tag_bench::cell::cached(out, cell), Cached::Finished(_)) {
         std::fs::remove_dir_all(&new_dir)?;
         bail!("the migrated cell does not pass the reuse check");
     }

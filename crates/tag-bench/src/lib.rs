@@ -7,13 +7,15 @@
 //! * [`grid`]: a spec × preset expands into cells (algorithm × env × seed), each with a stable id (SHA-256
 //!   of its fully resolved config, input files by content);
 //! * [`learner`]: a learner's config resolved from a spec (hashed into the cell id) and the agent built from it;
-//! * [`runner`]: a local worker pool, one thread per cell; a finished cell is reused only while its files
-//!   check out ([`runner::cached`]); [`lock`]: one writer per results directory;
+//! * [`runner`]: one cell's run; [`cell`]: a cell's files (records, summary) and the check that lets a finished
+//!   cell be reused only while its files check out ([`cell::cached`]); [`pool`]: the local worker pool, one
+//!   thread per cell, with progress bars; [`lock`]: one writer per results directory;
 //! * [`report`]: Markdown tables "ours (paper)", claims, the combined README; [`plot`]: Figs. 5 and 6;
 //! * [`check`]: the CI regression of the `ci` preset against `data/expected/ci.toml`.
 //!
 //! `cargo xtask reproduce-table` is the command line; `docs/reproduction.md` the budgets and findings.
 
+pub mod cell;
 pub mod check;
 mod error;
 pub mod grid;
@@ -21,13 +23,15 @@ pub mod learner;
 pub mod lock;
 pub mod paper;
 pub mod plot;
+pub mod pool;
 pub mod report;
 pub mod runner;
 pub mod spec;
 
+pub use cell::{Cached, CellSummary};
 pub use error::{BenchError, Result};
 pub use grid::{Cell, CellConfig, GridOverrides, expand};
 pub use lock::ResultsLock;
 pub use paper::{Claim, ClaimOutcome, PaperTable};
-pub use runner::{Cached, CellOutcome, CellStatus, CellSummary, RunOptions, run_grid};
+pub use pool::{CellOutcome, CellStatus, RunOptions, run_grid};
 pub use spec::{ExperimentSpec, Learner, Method};

@@ -7,8 +7,9 @@ use std::sync::Once;
 
 use plotters::prelude::*;
 
+use crate::cell::load_records;
 use crate::error::{BenchError, Result};
-use crate::runner::{CellOutcome, CellStatus, load_records};
+use crate::pool::{CellOutcome, CellStatus};
 use crate::spec::{Learner, Method};
 
 /// DejaVu Sans (Bitstream Vera / DejaVu licence, `assets/DejaVuSans-LICENSE.txt`).

@@ -11,7 +11,7 @@ use crate::error::{BenchError, Result, write_atomic};
 use crate::grid::{GridOverrides, expand};
 use crate::lock::ResultsLock;
 use crate::paper::{Claim, ClaimOutcome, PaperTable, check_claim};
-use crate::runner::{CellOutcome, CellStatus, RunOptions, run_grid};
+use crate::pool::{CellOutcome, CellStatus, RunOptions, run_grid};
 use crate::spec::{ExperimentSpec, Method};
 
 /// The tables this build knows.
@@ -40,7 +40,7 @@ pub struct Aggregate {
 
 /// Averages the finished cells' finals per (algorithm id, size).
 pub fn aggregate(outcomes: &[CellOutcome]) -> BTreeMap<(String, u32), Aggregate> {
-    let mut by: BTreeMap<(String, u32), Vec<&crate::runner::CellSummary>> = BTreeMap::new();
+    let mut by: BTreeMap<(String, u32), Vec<&crate::cell::CellSummary>> = BTreeMap::new();
     for o in outcomes {
         if let Some(s) = o.status.summary() {
             by.entry((o.cell.config.algorithm.clone(), o.cell.config.size))

@@ -5,8 +5,8 @@
 
 use std::path::{Path, PathBuf};
 
+use tag_bench::cell::cell_dir;
 use tag_bench::report::{ReproduceOptions, reproduce};
-use tag_bench::runner::cell_dir;
 use tag_bench::{BenchError, CellStatus, ResultsLock};
 
 fn workspace() -> PathBuf {
@@ -362,7 +362,7 @@ fn every_committed_run_is_reusable_under_todays_grid() {
             let c = grid
                 .get(id.as_str())
                 .unwrap_or_else(|| panic!("{dir}: cell {id} is not in today's grid"));
-            match tag_bench::runner::cached(&out, c) {
+            match tag_bench::cell::cached(&out, c) {
                 tag_bench::Cached::Finished(_) => n += 1,
                 other => panic!("{dir}: {} ({id}) is not reusable: {other:?}", c.label()),
             }

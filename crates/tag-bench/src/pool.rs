@@ -1,0 +1,241 @@
+//! The local worker pool: runs a grid's cells in parallel, one thread each in its own one-thread rayon pool,
+//! reusing finished cells, with progress bars.
+
+use std::collections::HashSet;
+use std::path::PathBuf;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use tag_agents::EpochRecord;
+
+use crate::cell::{Cached, CellSummary, cached};
+use crate::error::{BenchError, Result};
+use crate::grid::Cell;
+use crate::runner::run_cell;
+
+/// How a cell of a run ended.
+#[derive(Clone, Debug, PartialEq)]
+pub enum CellStatus {
+    /// Run now.
+    Ran(CellSummary),
+    /// Found finished on disk (same id), not run again.
+    Cached(CellSummary),
+    /// This build cannot run it.
+    Unavailable(String),
+    /// It failed; the message says why.
+    Failed(String),
+}
+
+impl CellStatus {
+    /// The summary, when the cell has one.
+    pub fn summary(&self) -> Option<&CellSummary> {
+        match self {
+            CellStatus::Ran(s) | CellStatus::Cached(s) => Some(s),
+            _ => None,
+        }
+    }
+}
+
+/// A cell and how it ended.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CellOutcome {
+    /// The cell.
+    pub cell: Cell,
+    /// How it ended.
+    pub status: CellStatus,
+    /// Why files found on disk for it were not reused ([`Cached::Stale`]), when they were not.
+    pub rerun_because: Option<String>,
+}
+
+/// Runner settings.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    /// The workspace root (demonstration paths are relative to it).
+    pub root: PathBuf,
+    /// The output directory (`results/<preset>/`); cells go to `cells/<id>/`.
+    pub out: PathBuf,
+    /// Worker threads (cells in parallel).
+    pub jobs: usize,
+    /// Draw progress bars on stderr.
+    pub progress: bool,
+    /// The commit recorded in each summary.
+    pub git_commit: String,
+}
+
+/// Runs `cells` (duplicates by id once) on `opts.jobs` worker threads, reusing finished ones ([`cached`]).
+/// `lock` must be the lock of `opts.out`: one writer per results directory. Returns one outcome per distinct
+/// cell, in the order given. Cells that fail or are unavailable do not stop the others.
+pub fn run_grid(
+    cells: &[Cell],
+    opts: &RunOptions,
+    lock: &crate::lock::ResultsLock,
+) -> Result<Vec<CellOutcome>> {
+    if lock.dir() != opts.out {
+        return Err(BenchError::Runner(format!(
+            "the lock held is on {}, the results go to {}; lock the results directory",
+            lock.dir().display(),
+            opts.out.display()
+        )));
+    }
+    let mut seen = HashSet::new();
+    let cells: Vec<&Cell> = cells.iter().filter(|c| seen.insert(c.id.clone())).collect();
+    let mut outcomes: Vec<Option<CellStatus>> = vec![None; cells.len()];
+    let mut rerun_because: Vec<Option<String>> = vec![None; cells.len()];
+    let mut pending = Vec::new();
+    for (i, c) in cells.iter().enumerate() {
+        let method = c.config.method()?;
+        if let Err(reason) = method.availability() {
+            tracing::info!(cell = %c.id, "{}: not available: {reason}", c.label());
+            outcomes[i] = Some(CellStatus::Unavailable(reason));
+            continue;
+        }
+        match cached(&opts.out, c) {
+            Cached::Finished(s) => {
+                tracing::info!(cell = %c.id, "{}: finished earlier, skipped", c.label());
+                outcomes[i] = Some(CellStatus::Cached(*s));
+            }
+            Cached::Absent => pending.push(i),
+            Cached::Stale(why) => {
+                tracing::warn!(cell = %c.id, "{}: found on disk but rerun: {why}", c.label());
+                rerun_because[i] = Some(why);
+                pending.push(i);
+            }
+        }
+    }
+    // Longest first: better packing of the pool.
+    let cost = |i: &usize| {
+        let c = &cells[*i].config;
+        c.total_steps() * c.size as usize
+    };
+    pending.sort_by_key(|i| std::cmp::Reverse(cost(i)));
+
+    let mp = MultiProgress::with_draw_target(if opts.progress {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    });
+    let total_steps: u64 = pending
+        .iter()
+        .map(|i| cells[*i].config.total_steps().max(1) as u64)
+        .sum();
+    let overall = mp.add(ProgressBar::new(total_steps.max(1)));
+    overall.set_style(
+        ProgressStyle::with_template(
+            "all    [{elapsed_precise}] {wide_bar} {percent:>3}% env steps, ETA {eta_precise} {msg}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    overall.set_message(format!("0/{} cells", pending.len()));
+    overall.enable_steady_tick(Duration::from_millis(500));
+    let cell_style = ProgressStyle::with_template(
+        "{prefix:<28} [{elapsed_precise}] {bar:30} {pos}/{len} epochs, ETA {eta_precise} {msg}",
+    )
+    .unwrap_or_else(|_| ProgressStyle::default_bar());
+
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let results: Mutex<Vec<(usize, CellStatus)>> = Mutex::new(Vec::new());
+    let jobs = opts.jobs.max(1).min(pending.len().max(1));
+    tracing::info!(
+        "running {} cells on {jobs} workers ({} skipped or unavailable)",
+        pending.len(),
+        cells.len() - pending.len()
+    );
+    std::thread::scope(|scope| -> Result<()> {
+        let mut handles = Vec::new();
+        for w in 0..jobs {
+            let (next, done, results, pending, cells, mp, overall, cell_style) = (
+                &next,
+                &done,
+                &results,
+                &pending,
+                &cells,
+                &mp,
+                &overall,
+                &cell_style,
+            );
+            let h = std::thread::Builder::new()
+                .name(format!("tag-bench-worker-{w}"))
+                .spawn_scoped(scope, move || -> Result<()> {
+                    let pool = rayon::ThreadPoolBuilder::new()
+                        .num_threads(1)
+                        .build()
+                        .map_err(|e| BenchError::Runner(e.to_string()))?;
+                    loop {
+                        let k = next.fetch_add(1, Ordering::SeqCst);
+                        let Some(&i) = pending.get(k) else {
+                            return Ok(());
+                        };
+                        let cell = cells[i];
+                        let bar = mp.add(ProgressBar::new(cell.config.expected_records() as u64));
+                        bar.set_style(cell_style.clone());
+                        bar.set_prefix(cell.label());
+                        let steps = cell.config.train.steps_per_epoch as u64;
+                        let on_epoch = |r: &EpochRecord| {
+                            bar.inc(1);
+                            bar.set_message(format!("last eval {:.1}", r.eval_mean));
+                            overall.inc(steps.max(1));
+                        };
+                        tracing::info!(cell = %cell.id, "{}: started", cell.label());
+                        let t0 = Instant::now();
+                        let res = pool.install(|| {
+                            run_cell(cell, &opts.root, &opts.out, &opts.git_commit, &on_epoch)
+                        });
+                        let status = match res {
+                            Ok(s) => {
+                                tracing::info!(
+                                    cell = %cell.id,
+                                    "{}: final return {:.2} in {:.1} s",
+                                    cell.label(),
+                                    s.outcome.final_return,
+                                    s.wall_time_s
+                                );
+                                CellStatus::Ran(s)
+                            }
+                            Err(BenchError::NotAvailable { reason, .. }) => {
+                                CellStatus::Unavailable(reason)
+                            }
+                            Err(e) => {
+                                tracing::error!(cell = %cell.id, "{}: failed after {:.1} s: {e}", cell.label(), t0.elapsed().as_secs_f64());
+                                CellStatus::Failed(e.to_string())
+                            }
+                        };
+                        bar.finish_and_clear();
+                        mp.remove(&bar);
+                        let n = done.fetch_add(1, Ordering::SeqCst) + 1;
+                        overall.set_message(format!("{n}/{} cells", pending.len()));
+                        results
+                            .lock()
+                            .map_err(|_| BenchError::Runner("results lock poisoned".into()))?
+                            .push((i, status));
+                    }
+                })
+                .map_err(|e| BenchError::Runner(format!("could not start a worker: {e}")))?;
+            handles.push(h);
+        }
+        for h in handles {
+            h.join()
+                .map_err(|_| BenchError::Runner("a worker panicked".into()))??;
+        }
+        Ok(())
+    })?;
+    overall.finish_and_clear();
+    for (i, s) in results
+        .into_inner()
+        .map_err(|_| BenchError::Runner("results lock poisoned".into()))?
+    {
+        outcomes[i] = Some(s);
+    }
+    Ok(cells
+        .iter()
+        .zip(outcomes)
+        .zip(rerun_because)
+        .map(|((c, s), rerun_because)| CellOutcome {
+            cell: (*c).clone(),
+            status: s.unwrap_or_else(|| CellStatus::Failed("not run".into())),
+            rerun_because,
+        })
+        .collect())
+}
