@@ -277,62 +277,13 @@ where
     };
     let span = tracing::info_span!("train", learner = agent.name(), env = env.id());
     let _entered = span.enter();
-    let resumed = match ckpt {
-        Some(c) => checkpoint::read(&c.dir)?,
-        None => None,
-    };
-    let (start_epoch, mut kappa, mut obs, mut episode_return, mut env_steps) = match resumed {
-        Some((m, state)) => {
-            if m.learner != agent.name() {
-                return Err(AgentError::Checkpoint(format!(
-                    "{} holds a {} checkpoint, not {}; use another directory",
-                    ckpt.map_or(String::new(), |c| c.dir.display().to_string()),
-                    m.learner,
-                    agent.name()
-                )));
-            }
-            let same = TrainConfig {
-                epochs: cfg.epochs,
-                ..m.train_config.clone()
-            };
-            if same != *cfg {
-                return Err(AgentError::Checkpoint(format!(
-                    "the checkpoint was written with train config {:?}, this run has {:?}; only `epochs` may \
-                     differ on resume",
-                    m.train_config, cfg
-                )));
-            }
-            agent.load_state(&state)?;
-            env.restore(&m.loop_state.env)?;
-            match (guide.as_deref_mut(), m.loop_state.guide_rng.clone()) {
-                (Some(g), Some(rng)) => g.set_rng_state(rng),
-                (None, None) => {}
-                (g, _) => {
-                    return Err(AgentError::Checkpoint(format!(
-                        "the checkpoint was written {} a guide but this run has {}; resume the same way",
-                        if g.is_some() { "without" } else { "with" },
-                        if g.is_some() { "one" } else { "none" },
-                    )));
-                }
-            }
-            tracing::info!(epochs_done = m.epochs_done, "resumed from checkpoint");
-            let l = m.loop_state;
-            (
-                m.epochs_done,
-                f64::from_bits(l.kappa_bits),
-                l.obs,
-                l.episode_return,
-                l.env_steps,
-            )
-        }
-        None => (
-            0,
-            f64::NEG_INFINITY,
-            env.reset(Some(cfg.train_seed))?,
-            0.0,
-            0usize,
-        ),
-    };
+    let LoopStart {
+        epoch: start_epoch,
+        mut kappa,
+        mut obs,
+        mut episode_return,
+        mut env_steps,
+    } = start(agent, env, guide.as_deref_mut(), cfg, ckpt)?;
     if let Some(g) = guide.as_deref_mut() {
         g.take_stats();
     }
@@ -344,7 +295,7 @@ where
         };
         let start = Instant::now();
         let mut train_returns = Vec::new();
-        let mut loss_sums: Vec<(&'static str, f64, usize)> = Vec::new();
+        let mut losses = LossMeans::default();
         if let Some(g) = guide.as_deref() {
             check_lemma1(&*agent, g, epoch, &mut lemma1_warned).map_err(in_epoch)?;
         }
@@ -376,16 +327,8 @@ where
                     guided,
                 })
                 .map_err(in_epoch)?;
-            if let Some(losses) = agent.update().map_err(in_epoch)? {
-                for (name, v) in losses {
-                    match loss_sums.iter_mut().find(|(n, _, _)| *n == name) {
-                        Some(e) => {
-                            e.1 += v;
-                            e.2 += 1;
-                        }
-                        None => loss_sums.push((name, v, 1)),
-                    }
-                }
+            if let Some(l) = agent.update().map_err(in_epoch)? {
+                losses.add(l);
             }
             if done {
                 train_returns.push(episode_return);
@@ -414,10 +357,7 @@ where
             eval_std,
             train_returns,
             guided_ratio,
-            losses: loss_sums
-                .into_iter()
-                .map(|(n, s, c)| (n.to_string(), s / c as f64))
-                .collect(),
+            losses: losses.means(),
             wall_time_s: start.elapsed().as_secs_f64(),
         };
         tracing::info!(
@@ -432,20 +372,155 @@ where
         if let Some(c) = ckpt
             && ((epoch + 1) % c.every_epochs == 0 || epoch + 1 == cfg.epochs)
         {
-            let state = agent.save_state().map_err(in_epoch)?;
-            let loop_state = LoopState {
-                env_steps,
+            let position = LoopStart {
+                epoch: epoch + 1,
+                kappa,
                 obs: obs.clone(),
                 episode_return,
-                kappa_bits: kappa.to_bits(),
-                env: env.snapshot().map_err(|e| in_epoch(e.into()))?,
-                guide_rng: guide.as_deref().map(|g| g.rng_state()),
+                env_steps,
             };
-            checkpoint::write(&c.dir, agent.name(), epoch + 1, &state, cfg, loop_state)
-                .map_err(in_epoch)?;
+            save(agent, env, guide.as_deref(), cfg, c, position).map_err(in_epoch)?;
         }
     }
     Ok(start_epoch)
+}
+
+/// Where the loop starts: epoch 0 from `reset(train_seed)`, or the epoch after the checkpoint in `ckpt`.
+struct LoopStart {
+    epoch: usize,
+    kappa: f64,
+    obs: Vec<f64>,
+    episode_return: f64,
+    env_steps: usize,
+}
+
+/// A fresh start, or a resume from the checkpoint in `ckpt`: the learner, the env, the guide's ξ stream and the
+/// loop's position restored, after checking that the checkpoint is of this learner and train config.
+fn start<'g, A, E>(
+    agent: &mut A,
+    env: &mut E,
+    guide: Option<&mut (dyn Guide + 'g)>,
+    cfg: &TrainConfig,
+    ckpt: Option<&CheckpointConfig>,
+) -> Result<LoopStart>
+where
+    A: Agent + ?Sized,
+    E: Env + ?Sized,
+{
+    let resumed = match ckpt {
+        Some(c) => checkpoint::read(&c.dir)?,
+        None => None,
+    };
+    Ok(match resumed {
+        Some((m, state)) => {
+            if m.learner != agent.name() {
+                return Err(AgentError::Checkpoint(format!(
+                    "{} holds a {} checkpoint, not {}; use another directory",
+                    ckpt.map_or(String::new(), |c| c.dir.display().to_string()),
+                    m.learner,
+                    agent.name()
+                )));
+            }
+            let same = TrainConfig {
+                epochs: cfg.epochs,
+                ..m.train_config.clone()
+            };
+            if same != *cfg {
+                return Err(AgentError::Checkpoint(format!(
+                    "the checkpoint was written with train config {:?}, this run has {:?}; only `epochs` may \
+                     differ on resume",
+                    m.train_config, cfg
+                )));
+            }
+            agent.load_state(&state)?;
+            env.restore(&m.loop_state.env)?;
+            match (guide, m.loop_state.guide_rng.clone()) {
+                (Some(g), Some(rng)) => g.set_rng_state(rng),
+                (None, None) => {}
+                (g, _) => {
+                    return Err(AgentError::Checkpoint(format!(
+                        "the checkpoint was written {} a guide but this run has {}; resume the same way",
+                        if g.is_some() { "without" } else { "with" },
+                        if g.is_some() { "one" } else { "none" },
+                    )));
+                }
+            }
+            tracing::info!(epochs_done = m.epochs_done, "resumed from checkpoint");
+            let l = m.loop_state;
+            LoopStart {
+                epoch: m.epochs_done,
+                kappa: f64::from_bits(l.kappa_bits),
+                obs: l.obs,
+                episode_return: l.episode_return,
+                env_steps: l.env_steps,
+            }
+        }
+        None => LoopStart {
+            epoch: 0,
+            kappa: f64::NEG_INFINITY,
+            obs: env.reset(Some(cfg.train_seed))?,
+            episode_return: 0.0,
+            env_steps: 0,
+        },
+    })
+}
+
+/// Writes a checkpoint of the learner, the training env, the guide's ξ stream and the loop's position
+/// (`position.epoch` = epochs done).
+fn save<A, E>(
+    agent: &mut A,
+    env: &E,
+    guide: Option<&dyn Guide>,
+    cfg: &TrainConfig,
+    c: &CheckpointConfig,
+    position: LoopStart,
+) -> Result<()>
+where
+    A: Agent + ?Sized,
+    E: Env + ?Sized,
+{
+    let state = agent.save_state()?;
+    let loop_state = LoopState {
+        env_steps: position.env_steps,
+        obs: position.obs,
+        episode_return: position.episode_return,
+        kappa_bits: position.kappa.to_bits(),
+        env: env.snapshot()?,
+        guide_rng: guide.map(|g| g.rng_state()),
+    };
+    checkpoint::write(
+        &c.dir,
+        agent.name(),
+        position.epoch,
+        &state,
+        cfg,
+        loop_state,
+    )
+}
+
+/// Each loss's mean over an epoch's updates, in the order the losses first appear.
+#[derive(Default)]
+struct LossMeans(Vec<(&'static str, f64, usize)>);
+
+impl LossMeans {
+    fn add(&mut self, losses: crate::agent::Losses) {
+        for (name, v) in losses {
+            match self.0.iter_mut().find(|(n, _, _)| *n == name) {
+                Some(e) => {
+                    e.1 += v;
+                    e.2 += 1;
+                }
+                None => self.0.push((name, v, 1)),
+            }
+        }
+    }
+
+    fn means(self) -> Vec<(String, f64)> {
+        self.0
+            .into_iter()
+            .map(|(n, s, c)| (n.to_string(), s / c as f64))
+            .collect()
+    }
 }
 
 #[cfg(test)]
