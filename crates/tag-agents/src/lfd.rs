@@ -80,14 +80,11 @@ impl DemoBuffer {
                 hint: "give at least one demonstration step with a known next state",
             });
         }
+        let action_box = tag_envs::ActionBox::new(low, high)?;
         let mut buffer = ReplayBuffer::new(obs_dim, low.len(), rows.len())?;
         let mut fingerprint = 0xcbf2_9ce4_8422_2325u64;
         for (t, ep, next, terminated) in rows {
-            let a: Vec<f64> = ep.actions[t]
-                .iter()
-                .zip(low.iter().zip(high))
-                .map(|(&x, (&l, &h))| ((2.0 * x - (h + l)) / (h - l)).clamp(-1.0, 1.0))
-                .collect();
+            let a = action_box.to_unit(&ep.actions[t]);
             for x in ep.states[t]
                 .iter()
                 .chain(&a)

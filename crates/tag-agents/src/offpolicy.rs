@@ -12,6 +12,7 @@ use crate::agent::{Agent, LearnerKind, Losses, Transition};
 use crate::buffer::{Batch, ReplayBuffer};
 use crate::checkpoint::{AgentState, Parts};
 use crate::error::{AgentError, Result, check_finite, check_len};
+use tag_envs::ActionBox;
 
 /// When and how much an off-policy learner learns.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -114,7 +115,7 @@ impl<C: OffPolicyCore> OffPolicy<C> {
 
     /// Env units → [−1, 1]^m.
     pub(crate) fn to_unit(&self, a: &[f64]) -> Vec<f64> {
-        self.mem.to_unit(a)
+        self.mem.action_box().to_unit(a)
     }
 
     /// One observation as a checked 1 × obs_dim tensor.
@@ -139,12 +140,12 @@ impl<C: OffPolicyCore> Agent for OffPolicy<C> {
         } else {
             self.core.explore(&x, &mut self.rng)?
         };
-        Ok(self.mem.to_env(a))
+        Ok(self.mem.action_box().to_env(&a))
     }
 
     fn act_deterministic(&self, obs: &[f64]) -> Result<Vec<f64>> {
         let x = self.obs_tensor(obs)?;
-        Ok(self.mem.to_env(self.core.deterministic(&x)?))
+        Ok(self.mem.action_box().to_env(&self.core.deterministic(&x)?))
     }
 
     fn observe(&mut self, t: &Transition) -> Result<()> {
@@ -204,9 +205,7 @@ impl<C: OffPolicyCore> Agent for OffPolicy<C> {
 /// Replay memory of an off-policy learner, storing actions in [−1, 1]^m.
 pub(crate) struct OffPolicyMemory {
     obs_dim: usize,
-    /// Env action = bias + scale · a for a ∈ [−1, 1]^m.
-    scale: Vec<f64>,
-    bias: Vec<f64>,
+    action_box: ActionBox,
     buffer: ReplayBuffer,
     observed: usize,
 }
@@ -216,8 +215,7 @@ impl OffPolicyMemory {
     pub(crate) fn new(obs_dim: usize, low: &[f64], high: &[f64], capacity: usize) -> Result<Self> {
         Ok(Self {
             obs_dim,
-            scale: low.iter().zip(high).map(|(l, h)| 0.5 * (h - l)).collect(),
-            bias: low.iter().zip(high).map(|(l, h)| 0.5 * (h + l)).collect(),
+            action_box: ActionBox::new(low, high)?,
             buffer: ReplayBuffer::new(obs_dim, low.len(), capacity)?,
             observed: 0,
         })
@@ -230,23 +228,12 @@ impl OffPolicyMemory {
 
     /// The action dimension m.
     pub(crate) fn act_dim(&self) -> usize {
-        self.scale.len()
+        self.action_box.dim()
     }
 
-    /// [−1, 1]^m → env units.
-    pub(crate) fn to_env(&self, a: impl IntoIterator<Item = f64>) -> Vec<f64> {
-        a.into_iter()
-            .zip(self.scale.iter().zip(&self.bias))
-            .map(|(x, (s, b))| b + s * x)
-            .collect()
-    }
-
-    /// Env units → [−1, 1]^m (teacher actions lie inside the box already; clamped for safety).
-    pub(crate) fn to_unit(&self, a: &[f64]) -> Vec<f64> {
-        a.iter()
-            .zip(self.scale.iter().zip(&self.bias))
-            .map(|(&x, (s, b))| ((x - b) / s).clamp(-1.0, 1.0))
-            .collect()
+    /// The env's action box.
+    pub(crate) fn action_box(&self) -> &ActionBox {
+        &self.action_box
     }
 
     /// One observation as a 1 × obs_dim `f32` tensor, after checking its length and values.
@@ -259,9 +246,10 @@ impl OffPolicyMemory {
 
     /// Stores a transition (action mapped to [−1, 1]^m; only termination is kept, truncation bootstraps).
     pub(crate) fn observe(&mut self, t: &Transition) -> Result<()> {
-        check_len("transition action", &t.action, self.scale.len())?;
+        check_len("transition action", &t.action, self.act_dim())?;
         check_finite("transition action", &t.action)?;
-        let a = self.to_unit(&t.action);
+        // Teacher actions lie inside the box already; to_unit clamps for safety.
+        let a = self.action_box.to_unit(&t.action);
         self.buffer
             .push(&t.obs, &a, t.reward, &t.next_obs, t.terminated)?;
         self.observed += 1;

@@ -140,9 +140,8 @@ pub(crate) struct PgCore {
     pub dev: Device,
     obs_dim: usize,
     act_dim: usize,
-    /// Env action = bias + scale · a for a ∈ [−1, 1]^m.
-    scale: Vec<f64>,
-    bias: Vec<f64>,
+    /// The env's action box (the policy acts in [−1, 1]^m).
+    action_box: tag_envs::ActionBox,
     /// The mean μ(s).
     pub mean: Mlp,
     /// State-independent log σ, shape `[m]`.
@@ -189,8 +188,7 @@ impl PgCore {
             dev,
             obs_dim,
             act_dim,
-            scale: low.iter().zip(high).map(|(l, h)| 0.5 * (h - l)).collect(),
-            bias: low.iter().zip(high).map(|(l, h)| 0.5 * (h + l)).collect(),
+            action_box: tag_envs::ActionBox::new(low, high)?,
             mean,
             log_std,
             value,
@@ -285,17 +283,11 @@ impl PgCore {
     }
 
     fn to_env(&self, a: &[f64]) -> Vec<f64> {
-        a.iter()
-            .zip(self.scale.iter().zip(&self.bias))
-            .map(|(&x, (s, b))| b + s * x.clamp(-1.0, 1.0))
-            .collect()
+        self.action_box.to_env(a)
     }
 
     fn to_unit(&self, a: &[f64]) -> Vec<f64> {
-        a.iter()
-            .zip(self.scale.iter().zip(&self.bias))
-            .map(|(&x, (s, b))| ((x - b) / s).clamp(-1.0, 1.0))
-            .collect()
+        self.action_box.to_unit(a)
     }
 
     fn mean_of(&self, obs: &[f64]) -> Result<Vec<f64>> {
@@ -452,7 +444,7 @@ impl PgCore {
         Ok(self
             .log_std_values()?
             .iter()
-            .zip(&self.scale)
+            .zip(self.action_box.scale())
             .map(|(l, s)| l.exp() * s)
             .collect())
     }

@@ -23,6 +23,6 @@ pub use demos::{DemoEpisode, Demonstrations, Expert, Provenance};
 pub use env::{Env, Info, StepResult};
 pub use error::{EnvError, Result};
 pub use pendulum::{Pendulum, pendulum};
-pub use space::BoxSpace;
+pub use space::{ActionBox, BoxSpace};
 pub use sparse_reach::{SparseReach, SparseReachExpert, SparseReachFamily, sparse_reach};
 pub use wrappers::{DelayedReward, EpisodeStatistics, EpisodeStats, TimeLimit};

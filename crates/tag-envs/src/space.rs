@@ -4,6 +4,93 @@ use rand::Rng;
 
 use crate::error::{EnvError, Result, check_vector};
 
+/// A bounded action box and its affine map to [−1, 1]^m, the units the learners act in: env action =
+/// bias + scale · a with bias = (high + low) / 2 and scale = (high − low) / 2. The learners, the guided policy
+/// (which clips the teacher's actions into it) and the teacher rollouts share this one type.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ActionBox {
+    low: Vec<f64>,
+    high: Vec<f64>,
+    scale: Vec<f64>,
+    bias: Vec<f64>,
+}
+
+impl ActionBox {
+    /// The box [`low`, `high`]; errors unless both have the same length ≥ 1, are finite and low < high in every
+    /// component.
+    pub fn new(low: &[f64], high: &[f64]) -> Result<Self> {
+        if low.is_empty() || low.len() != high.len() {
+            return Err(EnvError::Config(format!(
+                "an action box needs as many lows as highs, at least one: {} and {}",
+                low.len(),
+                high.len()
+            )));
+        }
+        if let Some(i) = (0..low.len())
+            .find(|&i| !(low[i].is_finite() && high[i].is_finite() && low[i] < high[i]))
+        {
+            return Err(EnvError::Config(format!(
+                "action box dimension {i} is [{}, {}]; give finite bounds with low < high",
+                low[i], high[i]
+            )));
+        }
+        Ok(Self {
+            low: low.to_vec(),
+            high: high.to_vec(),
+            scale: low.iter().zip(high).map(|(l, h)| 0.5 * (h - l)).collect(),
+            bias: low.iter().zip(high).map(|(l, h)| 0.5 * (h + l)).collect(),
+        })
+    }
+
+    /// An env's action space as a box (its bounds must be finite).
+    pub fn of(space: &BoxSpace) -> Result<Self> {
+        Self::new(space.low(), space.high())
+    }
+
+    /// Number of components m.
+    pub fn dim(&self) -> usize {
+        self.low.len()
+    }
+
+    /// Lower bounds.
+    pub fn low(&self) -> &[f64] {
+        &self.low
+    }
+
+    /// Upper bounds.
+    pub fn high(&self) -> &[f64] {
+        &self.high
+    }
+
+    /// (high − low) / 2 per component: the env-unit length of one unit of [−1, 1].
+    pub fn scale(&self) -> &[f64] {
+        &self.scale
+    }
+
+    /// [−1, 1]^m → env units, each component clamped to [−1, 1] first.
+    pub fn to_env(&self, a: &[f64]) -> Vec<f64> {
+        a.iter()
+            .zip(self.scale.iter().zip(&self.bias))
+            .map(|(&x, (s, b))| b + s * x.clamp(-1.0, 1.0))
+            .collect()
+    }
+
+    /// Env units → [−1, 1]^m, clamped.
+    pub fn to_unit(&self, a: &[f64]) -> Vec<f64> {
+        a.iter()
+            .zip(self.scale.iter().zip(&self.bias))
+            .map(|(&x, (s, b))| ((x - b) / s).clamp(-1.0, 1.0))
+            .collect()
+    }
+
+    /// Clips `a` (env units) into the box, in place.
+    pub fn clip(&self, a: &mut [f64]) {
+        for (x, (l, h)) in a.iter_mut().zip(self.low.iter().zip(&self.high)) {
+            *x = x.clamp(*l, *h);
+        }
+    }
+}
+
 /// A box-shaped space: a vector of `shape.iter().product()` reals, each within `[low[i], high[i]]`
 /// (bounds may be infinite). Gymnasium's `spaces.Box` with `dtype=float64`.
 #[derive(Debug, Clone, PartialEq)]

@@ -133,3 +133,31 @@ fn envs_are_send_and_boxable() {
         assert_eq!(e.step(&a).unwrap().obs.len(), obs.len());
     }
 }
+
+#[test]
+fn the_action_box_maps_to_and_from_the_unit_box_and_rejects_bad_bounds() {
+    use tag_envs::ActionBox;
+    let b = ActionBox::new(&[-2.0, 0.0], &[2.0, 1.0]).unwrap();
+    assert_eq!(b.scale(), &[2.0, 0.5]);
+    assert_eq!(b.to_env(&[0.5, -1.0]), vec![1.0, 0.0]);
+    assert_eq!(
+        b.to_env(&[3.0, 2.0]),
+        vec![2.0, 1.0],
+        "unit actions are clamped first"
+    );
+    assert_eq!(b.to_unit(&[1.0, 0.75]), vec![0.5, 0.5]);
+    assert_eq!(b.to_unit(&[9.0, -9.0]), vec![1.0, -1.0]);
+    let mut a = [5.0, -0.5];
+    b.clip(&mut a);
+    assert_eq!(a, [2.0, 0.0]);
+    for (low, high) in [
+        (vec![0.0], vec![0.0]),
+        (vec![f64::NEG_INFINITY], vec![1.0]),
+        (vec![f64::NAN], vec![1.0]),
+        (vec![0.0, 0.0], vec![1.0]),
+        (vec![], vec![]),
+    ] {
+        let e = ActionBox::new(&low, &high).unwrap_err().to_string();
+        assert!(e.contains("action box"), "{low:?} {high:?}: {e}");
+    }
+}

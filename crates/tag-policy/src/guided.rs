@@ -5,6 +5,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use tag_envs::ActionBox;
+
 use crate::error::{PolicyError, Result, check_finite};
 use crate::teacher::Teacher;
 
@@ -189,8 +191,7 @@ pub struct GuidedPolicy<T: Teacher> {
     t_gp: f64,
     t_r: f64,
     delta: Vec<f64>,
-    low: Vec<f64>,
-    high: Vec<f64>,
+    action_box: ActionBox,
     rng: ChaCha8Rng,
     advice: Vec<f64>,
     stats: GuidedStats,
@@ -216,13 +217,16 @@ impl<T: Teacher> GuidedPolicy<T> {
                 });
             }
         }
-        if let Some(i) = (0..m).find(|&i| low[i].is_nan() || high[i].is_nan() || low[i] > high[i]) {
-            return Err(PolicyError::InvalidParameter {
+        let action_box = ActionBox::new(&low, &high).map_err(|_| {
+            let i = (0..m)
+                .find(|&i| !(low[i].is_finite() && high[i].is_finite() && low[i] < high[i]))
+                .unwrap_or(0);
+            PolicyError::InvalidParameter {
                 name: "action space",
                 value: low[i],
-                hint: "need low <= high in every component",
-            });
-        }
+                hint: "need finite bounds with low < high in every component",
+            }
+        })?;
         Ok(Self {
             teacher,
             rule: Rule::Eq16,
@@ -230,8 +234,7 @@ impl<T: Teacher> GuidedPolicy<T> {
             t_gp: params.t_gp,
             t_r: params.t_r,
             delta,
-            low,
-            high,
+            action_box,
             rng: ChaCha8Rng::seed_from_u64(seed),
             advice: vec![0.0; m],
             stats: GuidedStats::default(),
@@ -307,19 +310,16 @@ impl<T: Teacher> GuidedPolicy<T> {
         if consult && let Some(v) = self.teacher.advise_into(s, &mut self.advice)? {
             sigma2 = Some(v);
             if self.rule == Rule::Eq25Literal || v < self.t_gp {
-                let action = match self.rule {
+                let mut action: Vec<f64> = match self.rule {
                     Rule::Eq16 => (0..self.advice.len())
                         .map(|i| {
                             let (f, d) = (self.advice[i], self.delta[i]);
-                            self.rng
-                                .random_range(f - d..f + d)
-                                .clamp(self.low[i], self.high[i])
+                            self.rng.random_range(f - d..f + d)
                         })
                         .collect(),
-                    Rule::Eq25Literal => (0..self.advice.len())
-                        .map(|i| self.advice[i].clamp(self.low[i], self.high[i]))
-                        .collect(),
+                    Rule::Eq25Literal => self.advice.clone(),
                 };
+                self.action_box.clip(&mut action);
                 self.stats.guided += 1;
                 return Ok(Advice::Teacher { action, sigma2: v });
             }

@@ -1,7 +1,7 @@
 //! The teacher alone as a policy: its mean action f(s) (eq. 14), clipped to the action box, for one episode.
 //! Table III's "GP" column, the teacher examples and the T_gp guideline (Appendix C) all run it.
 
-use tag_envs::Env;
+use tag_envs::{ActionBox, Env};
 
 use crate::error::Result;
 use crate::teacher::Teacher;
@@ -40,11 +40,8 @@ where
     T: Teacher + ?Sized,
     E: Env + ?Sized,
 {
-    let (low, high) = (
-        env.action_space().low().to_vec(),
-        env.action_space().high().to_vec(),
-    );
-    let mut action = vec![0.0; low.len()];
+    let action_box = ActionBox::of(env.action_space())?;
+    let mut action = vec![0.0; action_box.dim()];
     let mut obs = env.reset(seed)?;
     let mut out = TeacherEpisode {
         ret: 0.0,
@@ -60,9 +57,7 @@ where
                 out.unadvised += 1;
             }
         }
-        for (k, a) in action.iter_mut().enumerate() {
-            *a = a.clamp(low[k], high[k]);
-        }
+        action_box.clip(&mut action);
         let step = env.step(&action)?;
         out.ret += step.dense_reward();
         if step.done() {
