@@ -1,7 +1,7 @@
 //! Deep deterministic policy gradient (Lillicrap et al. 2016), the second value-based learner TAG wraps
 //! (Section IV-E, Algorithm 2).
 
-use candle_core::{Device, Tensor, Var};
+use candle_core::{Device, Tensor};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -11,7 +11,7 @@ use crate::agent::Losses;
 use crate::buffer::Batch;
 use crate::checkpoint::Parts;
 use crate::error::{AgentError, Result, check_network, check_spaces};
-use crate::nn::{Adam, Mlp, clip_grad_norm};
+use crate::nn::{Adam, Mlp};
 use crate::offpolicy::{OffPolicy, OffPolicyCore, Schedule, batch_tensors, finite_loss};
 
 /// DDPG hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; the rest are ours (`docs/agents.md`).
@@ -72,8 +72,6 @@ pub struct DdpgCore {
     critic: Mlp,
     actor_target: Mlp,
     critic_target: Mlp,
-    actor_vars: Vec<Var>,
-    critic_vars: Vec<Var>,
     opt_actor: Adam,
     opt_critic: Adam,
 }
@@ -114,26 +112,17 @@ impl Ddpg {
         let act_dim = check_spaces("DDPG", obs_dim, low, high)?;
         let (seed, capacity) = (cfg.seed, cfg.buffer_capacity);
         OffPolicy::build(obs_dim, low, high, seed, capacity, |rng, dev| {
-            let sizes = |i: usize, o: usize| {
-                let mut s = vec![i];
-                s.extend(&cfg.hidden);
-                s.push(o);
-                s
-            };
-            let actor = Mlp::new(&sizes(obs_dim, act_dim), rng, dev)?;
-            let critic = Mlp::new(&sizes(obs_dim + act_dim, 1), rng, dev)?;
-            let (actor_vars, critic_vars) = (actor.vars(), critic.vars());
+            let actor = Mlp::layered(obs_dim, &cfg.hidden, act_dim, rng, dev)?;
+            let critic = Mlp::layered(obs_dim + act_dim, &cfg.hidden, 1, rng, dev)?;
             Ok(DdpgCore {
-                opt_actor: Adam::new(actor_vars.clone(), cfg.lr)?,
-                opt_critic: Adam::new(critic_vars.clone(), cfg.lr)?,
+                opt_actor: Adam::new(actor.vars(), cfg.lr)?,
+                opt_critic: Adam::new(critic.vars(), cfg.lr)?,
                 actor_target: actor.deep_clone()?,
                 critic_target: critic.deep_clone()?,
                 cfg,
                 dev: dev.clone(),
                 actor,
                 critic,
-                actor_vars,
-                critic_vars,
             })
         })
     }
@@ -157,15 +146,6 @@ impl DdpgCore {
     /// whose critic-parameter gradients would be discarded).
     fn q_frozen(net: &Mlp, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
         net.forward_frozen(&Tensor::cat(&[obs, act], 1)?)
-    }
-
-    fn step(opt: &mut Adam, loss: &Tensor, vars: &[Var], clip: Option<f64>) -> Result<()> {
-        let mut grads = loss.backward()?;
-        if let Some(c) = clip {
-            clip_grad_norm(&mut grads, vars, c)?;
-        }
-        opt.step(&grads)?;
-        Ok(())
     }
 }
 
@@ -225,23 +205,15 @@ impl OffPolicyCore for DdpgCore {
             .sqr()?
             .mean_all()?;
         let critic = finite_loss("DDPG", "critic", &critic_loss)?;
-        Self::step(
-            &mut self.opt_critic,
-            &critic_loss,
-            &self.critic_vars,
-            self.cfg.max_grad_norm,
-        )?;
+        self.opt_critic
+            .minimize(&critic_loss, self.cfg.max_grad_norm)?;
 
         let actor_loss = (Self::q_frozen(&self.critic, &obs, &Self::mu(&self.actor, &obs)?)?
             .mean_all()?
             * -1.0)?;
         let actor = finite_loss("DDPG", "actor", &actor_loss)?;
-        Self::step(
-            &mut self.opt_actor,
-            &actor_loss,
-            &self.actor_vars,
-            self.cfg.max_grad_norm,
-        )?;
+        self.opt_actor
+            .minimize(&actor_loss, self.cfg.max_grad_norm)?;
 
         self.actor_target.polyak_from(&self.actor, self.cfg.tau)?;
         self.critic_target.polyak_from(&self.critic, self.cfg.tau)?;

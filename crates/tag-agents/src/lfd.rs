@@ -482,10 +482,7 @@ impl Discriminator {
             Bottleneck::None => 1,
             Bottleneck::Variational => 2 * cfg.latent_dim,
         };
-        let mut sizes = vec![in_dim];
-        sizes.extend(&cfg.hidden);
-        sizes.push(out);
-        let net = Mlp::new(&sizes, rng, dev)?;
+        let net = Mlp::layered(in_dim, &cfg.hidden, out, rng, dev)?;
         let head = match kind {
             Bottleneck::None => None,
             Bottleneck::Variational => Some(Mlp::new(&[cfg.latent_dim, 1], rng, dev)?),
@@ -610,7 +607,7 @@ impl Discriminator {
         }
         let bce_value = finite_loss("discriminator", "bce", &bce)?;
         finite_loss("discriminator", "loss", &loss)?;
-        self.opt.step(&loss.backward()?)?;
+        self.opt.minimize(&loss, None)?;
         if self.kind == Bottleneck::Variational {
             self.beta = dual_step(self.beta, self.cfg.beta_lr, kl_value, self.cfg.i_c);
         }

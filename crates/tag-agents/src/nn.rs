@@ -206,6 +206,20 @@ impl Mlp {
         Ok(Self { layers })
     }
 
+    /// An MLP `input → hidden… → output` ([`Mlp::new`] with `[input, hidden…, output]`).
+    pub fn layered(
+        input: usize,
+        hidden: &[usize],
+        output: usize,
+        rng: &mut ChaCha8Rng,
+        dev: &Device,
+    ) -> Result<Self> {
+        let mut sizes = vec![input];
+        sizes.extend(hidden);
+        sizes.push(output);
+        Self::new(&sizes, rng, dev)
+    }
+
     /// The output for `x` of shape `[batch, in]`.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         self.run(x, false)
@@ -478,6 +492,17 @@ impl Adam {
             var.as_tensor().inplace_op2(&g, &k)?;
         }
         Ok(())
+    }
+
+    /// One step on `loss`: its gradients, their global norm over this optimiser's parameters clipped to
+    /// `clip` when set ([`clip_grad_norm`]), then the Adam update. The one backward/clip/step sequence of every
+    /// learner.
+    pub fn minimize(&mut self, loss: &Tensor, clip: Option<f64>) -> Result<()> {
+        let mut grads = loss.backward()?;
+        if let Some(c) = clip {
+            clip_grad_norm(&mut grads, &self.vars, c)?;
+        }
+        self.step(&grads)
     }
 
     /// Steps taken.

@@ -14,7 +14,7 @@ use rand_distr::StandardNormal;
 
 use crate::agent::Transition;
 use crate::error::{AgentError, Result, check_finite, check_len, check_network, check_spaces};
-use crate::nn::{Adam, Mlp, clip_grad_norm};
+use crate::nn::{Adam, Mlp};
 
 /// Generalised advantage estimation (Schulman et al. 2016) over one rollout in time order.
 ///
@@ -67,16 +67,6 @@ pub fn gae(
 /// the policy-gradient learners build optimisers.
 pub(crate) fn adam(vars: Vec<Var>, lr: f64) -> Result<Adam> {
     Adam::new(vars, lr)
-}
-
-/// One optimiser step on `loss`, with the global gradient norm of `vars` clipped to `clip` when set.
-pub(crate) fn step(opt: &mut Adam, loss: &Tensor, vars: &[Var], clip: Option<f64>) -> Result<()> {
-    let mut grads = loss.backward()?;
-    if let Some(c) = clip {
-        clip_grad_norm(&mut grads, vars, c)?;
-    }
-    opt.step(&grads)?;
-    Ok(())
 }
 
 /// Checks shared by the VPG and PPO configurations.
@@ -174,14 +164,8 @@ impl PgCore {
         let act_dim = check_spaces(learner, obs_dim, low, high)?;
         let dev = Device::Cpu;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let sizes = |i: usize, o: usize| {
-            let mut s = vec![i];
-            s.extend(hidden);
-            s.push(o);
-            s
-        };
-        let mean = Mlp::new(&sizes(obs_dim, act_dim), &mut rng, &dev)?;
-        let value = Mlp::new(&sizes(obs_dim, 1), &mut rng, &dev)?;
+        let mean = Mlp::layered(obs_dim, hidden, act_dim, &mut rng, &dev)?;
+        let value = Mlp::layered(obs_dim, hidden, 1, &mut rng, &dev)?;
         let log_std = Var::from_vec(vec![log_std_init as f32; act_dim], act_dim, &dev)?;
         Ok(Self {
             learner,

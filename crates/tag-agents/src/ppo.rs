@@ -9,7 +9,7 @@ use crate::agent::Losses;
 use crate::error::Result;
 use crate::nn::Adam;
 use crate::offpolicy::finite_loss;
-use crate::policy_gradient::{Common, PgCore, adam, bad, step};
+use crate::policy_gradient::{Common, PgCore, adam, bad};
 
 /// PPO hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99, and the issue ε = 0.2 and λ = 0.95; the rest
 /// are our choices (`docs/agents.md`).
@@ -174,8 +174,6 @@ impl Ppo {
             self.cfg.normalize_advantages,
         )?;
         let old_logp = self.core.log_prob(&b.obs, &b.act)?.detach();
-        let pvars = self.core.policy_vars();
-        let vvars = self.core.value.vars();
         let eps = self.cfg.clip_ratio;
         let mut idx: Vec<u32> = (0..n as u32).collect();
         let (mut sp, mut sv, mut sc, mut count) = (0.0, 0.0, 0.0, 0usize);
@@ -204,20 +202,12 @@ impl Ppo {
                     .to_dtype(candle_core::DType::F32)?
                     .mean_all()?;
                 sc += f64::from(out.to_scalar::<f32>()?);
-                step(
-                    &mut self.opt_policy,
-                    &policy_loss,
-                    &pvars,
-                    self.cfg.max_grad_norm,
-                )?;
+                self.opt_policy
+                    .minimize(&policy_loss, self.cfg.max_grad_norm)?;
                 let value_loss = self.core.value_loss(&obs, &r)?;
                 sv += finite_loss("PPO", "value", &value_loss)?;
-                step(
-                    &mut self.opt_value,
-                    &value_loss,
-                    &vvars,
-                    self.cfg.max_grad_norm,
-                )?;
+                self.opt_value
+                    .minimize(&value_loss, self.cfg.max_grad_norm)?;
                 count += 1;
             }
         }

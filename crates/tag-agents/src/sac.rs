@@ -11,7 +11,7 @@ use crate::agent::Losses;
 use crate::buffer::Batch;
 use crate::checkpoint::Parts;
 use crate::error::{AgentError, Result, check_finite, check_len, check_network, check_spaces};
-use crate::nn::{Adam, Mlp, clip_grad_norm};
+use crate::nn::{Adam, Mlp};
 use crate::offpolicy::{OffPolicy, OffPolicyCore, Schedule, batch_tensors, finite_loss};
 
 /// SAC hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; the rest are our choices
@@ -134,8 +134,6 @@ pub struct SacCore {
     opt_actor: Adam,
     opt_critic: Adam,
     opt_alpha: Adam,
-    critic_vars: Vec<Var>,
-    actor_vars: Vec<Var>,
     target_entropy: f64,
 }
 
@@ -176,23 +174,16 @@ impl SacCore {
         rng: &mut ChaCha8Rng,
         dev: &Device,
     ) -> Result<Self> {
-        let sizes = |i: usize, o: usize| {
-            let mut s = vec![i];
-            s.extend(&cfg.hidden);
-            s.push(o);
-            s
-        };
-        let actor = Mlp::new(&sizes(obs_dim, 2 * act_dim), rng, dev)?;
-        let q1 = Mlp::new(&sizes(obs_dim + act_dim, 1), rng, dev)?;
-        let q2 = Mlp::new(&sizes(obs_dim + act_dim, 1), rng, dev)?;
+        let actor = Mlp::layered(obs_dim, &cfg.hidden, 2 * act_dim, rng, dev)?;
+        let q1 = Mlp::layered(obs_dim + act_dim, &cfg.hidden, 1, rng, dev)?;
+        let q2 = Mlp::layered(obs_dim + act_dim, &cfg.hidden, 1, rng, dev)?;
         let q1_target = q1.deep_clone()?;
         let q2_target = q2.deep_clone()?;
         let log_alpha = Var::from_vec(vec![cfg.init_alpha.ln() as f32], 1, dev)?;
-        let actor_vars = actor.vars();
         let mut critic_vars = q1.vars();
         critic_vars.extend(q2.vars());
-        let opt_actor = Adam::new(actor_vars.clone(), cfg.lr)?;
-        let opt_critic = Adam::new(critic_vars.clone(), cfg.lr)?;
+        let opt_actor = Adam::new(actor.vars(), cfg.lr)?;
+        let opt_critic = Adam::new(critic_vars, cfg.lr)?;
         let opt_alpha = Adam::new(vec![log_alpha.clone()], cfg.lr)?;
         Ok(Self {
             target_entropy: cfg.target_entropy.unwrap_or(-(act_dim as f64)),
@@ -208,8 +199,6 @@ impl SacCore {
             opt_actor,
             opt_critic,
             opt_alpha,
-            critic_vars,
-            actor_vars,
         })
     }
 
@@ -276,15 +265,6 @@ impl SacCore {
         Ok(Self::q_frozen(&self.q1, obs, act)?.minimum(&Self::q_frozen(&self.q2, obs, act)?)?)
     }
 
-    fn step(opt: &mut Adam, loss: &Tensor, vars: &[Var], clip: Option<f64>) -> Result<()> {
-        let mut grads = loss.backward()?;
-        if let Some(c) = clip {
-            clip_grad_norm(&mut grads, vars, c)?;
-        }
-        opt.step(&grads)?;
-        Ok(())
-    }
-
     /// One gradient step on critics, actor and temperature from a minibatch; `actor_extra`, when given, is a
     /// term added to the actor's loss (SACfD's behaviour cloning, a function of the actor's parameters),
     /// returned as a named loss.
@@ -312,12 +292,8 @@ impl SacCore {
         let l2 = (Self::q(&self.q2, &obs, &act)? - &y)?.sqr()?.mean_all()?;
         let critic_loss = ((l1 + l2)? * 0.5)?;
         let critic = finite_loss(name, "critic", &critic_loss)?;
-        Self::step(
-            &mut self.opt_critic,
-            &critic_loss,
-            &self.critic_vars,
-            self.cfg.max_grad_norm,
-        )?;
+        self.opt_critic
+            .minimize(&critic_loss, self.cfg.max_grad_norm)?;
 
         // Actor (the critics enter frozen: only ∂Q/∂a is needed).
         let (a_new, logp) = self.sample_squashed(&obs, false, rng)?;
@@ -329,24 +305,15 @@ impl SacCore {
             actor_loss = (actor_loss + t)?;
         }
         let actor = finite_loss(name, "actor", &actor_loss)?;
-        Self::step(
-            &mut self.opt_actor,
-            &actor_loss,
-            &self.actor_vars,
-            self.cfg.max_grad_norm,
-        )?;
+        self.opt_actor
+            .minimize(&actor_loss, self.cfg.max_grad_norm)?;
 
         // Temperature.
         let gap = logp.detach().affine(1.0, self.target_entropy)?;
         let alpha_loss = (gap.broadcast_mul(self.log_alpha.as_tensor())?.mean_all()? * -1.0)?;
         let alpha_l = finite_loss(name, "alpha", &alpha_loss)?;
-        let la = [self.log_alpha.clone()];
-        Self::step(
-            &mut self.opt_alpha,
-            &alpha_loss,
-            &la,
-            self.cfg.max_grad_norm,
-        )?;
+        self.opt_alpha
+            .minimize(&alpha_loss, self.cfg.max_grad_norm)?;
 
         self.q1_target.polyak_from(&self.q1, self.cfg.tau)?;
         self.q2_target.polyak_from(&self.q2, self.cfg.tau)?;

@@ -6,7 +6,7 @@ use crate::agent::Losses;
 use crate::error::Result;
 use crate::nn::Adam;
 use crate::offpolicy::finite_loss;
-use crate::policy_gradient::{Common, PgCore, adam, bad, step};
+use crate::policy_gradient::{Common, PgCore, adam, bad};
 
 /// VPG hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; the rest are our choices
 /// (`docs/agents.md`).
@@ -140,14 +140,8 @@ impl Vpg {
         let logp = self.core.log_prob(&b.obs, &b.act)?;
         let policy_loss = (logp * &adv)?.mean_all()?.neg()?;
         let policy = finite_loss("VPG", "policy", &policy_loss)?;
-        let vars = self.core.policy_vars();
-        step(
-            &mut self.opt_policy,
-            &policy_loss,
-            &vars,
-            self.cfg.max_grad_norm,
-        )?;
-        let vvars = self.core.value.vars();
+        self.opt_policy
+            .minimize(&policy_loss, self.cfg.max_grad_norm)?;
         let mut first = f64::NAN;
         let mut last = f64::NAN;
         for i in 0..self.cfg.critic_steps {
@@ -156,7 +150,7 @@ impl Vpg {
             if i == 0 {
                 first = last;
             }
-            step(&mut self.opt_value, &l, &vvars, self.cfg.max_grad_norm)?;
+            self.opt_value.minimize(&l, self.cfg.max_grad_norm)?;
         }
         self.core.clear();
         let log_std = self.core.log_std_values()?;

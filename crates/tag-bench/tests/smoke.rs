@@ -1,6 +1,8 @@
 //! The smoke preset end to end: every table, figures, README, files that parse; a rerun runs no finished cell;
 //! `--check` passes on its own run and fails on a doctored expected file.
 
+mod common;
+use common::copy_dir;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -257,19 +259,6 @@ fn check_passes_on_its_own_run_and_fails_on_a_doctored_expected_file() {
             .iter()
             .any(|l| l.contains("no result"))
     );
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let p = e.path();
-        if p.is_dir() {
-            copy_dir(&p, &to.join(e.file_name()));
-        } else {
-            std::fs::copy(&p, to.join(e.file_name())).unwrap();
-        }
-    }
 }
 
 #[test]

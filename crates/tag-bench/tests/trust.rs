@@ -3,6 +3,9 @@
 //!
 //! Each test works on its own copy of `data/` (a temporary workspace root), so it may doctor any input.
 
+mod common;
+use common::copy_dir;
+
 use std::path::{Path, PathBuf};
 
 use tag_bench::cell::cell_dir;
@@ -35,19 +38,6 @@ fn opts(root: &Path, out: &Path, tables: &[u32]) -> ReproduceOptions {
         epochs: None,
         env: None,
         progress: false,
-    }
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        let p = e.path();
-        if p.is_dir() {
-            copy_dir(&p, &to.join(e.file_name()));
-        } else {
-            std::fs::copy(&p, to.join(e.file_name())).unwrap();
-        }
     }
 }
 
