@@ -11,7 +11,7 @@ use crate::nn::Adam;
 use crate::offpolicy::finite_loss;
 use crate::policy_gradient::{Common, PgCore, adam, bad};
 
-/// PPO hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99, and the issue ε = 0.2 and λ = 0.95; the rest
+/// PPO hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; ε = 0.2 and λ = 0.95 are PPO's published defaults; the rest
 /// are our choices (`docs/agents.md`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -22,9 +22,9 @@ pub struct PpoConfig {
     pub lr: f64,
     /// Discount γ (paper: 0.99).
     pub gamma: f64,
-    /// GAE λ (issue: 0.95).
+    /// GAE λ (PPO's default: 0.95).
     pub gae_lambda: f64,
-    /// Clip range ε of the probability ratio (issue: 0.2).
+    /// Clip range ε of the probability ratio (PPO's default: 0.2).
     pub clip_ratio: f64,
     /// Transitions per update; set it to `TrainConfig::steps_per_epoch` (one update per epoch, Algorithm 1).
     pub rollout_steps: usize,

@@ -53,7 +53,7 @@ fn tag_sac_same_seed_bit_identical() {
 }
 
 /// Budget: 30 epochs of 10 × 20 = 200 steps (6000 env steps), SAC 64-64, batch 64, warm-up 200, δ = 0.1,
-/// c = 1. Threshold: some evaluation (10 episodes) within the budget ≥ 80 ("reaches", the target).
+/// c = 1. Threshold: some evaluation (10 episodes) within the budget ≥ 80 ("reaches": the target set for this test).
 /// Measured (seed 0, our Adam, 2026-12-13): 9 after epoch 0, 98 in epochs 19–23, then a decline to 56 at
 /// epoch 29 once the T_r gate has switched the teacher off (reported in `docs/agents.md`, not tuned away;
 /// unguided SAC declines the same way, as the paper describes for SAC in Fig. 6). ≈ 20–50 s.

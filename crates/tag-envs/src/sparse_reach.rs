@@ -279,7 +279,7 @@ impl Expert for SparseReachExpert {
     }
 }
 
-/// The approximate optimal mean return of the formula, `100 − 0.5 (0.52 L − 1)`
+/// The approximate optimal mean return by the formula `100 − 0.5 (0.52 L − 1)`
 /// (0.52 L ≈ the mean distance between two uniform points in `[0, L]²`).
 pub fn approx_optimal_return(size: u32) -> f64 {
     GOAL_REWARD - STEP_COST * (0.52 * f64::from(size) - REACH_RADIUS)

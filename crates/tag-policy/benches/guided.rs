@@ -1,4 +1,4 @@
-//! The cost of a guided decision (eq. 16) over the teacher's own advice: the budget is < 1 µs.
+//! The cost of a guided decision (eq. 16) over the teacher's own advice: the budget is < 1 µs.
 //!
 //! `cargo bench -p tag-policy --bench guided`
 
