@@ -8,8 +8,12 @@
 //! * [`Ddpg`]: deterministic actor with Gaussian exploration noise, critic, Polyak targets;
 //! * [`Sac`]: soft actor-critic with a tanh-squashed Gaussian actor, twin critics with Polyak targets and a
 //!   learned temperature; [`ReplayBuffer`] with seeded sampling;
-//! * [`Vpg`] and [`Ppo`]: policy-gradient learners (diagonal Gaussian policy with a state-independent log σ,
-//!   state-value baseline, [`gae`]) trained on the guided policy's data without importance weights (eq. 22);
+//! * [`Vpg`] and [`Ppo`]: policy-gradient learners ([`GaussianActorCritic`]: diagonal Gaussian policy with a
+//!   state-independent log σ, state-value baseline, [`gae`]) trained on the guided policy's data without
+//!   importance weights (eq. 22);
+//! * two shells own collection, replay or rollout, the action box and checkpoints, so a learner writes only
+//!   its networks and its gradient steps: [`OnPolicy`] ([`OnPolicyCore`]: VPG, PPO) and [`OffPolicy`]
+//!   ([`OffPolicyCore`]: DDPG, SAC and the learning-from-demonstration baselines);
 //! * [`train`]: epochs of N env steps, an optional [`Guide`] (`tag_policy::GuidedPolicy`, eq. 16), reward
 //!   shaping (eq. 24) for value-based learners, deterministic evaluation after every epoch (κ for the T_r gate),
 //!   one [`EpochRecord`] per epoch to a [`RecordSink`];
@@ -29,6 +33,7 @@ mod error;
 mod lfd;
 pub mod nn;
 mod offpolicy;
+mod onpolicy;
 mod policy_gradient;
 mod ppo;
 mod sac;
@@ -46,11 +51,12 @@ pub use lfd::{
     DiscriminatorStep, GailSac, SacFd, SacFdConfig, SacFdCore, VailSac, dual_step,
 };
 pub use offpolicy::{OffPolicy, OffPolicyCore, Schedule};
-pub use policy_gradient::gae;
-pub use ppo::{Ppo, PpoConfig};
+pub use onpolicy::{OnPolicy, OnPolicyCore, Rollout, RolloutTensors};
+pub use policy_gradient::{GaussianActorCritic, gae};
+pub use ppo::{Ppo, PpoConfig, PpoCore};
 pub use sac::{Sac, SacConfig, SacCore};
 pub use sink::{CSV_HEADER, CsvSink};
 pub use train::{
     EpochRecord, Guide, RecordSink, TrainConfig, evaluate, mean_std, train, train_with_checkpoints,
 };
-pub use vpg::{Vpg, VpgConfig};
+pub use vpg::{Vpg, VpgConfig, VpgCore};

@@ -1,20 +1,16 @@
-//! What the policy-gradient learners (VPG, PPO) share: a diagonal Gaussian policy on [−1, 1]^m mapped affinely
-//! to the env's action box, a state-value network V(s), the rollout of the current epoch, and GAE(λ).
-//!
-//! The policy's mean is an MLP s → hidden → m (ReLU, linear output); its log σ is one learned vector that does
-//! not depend on the state (as Spinning Up's VPG/PPO). A training action is a ~ N(μ(s), σ²) drawn from the
-//! learner's RNG; the env gets clip(a, −1, 1) mapped to the box, the rollout keeps the unclipped a, whose
-//! log-probability the gradient uses. Teacher actions (eq. 22) are mapped from env units into [−1, 1]^m and
-//! their log-probability is evaluated under π_θ, without importance weights.
+//! What the policy-gradient learners (VPG, PPO) share: GAE(λ), the checks of their common hyperparameters
+//! and [`GaussianActorCritic`], a diagonal Gaussian policy on [−1, 1]^m with a state-value network. The
+//! rollout, the action map and checkpointing are the on-policy shell's (`crate::onpolicy`).
 
 use candle_core::{D, Device, Tensor, Var};
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
-use crate::agent::Transition;
-use crate::error::{AgentError, Result, check_finite, check_len, check_network, check_spaces};
+use crate::checkpoint::Parts;
+use crate::error::{AgentError, Result, check_finite, check_len, check_network};
 use crate::nn::{Adam, Mlp};
+use crate::onpolicy::{Rollout, RolloutTensors};
 
 /// Generalised advantage estimation (Schulman et al. 2016) over one rollout in time order.
 ///
@@ -116,241 +112,94 @@ impl Common<'_> {
     }
 }
 
-/// The rollout as tensors plus the host-side quantities GAE needs.
-pub(crate) struct RolloutBatch {
-    pub n: usize,
-    pub obs: Tensor,
-    pub act: Tensor,
-    pub next_obs: Tensor,
-}
-
-/// Policy, value network, action map, rollout and RNG of one policy-gradient learner.
-pub(crate) struct PgCore {
-    pub learner: &'static str,
-    pub dev: Device,
-    obs_dim: usize,
+/// The policy and value networks VPG and PPO share: a diagonal Gaussian policy on [−1, 1]^m, its mean an MLP
+/// s → hidden → m (ReLU, linear output) and its log σ one learned vector that does not depend on the state (as
+/// Spinning Up's VPG/PPO), and a state-value network V(s).
+pub struct GaussianActorCritic {
+    /// The learner's name, for errors.
+    learner: &'static str,
+    dev: Device,
     act_dim: usize,
-    /// The env's action box (the policy acts in [−1, 1]^m).
-    action_box: tag_envs::ActionBox,
     /// The mean μ(s).
-    pub mean: Mlp,
+    mean: Mlp,
     /// State-independent log σ, shape `[m]`.
-    pub log_std: Var,
+    log_std: Var,
     /// V(s).
-    pub value: Mlp,
-    // Rollout, time order; observations and [−1, 1] actions flat in f32.
-    obs: Vec<f32>,
-    act: Vec<f32>,
-    rewards: Vec<f64>,
-    next_obs: Vec<f32>,
-    terminated: Vec<bool>,
-    truncated: Vec<bool>,
-    /// The last `select_action`: the env action it returned and the unclipped sample in [−1, 1] units.
-    last: Option<(Vec<f64>, Vec<f64>)>,
-    pub rng: ChaCha8Rng,
+    value: Mlp,
 }
 
-impl PgCore {
-    /// Validates the spaces, then initialises from `ChaCha8Rng(seed)`: the mean MLP, then V (layer by layer).
-    pub(crate) fn new(
+impl GaussianActorCritic {
+    /// Initialises from `rng`: the mean MLP, then V (layer by layer); log σ starts at `log_std_init`.
+    pub fn new(
         learner: &'static str,
         obs_dim: usize,
-        low: &[f64],
-        high: &[f64],
+        act_dim: usize,
         hidden: &[usize],
         log_std_init: f64,
-        seed: u64,
+        rng: &mut ChaCha8Rng,
+        dev: &Device,
     ) -> Result<Self> {
-        let act_dim = check_spaces(learner, obs_dim, low, high)?;
-        let dev = Device::Cpu;
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mean = Mlp::layered(obs_dim, hidden, act_dim, &mut rng, &dev)?;
-        let value = Mlp::layered(obs_dim, hidden, 1, &mut rng, &dev)?;
-        let log_std = Var::from_vec(vec![log_std_init as f32; act_dim], act_dim, &dev)?;
+        let mean = Mlp::layered(obs_dim, hidden, act_dim, rng, dev)?;
+        let value = Mlp::layered(obs_dim, hidden, 1, rng, dev)?;
+        let log_std = Var::from_vec(vec![log_std_init as f32; act_dim], act_dim, dev)?;
         Ok(Self {
             learner,
-            dev,
-            obs_dim,
+            dev: dev.clone(),
             act_dim,
-            action_box: tag_envs::ActionBox::new(low, high)?,
             mean,
             log_std,
             value,
-            obs: Vec::new(),
-            act: Vec::new(),
-            rewards: Vec::new(),
-            next_obs: Vec::new(),
-            terminated: Vec::new(),
-            truncated: Vec::new(),
-            last: None,
-            rng,
         })
     }
 
-    /// Weights (`mean.*`, `log_std`, `value.*`) and metadata (rollout, last sample, RNG) for a checkpoint.
-    pub(crate) fn save(&self, w: &mut Vec<(String, Tensor)>) -> serde_json::Value {
-        self.mean.named_tensors("mean", w);
-        w.push(("log_std".into(), self.log_std.as_tensor().clone()));
-        self.value.named_tensors("value", w);
-        serde_json::json!({
-            "rng": self.rng,
-            "last": self.last,
-            "rollout": {
-                "obs": self.obs, "act": self.act, "rewards": self.rewards, "next_obs": self.next_obs,
-                "terminated": self.terminated, "truncated": self.truncated,
-            },
-        })
-    }
-
-    /// Restores what [`PgCore::save`] wrote.
-    pub(crate) fn load(&mut self, s: &crate::checkpoint::AgentState) -> Result<()> {
-        self.mean.load_named("mean", &s.weights)?;
-        self.log_std
-            .set(&s.weights.get_like("log_std", self.log_std.as_tensor())?)?;
-        self.value.load_named("value", &s.weights)?;
-        #[derive(serde::Deserialize)]
-        struct Rollout {
-            obs: Vec<f32>,
-            act: Vec<f32>,
-            rewards: Vec<f64>,
-            next_obs: Vec<f32>,
-            terminated: Vec<bool>,
-            truncated: Vec<bool>,
-        }
-        let r: Rollout = s.meta_field("rollout")?;
-        let n = r.rewards.len();
-        if r.obs.len() != n * self.obs_dim
-            || r.next_obs.len() != n * self.obs_dim
-            || r.act.len() != n * self.act_dim
-            || r.terminated.len() != n
-            || r.truncated.len() != n
-        {
-            return Err(AgentError::Checkpoint(format!(
-                "{}: the saved rollout's arrays do not fit {n} transitions of obs_dim {} and act_dim {}",
-                self.learner, self.obs_dim, self.act_dim
-            )));
-        }
-        (self.obs, self.act, self.rewards) = (r.obs, r.act, r.rewards);
-        (self.next_obs, self.terminated, self.truncated) = (r.next_obs, r.terminated, r.truncated);
-        self.last = s.meta_field("last")?;
-        self.rng = s.meta_field("rng")?;
-        Ok(())
+    /// The networks and log σ for a checkpoint (`mean.*`, `log_std`, `value.*`).
+    pub fn parts(&self) -> Parts<'_> {
+        Parts::new()
+            .net("mean", &self.mean)
+            .var("log_std", &self.log_std)
+            .net("value", &self.value)
     }
 
     /// The policy's parameters: the mean MLP's, then log σ.
-    pub(crate) fn policy_vars(&self) -> Vec<Var> {
+    pub fn policy_vars(&self) -> Vec<Var> {
         let mut v = self.mean.vars();
         v.push(self.log_std.clone());
         v
     }
 
-    /// Transitions in the rollout.
-    pub(crate) fn len(&self) -> usize {
-        self.rewards.len()
+    /// V's parameters.
+    pub fn value_vars(&self) -> Vec<Var> {
+        self.value.vars()
     }
 
-    /// Empties the rollout.
-    pub(crate) fn clear(&mut self) {
-        self.obs.clear();
-        self.act.clear();
-        self.rewards.clear();
-        self.next_obs.clear();
-        self.terminated.clear();
-        self.truncated.clear();
-    }
-
-    fn obs_tensor(&self, obs: &[f64]) -> Result<Tensor> {
-        check_len("observation", obs, self.obs_dim)?;
-        check_finite("observation", obs)?;
-        let v: Vec<f32> = obs.iter().map(|&x| x as f32).collect();
-        Ok(Tensor::from_vec(v, (1, self.obs_dim), &self.dev)?)
-    }
-
-    fn to_env(&self, a: &[f64]) -> Vec<f64> {
-        self.action_box.to_env(a)
-    }
-
-    fn to_unit(&self, a: &[f64]) -> Vec<f64> {
-        self.action_box.to_unit(a)
-    }
-
-    fn mean_of(&self, obs: &[f64]) -> Result<Vec<f64>> {
-        let x = self.obs_tensor(obs)?;
-        let mu = self.mean.forward(&x)?.flatten_all()?.to_vec1::<f32>()?;
+    /// μ(s) of a 1 × obs_dim observation.
+    pub fn mean_action(&self, obs: &Tensor) -> Result<Vec<f64>> {
+        let mu = self.mean.forward(obs)?.flatten_all()?.to_vec1::<f32>()?;
         Ok(mu.into_iter().map(f64::from).collect())
     }
 
-    /// a ~ N(μ(s), σ²) in [−1, 1] units (kept, unclipped), returned clipped and in env units.
-    pub(crate) fn select_action(&mut self, obs: &[f64]) -> Result<Vec<f64>> {
-        let mu = self.mean_of(obs)?;
-        let std: Vec<f64> = self
-            .log_std
-            .as_tensor()
-            .to_vec1::<f32>()?
-            .into_iter()
-            .map(|l| f64::from(l).exp())
-            .collect();
-        let raw: Vec<f64> = mu
+    /// a ~ N(μ(s), σ²) for a 1 × obs_dim observation, one standard normal per component from `rng`.
+    pub fn sample(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
+        let mu = self.mean_action(obs)?;
+        let std: Vec<f64> = self.log_std_values()?.into_iter().map(f64::exp).collect();
+        Ok(mu
             .iter()
             .zip(&std)
-            .map(|(m, s)| m + s * self.rng.sample::<f64, _>(StandardNormal))
-            .collect();
-        let env = self.to_env(&raw);
-        self.last = Some((env.clone(), raw));
-        Ok(env)
-    }
-
-    /// clip(μ(s), −1, 1) in env units.
-    pub(crate) fn act_deterministic(&self, obs: &[f64]) -> Result<Vec<f64>> {
-        Ok(self.to_env(&self.mean_of(obs)?))
-    }
-
-    /// Appends a transition. The action kept is the unclipped sample of the last `select_action` when the
-    /// transition is not guided and that sample's env action is the transition's; otherwise (a teacher action)
-    /// the env action mapped into [−1, 1]^m.
-    pub(crate) fn observe(&mut self, t: &Transition) -> Result<()> {
-        check_len("transition observation", &t.obs, self.obs_dim)?;
-        check_len("transition next observation", &t.next_obs, self.obs_dim)?;
-        check_len("transition action", &t.action, self.act_dim)?;
-        check_finite("transition observation", &t.obs)?;
-        check_finite("transition next observation", &t.next_obs)?;
-        check_finite("transition action", &t.action)?;
-        check_finite("transition reward", &[t.reward])?;
-        let last = self.last.take();
-        let a = match last {
-            Some((env, raw)) if !t.guided && env == t.action => raw,
-            _ => self.to_unit(&t.action),
-        };
-        self.obs.extend(t.obs.iter().map(|&x| x as f32));
-        self.act.extend(a.iter().map(|&x| x as f32));
-        self.rewards.push(t.reward);
-        self.next_obs.extend(t.next_obs.iter().map(|&x| x as f32));
-        self.terminated.push(t.terminated);
-        self.truncated.push(t.truncated);
-        Ok(())
-    }
-
-    /// The rollout as tensors.
-    pub(crate) fn batch(&self) -> Result<RolloutBatch> {
-        let n = self.len();
-        Ok(RolloutBatch {
-            n,
-            obs: Tensor::from_slice(&self.obs, (n, self.obs_dim), &self.dev)?,
-            act: Tensor::from_slice(&self.act, (n, self.act_dim), &self.dev)?,
-            next_obs: Tensor::from_slice(&self.next_obs, (n, self.obs_dim), &self.dev)?,
-        })
+            .map(|(m, s)| m + s * rng.sample::<f64, _>(StandardNormal))
+            .collect())
     }
 
     /// V(s) for a batch, shape `[n]`.
-    pub(crate) fn v(&self, obs: &Tensor) -> Result<Tensor> {
+    pub fn v(&self, obs: &Tensor) -> Result<Tensor> {
         Ok(self.value.forward(obs)?.squeeze(1)?)
     }
 
     /// GAE advantages (normalised to mean 0, std 1 over the rollout when `normalize`) and value targets, as
     /// `[n]` tensors.
-    pub(crate) fn advantages(
+    pub fn advantages(
         &self,
-        b: &RolloutBatch,
+        rollout: &Rollout,
+        b: &RolloutTensors,
         gamma: f64,
         lambda: f64,
         normalize: bool,
@@ -361,11 +210,11 @@ impl PgCore {
         let values = host(self.v(&b.obs)?)?;
         let next_values = host(self.v(&b.next_obs)?)?;
         let (mut adv, ret) = gae(
-            &self.rewards,
+            rollout.rewards(),
             &values,
             &next_values,
-            &self.terminated,
-            &self.truncated,
+            rollout.terminated(),
+            rollout.truncated(),
             gamma,
             lambda,
         )
@@ -397,7 +246,7 @@ impl PgCore {
 
     /// log π_θ(a|s) of a batch of [−1, 1] actions, shape `[n]`:
     /// Σ_i [−½ ((a_i − μ_i)/σ_i)² − log σ_i − ½ log 2π].
-    pub(crate) fn log_prob(&self, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
+    pub fn log_prob(&self, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
         let mu = self.mean.forward(obs)?;
         let log_std = self.log_std.as_tensor();
         let z = (act - mu)?.broadcast_div(&log_std.exp()?)?;
@@ -409,7 +258,7 @@ impl PgCore {
     }
 
     /// The policy's entropy Σ_i (½ + ½ log 2π + log σ_i) (a scalar; the same at every state).
-    pub(crate) fn entropy(&self) -> Result<Tensor> {
+    pub fn entropy(&self) -> Result<Tensor> {
         let c = 0.5 + 0.5 * (2.0 * std::f64::consts::PI).ln();
         Ok(self
             .log_std
@@ -419,22 +268,12 @@ impl PgCore {
     }
 
     /// mean(V(s) − R)² over `obs`, `ret`.
-    pub(crate) fn value_loss(&self, obs: &Tensor, ret: &Tensor) -> Result<Tensor> {
+    pub fn value_loss(&self, obs: &Tensor, ret: &Tensor) -> Result<Tensor> {
         Ok((self.v(obs)? - ret)?.sqr()?.mean_all()?)
     }
 
-    /// σ of the Gaussian in env action units: the policy acts in [−1, 1]^m and the box map scales it.
-    pub(crate) fn gaussian_std(&self) -> Result<Vec<f64>> {
-        Ok(self
-            .log_std_values()?
-            .iter()
-            .zip(self.action_box.scale())
-            .map(|(l, s)| l.exp() * s)
-            .collect())
-    }
-
-    /// The current log σ (a diagnostic).
-    pub(crate) fn log_std_values(&self) -> Result<Vec<f64>> {
+    /// The current log σ, per action component (in [−1, 1] units).
+    pub fn log_std_values(&self) -> Result<Vec<f64>> {
         Ok(self
             .log_std
             .as_tensor()
@@ -443,137 +282,34 @@ impl PgCore {
             .map(f64::from)
             .collect())
     }
+
+    /// The mean of log σ over the components (reported with the losses).
+    pub(crate) fn mean_log_std(&self) -> Result<f64> {
+        let l = self.log_std_values()?;
+        Ok(l.iter().sum::<f64>() / l.len() as f64)
+    }
 }
-
-/// The `Agent` impl VPG and PPO share: both hold `cfg` (with `rollout_steps`), `core: PgCore`, `opt_policy`,
-/// `opt_value` and a `learn()` that consumes the rollout; only the update rule differs.
-macro_rules! policy_gradient_agent {
-    ($ty:ty, $name:literal) => {
-        impl crate::agent::Agent for $ty {
-            fn name(&self) -> &'static str {
-                $name
-            }
-
-            fn kind(&self) -> crate::agent::LearnerKind {
-                crate::agent::LearnerKind::PolicyBased
-            }
-
-            fn select_action(&mut self, obs: &[f64]) -> crate::error::Result<Vec<f64>> {
-                self.core.select_action(obs)
-            }
-
-            fn act_deterministic(&self, obs: &[f64]) -> crate::error::Result<Vec<f64>> {
-                self.core.act_deterministic(obs)
-            }
-
-            fn observe(&mut self, t: &crate::agent::Transition) -> crate::error::Result<()> {
-                self.core.observe(t)
-            }
-
-            fn gaussian_std(&self) -> crate::error::Result<Option<Vec<f64>>> {
-                self.core.gaussian_std().map(Some)
-            }
-
-            fn save_state(&mut self) -> crate::error::Result<crate::checkpoint::AgentState> {
-                let mut w = Vec::new();
-                let mut meta = self.core.save(&mut w);
-                let mut t = Vec::new();
-                self.opt_policy.named_moments("adam_policy", &mut t);
-                self.opt_value.named_moments("adam_value", &mut t);
-                meta["config"] = serde_json::to_value(&self.cfg).map_err(|e| {
-                    crate::AgentError::Checkpoint(format!(
-                        "could not serialise the {} config: {e}",
-                        $name
-                    ))
-                })?;
-                meta["adam_steps"] =
-                    serde_json::json!([self.opt_policy.steps(), self.opt_value.steps()]);
-                Ok(crate::checkpoint::AgentState::new(w, t, meta))
-            }
-
-            fn load_state(
-                &mut self,
-                s: &crate::checkpoint::AgentState,
-            ) -> crate::error::Result<()> {
-                s.check_config($name, &self.cfg)?;
-                self.core.load(s)?;
-                let [p, v]: [u64; 2] = s.meta_field("adam_steps")?;
-                self.opt_policy.load_moments("adam_policy", &s.tensors, p)?;
-                self.opt_value.load_moments("adam_value", &s.tensors, v)?;
-                Ok(())
-            }
-
-            fn update(&mut self) -> crate::error::Result<Option<crate::agent::Losses>> {
-                if self.core.len() < self.cfg.rollout_steps {
-                    return Ok(None);
-                }
-                self.learn().map(Some)
-            }
-        }
-    };
-}
-pub(crate) use policy_gradient_agent;
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn transition(action: Vec<f64>, guided: bool) -> Transition {
-        Transition {
-            obs: vec![0.1, 0.2],
-            action,
-            reward: -0.5,
-            next_obs: vec![0.2, 0.3],
-            terminated: false,
-            truncated: false,
-            guided,
-        }
-    }
-
-    /// The rollout keeps the agent's unclipped sample for its own actions and the env action mapped into
-    /// [−1, 1]^m for a teacher's (eq. 22) or any other action.
-    #[test]
-    fn rollout_keeps_raw_sample_or_maps_the_env_action() {
-        let mut core = PgCore::new("VPG", 2, &[-2.0, 0.0], &[2.0, 4.0], &[8], 1.5, 3).unwrap();
-        let obs = [0.1, 0.2];
-        // σ = e^1.5 ≈ 4.5: some sample falls outside [−1, 1] within a few draws.
-        let (env, raw) = loop {
-            let env = core.select_action(&obs).unwrap();
-            let raw = core.last.clone().unwrap().1;
-            if raw.iter().any(|x| x.abs() > 1.0) {
-                break (env, raw);
-            }
-        };
-        assert!(env[0] >= -2.0 && env[0] <= 2.0 && env[1] >= 0.0 && env[1] <= 4.0);
-        core.observe(&transition(env.clone(), false)).unwrap();
-        let stored: Vec<f64> = core.act[0..2].iter().map(|&x| f64::from(x)).collect();
-        let want: Vec<f64> = raw.iter().map(|&x| f64::from(x as f32)).collect();
-        assert_eq!(stored, want);
-        // A teacher action: mapped, even if it equals the last sample's env action.
-        core.select_action(&obs).unwrap();
-        core.observe(&transition(vec![1.0, 4.0], true)).unwrap();
-        assert_eq!(&core.act[2..4], &[0.5, 1.0]);
-        // No pending sample (or a different action): mapped.
-        core.observe(&transition(vec![-2.0, 1.0], false)).unwrap();
-        assert_eq!(&core.act[4..6], &[-1.0, -0.5]);
-        assert_eq!(core.len(), 3);
-        core.clear();
-        assert_eq!(core.len(), 0);
-    }
+    use rand::SeedableRng;
 
     /// log π of a diagonal Gaussian against the closed form.
     #[test]
     fn log_prob_matches_closed_form() {
-        let core = PgCore::new("PPO", 2, &[-1.0], &[1.0], &[4], -0.5, 0).unwrap();
-        let obs = Tensor::from_vec(vec![0.3f32, -0.7], (1, 2), &core.dev).unwrap();
-        let mu = core.mean.forward(&obs).unwrap().to_vec2::<f32>().unwrap()[0][0] as f64;
+        let dev = Device::Cpu;
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let ac = GaussianActorCritic::new("PPO", 2, 1, &[4], -0.5, &mut rng, &dev).unwrap();
+        let obs = Tensor::from_vec(vec![0.3f32, -0.7], (1, 2), &dev).unwrap();
+        let mu = ac.mean_action(&obs).unwrap()[0];
         let a = 0.25f64;
-        let act = Tensor::from_vec(vec![a as f32], (1, 1), &core.dev).unwrap();
-        let lp = core.log_prob(&obs, &act).unwrap().to_vec1::<f32>().unwrap()[0] as f64;
+        let act = Tensor::from_vec(vec![a as f32], (1, 1), &dev).unwrap();
+        let lp = ac.log_prob(&obs, &act).unwrap().to_vec1::<f32>().unwrap()[0] as f64;
         let s = (-0.5f64).exp();
         let want = -0.5 * ((a - mu) / s).powi(2) - s.ln() - 0.5 * (2.0 * std::f64::consts::PI).ln();
         assert!((lp - want).abs() < 1e-5, "{lp} vs {want}");
-        let h = core.entropy().unwrap().to_scalar::<f32>().unwrap() as f64;
+        let h = ac.entropy().unwrap().to_scalar::<f32>().unwrap() as f64;
         let want_h = 0.5 + 0.5 * (2.0 * std::f64::consts::PI).ln() + s.ln();
         assert!((h - want_h).abs() < 1e-5);
     }

@@ -1,15 +1,18 @@
 //! Proximal policy optimisation with the clipped surrogate (Schulman et al. 2017), the second policy-based
 //! learner of Algorithm 1 (TAG-PPO).
 
-use candle_core::Tensor;
+use candle_core::{Device, Tensor};
 use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::Losses;
+use crate::checkpoint::Parts;
 use crate::error::Result;
 use crate::nn::Adam;
 use crate::offpolicy::finite_loss;
-use crate::policy_gradient::{Common, PgCore, adam, bad};
+use crate::onpolicy::{OnPolicy, OnPolicyCore, Rollout};
+use crate::policy_gradient::{Common, GaussianActorCritic, adam, bad};
 
 /// PPO hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; ε = 0.2 and λ = 0.95 are PPO's published defaults; the rest
 /// are our choices (`docs/agents.md`).
@@ -108,90 +111,116 @@ impl PpoConfig {
     }
 }
 
-/// PPO: the policy and V of [`crate::Vpg`], updated by `update_epochs` passes of shuffled minibatches over each
-/// full rollout. Policy loss −mean min(ρ Â, clip(ρ, 1 − ε, 1 + ε) Â) − c_H H(π_θ), with ρ = π_θ(a|s) / π_old(a|s)
-/// and π_old the policy at the start of the update (so a teacher action has ρ = 1 in the first minibatch, and
-/// no importance weight relative to the guided policy: eq. 22); value loss mean (V(s) − R)², one Adam step each
-/// per minibatch, each with its gradient norm clipped by `nn::clip_grad_norm` when `max_grad_norm` is set.
-pub struct Ppo {
+/// PPO's part inside the on-policy shell: the policy and V of [`crate::VpgCore`], updated by `update_epochs`
+/// passes of shuffled minibatches over each full rollout. Policy loss −mean min(ρ Â, clip(ρ, 1 − ε, 1 + ε) Â)
+/// − c_H H(π_θ), with ρ = π_θ(a|s) / π_old(a|s) and π_old the policy at the start of the update (so a teacher
+/// action has ρ = 1 in the first minibatch, and no importance weight relative to the guided policy: eq. 22);
+/// value loss mean (V(s) − R)², one Adam step each per minibatch, each with its gradient norm clipped by
+/// `nn::clip_grad_norm` when `max_grad_norm` is set.
+pub struct PpoCore {
     cfg: PpoConfig,
-    core: PgCore,
+    ac: GaussianActorCritic,
     opt_policy: Adam,
     opt_value: Adam,
 }
+
+/// PPO (the second policy-based learner of Algorithm 1): [`PpoCore`] inside the on-policy shell.
+pub type Ppo = OnPolicy<PpoCore>;
 
 impl Ppo {
     /// A fresh PPO learner for `obs_dim`-D observations and the action box [`low`, `high`].
     pub fn new(obs_dim: usize, low: &[f64], high: &[f64], cfg: PpoConfig) -> Result<Self> {
         cfg.validate()?;
-        let core = PgCore::new(
-            "PPO",
-            obs_dim,
-            low,
-            high,
-            &cfg.hidden,
-            cfg.log_std_init,
-            cfg.seed,
-        )?;
-        let opt_policy = adam(core.policy_vars(), cfg.lr)?;
-        let opt_value = adam(core.value.vars(), cfg.lr)?;
-        Ok(Self {
-            cfg,
-            core,
-            opt_policy,
-            opt_value,
+        OnPolicy::build("PPO", obs_dim, low, high, cfg.seed, |act_dim, rng, dev| {
+            let ac = GaussianActorCritic::new(
+                "PPO",
+                obs_dim,
+                act_dim,
+                &cfg.hidden,
+                cfg.log_std_init,
+                rng,
+                dev,
+            )?;
+            Ok(PpoCore {
+                opt_policy: adam(ac.policy_vars(), cfg.lr)?,
+                opt_value: adam(ac.value_vars(), cfg.lr)?,
+                ac,
+                cfg,
+            })
         })
-    }
-
-    /// The configuration.
-    pub fn config(&self) -> &PpoConfig {
-        &self.cfg
-    }
-
-    /// Transitions waiting in the rollout.
-    pub fn rollout_len(&self) -> usize {
-        self.core.len()
     }
 
     /// The current log σ of the policy, per action component (in [−1, 1] units).
     pub fn log_std(&self) -> Result<Vec<f64>> {
-        self.core.log_std_values()
+        self.core.ac.log_std_values()
+    }
+}
+
+impl OnPolicyCore for PpoCore {
+    type Config = PpoConfig;
+
+    fn name(&self) -> &'static str {
+        "PPO"
     }
 
-    /// One update (all passes) on the rollout held now, then clears it. An empty rollout takes no step and
-    /// gives no losses. Losses are means over the minibatches; `clip_frac` is the share of samples whose ratio
-    /// was outside [1 − ε, 1 + ε].
-    pub fn learn(&mut self) -> Result<Losses> {
-        let n = self.core.len();
-        if n == 0 {
-            return Ok(Vec::new());
-        }
-        let b = self.core.batch()?;
-        let (adv, ret) = self.core.advantages(
+    fn config(&self) -> &PpoConfig {
+        &self.cfg
+    }
+
+    fn rollout_steps(&self) -> usize {
+        self.cfg.rollout_steps
+    }
+
+    fn sample(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
+        self.ac.sample(obs, rng)
+    }
+
+    fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>> {
+        self.ac.mean_action(obs)
+    }
+
+    fn unit_std(&self) -> Result<Option<Vec<f64>>> {
+        Ok(Some(
+            self.ac
+                .log_std_values()?
+                .into_iter()
+                .map(f64::exp)
+                .collect(),
+        ))
+    }
+
+    /// All passes over the rollout. Losses are means over the minibatches; `clip_frac` is the share of
+    /// samples whose ratio was outside [1 − ε, 1 + ε].
+    fn learn(&mut self, rollout: &Rollout, rng: &mut ChaCha8Rng) -> Result<Losses> {
+        let dev = Device::Cpu;
+        let b = rollout.tensors(&dev)?;
+        let (adv, ret) = self.ac.advantages(
+            rollout,
             &b,
             self.cfg.gamma,
             self.cfg.gae_lambda,
             self.cfg.normalize_advantages,
         )?;
-        let old_logp = self.core.log_prob(&b.obs, &b.act)?.detach();
+        let old_logp = self.ac.log_prob(&b.obs, &b.act)?.detach();
         let eps = self.cfg.clip_ratio;
-        let mut idx: Vec<u32> = (0..n as u32).collect();
+        let mut idx: Vec<u32> = (0..b.n as u32).collect();
         let (mut sp, mut sv, mut sc, mut count) = (0.0, 0.0, 0.0, 0usize);
         for _ in 0..self.cfg.update_epochs {
-            idx.shuffle(&mut self.core.rng);
+            idx.shuffle(rng);
             for chunk in idx.chunks(self.cfg.minibatch_size) {
-                let ix = Tensor::from_slice(chunk, chunk.len(), &self.core.dev)?;
+                let ix = Tensor::from_slice(chunk, chunk.len(), &dev)?;
                 let obs = b.obs.index_select(&ix, 0)?;
                 let act = b.act.index_select(&ix, 0)?;
                 let a = adv.index_select(&ix, 0)?;
                 let r = ret.index_select(&ix, 0)?;
                 let old = old_logp.index_select(&ix, 0)?;
-                let ratio = (self.core.log_prob(&obs, &act)? - old)?.exp()?;
+                // The clipped surrogate, with the entropy bonus when c_H > 0.
+                let ratio = (self.ac.log_prob(&obs, &act)? - old)?.exp()?;
                 let clipped = ratio.clamp(1.0 - eps, 1.0 + eps)?;
                 let surr = (&ratio * &a)?.minimum(&(clipped * &a)?)?;
                 let mut policy_loss = surr.mean_all()?.neg()?;
                 if self.cfg.entropy_coef > 0.0 {
-                    let bonus = (self.core.entropy()? * self.cfg.entropy_coef)?;
+                    let bonus = (self.ac.entropy()? * self.cfg.entropy_coef)?;
                     policy_loss = (policy_loss - bonus)?;
                 }
                 sp += finite_loss("PPO", "policy", &policy_loss)?;
@@ -204,26 +233,27 @@ impl Ppo {
                 sc += f64::from(out.to_scalar::<f32>()?);
                 self.opt_policy
                     .minimize(&policy_loss, self.cfg.max_grad_norm)?;
-                let value_loss = self.core.value_loss(&obs, &r)?;
+                // One value step on the same minibatch.
+                let value_loss = self.ac.value_loss(&obs, &r)?;
                 sv += finite_loss("PPO", "value", &value_loss)?;
                 self.opt_value
                     .minimize(&value_loss, self.cfg.max_grad_norm)?;
                 count += 1;
             }
         }
-        self.core.clear();
         let c = count as f64;
-        let log_std = self.core.log_std_values()?;
         Ok(vec![
             ("policy", sp / c),
             ("value", sv / c),
             ("clip_frac", sc / c),
-            (
-                "log_std",
-                log_std.iter().sum::<f64>() / log_std.len() as f64,
-            ),
+            ("log_std", self.ac.mean_log_std()?),
         ])
     }
-}
 
-crate::policy_gradient::policy_gradient_agent!(Ppo, "PPO");
+    fn parts(&mut self) -> Parts<'_> {
+        self.ac
+            .parts()
+            .adam("adam_policy", &mut self.opt_policy)
+            .adam("adam_value", &mut self.opt_value)
+    }
+}

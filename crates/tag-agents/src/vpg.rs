@@ -2,11 +2,16 @@
 
 use serde::{Deserialize, Serialize};
 
+use candle_core::{Device, Tensor};
+use rand_chacha::ChaCha8Rng;
+
 use crate::agent::Losses;
+use crate::checkpoint::Parts;
 use crate::error::Result;
 use crate::nn::Adam;
 use crate::offpolicy::finite_loss;
-use crate::policy_gradient::{Common, PgCore, adam, bad};
+use crate::onpolicy::{OnPolicy, OnPolicyCore, Rollout};
+use crate::policy_gradient::{Common, GaussianActorCritic, adam, bad};
 
 /// VPG hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; the rest are our choices
 /// (`docs/agents.md`).
@@ -75,95 +80,120 @@ impl VpgConfig {
     }
 }
 
-/// VPG: a diagonal Gaussian policy (MLP mean, state-independent log σ) on [−1, 1]^m mapped to the env box and a
-/// state-value baseline V. Each full rollout gives one policy-gradient step on −mean(log π_θ(a|s) Â) (eq. 22:
-/// the data the guided policy collected, teacher actions included, no importance weights), then
-/// `critic_steps` MSE steps on V; the rollout is then cleared.
-pub struct Vpg {
+/// VPG's part inside the on-policy shell: a diagonal Gaussian policy (MLP mean, state-independent log σ) on
+/// [−1, 1]^m and a state-value baseline V. Each full rollout gives one policy-gradient step on
+/// −mean(log π_θ(a|s) Â) (eq. 22: the data the guided policy collected, teacher actions included, no
+/// importance weights), then `critic_steps` MSE steps on V.
+pub struct VpgCore {
     cfg: VpgConfig,
-    core: PgCore,
+    ac: GaussianActorCritic,
     opt_policy: Adam,
     opt_value: Adam,
 }
+
+/// VPG (the policy-based learner of Algorithm 1): [`VpgCore`] inside the on-policy shell.
+pub type Vpg = OnPolicy<VpgCore>;
 
 impl Vpg {
     /// A fresh VPG learner for `obs_dim`-D observations and the action box [`low`, `high`].
     pub fn new(obs_dim: usize, low: &[f64], high: &[f64], cfg: VpgConfig) -> Result<Self> {
         cfg.validate()?;
-        let core = PgCore::new(
-            "VPG",
-            obs_dim,
-            low,
-            high,
-            &cfg.hidden,
-            cfg.log_std_init,
-            cfg.seed,
-        )?;
-        let opt_policy = adam(core.policy_vars(), cfg.lr)?;
-        let opt_value = adam(core.value.vars(), cfg.lr)?;
-        Ok(Self {
-            cfg,
-            core,
-            opt_policy,
-            opt_value,
+        OnPolicy::build("VPG", obs_dim, low, high, cfg.seed, |act_dim, rng, dev| {
+            let ac = GaussianActorCritic::new(
+                "VPG",
+                obs_dim,
+                act_dim,
+                &cfg.hidden,
+                cfg.log_std_init,
+                rng,
+                dev,
+            )?;
+            Ok(VpgCore {
+                opt_policy: adam(ac.policy_vars(), cfg.lr)?,
+                opt_value: adam(ac.value_vars(), cfg.lr)?,
+                ac,
+                cfg,
+            })
         })
-    }
-
-    /// The configuration.
-    pub fn config(&self) -> &VpgConfig {
-        &self.cfg
-    }
-
-    /// Transitions waiting in the rollout.
-    pub fn rollout_len(&self) -> usize {
-        self.core.len()
     }
 
     /// The current log σ of the policy, per action component (in [−1, 1] units).
     pub fn log_std(&self) -> Result<Vec<f64>> {
-        self.core.log_std_values()
+        self.core.ac.log_std_values()
+    }
+}
+
+impl OnPolicyCore for VpgCore {
+    type Config = VpgConfig;
+
+    fn name(&self) -> &'static str {
+        "VPG"
     }
 
-    /// One update on the rollout held now (however many transitions it holds), then clears it. An empty
-    /// rollout takes no step and gives no losses.
-    pub fn learn(&mut self) -> Result<Losses> {
-        if self.core.len() == 0 {
-            return Ok(Vec::new());
-        }
-        let b = self.core.batch()?;
-        let (adv, ret) = self.core.advantages(
+    fn config(&self) -> &VpgConfig {
+        &self.cfg
+    }
+
+    fn rollout_steps(&self) -> usize {
+        self.cfg.rollout_steps
+    }
+
+    fn sample(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
+        self.ac.sample(obs, rng)
+    }
+
+    fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>> {
+        self.ac.mean_action(obs)
+    }
+
+    fn unit_std(&self) -> Result<Option<Vec<f64>>> {
+        Ok(Some(
+            self.ac
+                .log_std_values()?
+                .into_iter()
+                .map(f64::exp)
+                .collect(),
+        ))
+    }
+
+    fn learn(&mut self, rollout: &Rollout, _rng: &mut ChaCha8Rng) -> Result<Losses> {
+        let b = rollout.tensors(&Device::Cpu)?;
+        let (adv, ret) = self.ac.advantages(
+            rollout,
             &b,
             self.cfg.gamma,
             self.cfg.gae_lambda,
             self.cfg.normalize_advantages,
         )?;
-        let logp = self.core.log_prob(&b.obs, &b.act)?;
+        // The policy step: −mean(log π_θ(a|s) Â).
+        let logp = self.ac.log_prob(&b.obs, &b.act)?;
         let policy_loss = (logp * &adv)?.mean_all()?.neg()?;
         let policy = finite_loss("VPG", "policy", &policy_loss)?;
         self.opt_policy
             .minimize(&policy_loss, self.cfg.max_grad_norm)?;
+        // `critic_steps` full-batch steps on V.
         let mut first = f64::NAN;
         let mut last = f64::NAN;
         for i in 0..self.cfg.critic_steps {
-            let l = self.core.value_loss(&b.obs, &ret)?;
+            let l = self.ac.value_loss(&b.obs, &ret)?;
             last = finite_loss("VPG", "value", &l)?;
             if i == 0 {
                 first = last;
             }
             self.opt_value.minimize(&l, self.cfg.max_grad_norm)?;
         }
-        self.core.clear();
-        let log_std = self.core.log_std_values()?;
         Ok(vec![
             ("policy", policy),
             ("value", first),
             ("value_last", last),
-            (
-                "log_std",
-                log_std.iter().sum::<f64>() / log_std.len() as f64,
-            ),
+            ("log_std", self.ac.mean_log_std()?),
         ])
     }
-}
 
-crate::policy_gradient::policy_gradient_agent!(Vpg, "VPG");
+    fn parts(&mut self) -> Parts<'_> {
+        self.ac
+            .parts()
+            .adam("adam_policy", &mut self.opt_policy)
+            .adam("adam_value", &mut self.opt_value)
+    }
+}

@@ -1,0 +1,394 @@
+//! The on-policy shell (in the spirit of Stable-Baselines3's `OnPolicyAlgorithm`): [`OnPolicy`] owns the
+//! rollout of the current update, the map between the env's action box and [−1, 1]^m, the RNG and
+//! checkpointing; a learner ([`OnPolicyCore`]: VPG, PPO) supplies only its policy, its networks and its update
+//! on a full rollout.
+//!
+//! A training action is the core's sample in [−1, 1]^m units; the env gets it clipped and mapped to the box,
+//! the rollout keeps the unclipped sample, whose log-probability the gradient uses. Teacher actions (eq. 22)
+//! are mapped from env units into [−1, 1]^m; the core evaluates them under π_θ, without importance weights.
+
+use candle_core::{Device, Tensor};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Serialize, de::DeserializeOwned};
+
+use crate::agent::{Agent, LearnerKind, Losses, Transition};
+use crate::checkpoint::{AgentState, Parts};
+use crate::error::{AgentError, Result, check_finite, check_len, check_spaces};
+use tag_envs::ActionBox;
+
+/// What an on-policy learner supplies to [`OnPolicy`]. Actions are in [−1, 1]^m; the shell maps them to the
+/// env's box. Every random draw comes from the shell's RNG, passed in, so one seed fixes the whole run.
+pub trait OnPolicyCore: Send {
+    /// The learner's config (saved in checkpoints; a resumed run must have the same).
+    type Config: Serialize + DeserializeOwned + Clone + PartialEq;
+    /// A short name for records and errors, e.g. `PPO`.
+    fn name(&self) -> &'static str;
+    /// The config.
+    fn config(&self) -> &Self::Config;
+    /// Transitions per update (Algorithm 1: one epoch's env steps).
+    fn rollout_steps(&self) -> usize;
+    /// A training action for a 1 × obs_dim observation, unclipped, in [−1, 1]^m units.
+    fn sample(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>>;
+    /// The deterministic action for a 1 × obs_dim observation (evaluation), in [−1, 1]^m units.
+    fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>>;
+    /// The policy's σ in [−1, 1]^m units when it is a state-independent diagonal Gaussian (Lemma 1's check);
+    /// `None` otherwise.
+    fn unit_std(&self) -> Result<Option<Vec<f64>>> {
+        Ok(None)
+    }
+    /// One update on a non-empty rollout; the shell clears the rollout afterwards.
+    fn learn(&mut self, rollout: &Rollout, rng: &mut ChaCha8Rng) -> Result<Losses>;
+    /// Every network, parameter and optimiser, listed once: checkpoints save and load by walking it.
+    fn parts(&mut self) -> Parts<'_>;
+}
+
+/// An on-policy learner: a core ([`OnPolicyCore`]) inside the shell that collects and saves.
+pub struct OnPolicy<C> {
+    pub(crate) core: C,
+    dev: Device,
+    action_box: ActionBox,
+    rollout: Rollout,
+    /// The last `select_action`: the env action it returned and the unclipped sample in [−1, 1] units.
+    last: Option<(Vec<f64>, Vec<f64>)>,
+    rng: ChaCha8Rng,
+}
+
+impl<C: OnPolicyCore> OnPolicy<C> {
+    /// A shell around a core built by `build` from the learner's seeded RNG (network initialisation draws
+    /// from it first, then action noise and minibatch shuffles continue the same stream). The spaces are
+    /// checked first.
+    pub(crate) fn build(
+        learner: &'static str,
+        obs_dim: usize,
+        low: &[f64],
+        high: &[f64],
+        seed: u64,
+        build: impl FnOnce(usize, &mut ChaCha8Rng, &Device) -> Result<C>,
+    ) -> Result<Self> {
+        let act_dim = check_spaces(learner, obs_dim, low, high)?;
+        let dev = Device::Cpu;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let core = build(act_dim, &mut rng, &dev)?;
+        Ok(Self {
+            core,
+            dev,
+            action_box: ActionBox::new(low, high)?,
+            rollout: Rollout::new(obs_dim, act_dim),
+            last: None,
+            rng,
+        })
+    }
+
+    /// The learner's part inside the shell.
+    pub fn core(&self) -> &C {
+        &self.core
+    }
+
+    /// The learner's config.
+    pub fn config(&self) -> &C::Config {
+        self.core.config()
+    }
+
+    /// Transitions waiting in the rollout.
+    pub fn rollout_len(&self) -> usize {
+        self.rollout.len()
+    }
+
+    /// One update on the rollout held now (however many transitions it holds), then clears it. An empty
+    /// rollout takes no step and gives no losses.
+    pub fn learn(&mut self) -> Result<Losses> {
+        if self.rollout.len() == 0 {
+            return Ok(Vec::new());
+        }
+        let losses = self.core.learn(&self.rollout, &mut self.rng)?;
+        self.rollout.clear();
+        Ok(losses)
+    }
+
+    fn obs_tensor(&self, obs: &[f64]) -> Result<Tensor> {
+        check_len("observation", obs, self.rollout.obs_dim)?;
+        check_finite("observation", obs)?;
+        let v: Vec<f32> = obs.iter().map(|&x| x as f32).collect();
+        Ok(Tensor::from_vec(v, (1, self.rollout.obs_dim), &self.dev)?)
+    }
+}
+
+impl<C: OnPolicyCore> Agent for OnPolicy<C> {
+    fn name(&self) -> &'static str {
+        self.core.name()
+    }
+
+    fn kind(&self) -> LearnerKind {
+        LearnerKind::PolicyBased
+    }
+
+    /// The core's sample (kept, unclipped), returned clipped and in env units.
+    fn select_action(&mut self, obs: &[f64]) -> Result<Vec<f64>> {
+        let x = self.obs_tensor(obs)?;
+        let raw = self.core.sample(&x, &mut self.rng)?;
+        let env = self.action_box.to_env(&raw);
+        self.last = Some((env.clone(), raw));
+        Ok(env)
+    }
+
+    fn act_deterministic(&self, obs: &[f64]) -> Result<Vec<f64>> {
+        let x = self.obs_tensor(obs)?;
+        Ok(self.action_box.to_env(&self.core.deterministic(&x)?))
+    }
+
+    /// σ in env units: the policy acts in [−1, 1]^m and the box map scales it.
+    fn gaussian_std(&self) -> Result<Option<Vec<f64>>> {
+        Ok(self.core.unit_std()?.map(|s| {
+            s.iter()
+                .zip(self.action_box.scale())
+                .map(|(s, scale)| s * scale)
+                .collect()
+        }))
+    }
+
+    /// Appends a transition. The action kept is the unclipped sample of the last `select_action` when the
+    /// transition is not guided and that sample's env action is the transition's; otherwise (a teacher action)
+    /// the env action mapped into [−1, 1]^m.
+    fn observe(&mut self, t: &Transition) -> Result<()> {
+        let (obs_dim, act_dim) = (self.rollout.obs_dim, self.rollout.act_dim);
+        check_len("transition observation", &t.obs, obs_dim)?;
+        check_len("transition next observation", &t.next_obs, obs_dim)?;
+        check_len("transition action", &t.action, act_dim)?;
+        check_finite("transition observation", &t.obs)?;
+        check_finite("transition next observation", &t.next_obs)?;
+        check_finite("transition action", &t.action)?;
+        check_finite("transition reward", &[t.reward])?;
+        let a = match self.last.take() {
+            Some((env, raw)) if !t.guided && env == t.action => raw,
+            _ => self.action_box.to_unit(&t.action),
+        };
+        self.rollout.push(t, &a);
+        Ok(())
+    }
+
+    /// One update once the rollout holds `rollout_steps` transitions.
+    fn update(&mut self) -> Result<Option<Losses>> {
+        if self.rollout.len() < self.core.rollout_steps() {
+            return Ok(None);
+        }
+        self.learn().map(Some)
+    }
+
+    fn save_state(&mut self) -> Result<AgentState> {
+        let (mut w, mut t) = (Vec::new(), Vec::new());
+        let adam_steps = self.core.parts().save(&mut w, &mut t);
+        let meta = serde_json::json!({
+            "config": self.core.config(),
+            "rng": self.rng,
+            "last": self.last,
+            "rollout": self.rollout.to_json(),
+            "adam_steps": adam_steps,
+        });
+        Ok(AgentState::new(w, t, meta))
+    }
+
+    fn load_state(&mut self, s: &AgentState) -> Result<()> {
+        s.check_config(self.core.name(), self.core.config())?;
+        let adam_steps: serde_json::Value = s.meta_field("adam_steps")?;
+        self.core.parts().load(s, &adam_steps)?;
+        self.rollout
+            .load(self.core.name(), s.meta_field("rollout")?)?;
+        self.last = s.meta_field("last")?;
+        self.rng = s.meta_field("rng")?;
+        Ok(())
+    }
+}
+
+/// The transitions of one update, in time order; observations and [−1, 1]^m actions flat in `f32`.
+#[derive(Debug)]
+pub struct Rollout {
+    obs_dim: usize,
+    act_dim: usize,
+    obs: Vec<f32>,
+    act: Vec<f32>,
+    rewards: Vec<f64>,
+    next_obs: Vec<f32>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+}
+
+/// A rollout's observations, actions and next observations as n × dim tensors.
+pub struct RolloutTensors {
+    /// Transitions.
+    pub n: usize,
+    /// n × obs_dim.
+    pub obs: Tensor,
+    /// n × m, in [−1, 1]^m units (unclipped samples or mapped teacher actions).
+    pub act: Tensor,
+    /// n × obs_dim.
+    pub next_obs: Tensor,
+}
+
+/// The serialised form of a [`Rollout`] in a checkpoint's manifest.
+#[derive(Serialize, serde::Deserialize)]
+struct SavedRollout {
+    obs: Vec<f32>,
+    act: Vec<f32>,
+    rewards: Vec<f64>,
+    next_obs: Vec<f32>,
+    terminated: Vec<bool>,
+    truncated: Vec<bool>,
+}
+
+impl Rollout {
+    fn new(obs_dim: usize, act_dim: usize) -> Self {
+        Self {
+            obs_dim,
+            act_dim,
+            obs: Vec::new(),
+            act: Vec::new(),
+            rewards: Vec::new(),
+            next_obs: Vec::new(),
+            terminated: Vec::new(),
+            truncated: Vec::new(),
+        }
+    }
+
+    /// Transitions held.
+    pub fn len(&self) -> usize {
+        self.rewards.len()
+    }
+
+    /// Whether it holds none.
+    pub fn is_empty(&self) -> bool {
+        self.rewards.is_empty()
+    }
+
+    /// Rewards r_t.
+    pub fn rewards(&self) -> &[f64] {
+        &self.rewards
+    }
+
+    /// Whether the episode terminated at t (no bootstrap).
+    pub fn terminated(&self) -> &[bool] {
+        &self.terminated
+    }
+
+    /// Whether the episode was truncated at t (bootstrap from V(s′_t)).
+    pub fn truncated(&self) -> &[bool] {
+        &self.truncated
+    }
+
+    /// The observations, actions and next observations as tensors.
+    pub fn tensors(&self, dev: &Device) -> Result<RolloutTensors> {
+        let n = self.len();
+        Ok(RolloutTensors {
+            n,
+            obs: Tensor::from_slice(&self.obs, (n, self.obs_dim), dev)?,
+            act: Tensor::from_slice(&self.act, (n, self.act_dim), dev)?,
+            next_obs: Tensor::from_slice(&self.next_obs, (n, self.obs_dim), dev)?,
+        })
+    }
+
+    /// The [−1, 1]^m actions, flat (a diagnostic).
+    pub fn actions(&self) -> &[f32] {
+        &self.act
+    }
+
+    fn push(&mut self, t: &Transition, unit_action: &[f64]) {
+        self.obs.extend(t.obs.iter().map(|&x| x as f32));
+        self.act.extend(unit_action.iter().map(|&x| x as f32));
+        self.rewards.push(t.reward);
+        self.next_obs.extend(t.next_obs.iter().map(|&x| x as f32));
+        self.terminated.push(t.terminated);
+        self.truncated.push(t.truncated);
+    }
+
+    fn clear(&mut self) {
+        self.obs.clear();
+        self.act.clear();
+        self.rewards.clear();
+        self.next_obs.clear();
+        self.terminated.clear();
+        self.truncated.clear();
+    }
+
+    fn to_json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "obs": self.obs, "act": self.act, "rewards": self.rewards, "next_obs": self.next_obs,
+            "terminated": self.terminated, "truncated": self.truncated,
+        })
+    }
+
+    fn load(&mut self, learner: &str, r: SavedRollout) -> Result<()> {
+        let n = r.rewards.len();
+        if r.obs.len() != n * self.obs_dim
+            || r.next_obs.len() != n * self.obs_dim
+            || r.act.len() != n * self.act_dim
+            || r.terminated.len() != n
+            || r.truncated.len() != n
+        {
+            return Err(AgentError::Checkpoint(format!(
+                "{learner}: the saved rollout's arrays do not fit {n} transitions of obs_dim {} and act_dim {}",
+                self.obs_dim, self.act_dim
+            )));
+        }
+        (self.obs, self.act, self.rewards) = (r.obs, r.act, r.rewards);
+        (self.next_obs, self.terminated, self.truncated) = (r.next_obs, r.terminated, r.truncated);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Vpg, VpgConfig};
+
+    fn transition(action: Vec<f64>, guided: bool) -> Transition {
+        Transition {
+            obs: vec![0.1, 0.2],
+            action,
+            reward: -0.5,
+            next_obs: vec![0.2, 0.3],
+            terminated: false,
+            truncated: false,
+            guided,
+        }
+    }
+
+    /// The rollout keeps the agent's unclipped sample for its own actions and the env action mapped into
+    /// [−1, 1]^m for a teacher's (eq. 22) or any other action.
+    #[test]
+    fn rollout_keeps_raw_sample_or_maps_the_env_action() {
+        let cfg = VpgConfig {
+            hidden: vec![8],
+            log_std_init: 1.5,
+            seed: 3,
+            ..VpgConfig::default()
+        };
+        let mut vpg = Vpg::new(2, &[-2.0, 0.0], &[2.0, 4.0], cfg).unwrap();
+        let obs = [0.1, 0.2];
+        // σ = e^1.5 ≈ 4.5: some sample falls outside [−1, 1] within a few draws.
+        let (env, raw) = loop {
+            let env = vpg.select_action(&obs).unwrap();
+            let raw = vpg.last.clone().unwrap().1;
+            if raw.iter().any(|x| x.abs() > 1.0) {
+                break (env, raw);
+            }
+        };
+        assert!(env[0] >= -2.0 && env[0] <= 2.0 && env[1] >= 0.0 && env[1] <= 4.0);
+        vpg.observe(&transition(env.clone(), false)).unwrap();
+        let stored: Vec<f64> = vpg.rollout.actions()[0..2]
+            .iter()
+            .map(|&x| f64::from(x))
+            .collect();
+        let want: Vec<f64> = raw.iter().map(|&x| f64::from(x as f32)).collect();
+        assert_eq!(stored, want);
+        // A teacher action: mapped, even if it equals the last sample's env action.
+        vpg.select_action(&obs).unwrap();
+        vpg.observe(&transition(vec![1.0, 4.0], true)).unwrap();
+        assert_eq!(&vpg.rollout.actions()[2..4], &[0.5, 1.0]);
+        // No pending sample (or a different action): mapped.
+        vpg.observe(&transition(vec![-2.0, 1.0], false)).unwrap();
+        assert_eq!(&vpg.rollout.actions()[4..6], &[-1.0, -0.5]);
+        assert_eq!(vpg.rollout_len(), 3);
+        vpg.learn().unwrap();
+        assert_eq!(vpg.rollout_len(), 0);
+    }
+}
