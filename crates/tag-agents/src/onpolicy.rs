@@ -98,7 +98,7 @@ impl<C: OnPolicyCore> OnPolicy<C> {
     /// One update on the rollout held now (however many transitions it holds), then clears it. An empty
     /// rollout takes no step and gives no losses.
     pub fn learn(&mut self) -> Result<Losses> {
-        if self.rollout.len() == 0 {
+        if self.rollout.is_empty() {
             return Ok(Vec::new());
         }
         let losses = self.core.learn(&self.rollout, &mut self.rng)?;
