@@ -19,7 +19,7 @@
 //!   one [`EpochRecord`] per epoch to a [`RecordSink`];
 //! * [`train_with_checkpoints`]: the same loop, resumable: weights as safetensors, optimiser moments, replay
 //!   buffer, RNG states, loop position and the training env's snapshot beside them, written atomically
-//!   ([`CheckpointConfig`]); [`CsvSink`] writes records as CSV and drops rows past a checkpoint on resume;
+//!   ([`CheckpointConfig`]); [`RecordFiles`] writes the records (`records.csv`, `records.jsonl`) and drops those past a checkpoint on resume;
 //! * [`nn`]: MLPs initialised from a seeded `ChaCha8Rng` (candle's CPU RNG cannot be seeded), Polyak averaging,
 //!   gradient-norm clipping.
 //!
@@ -55,7 +55,7 @@ pub use onpolicy::{OnPolicy, OnPolicyCore, Rollout, RolloutTensors};
 pub use policy_gradient::{GaussianActorCritic, gae};
 pub use ppo::{Ppo, PpoConfig, PpoCore};
 pub use sac::{Sac, SacConfig, SacCore};
-pub use sink::{CSV_HEADER, CsvSink};
+pub use sink::{CSV_HEADER, RECORDS_CSV, RECORDS_JSONL, RecordFiles};
 pub use train::{
     EpochRecord, Guide, RecordSink, TrainConfig, evaluate, mean_std, train, train_with_checkpoints,
 };

@@ -217,7 +217,7 @@ where
 /// env, the guide's RNG and the loop's position are restored from it and training continues with the next
 /// epoch; a checkpoint is written atomically after every `ckpt.every_epochs` epochs and after the last.
 /// Returns the epoch the run started from (0 for a fresh run). Records of epochs before it are not re-emitted
-/// (see [`CsvSink::resume`]).
+/// (see [`RecordFiles::resume`]).
 ///
 /// A resumed run produces exactly the records an uninterrupted run with the same seeds would have, provided
 /// the test env's episodes are fixed by `reset(Some(seed))` (true of every env in `tag-envs`). The checkpoint

@@ -6,9 +6,9 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use tag_agents::{
-    Agent, AgentError, CheckpointConfig, CsvSink, Ddpg, DdpgConfig, EpochRecord, Guide, Ppo,
-    PpoConfig, RecordSink, Sac, SacConfig, TrainConfig, Vpg, VpgConfig, checkpoint_epochs, train,
-    train_with_checkpoints,
+    Agent, AgentError, CSV_HEADER, CheckpointConfig, Ddpg, DdpgConfig, EpochRecord, Guide, Ppo,
+    PpoConfig, RECORDS_CSV, RECORDS_JSONL, RecordFiles, RecordSink, Sac, SacConfig, TrainConfig,
+    Vpg, VpgConfig, checkpoint_epochs, train, train_with_checkpoints,
 };
 use tag_policy::{GpTeacher, GuidedPolicy, RewardShaping};
 
@@ -389,10 +389,10 @@ fn resuming_with_another_config_or_guide_is_an_error() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// Both record files get every record, and a resume drops the records past the checkpoint from both.
 #[test]
-fn csv_sink_writes_rows_and_drops_rows_past_a_checkpoint_on_resume() {
-    let dir = tmp("csv");
-    let path = dir.join("records.csv");
+fn record_files_write_both_files_and_drop_records_past_a_checkpoint_on_resume() {
+    let dir = tmp("records");
     let rec = |epoch: usize| EpochRecord {
         epoch,
         env_steps: 10 * (epoch + 1),
@@ -404,32 +404,36 @@ fn csv_sink_writes_rows_and_drops_rows_past_a_checkpoint_on_resume() {
         losses: vec![("critic".into(), 0.125)],
         wall_time_s: 0.01,
     };
-    let mut s = CsvSink::create(&path).unwrap();
+    let mut s = RecordFiles::create(&dir).unwrap();
     for e in 0..4 {
         s.record(&rec(e)).unwrap();
     }
     drop(s);
-    let text = std::fs::read_to_string(&path).unwrap();
-    assert_eq!(text.lines().count(), 5);
-    assert!(
-        text.lines()
-            .nth(1)
-            .unwrap()
-            .starts_with("0,10,-0.25,1.75,1.5;-2,1,3,0.5,")
-    );
-    assert!(text.lines().nth(1).unwrap().ends_with(",critic=0.125"));
-    let mut s = CsvSink::resume(&path, 2).unwrap();
+    let csv = std::fs::read_to_string(dir.join(RECORDS_CSV)).unwrap();
+    assert_eq!(csv.lines().next(), Some(CSV_HEADER));
+    assert_eq!(csv.lines().count(), 5);
+    assert_eq!(csv.lines().nth(1), Some("0,10,-0.25,1.75,1,3,0.5,0.01"));
+    let jsonl = || std::fs::read_to_string(dir.join(RECORDS_JSONL)).unwrap();
+    let first: EpochRecord = serde_json::from_str(jsonl().lines().next().unwrap()).unwrap();
+    assert_eq!(first.losses, rec(0).losses);
+    assert_eq!(first.eval_returns, rec(0).eval_returns);
+    let mut s = RecordFiles::resume(&dir, 2).unwrap();
     s.record(&rec(2)).unwrap();
     drop(s);
-    let epochs: Vec<String> = std::fs::read_to_string(&path)
+    let epochs: Vec<String> = std::fs::read_to_string(dir.join(RECORDS_CSV))
         .unwrap()
         .lines()
         .skip(1)
         .map(|l| l.split(',').next().unwrap().to_string())
         .collect();
     assert_eq!(epochs, ["0", "1", "2"]);
-    std::fs::write(&path, "not,a,header\n").unwrap();
-    assert!(CsvSink::resume(&path, 1).is_err());
+    let epochs: Vec<usize> = jsonl()
+        .lines()
+        .map(|l| serde_json::from_str::<EpochRecord>(l).unwrap().epoch)
+        .collect();
+    assert_eq!(epochs, [0, 1, 2]);
+    std::fs::write(dir.join(RECORDS_CSV), "not,a,header\n").unwrap();
+    assert!(RecordFiles::resume(&dir, 1).is_err());
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -2,12 +2,10 @@
 //! as the run goes), `summary.json` (written last), and the check that decides whether a cell on disk may be
 //! reused.
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use tag_agents::{EpochRecord, RecordSink};
+use tag_agents::{EpochRecord, RecordFiles, RecordSink};
 
 use crate::error::{BenchError, Result, io_err, write_atomic};
 use crate::grid::{Cell, CellConfig, sha256_hex};
@@ -186,18 +184,14 @@ fn summary_mismatch(saved: &RecordsSummary, derived: &RecordsSummary) -> String 
     )
 }
 
-/// Writes each epoch record to `records.csv` and `records.jsonl` as it comes.
+/// Writes each epoch record to the cell's `records.csv` and `records.jsonl` as it comes
+/// ([`tag_agents::RecordFiles`]: the one records format), and reports it to `on_epoch`.
 pub(crate) struct CellSink<'a> {
-    csv: BufWriter<File>,
-    jsonl: BufWriter<File>,
-    pub(crate) error: Option<BenchError>,
-    csv_path: PathBuf,
+    files: RecordFiles,
+    /// The first write error; the run continues (its records are lost) and the cell fails at its end.
+    pub(crate) error: Option<tag_agents::AgentError>,
     on_epoch: &'a (dyn Fn(&EpochRecord) + Sync),
 }
-
-/// The header of `records.csv`.
-pub const CSV_HEADER: &str =
-    "epoch,env_steps,eval_mean,eval_std,train_episodes,train_return_mean,guided_ratio,wall_time_s";
 
 impl<'a> CellSink<'a> {
     pub(crate) fn create(dir: &Path, on_epoch: &'a (dyn Fn(&EpochRecord) + Sync)) -> Result<Self> {
@@ -207,52 +201,22 @@ impl<'a> CellSink<'a> {
         if summary.exists() {
             std::fs::remove_file(&summary).map_err(io_err(&summary))?;
         }
-        let open = |name: &str| {
-            let p = dir.join(name);
-            File::create(&p).map(BufWriter::new).map_err(io_err(&p))
-        };
-        let mut csv = open("records.csv")?;
-        let csv_path = dir.join("records.csv");
-        writeln!(csv, "{CSV_HEADER}").map_err(io_err(&csv_path))?;
-        Ok(Self {
-            csv,
-            jsonl: open("records.jsonl")?,
-            error: None,
-            csv_path,
-            on_epoch,
-        })
-    }
-
-    fn write(&mut self, r: &EpochRecord) -> Result<()> {
-        let (train_mean, _) = tag_agents::mean_std(&r.train_returns);
-        writeln!(
-            self.csv,
-            "{},{},{},{},{},{},{},{}",
-            r.epoch,
-            r.env_steps,
-            r.eval_mean,
-            r.eval_std,
-            r.train_returns.len(),
-            train_mean,
-            r.guided_ratio,
-            r.wall_time_s
-        )
-        .and_then(|_| self.csv.flush())
-        .map_err(io_err(&self.csv_path))?;
-        let line = serde_json::to_string(r).map_err(|source| BenchError::Json {
-            what: "epoch record".into(),
+        let files = RecordFiles::create(dir).map_err(|source| BenchError::Agent {
+            cell: dir.display().to_string(),
             source,
         })?;
-        writeln!(self.jsonl, "{line}")
-            .and_then(|_| self.jsonl.flush())
-            .map_err(io_err(&self.csv_path))
+        Ok(Self {
+            files,
+            error: None,
+            on_epoch,
+        })
     }
 }
 
 impl RecordSink for CellSink<'_> {
     fn record(&mut self, r: &EpochRecord) -> tag_agents::Result<()> {
         if self.error.is_none()
-            && let Err(e) = self.write(r)
+            && let Err(e) = self.files.record(r)
         {
             self.error = Some(e);
         }

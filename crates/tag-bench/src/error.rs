@@ -50,9 +50,15 @@ pub enum BenchError {
     },
     /// An unknown algorithm id.
     #[error(
-        "unknown algorithm `{0}`; known: vpg, ppo, ddpg, sac, tag-<learner>, tae-<learner>, gp, sacfd, gail-sac, vail-sac"
+        "unknown algorithm `{given}`; an algorithm is `gp`, a learner, or `tag-` or `tae-` and a learner; the \
+         learners: {learners}"
     )]
-    UnknownAlgorithm(String),
+    UnknownAlgorithm {
+        /// The id given.
+        given: String,
+        /// The registry's learner ids, comma-separated.
+        learners: String,
+    },
     /// An algorithm that this build cannot run yet.
     #[error("{algorithm} is not available yet: {reason}")]
     NotAvailable {

@@ -1,7 +1,7 @@
 //! The learner registry: every learner a cell can train, one entry each: its id, its display name, the spec
 //! tables its fields come from, how its config is resolved from a spec (what a cell id hashes) and how the
-//! agent is built from that config (what a cell runs). Adding a learner to the grid is one entry here, its
-//! `Method` and its experiment fields.
+//! agent is built from that config (what a cell runs). Adding a learner to the grid is one entry here and its
+//! experiment fields: `spec::Method` makes it a method alone, with TAG and with TAE.
 
 use std::collections::BTreeMap;
 

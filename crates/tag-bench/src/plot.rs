@@ -208,13 +208,19 @@ fn plot_err(path: &Path) -> impl Fn(String) -> BenchError + '_ {
     }
 }
 
+/// The rows of Fig. 5 (the paper's base learners), by registry id.
+const FIG5_LEARNERS: [&str; 4] = ["vpg", "ppo", "ddpg", "sac"];
+
+/// The methods of Fig. 6 (Table II's columns), by algorithm id.
+const FIG6_METHODS: [&str; 5] = ["sac", "sacfd", "gail-sac", "vail-sac", "tag-sac"];
+
 /// Fig. 5: rows VPG, PPO, DDPG, SAC; columns the sizes of the run; in each panel the learner with and without
 /// TAG (mean over seeds, window 3).
 pub fn fig5(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
     register_font()?;
     let sizes = sizes(cells);
     let cols = sizes.len().max(1);
-    let rows = Learner::ALL.len();
+    let rows = FIG5_LEARNERS.len();
     let (pw, ph) = (380u32, 270u32);
     let root = BitMapBackend::new(path, ((pw * cols as u32).max(900), ph * rows as u32 + 40))
         .into_drawing_area();
@@ -228,7 +234,9 @@ pub fn fig5(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
     )
     .map_err(|e| err(e.to_string()))?;
     let areas = body.split_evenly((rows, cols));
-    for (r, l) in Learner::ALL.iter().enumerate() {
+    for (r, l) in FIG5_LEARNERS.iter().enumerate() {
+        let l =
+            &Learner::parse(l).ok_or_else(|| err(format!("{l} is not in the learner registry")))?;
         for (c, &size) in sizes.iter().enumerate() {
             let plain = Method::Plain(*l).id();
             let tag = Method::Tag(*l).id();
@@ -278,13 +286,10 @@ pub fn fig6(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
         (10, 10),
     )
     .map_err(|e| err(e.to_string()))?;
-    let methods = [
-        Method::Plain(Learner::Sac),
-        Method::SacFd,
-        Method::GailSac,
-        Method::VailSac,
-        Method::Tag(Learner::Sac),
-    ];
+    let methods = FIG6_METHODS
+        .iter()
+        .map(|id| Method::parse(id))
+        .collect::<Result<Vec<_>>>()?;
     let areas = body.split_evenly((1, cols));
     for (c, &size) in sizes.iter().enumerate() {
         let mut series = Vec::new();

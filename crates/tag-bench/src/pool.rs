@@ -85,12 +85,8 @@ pub fn run_grid(
     let mut rerun_because: Vec<Option<String>> = vec![None; cells.len()];
     let mut pending = Vec::new();
     for (i, c) in cells.iter().enumerate() {
-        let method = c.config.method()?;
-        if let Err(reason) = method.availability() {
-            tracing::info!(cell = %c.id, "{}: not available: {reason}", c.label());
-            outcomes[i] = Some(CellStatus::Unavailable(reason));
-            continue;
-        }
+        // An algorithm id that names no method is an error before any cell runs.
+        c.config.method()?;
         match cached(&opts.out, c) {
             Cached::Finished(s) => {
                 tracing::info!(cell = %c.id, "{}: finished earlier, skipped", c.label());

@@ -158,12 +158,6 @@ pub fn run_cell(
     let cfg = &cell.config;
     let label = format!("{} ({})", cell.label(), cell.id);
     let method = cfg.method()?;
-    method
-        .availability()
-        .map_err(|reason| BenchError::NotAvailable {
-            algorithm: method.name(),
-            reason,
-        })?;
     let started_unix_s = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())
@@ -201,9 +195,9 @@ pub fn run_cell(
             sink.record(&r).map_err(agent_err)?;
         }
         _ => {
-            let entry = method.trained().ok_or_else(|| BenchError::NotAvailable {
-                algorithm: method.name(),
-                reason: "not in the learner registry".into(),
+            let entry = method.trained().ok_or_else(|| BenchError::Invalid {
+                file: label.clone(),
+                message: format!("{} trains no learner", method.name()),
             })?;
             let learner_cfg = cfg.learner.as_ref().ok_or_else(|| BenchError::Invalid {
                 file: label.clone(),
@@ -278,7 +272,7 @@ pub fn run_cell(
         }
     }
     if let Some(e) = sink.error.take() {
-        return Err(e);
+        return Err(agent_err(e));
     }
     drop(sink);
     // The summary is derived from the records as written, exactly as a later run's reuse check derives it.

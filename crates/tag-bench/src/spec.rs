@@ -8,56 +8,73 @@ use serde::{Deserialize, Serialize};
 use tag_policy::GpTeacherConfig;
 
 use crate::error::{BenchError, Result, read_toml};
+use crate::learner::LearnerEntry;
 
-/// A base learner.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Learner {
-    /// Vanilla policy gradient.
-    Vpg,
-    /// Proximal policy optimisation.
-    Ppo,
-    /// Deep deterministic policy gradient.
-    Ddpg,
-    /// Soft actor-critic.
-    Sac,
-}
+/// A learner of the registry ([`crate::learner::LEARNERS`]), by its entry: a spec names it by id (`sac`,
+/// `sacfd`, …). Compared and ordered by id.
+#[derive(Clone, Copy)]
+pub struct Learner(&'static LearnerEntry);
 
 impl Learner {
-    /// Every learner, in the paper's order (Table I, Fig. 5 rows).
-    pub const ALL: [Learner; 4] = [Learner::Vpg, Learner::Ppo, Learner::Ddpg, Learner::Sac];
+    /// The learner of registry id `id`, if the registry has one.
+    pub fn parse(id: &str) -> Option<Self> {
+        crate::learner::entry(id).map(Learner)
+    }
 
-    /// The id used in specs: `vpg`, `ppo`, `ddpg`, `sac`.
+    /// The id used in specs: `vpg`, `ppo`, `ddpg`, `sac`, `sacfd`, ….
     pub fn id(self) -> &'static str {
-        match self {
-            Learner::Vpg => "vpg",
-            Learner::Ppo => "ppo",
-            Learner::Ddpg => "ddpg",
-            Learner::Sac => "sac",
-        }
+        self.0.id
     }
 
     /// As the paper prints it.
     pub fn name(self) -> &'static str {
-        match self {
-            Learner::Vpg => "VPG",
-            Learner::Ppo => "PPO",
-            Learner::Ddpg => "DDPG",
-            Learner::Sac => "SAC",
-        }
+        self.0.name
     }
 
-    fn parse(s: &str) -> Option<Self> {
-        Learner::ALL.into_iter().find(|l| l.id() == s)
+    /// Its registry entry.
+    pub fn entry(self) -> &'static LearnerEntry {
+        self.0
     }
 }
 
-/// What a cell runs: a learner alone, with TAG, with the Euclidean teacher (TAE), the teacher alone, or a
-/// learning-from-demonstration baseline.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case", tag = "method", content = "learner")]
+impl PartialEq for Learner {
+    fn eq(&self, other: &Self) -> bool {
+        self.id() == other.id()
+    }
+}
+
+impl Eq for Learner {}
+
+impl PartialOrd for Learner {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Learner {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.id().cmp(other.id())
+    }
+}
+
+impl std::hash::Hash for Learner {
+    fn hash<H: std::hash::Hasher>(&self, h: &mut H) {
+        self.id().hash(h);
+    }
+}
+
+impl std::fmt::Debug for Learner {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.id())
+    }
+}
+
+/// What a cell runs: a learner of the registry alone (`sac`, `sacfd`), with TAG (`tag-sac`), with the
+/// Euclidean teacher (TAE, `tae-sac`), or the GP teacher alone (`gp`). A learner added to the registry is at
+/// once a method of each kind.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Method {
-    /// The learner alone (`sac`).
+    /// The learner alone (`sac`; the learning-from-demonstration baselines `sacfd`, `gail-sac`, `vail-sac`).
     Plain(Learner),
     /// The learner inside TAG with the GP teacher (`tag-sac`).
     Tag(Learner),
@@ -65,33 +82,30 @@ pub enum Method {
     Tae(Learner),
     /// The GP teacher alone, its mean action as the policy (`gp`, Table III).
     TeacherOnly,
-    /// SAC from demonstrations (`sacfd`, Table II).
-    SacFd,
-    /// GAIL with a SAC generator (`gail-sac`, Table II).
-    GailSac,
-    /// VAIL with a SAC generator (`vail-sac`, Table II).
-    VailSac,
 }
 
 impl Method {
-    /// Parses an algorithm id.
+    /// Parses an algorithm id: `gp`, a learner id, or `tag-` / `tae-` and a learner id.
     pub fn parse(s: &str) -> Result<Self> {
-        let unknown = || BenchError::UnknownAlgorithm(s.to_string());
-        Ok(match s {
-            "gp" => Method::TeacherOnly,
-            "sacfd" => Method::SacFd,
-            "gail-sac" => Method::GailSac,
-            "vail-sac" => Method::VailSac,
-            _ => {
-                if let Some(l) = s.strip_prefix("tag-") {
-                    Method::Tag(Learner::parse(l).ok_or_else(unknown)?)
-                } else if let Some(l) = s.strip_prefix("tae-") {
-                    Method::Tae(Learner::parse(l).ok_or_else(unknown)?)
-                } else {
-                    Method::Plain(Learner::parse(s).ok_or_else(unknown)?)
-                }
-            }
-        })
+        if s == "gp" {
+            return Ok(Method::TeacherOnly);
+        }
+        let unknown = || BenchError::UnknownAlgorithm {
+            given: s.to_string(),
+            learners: crate::learner::ids(),
+        };
+        let learner = |id: &str| Learner::parse(id).ok_or_else(unknown);
+        // A learner id itself may hold a dash (`gail-sac`): try it whole first.
+        if let Some(l) = Learner::parse(s) {
+            return Ok(Method::Plain(l));
+        }
+        if let Some(l) = s.strip_prefix("tag-") {
+            Ok(Method::Tag(learner(l)?))
+        } else if let Some(l) = s.strip_prefix("tae-") {
+            Ok(Method::Tae(learner(l)?))
+        } else {
+            Err(unknown())
+        }
     }
 
     /// The algorithm id (the inverse of [`Method::parse`]).
@@ -101,9 +115,6 @@ impl Method {
             Method::Tag(l) => format!("tag-{}", l.id()),
             Method::Tae(l) => format!("tae-{}", l.id()),
             Method::TeacherOnly => "gp".into(),
-            Method::SacFd => "sacfd".into(),
-            Method::GailSac => "gail-sac".into(),
-            Method::VailSac => "vail-sac".into(),
         }
     }
 
@@ -114,22 +125,15 @@ impl Method {
             Method::Tag(l) => format!("TAG-{}", l.name()),
             Method::Tae(l) => format!("TAE-{}", l.name()),
             Method::TeacherOnly => "GP".into(),
-            Method::SacFd => "SACfD".into(),
-            Method::GailSac => "GAIL with SAC".into(),
-            Method::VailSac => "VAIL with SAC".into(),
         }
     }
 
     /// The learner trained, if any: its registry entry.
-    pub fn trained(self) -> Option<&'static crate::learner::LearnerEntry> {
-        let id = match self {
-            Method::Plain(l) | Method::Tag(l) | Method::Tae(l) => l.id(),
-            Method::TeacherOnly => return None,
-            Method::SacFd => "sacfd",
-            Method::GailSac => "gail-sac",
-            Method::VailSac => "vail-sac",
-        };
-        crate::learner::entry(id)
+    pub fn trained(self) -> Option<&'static LearnerEntry> {
+        match self {
+            Method::Plain(l) | Method::Tag(l) | Method::Tae(l) => Some(l.entry()),
+            Method::TeacherOnly => None,
+        }
     }
 
     /// The teacher it uses, if any.
@@ -137,20 +141,7 @@ impl Method {
         match self {
             Method::Tag(_) | Method::TeacherOnly => Some(TeacherKind::Gp),
             Method::Tae(_) => Some(TeacherKind::Euclidean),
-            _ => None,
-        }
-    }
-
-    /// `Ok` when this build can run it; otherwise why not.
-    pub fn availability(self) -> std::result::Result<(), String> {
-        match self {
-            Method::TeacherOnly => Ok(()),
-            _ => self.trained().map(|_| ()).ok_or_else(|| {
-                format!(
-                    "{} is not in the learner registry of this build",
-                    self.name()
-                )
-            }),
+            Method::Plain(_) => None,
         }
     }
 }
@@ -432,4 +423,37 @@ fn check_learner_keys(l: &BTreeMap<String, toml::Table>) -> std::result::Result<
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every registry learner is a method alone, with TAG and with TAE, and the ids round-trip, dashes in a
+    /// learner's id included.
+    #[test]
+    fn every_registry_learner_is_a_method_of_each_kind() {
+        for e in crate::learner::LEARNERS {
+            let l = Learner::parse(e.id).unwrap();
+            for (id, m) in [
+                (e.id.to_string(), Method::Plain(l)),
+                (format!("tag-{}", e.id), Method::Tag(l)),
+                (format!("tae-{}", e.id), Method::Tae(l)),
+            ] {
+                assert_eq!(Method::parse(&id).unwrap(), m, "{id}");
+                assert_eq!(m.id(), id);
+                assert_eq!(m.trained().map(|t| t.id), Some(e.id));
+            }
+        }
+        assert_eq!(Method::parse("gp").unwrap(), Method::TeacherOnly);
+        assert_eq!(Method::parse("vail-sac").unwrap().name(), "VAIL with SAC");
+        assert_eq!(
+            Method::parse("tag-gail-sac").unwrap().name(),
+            "TAG-GAIL with SAC"
+        );
+        for bad in ["", "tag-", "tag-gp", "sacfd-x", "tae-tag-sac"] {
+            let e = Method::parse(bad).unwrap_err().to_string();
+            assert!(e.contains("vail-sac"), "{bad}: {e}");
+        }
+    }
 }

@@ -6,7 +6,8 @@ use common::copy_dir;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use tag_bench::cell::{CSV_HEADER, CellSummary, cell_dir, load_records};
+use tag_agents::CSV_HEADER;
+use tag_bench::cell::{CellSummary, cell_dir, load_records};
 use tag_bench::check::{Expected, check};
 use tag_bench::report::{ReproduceOptions, ReproduceReport, load_results, reproduce};
 use tag_bench::{CellStatus, ClaimOutcome};
