@@ -8,7 +8,8 @@ use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use nalgebra::DMatrix;
 use std::hint::black_box;
 use tag_gp::{
-    FitOptions, GpParams, MultiOutputGp, Noise, OutputMode, StationaryKernel, TeacherWorkspace,
+    FitOptions, GpParams, LocalConfig, LocalGp, MultiOutputGp, Noise, OutputMode, StationaryKernel,
+    TeacherWorkspace,
 };
 
 /// The data set of `sklearn_bench.py`: x_id = sin(0.1·i·(d+1) + 0.7·d), y_ic = sin(Σ_d x_id·(c+1)/dim).
@@ -89,6 +90,37 @@ fn bench_advice(c: &mut Criterion) {
     g.finish();
 }
 
+/// One advice of the local model (`LocalGp`, leaves of ≤ 128 points) at n = 1000 and n = 100 000, 17-D, 6
+/// outputs, beside the exact model's at n = 1000 (`advice/one_state_n1000_*`). Hyperparameters fixed (the
+/// fit is not what is measured; the exact model at n = 100 000 would need an 80 GB Gram matrix).
+fn bench_local_advice(c: &mut Criterion) {
+    let mut g = c.benchmark_group("local_advice");
+    let (dim, m) = (17, 6);
+    let fixed = GpParams::new(StationaryKernel::squared_exponential(1.0).unwrap())
+        .noise(Noise::Fixed(1e-2))
+        .fit_options(FitOptions {
+            optimize: false,
+            ..FitOptions::default()
+        });
+    let q: Vec<f64> = (0..dim).map(|d| (0.33 * d as f64 + 0.1).cos()).collect();
+    for n in [1000, 100_000] {
+        let (x, y) = data(n, dim, m);
+        for mode in [OutputMode::Shared, OutputMode::PerOutput] {
+            let model = LocalGp::fit(&fixed, mode, &x, &y, LocalConfig::default()).unwrap();
+            let mut ws = TeacherWorkspace::default();
+            let (mut mean, mut var) = (vec![0.0; m], vec![0.0; m]);
+            g.bench_function(format!("one_state_n{n}_d{dim}_m{m}_{mode:?}"), |b| {
+                b.iter(|| {
+                    model
+                        .advise_into(black_box(&q), &mut ws, &mut mean, &mut var)
+                        .unwrap()
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
 /// The floor of an exact single-state variance at n = 1000: streaming the n(n+1)/2 = 500 500 doubles (4 MB) of
 /// the Cholesky factor once, which forward substitution must do.
 fn bench_anchor(c: &mut Criterion) {
@@ -102,5 +134,11 @@ fn bench_anchor(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench_anchor, bench_fit, bench_advice);
+criterion_group!(
+    benches,
+    bench_anchor,
+    bench_fit,
+    bench_advice,
+    bench_local_advice
+);
 criterion_main!(benches);

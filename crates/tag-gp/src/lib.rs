@@ -8,7 +8,9 @@
 //! * the log marginal likelihood of eq. 12 with its analytic gradient, maximised by L-BFGS with seeded
 //!   restarts ([`GpParams::fit`]);
 //! * the multi-output teacher model of eqs. 13–14: f(s) and σ²(s) = max over action components
-//!   ([`MultiOutputGp`]).
+//!   ([`MultiOutputGp`]);
+//! * a local teacher model (Section VI's future work): a k-d tree of leaves, one exact GP each, sharing one set
+//!   of hyperparameters, so that advice costs the same at any n ([`LocalGp`]).
 //!
 //! ```
 //! use nalgebra::DMatrix;
@@ -28,6 +30,7 @@ mod error;
 mod gp;
 mod io;
 mod kernel;
+mod local;
 mod multi;
 mod optimize;
 mod points;
@@ -36,6 +39,7 @@ pub mod simd;
 pub use error::{GpError, Result};
 pub use gp::{ExactGp, FitOptions, GpParams, Noise, Workspace};
 pub use kernel::{DEFAULT_BOUNDS, Family, Kernel, Param, StationaryKernel};
+pub use local::{LocalConfig, LocalGp};
 pub use multi::{Advice, MultiOutputGp, OutputMode, TeacherWorkspace};
 pub use optimize::FitReport;
 pub use points::Points;

@@ -38,6 +38,9 @@ pub enum PolicyError {
     /// The demonstrations cannot build a teacher.
     #[error("unusable demonstrations: {0}")]
     Demonstrations(String),
+    /// An operation this kind of teacher does not support.
+    #[error("unsupported: {0}")]
+    Unsupported(&'static str),
     /// The GP failed.
     #[error(transparent)]
     Gp(#[from] tag_gp::GpError),

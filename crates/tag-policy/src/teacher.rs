@@ -4,8 +4,8 @@ use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 use tag_envs::Demonstrations;
 use tag_gp::{
-    Family, FitOptions, GpParams, MultiOutputGp, Noise, OutputMode, StationaryKernel,
-    TeacherWorkspace,
+    Family, FitOptions, GpParams, LocalConfig, LocalGp, MultiOutputGp, Noise, OutputMode,
+    StationaryKernel, TeacherWorkspace,
 };
 
 use crate::error::{PolicyError, Result, check_finite};
@@ -71,6 +71,12 @@ pub struct GpTeacherConfig {
     pub mode: OutputMode,
     /// The LML optimiser (eq. 12).
     pub fit: FitOptions,
+    /// `None` (the default): the exact GP on every demonstration pair. `Some`: the local GP of
+    /// `tag_gp::LocalGp` (a k-d tree of exact GPs sharing one set of hyperparameters), whose advice costs the
+    /// same at any number of pairs. Omitted from the serialised config when `None`, so the exact teacher's
+    /// config (and every cell id that hashes it) is the same as before the option existed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub local: Option<LocalConfig>,
 }
 
 impl Default for GpTeacherConfig {
@@ -86,6 +92,7 @@ impl Default for GpTeacherConfig {
                 n_restarts: 2,
                 ..FitOptions::default()
             },
+            local: None,
         }
     }
 }
@@ -105,12 +112,19 @@ impl GpTeacherConfig {
     }
 }
 
-/// The GP teacher (Section IV-B): the multi-output model of eqs. 13–14 fitted on demonstrations.
+/// The GP teacher (Section IV-B): the multi-output model of eqs. 13–14 fitted on demonstrations, exact or
+/// local ([`GpTeacherConfig::local`]).
 #[derive(Clone, Debug)]
 pub struct GpTeacher {
-    model: MultiOutputGp<StationaryKernel>,
+    model: Model,
     ws: TeacherWorkspace,
     variances: Vec<f64>,
+}
+
+#[derive(Clone, Debug)]
+enum Model {
+    Exact(MultiOutputGp<StationaryKernel>),
+    Local(LocalGp),
 }
 
 impl GpTeacher {
@@ -127,17 +141,23 @@ impl GpTeacher {
         let params = GpParams::new(config.kernel(demos.state_dim)?)
             .noise(config.noise)
             .fit_options(config.fit);
-        Ok(Self::from_model(MultiOutputGp::fit(
-            &params,
-            config.mode,
-            &x,
-            &y,
-        )?))
+        let model = match config.local {
+            None => Model::Exact(MultiOutputGp::fit(&params, config.mode, &x, &y)?),
+            Some(local) => Model::Local(LocalGp::fit(&params, config.mode, &x, &y, local)?),
+        };
+        Ok(Self::with_model(model))
     }
 
-    /// Wraps an already fitted model.
+    /// Wraps an already fitted exact model.
     pub fn from_model(model: MultiOutputGp<StationaryKernel>) -> Self {
-        let m = model.n_outputs();
+        Self::with_model(Model::Exact(model))
+    }
+
+    fn with_model(model: Model) -> Self {
+        let m = match &model {
+            Model::Exact(g) => g.n_outputs(),
+            Model::Local(g) => g.n_outputs(),
+        };
         Self {
             model,
             ws: TeacherWorkspace::default(),
@@ -145,14 +165,33 @@ impl GpTeacher {
         }
     }
 
-    /// The fitted model.
+    /// The fitted exact model; for a local teacher, the model its shared hyperparameters were fitted with
+    /// (on at most `LocalConfig::fit_points` pairs).
     pub fn model(&self) -> &MultiOutputGp<StationaryKernel> {
-        &self.model
+        match &self.model {
+            Model::Exact(g) => g,
+            Model::Local(g) => g.hyperparameter_model(),
+        }
     }
 
-    /// Saves the fitted teacher (hyperparameters and demonstrations) as JSON.
+    /// The local model, when the teacher is local.
+    pub fn local(&self) -> Option<&LocalGp> {
+        match &self.model {
+            Model::Exact(_) => None,
+            Model::Local(g) => Some(g),
+        }
+    }
+
+    /// Saves the fitted exact teacher (hyperparameters and demonstrations) as JSON. A local teacher is not
+    /// saved: refit it from its demonstrations (same config, same model).
     pub fn save(&self, path: &std::path::Path) -> Result<()> {
-        Ok(self.model.save(path)?)
+        match &self.model {
+            Model::Exact(g) => Ok(g.save(path)?),
+            Model::Local(_) => Err(PolicyError::Unsupported(
+                "a local GP teacher is not saved to a file; refit it from its demonstrations with the same \
+                 GpTeacherConfig (the fit is deterministic)",
+            )),
+        }
     }
 
     /// Loads a teacher written by [`GpTeacher::save`].
@@ -163,27 +202,23 @@ impl GpTeacher {
 
 impl Teacher for GpTeacher {
     fn state_dim(&self) -> usize {
-        self.model.dim()
+        match &self.model {
+            Model::Exact(g) => g.dim(),
+            Model::Local(g) => g.dim(),
+        }
     }
     fn action_dim(&self) -> usize {
-        self.model.n_outputs()
+        self.variances.len()
     }
     /// f(s) and σ²(s) = max_i Var_i(s) (eq. 14); a GP teacher always advises.
     fn advise_into(&mut self, s: &[f64], action: &mut [f64]) -> Result<Option<f64>> {
-        Ok(Some(self.model.advise_into(
-            s,
-            &mut self.ws,
-            action,
-            &mut self.variances,
-        )?))
+        let (ws, var) = (&mut self.ws, &mut self.variances);
+        Ok(Some(match &self.model {
+            Model::Exact(g) => g.advise_into(s, ws, action, var)?,
+            Model::Local(g) => g.advise_into(s, ws, action, var)?,
+        }))
     }
     fn advise_batch(&mut self, states: &[Vec<f64>]) -> Result<Vec<Advised>> {
-        if states.is_empty() {
-            return Ok(Vec::new());
-        }
-        let x = DMatrix::from_fn(states.len(), self.state_dim(), |i, d| {
-            states[i].get(d).copied().unwrap_or(f64::NAN)
-        });
         if let Some(s) = states.iter().find(|s| s.len() != self.state_dim()) {
             return Err(PolicyError::DimensionMismatch {
                 what: "state",
@@ -191,7 +226,13 @@ impl Teacher for GpTeacher {
                 got: s.len(),
             });
         }
-        let (mean, sigma2) = self.model.advise_batch(&x)?;
+        let exact = match &self.model {
+            Model::Exact(g) if !states.is_empty() => g,
+            // A local teacher advises state by state (each from its own leaf).
+            _ => return states.iter().map(|s| self.advise(s)).collect(),
+        };
+        let x = DMatrix::from_fn(states.len(), self.state_dim(), |i, d| states[i][d]);
+        let (mean, sigma2) = exact.advise_batch(&x)?;
         Ok((0..states.len())
             .map(|i| Some((mean.row(i).iter().copied().collect(), sigma2[i])))
             .collect())
