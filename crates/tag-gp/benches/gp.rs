@@ -90,8 +90,8 @@ fn bench_advice(c: &mut Criterion) {
     g.finish();
 }
 
-/// One advice of the local model (`LocalGp`, leaves of ≤ 128 points) at n = 1000 and n = 100 000, 17-D, 6
-/// outputs, beside the exact model's at n = 1000 (`advice/one_state_n1000_*`). Hyperparameters fixed (the
+/// One advice of the local model (`LocalGp`, leaves of ≤ 128 points, and ≤ 64 at n = 1000) at n = 1000 and
+/// n = 100 000, 17-D, 6 outputs (the names give the query's leaf size), beside the exact model's at n = 1000 (`advice/one_state_n1000_*`). Hyperparameters fixed (the
 /// fit is not what is measured; the exact model at n = 100 000 would need an 80 GB Gram matrix).
 fn bench_local_advice(c: &mut Criterion) {
     let mut g = c.benchmark_group("local_advice");
@@ -103,13 +103,27 @@ fn bench_local_advice(c: &mut Criterion) {
             ..FitOptions::default()
         });
     let q: Vec<f64> = (0..dim).map(|d| (0.33 * d as f64 + 0.1).cos()).collect();
-    for n in [1000, 100_000] {
+    let small = LocalConfig {
+        leaf_size: 64,
+        overlap: 16,
+        ..LocalConfig::default()
+    };
+    for (n, cfg) in [
+        (1000, LocalConfig::default()),
+        (1000, small),
+        (100_000, LocalConfig::default()),
+    ] {
         let (x, y) = data(n, dim, m);
         for mode in [OutputMode::Shared, OutputMode::PerOutput] {
-            let model = LocalGp::fit(&fixed, mode, &x, &y, LocalConfig::default()).unwrap();
+            let model = LocalGp::fit(&fixed, mode, &x, &y, cfg).unwrap();
             let mut ws = TeacherWorkspace::default();
             let (mut mean, mut var) = (vec![0.0; m], vec![0.0; m]);
-            g.bench_function(format!("one_state_n{n}_d{dim}_m{m}_{mode:?}"), |b| {
+            let leaf = model.leaf_of(&q).unwrap().gps()[0].n_train();
+            let name = format!(
+                "one_state_n{n}_d{dim}_m{m}_{mode:?}_leaf{}_of{}",
+                cfg.leaf_size, leaf
+            );
+            g.bench_function(name, |b| {
                 b.iter(|| {
                     model
                         .advise_into(black_box(&q), &mut ws, &mut mean, &mut var)
