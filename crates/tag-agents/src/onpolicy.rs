@@ -182,7 +182,7 @@ impl<C: OnPolicyCore> Agent for OnPolicy<C> {
             "config": self.core.config(),
             "rng": self.rng,
             "last": self.last,
-            "rollout": self.rollout.to_json(),
+            "rollout": self.rollout.to_json()?,
             "adam_steps": adam_steps,
         });
         Ok(AgentState::new(w, t, meta))
@@ -205,6 +205,12 @@ impl<C: OnPolicyCore> Agent for OnPolicy<C> {
 pub struct Rollout {
     obs_dim: usize,
     act_dim: usize,
+    steps: Steps,
+}
+
+/// A rollout's arrays (also its form in a checkpoint's manifest).
+#[derive(Debug, Default, Serialize, serde::Deserialize)]
+struct Steps {
     obs: Vec<f32>,
     act: Vec<f32>,
     rewards: Vec<f64>,
@@ -225,98 +231,83 @@ pub struct RolloutTensors {
     pub next_obs: Tensor,
 }
 
-/// The serialised form of a [`Rollout`] in a checkpoint's manifest.
-#[derive(Serialize, serde::Deserialize)]
-struct SavedRollout {
-    obs: Vec<f32>,
-    act: Vec<f32>,
-    rewards: Vec<f64>,
-    next_obs: Vec<f32>,
-    terminated: Vec<bool>,
-    truncated: Vec<bool>,
-}
-
 impl Rollout {
     fn new(obs_dim: usize, act_dim: usize) -> Self {
         Self {
             obs_dim,
             act_dim,
-            obs: Vec::new(),
-            act: Vec::new(),
-            rewards: Vec::new(),
-            next_obs: Vec::new(),
-            terminated: Vec::new(),
-            truncated: Vec::new(),
+            steps: Steps::default(),
         }
     }
 
     /// Transitions held.
     pub fn len(&self) -> usize {
-        self.rewards.len()
+        self.steps.rewards.len()
     }
 
     /// Whether it holds none.
     pub fn is_empty(&self) -> bool {
-        self.rewards.is_empty()
+        self.steps.rewards.is_empty()
     }
 
     /// Rewards r_t.
     pub fn rewards(&self) -> &[f64] {
-        &self.rewards
+        &self.steps.rewards
     }
 
     /// Whether the episode terminated at t (no bootstrap).
     pub fn terminated(&self) -> &[bool] {
-        &self.terminated
+        &self.steps.terminated
     }
 
     /// Whether the episode was truncated at t (bootstrap from V(s′_t)).
     pub fn truncated(&self) -> &[bool] {
-        &self.truncated
+        &self.steps.truncated
     }
 
     /// The observations, actions and next observations as tensors.
     pub fn tensors(&self, dev: &Device) -> Result<RolloutTensors> {
-        let n = self.len();
+        let (n, s) = (self.len(), &self.steps);
         Ok(RolloutTensors {
             n,
-            obs: Tensor::from_slice(&self.obs, (n, self.obs_dim), dev)?,
-            act: Tensor::from_slice(&self.act, (n, self.act_dim), dev)?,
-            next_obs: Tensor::from_slice(&self.next_obs, (n, self.obs_dim), dev)?,
+            obs: Tensor::from_slice(&s.obs, (n, self.obs_dim), dev)?,
+            act: Tensor::from_slice(&s.act, (n, self.act_dim), dev)?,
+            next_obs: Tensor::from_slice(&s.next_obs, (n, self.obs_dim), dev)?,
         })
     }
 
     /// The [−1, 1]^m actions, flat (a diagnostic).
     pub fn actions(&self) -> &[f32] {
-        &self.act
+        &self.steps.act
     }
 
     fn push(&mut self, t: &Transition, unit_action: &[f64]) {
-        self.obs.extend(t.obs.iter().map(|&x| x as f32));
-        self.act.extend(unit_action.iter().map(|&x| x as f32));
-        self.rewards.push(t.reward);
-        self.next_obs.extend(t.next_obs.iter().map(|&x| x as f32));
-        self.terminated.push(t.terminated);
-        self.truncated.push(t.truncated);
+        let s = &mut self.steps;
+        s.obs.extend(t.obs.iter().map(|&x| x as f32));
+        s.act.extend(unit_action.iter().map(|&x| x as f32));
+        s.rewards.push(t.reward);
+        s.next_obs.extend(t.next_obs.iter().map(|&x| x as f32));
+        s.terminated.push(t.terminated);
+        s.truncated.push(t.truncated);
     }
 
+    /// Empties it, keeping the arrays' capacity for the next update.
     fn clear(&mut self) {
-        self.obs.clear();
-        self.act.clear();
-        self.rewards.clear();
-        self.next_obs.clear();
-        self.terminated.clear();
-        self.truncated.clear();
+        let s = &mut self.steps;
+        s.obs.clear();
+        s.act.clear();
+        s.rewards.clear();
+        s.next_obs.clear();
+        s.terminated.clear();
+        s.truncated.clear();
     }
 
-    fn to_json(&self) -> serde_json::Value {
-        serde_json::json!({
-            "obs": self.obs, "act": self.act, "rewards": self.rewards, "next_obs": self.next_obs,
-            "terminated": self.terminated, "truncated": self.truncated,
-        })
+    fn to_json(&self) -> Result<serde_json::Value> {
+        serde_json::to_value(&self.steps)
+            .map_err(|e| AgentError::Checkpoint(format!("could not serialise the rollout: {e}")))
     }
 
-    fn load(&mut self, learner: &str, r: SavedRollout) -> Result<()> {
+    fn load(&mut self, learner: &str, r: Steps) -> Result<()> {
         let n = r.rewards.len();
         if r.obs.len() != n * self.obs_dim
             || r.next_obs.len() != n * self.obs_dim
@@ -329,8 +320,7 @@ impl Rollout {
                 self.obs_dim, self.act_dim
             )));
         }
-        (self.obs, self.act, self.rewards) = (r.obs, r.act, r.rewards);
-        (self.next_obs, self.terminated, self.truncated) = (r.next_obs, r.terminated, r.truncated);
+        self.steps = r;
         Ok(())
     }
 }

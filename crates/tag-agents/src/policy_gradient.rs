@@ -59,12 +59,6 @@ pub fn gae(
     Ok((adv, ret))
 }
 
-/// Adam ([`crate::nn::Adam`]: β = (0.9, 0.999), ε = 1e-8, moments saveable for checkpoints): the one place
-/// the policy-gradient learners build optimisers.
-pub(crate) fn adam(vars: Vec<Var>, lr: f64) -> Result<Adam> {
-    Adam::new(vars, lr)
-}
-
 /// Checks shared by the VPG and PPO configurations.
 pub(crate) struct Common<'a> {
     pub hidden: &'a [usize],
@@ -112,9 +106,9 @@ impl Common<'_> {
     }
 }
 
-/// The policy and value networks VPG and PPO share: a diagonal Gaussian policy on [−1, 1]^m, its mean an MLP
-/// s → hidden → m (ReLU, linear output) and its log σ one learned vector that does not depend on the state (as
-/// Spinning Up's VPG/PPO), and a state-value network V(s).
+/// The policy and value networks VPG and PPO share, with their optimisers: a diagonal Gaussian policy on
+/// [−1, 1]^m, its mean an MLP s → hidden → m (ReLU, linear output) and its log σ one learned vector that does not
+/// depend on the state (as Spinning Up's VPG/PPO), and a state-value network V(s); one Adam each.
 pub struct GaussianActorCritic {
     /// The learner's name, for errors.
     learner: &'static str,
@@ -126,50 +120,62 @@ pub struct GaussianActorCritic {
     log_std: Var,
     /// V(s).
     value: Mlp,
+    /// Adam on the mean's parameters and log σ.
+    opt_policy: Adam,
+    /// Adam on V's parameters.
+    opt_value: Adam,
 }
 
 impl GaussianActorCritic {
-    /// Initialises from `rng`: the mean MLP, then V (layer by layer); log σ starts at `log_std_init`.
+    /// Initialises from `rng`: the mean MLP, then V (layer by layer); log σ starts at `log_std_init`; Adam at
+    /// learning rate `lr` for the policy (mean and log σ) and for V.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         learner: &'static str,
         obs_dim: usize,
         act_dim: usize,
         hidden: &[usize],
         log_std_init: f64,
+        lr: f64,
         rng: &mut ChaCha8Rng,
         dev: &Device,
     ) -> Result<Self> {
         let mean = Mlp::layered(obs_dim, hidden, act_dim, rng, dev)?;
         let value = Mlp::layered(obs_dim, hidden, 1, rng, dev)?;
         let log_std = Var::from_vec(vec![log_std_init as f32; act_dim], act_dim, dev)?;
+        let mut policy_vars = mean.vars();
+        policy_vars.push(log_std.clone());
         Ok(Self {
             learner,
             dev: dev.clone(),
             act_dim,
+            opt_policy: Adam::new(policy_vars, lr)?,
+            opt_value: Adam::new(value.vars(), lr)?,
             mean,
             log_std,
             value,
         })
     }
 
-    /// The networks and log σ for a checkpoint (`mean.*`, `log_std`, `value.*`).
-    pub fn parts(&self) -> Parts<'_> {
+    /// The networks, log σ and optimisers for a checkpoint (`mean.*`, `log_std`, `value.*`, `adam_policy`,
+    /// `adam_value`).
+    pub fn parts(&mut self) -> Parts<'_> {
         Parts::new()
             .net("mean", &self.mean)
             .var("log_std", &self.log_std)
             .net("value", &self.value)
+            .adam("adam_policy", &mut self.opt_policy)
+            .adam("adam_value", &mut self.opt_value)
     }
 
-    /// The policy's parameters: the mean MLP's, then log σ.
-    pub fn policy_vars(&self) -> Vec<Var> {
-        let mut v = self.mean.vars();
-        v.push(self.log_std.clone());
-        v
+    /// One Adam step of the policy (mean and log σ) on `loss`, its gradient norm clipped to `max_grad_norm`.
+    pub fn step_policy(&mut self, loss: &Tensor, max_grad_norm: Option<f64>) -> Result<()> {
+        self.opt_policy.minimize(loss, max_grad_norm)
     }
 
-    /// V's parameters.
-    pub fn value_vars(&self) -> Vec<Var> {
-        self.value.vars()
+    /// One Adam step of V on `loss`, its gradient norm clipped to `max_grad_norm`.
+    pub fn step_value(&mut self, loss: &Tensor, max_grad_norm: Option<f64>) -> Result<()> {
+        self.opt_value.minimize(loss, max_grad_norm)
     }
 
     /// μ(s) of a 1 × obs_dim observation.
@@ -300,7 +306,7 @@ mod tests {
     fn log_prob_matches_closed_form() {
         let dev = Device::Cpu;
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let ac = GaussianActorCritic::new("PPO", 2, 1, &[4], -0.5, &mut rng, &dev).unwrap();
+        let ac = GaussianActorCritic::new("PPO", 2, 1, &[4], -0.5, 1e-3, &mut rng, &dev).unwrap();
         let obs = Tensor::from_vec(vec![0.3f32, -0.7], (1, 2), &dev).unwrap();
         let mu = ac.mean_action(&obs).unwrap()[0];
         let a = 0.25f64;

@@ -9,10 +9,9 @@ use serde::{Deserialize, Serialize};
 use crate::agent::Losses;
 use crate::checkpoint::Parts;
 use crate::error::Result;
-use crate::nn::Adam;
 use crate::offpolicy::finite_loss;
 use crate::onpolicy::{OnPolicy, OnPolicyCore, Rollout};
-use crate::policy_gradient::{Common, GaussianActorCritic, adam, bad};
+use crate::policy_gradient::{Common, GaussianActorCritic, bad};
 
 /// PPO hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; ε = 0.2 and λ = 0.95 are PPO's published defaults; the rest
 /// are our choices (`docs/agents.md`).
@@ -120,8 +119,6 @@ impl PpoConfig {
 pub struct PpoCore {
     cfg: PpoConfig,
     ac: GaussianActorCritic,
-    opt_policy: Adam,
-    opt_value: Adam,
 }
 
 /// PPO (the second policy-based learner of Algorithm 1): [`PpoCore`] inside the on-policy shell.
@@ -138,15 +135,11 @@ impl Ppo {
                 act_dim,
                 &cfg.hidden,
                 cfg.log_std_init,
+                cfg.lr,
                 rng,
                 dev,
             )?;
-            Ok(PpoCore {
-                opt_policy: adam(ac.policy_vars(), cfg.lr)?,
-                opt_value: adam(ac.value_vars(), cfg.lr)?,
-                ac,
-                cfg,
-            })
+            Ok(PpoCore { ac, cfg })
         })
     }
 
@@ -231,13 +224,11 @@ impl OnPolicyCore for PpoCore {
                     .to_dtype(candle_core::DType::F32)?
                     .mean_all()?;
                 sc += f64::from(out.to_scalar::<f32>()?);
-                self.opt_policy
-                    .minimize(&policy_loss, self.cfg.max_grad_norm)?;
+                self.ac.step_policy(&policy_loss, self.cfg.max_grad_norm)?;
                 // One value step on the same minibatch.
                 let value_loss = self.ac.value_loss(&obs, &r)?;
                 sv += finite_loss("PPO", "value", &value_loss)?;
-                self.opt_value
-                    .minimize(&value_loss, self.cfg.max_grad_norm)?;
+                self.ac.step_value(&value_loss, self.cfg.max_grad_norm)?;
                 count += 1;
             }
         }
@@ -251,9 +242,6 @@ impl OnPolicyCore for PpoCore {
     }
 
     fn parts(&mut self) -> Parts<'_> {
-        self.ac
-            .parts()
-            .adam("adam_policy", &mut self.opt_policy)
-            .adam("adam_value", &mut self.opt_value)
+        self.ac.parts()
     }
 }

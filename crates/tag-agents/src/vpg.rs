@@ -8,10 +8,9 @@ use rand_chacha::ChaCha8Rng;
 use crate::agent::Losses;
 use crate::checkpoint::Parts;
 use crate::error::Result;
-use crate::nn::Adam;
 use crate::offpolicy::finite_loss;
 use crate::onpolicy::{OnPolicy, OnPolicyCore, Rollout};
-use crate::policy_gradient::{Common, GaussianActorCritic, adam, bad};
+use crate::policy_gradient::{Common, GaussianActorCritic, bad};
 
 /// VPG hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; the rest are our choices
 /// (`docs/agents.md`).
@@ -87,8 +86,6 @@ impl VpgConfig {
 pub struct VpgCore {
     cfg: VpgConfig,
     ac: GaussianActorCritic,
-    opt_policy: Adam,
-    opt_value: Adam,
 }
 
 /// VPG (the policy-based learner of Algorithm 1): [`VpgCore`] inside the on-policy shell.
@@ -105,15 +102,11 @@ impl Vpg {
                 act_dim,
                 &cfg.hidden,
                 cfg.log_std_init,
+                cfg.lr,
                 rng,
                 dev,
             )?;
-            Ok(VpgCore {
-                opt_policy: adam(ac.policy_vars(), cfg.lr)?,
-                opt_value: adam(ac.value_vars(), cfg.lr)?,
-                ac,
-                cfg,
-            })
+            Ok(VpgCore { ac, cfg })
         })
     }
 
@@ -169,8 +162,7 @@ impl OnPolicyCore for VpgCore {
         let logp = self.ac.log_prob(&b.obs, &b.act)?;
         let policy_loss = (logp * &adv)?.mean_all()?.neg()?;
         let policy = finite_loss("VPG", "policy", &policy_loss)?;
-        self.opt_policy
-            .minimize(&policy_loss, self.cfg.max_grad_norm)?;
+        self.ac.step_policy(&policy_loss, self.cfg.max_grad_norm)?;
         // `critic_steps` full-batch steps on V.
         let mut first = f64::NAN;
         let mut last = f64::NAN;
@@ -180,7 +172,7 @@ impl OnPolicyCore for VpgCore {
             if i == 0 {
                 first = last;
             }
-            self.opt_value.minimize(&l, self.cfg.max_grad_norm)?;
+            self.ac.step_value(&l, self.cfg.max_grad_norm)?;
         }
         Ok(vec![
             ("policy", policy),
@@ -191,9 +183,6 @@ impl OnPolicyCore for VpgCore {
     }
 
     fn parts(&mut self) -> Parts<'_> {
-        self.ac
-            .parts()
-            .adam("adam_policy", &mut self.opt_policy)
-            .adam("adam_value", &mut self.opt_value)
+        self.ac.parts()
     }
 }
