@@ -1,5 +1,7 @@
 //! One SAC gradient step (critics, actor and temperature Adam steps, Polyak) and one policy inference, at the
-//! paper's MuJoCo size and at the sparse-reach size; one DDPG step at the paper size for reference.
+//! paper's MuJoCo size (batch 256) and at the sparse-reach size (batch 256 as PyTorch's script, and 64 as the
+//! tables use); one DDPG step at both sizes; one VPG and one PPO update on a full rollout of 1000 transitions
+//! at both network sizes.
 //!
 //! `RAYON_NUM_THREADS=1 cargo bench -p tag-agents --bench sac_update`
 //! (the PyTorch counterpart is `torch_sac_update.py` next to this file; figures in `docs/performance.md`).
@@ -9,7 +11,11 @@ use std::hint::black_box;
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use tag_agents::{Agent, Ddpg, DdpgConfig, Sac, SacConfig, Transition};
+use std::time::{Duration, Instant};
+
+use tag_agents::{
+    Agent, Ddpg, DdpgConfig, Ppo, PpoConfig, Sac, SacConfig, Transition, Vpg, VpgConfig,
+};
 
 /// Transitions in the replay buffer before timing (uniform random states, actions and rewards).
 const FILL: usize = 10_000;
@@ -32,12 +38,12 @@ fn fill(agent: &mut impl Agent, obs_dim: usize, act_dim: usize, seed: u64) {
     }
 }
 
-fn sac(obs_dim: usize, act_dim: usize, hidden: usize) -> Sac {
+fn sac(obs_dim: usize, act_dim: usize, hidden: usize, batch: usize) -> Sac {
     let cfg = SacConfig {
         hidden: vec![hidden, hidden],
-        batch_size: BATCH,
+        batch_size: batch,
         buffer_capacity: FILL,
-        warmup_steps: BATCH,
+        warmup_steps: batch,
         seed: 7,
         ..SacConfig::default()
     };
@@ -50,13 +56,32 @@ fn sac(obs_dim: usize, act_dim: usize, hidden: usize) -> Sac {
     s
 }
 
+fn ddpg(obs_dim: usize, act_dim: usize, hidden: usize, batch: usize) -> Ddpg {
+    let cfg = DdpgConfig {
+        hidden: vec![hidden, hidden],
+        batch_size: batch,
+        buffer_capacity: FILL,
+        warmup_steps: batch,
+        seed: 7,
+        ..DdpgConfig::default()
+    };
+    let mut d = Ddpg::new(obs_dim, &vec![-1.0; act_dim], &vec![1.0; act_dim], cfg).unwrap();
+    fill(&mut d, obs_dim, act_dim, 11);
+    for _ in 0..3 {
+        d.gradient_step().unwrap();
+    }
+    d
+}
+
+/// (name, obs, act, hidden): the paper's MuJoCo size (Hopper/Walker-like 17-D, 6-D actions) and sparse-reach.
+const SIZES: [(&str, usize, usize, usize); 2] = [
+    ("paper_17x6_h256", 17, 6, 256),
+    ("sparse_reach_4x2_h64", 4, 2, 64),
+];
+
 fn bench(c: &mut Criterion) {
-    // (name, obs, act, hidden): the paper's MuJoCo size (Hopper/Walker-like 17-D, 6-D actions) and sparse-reach.
-    for (name, o, a, h) in [
-        ("paper_17x6_h256", 17, 6, 256),
-        ("sparse_reach_4x2_h64", 4, 2, 64),
-    ] {
-        let mut s = sac(o, a, h);
+    for (name, o, a, h) in SIZES {
+        let mut s = sac(o, a, h, BATCH);
         c.bench_function(&format!("sac_gradient_step_{name}"), |b| {
             b.iter(|| black_box(s.gradient_step().unwrap()))
         });
@@ -64,24 +89,91 @@ fn bench(c: &mut Criterion) {
         c.bench_function(&format!("sac_act_deterministic_{name}"), |b| {
             b.iter(|| black_box(s.act_deterministic(black_box(&state)).unwrap()))
         });
+        let mut d = ddpg(o, a, h, BATCH);
+        c.bench_function(&format!("ddpg_gradient_step_{name}"), |b| {
+            b.iter(|| black_box(d.gradient_step().unwrap()))
+        });
     }
-
-    let (o, a) = (17, 6);
-    let cfg = DdpgConfig {
-        batch_size: BATCH,
-        buffer_capacity: FILL,
-        warmup_steps: BATCH,
-        seed: 7,
-        ..DdpgConfig::default()
-    };
-    let mut d = Ddpg::new(o, &vec![-1.0; a], &vec![1.0; a], cfg).unwrap();
-    fill(&mut d, o, a, 11);
-    for _ in 0..3 {
-        d.gradient_step().unwrap();
-    }
-    c.bench_function("ddpg_gradient_step_paper_17x6_h256", |b| {
+    // The tables' sparse-reach minibatch.
+    let mut s = sac(4, 2, 64, 64);
+    c.bench_function("sac_gradient_step_sparse_reach_4x2_h64_batch64", |b| {
+        b.iter(|| black_box(s.gradient_step().unwrap()))
+    });
+    let mut d = ddpg(4, 2, 64, 64);
+    c.bench_function("ddpg_gradient_step_sparse_reach_4x2_h64_batch64", |b| {
         b.iter(|| black_box(d.gradient_step().unwrap()))
     });
+}
+
+/// One on-policy update on a full rollout (the rollout's collection is not timed).
+fn on_policy(c: &mut Criterion) {
+    const ROLLOUT: usize = 1000;
+    fn time_updates<A: Agent>(
+        agent: &mut A,
+        obs_dim: usize,
+        act_dim: usize,
+        iters: u64,
+        learn: fn(&mut A),
+    ) -> Duration {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut total = Duration::ZERO;
+        for _ in 0..iters {
+            for i in 0..ROLLOUT {
+                let obs: Vec<f64> = (0..obs_dim).map(|_| rng.random_range(-1.0..1.0)).collect();
+                let action = agent.select_action(&obs).unwrap();
+                let t = Transition {
+                    obs,
+                    action,
+                    reward: rng.random_range(-1.0..1.0),
+                    next_obs: (0..obs_dim).map(|_| rng.random_range(-1.0..1.0)).collect(),
+                    terminated: i % 97 == 96,
+                    truncated: i % 200 == 199,
+                    guided: false,
+                };
+                assert_eq!(t.action.len(), act_dim);
+                agent.observe(&t).unwrap();
+            }
+            let start = Instant::now();
+            learn(agent);
+            total += start.elapsed();
+        }
+        total
+    }
+    let mut g = c.benchmark_group("on_policy_update_rollout1000");
+    g.sample_size(10);
+    for (name, o, a, h) in SIZES {
+        let low = vec![-1.0; a];
+        let high = vec![1.0; a];
+        let cfg = VpgConfig {
+            hidden: vec![h, h],
+            rollout_steps: ROLLOUT,
+            seed: 7,
+            ..VpgConfig::default()
+        };
+        let mut vpg = Vpg::new(o, &low, &high, cfg).unwrap();
+        g.bench_function(format!("vpg_{name}"), |b| {
+            b.iter_custom(|iters| {
+                time_updates(&mut vpg, o, a, iters, |v| {
+                    black_box(v.learn().unwrap());
+                })
+            })
+        });
+        let cfg = PpoConfig {
+            hidden: vec![h, h],
+            rollout_steps: ROLLOUT,
+            seed: 7,
+            ..PpoConfig::default()
+        };
+        let mut ppo = Ppo::new(o, &low, &high, cfg).unwrap();
+        g.bench_function(format!("ppo_{name}"), |b| {
+            b.iter_custom(|iters| {
+                time_updates(&mut ppo, o, a, iters, |p| {
+                    black_box(p.learn().unwrap());
+                })
+            })
+        });
+    }
+    g.finish();
 }
 
 /// The floor: candle's matmul alone on the update's shapes (16 of the 256 × 256 × 256 products make up most of
@@ -111,5 +203,5 @@ fn anchors(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench, anchors);
+criterion_group!(benches, bench, on_policy, anchors);
 criterion_main!(benches);

@@ -1,7 +1,7 @@
 //! Deep deterministic policy gradient (Lillicrap et al. 2016), the second value-based learner TAG wraps
 //! (Section IV-E, Algorithm 2).
 
-use candle_core::{Device, Tensor};
+use candle_core::Tensor;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -12,7 +12,9 @@ use crate::buffer::Batch;
 use crate::checkpoint::Parts;
 use crate::error::{AgentError, Result, check_network, check_spaces};
 use crate::nn::{Adam, Mlp};
-use crate::offpolicy::{OffPolicy, OffPolicyCore, Schedule, batch_tensors, finite_loss};
+use crate::offpolicy::{OffPolicy, OffPolicyCore, Schedule};
+
+mod host;
 
 /// DDPG hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; the rest are ours (`docs/agents.md`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -67,13 +69,14 @@ pub type Ddpg = OffPolicy<DdpgCore>;
 /// DDPG's networks and its gradient step.
 pub struct DdpgCore {
     cfg: DdpgConfig,
-    dev: Device,
     actor: Mlp,
     critic: Mlp,
     actor_target: Mlp,
     critic_target: Mlp,
     opt_actor: Adam,
     opt_critic: Adam,
+    /// The host step's reused buffers (no state: rebuilt from the parameters at every step).
+    scratch: host::Scratch,
 }
 
 impl DdpgConfig {
@@ -120,32 +123,18 @@ impl Ddpg {
                 actor_target: actor.deep_clone()?,
                 critic_target: critic.deep_clone()?,
                 cfg,
-                dev: dev.clone(),
                 actor,
                 critic,
+                scratch: host::Scratch::default(),
             })
         })
     }
 }
 
 impl DdpgCore {
-    fn mu(net: &Mlp, obs: &Tensor) -> Result<Tensor> {
-        Ok(net.forward(obs)?.tanh()?)
-    }
-
-    /// μ(s) with the parameters detached (targets, acting).
+    /// μ(s) with the parameters detached (acting).
     fn mu_frozen(net: &Mlp, obs: &Tensor) -> Result<Tensor> {
         Ok(net.forward_frozen(obs)?.tanh()?)
-    }
-
-    fn q(net: &Mlp, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
-        net.forward(&Tensor::cat(&[obs, act], 1)?)
-    }
-
-    /// Q(s, a) with the parameters detached: the gradient flows to `act` only (targets, and the actor's loss,
-    /// whose critic-parameter gradients would be discarded).
-    fn q_frozen(net: &Mlp, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
-        net.forward_frozen(&Tensor::cat(&[obs, act], 1)?)
     }
 }
 
@@ -191,33 +180,10 @@ impl OffPolicyCore for DdpgCore {
         crate::sac::to_f64(&Self::mu_frozen(&self.actor, obs)?)
     }
 
-    /// One gradient step: critic on y = r + γ (1 − terminated) Q̄(s′, μ̄(s′)) with L_Q = mean (Q(s, a) − y)²,
-    /// actor on L_μ = −mean Q(s, μ(s)) (eq. 23), then Polyak on both targets.
+    /// One gradient step on the host (`ddpg/host.rs`): critic on y = r + γ (1 − terminated) Q̄(s′, μ̄(s′))
+    /// with L_Q = mean (Q(s, a) − y)², actor on L_μ = −mean Q(s, μ(s)) (eq. 23), then Polyak on both targets.
     fn gradient_step(&mut self, b: &Batch, _rng: &mut ChaCha8Rng) -> Result<Losses> {
-        let [obs, act, rew, next, term] = batch_tensors(b, &self.dev)?;
-        let q_next = Self::q_frozen(
-            &self.critic_target,
-            &next,
-            &Self::mu_frozen(&self.actor_target, &next)?,
-        )?;
-        let y = (rew + (q_next * term.affine(-1.0, 1.0)?)?.affine(self.cfg.gamma, 0.0)?)?.detach();
-        let critic_loss = (Self::q(&self.critic, &obs, &act)? - y)?
-            .sqr()?
-            .mean_all()?;
-        let critic = finite_loss("DDPG", "critic", &critic_loss)?;
-        self.opt_critic
-            .minimize(&critic_loss, self.cfg.max_grad_norm)?;
-
-        let actor_loss = (Self::q_frozen(&self.critic, &obs, &Self::mu(&self.actor, &obs)?)?
-            .mean_all()?
-            * -1.0)?;
-        let actor = finite_loss("DDPG", "actor", &actor_loss)?;
-        self.opt_actor
-            .minimize(&actor_loss, self.cfg.max_grad_norm)?;
-
-        self.actor_target.polyak_from(&self.actor, self.cfg.tau)?;
-        self.critic_target.polyak_from(&self.critic, self.cfg.tau)?;
-        Ok(vec![("critic", critic), ("actor", actor)])
+        self.step_host(b)
     }
 
     fn parts(&mut self) -> Parts<'_> {

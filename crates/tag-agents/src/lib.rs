@@ -30,6 +30,7 @@ mod buffer;
 mod checkpoint;
 mod ddpg;
 mod error;
+mod host;
 mod lfd;
 pub mod nn;
 mod offpolicy;

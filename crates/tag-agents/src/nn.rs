@@ -273,6 +273,28 @@ impl Mlp {
         Ok(g)
     }
 
+    /// Copies the parameters into `host` (its buffers reused), for the host path of `host.rs`.
+    pub(crate) fn copy_to_host(&self, host: &mut crate::host::HostNet) -> Result<()> {
+        let depth = self.layers.len();
+        host.sizes.clear();
+        host.w.resize_with(depth, Vec::new);
+        host.b.resize_with(depth, Vec::new);
+        for (i, l) in self.layers.iter().enumerate() {
+            let (out, inp) = l.weight.as_tensor().dims2()?;
+            if i == 0 {
+                host.sizes.push(inp);
+            }
+            host.sizes.push(out);
+            for (dst, var) in [(&mut host.w[i], &l.weight), (&mut host.b[i], &l.bias)] {
+                with_f32(var.as_tensor(), |s| {
+                    dst.clear();
+                    dst.extend_from_slice(s);
+                })?;
+            }
+        }
+        Ok(())
+    }
+
     /// The parameters, in layer order (W, b, W, b, …).
     pub fn vars(&self) -> Vec<Var> {
         self.layers
@@ -347,9 +369,15 @@ impl InplaceOp2 for PolyakKernel {
         if t.len() != o.len() {
             candle_core::bail!("polyak: {} vs {} elements", t.len(), o.len());
         }
-        for (t, &o) in t.iter_mut().zip(o) {
-            *t = *t * self.keep + o * self.take;
-        }
+        let (keep, take) = (self.keep, self.take);
+        crate::host::simd(
+            #[inline(always)]
+            || {
+                for (t, &o) in t.iter_mut().zip(o) {
+                    *t = *t * keep + o * take;
+                }
+            },
+        );
         Ok(())
     }
 }
@@ -396,10 +424,9 @@ pub struct Adam {
     eps: f64,
 }
 
-/// One Adam update of a parameter from its gradient, with the moments borrowed from [`Adam`].
-struct AdamKernel<'a> {
-    m: RefCell<&'a mut [f32]>,
-    v: RefCell<&'a mut [f32]>,
+/// The constants of one Adam step (the formula in [`Adam`], in `f32`).
+#[derive(Clone, Copy)]
+struct AdamStep {
     beta1: f32,
     one_minus_beta1: f32,
     beta2: f32,
@@ -409,6 +436,49 @@ struct AdamKernel<'a> {
     /// 1 / (1 − β₂ᵗ).
     c2: f32,
     eps: f32,
+}
+
+impl AdamStep {
+    /// θ, m and v updated in place from g (all of one length).
+    fn apply(
+        &self,
+        theta: &mut [f32],
+        g: &[f32],
+        m: &mut [f32],
+        v: &mut [f32],
+    ) -> candle_core::Result<()> {
+        let n = theta.len();
+        if g.len() != n || m.len() != n || v.len() != n {
+            candle_core::bail!("adam: parameter, gradient and moments differ in size");
+        }
+        // Indexing over equal-length slices (rather than a zip of four iterators) lets the loop vectorise, and
+        // `simd` compiles it for AVX-512 or AVX2 where the CPU has them (the same bits: no fused operations).
+        let (theta, m, v, g) = (&mut theta[..n], &mut m[..n], &mut v[..n], &g[..n]);
+        let k = *self;
+        crate::host::simd(
+            #[inline(always)]
+            || {
+                for i in 0..n {
+                    let gi = g[i];
+                    let mi = m[i] * k.beta1 + gi * k.one_minus_beta1;
+                    let vi = v[i] * k.beta2 + (gi * gi) * k.one_minus_beta2;
+                    m[i] = mi;
+                    v[i] = vi;
+                    theta[i] -= (mi * k.step) / ((vi * k.c2).sqrt() + k.eps);
+                }
+            },
+        );
+        Ok(())
+    }
+}
+
+/// One Adam update of a parameter from its gradient, with the moments borrowed from [`Adam`]; the gradient
+/// is a candle tensor (the op's second input) or, with `host`, a host slice.
+struct AdamKernel<'a> {
+    m: RefCell<&'a mut [f32]>,
+    v: RefCell<&'a mut [f32]>,
+    host: Option<&'a [f32]>,
+    k: AdamStep,
 }
 
 impl InplaceOp2 for AdamKernel<'_> {
@@ -425,22 +495,23 @@ impl InplaceOp2 for AdamKernel<'_> {
     ) -> candle_core::Result<()> {
         let theta = cpu_f32_mut(s1, l1)?;
         let g = cpu_f32(s2, l2)?;
-        let (mut m, mut v) = (self.m.borrow_mut(), self.v.borrow_mut());
-        let n = theta.len();
-        if g.len() != n || m.len() != n || v.len() != n {
-            candle_core::bail!("adam: parameter, gradient and moments differ in size");
-        }
-        // Indexing over equal-length slices (rather than a zip of four iterators) lets the loop vectorise.
-        let (m, v, g) = (&mut m[..n], &mut v[..n], &g[..n]);
-        for i in 0..n {
-            let gi = g[i];
-            let mi = m[i] * self.beta1 + gi * self.one_minus_beta1;
-            let vi = v[i] * self.beta2 + (gi * gi) * self.one_minus_beta2;
-            m[i] = mi;
-            v[i] = vi;
-            theta[i] -= (mi * self.step) / ((vi * self.c2).sqrt() + self.eps);
-        }
-        Ok(())
+        self.k
+            .apply(theta, g, &mut self.m.borrow_mut(), &mut self.v.borrow_mut())
+    }
+}
+
+impl candle_core::InplaceOp1 for AdamKernel<'_> {
+    fn name(&self) -> &'static str {
+        "tag-adam-host"
+    }
+
+    fn cpu_fwd(&self, s1: &mut CpuStorage, l1: &Layout) -> candle_core::Result<()> {
+        let theta = cpu_f32_mut(s1, l1)?;
+        let Some(g) = self.host else {
+            candle_core::bail!("adam: no host gradient")
+        };
+        self.k
+            .apply(theta, g, &mut self.m.borrow_mut(), &mut self.v.borrow_mut())
     }
 }
 
@@ -467,29 +538,72 @@ impl Adam {
         })
     }
 
-    /// One step from `grads` (a variable without a gradient is left alone, its moments too).
-    pub fn step(&mut self, grads: &GradStore) -> Result<()> {
+    /// The constants of the next step, counting it.
+    fn next_step(&mut self) -> AdamStep {
         self.t += 1;
         let t = self.t as i32;
         let c1 = 1.0 / (1.0 - self.beta1.powi(t));
         let c2 = 1.0 / (1.0 - self.beta2.powi(t));
+        AdamStep {
+            beta1: self.beta1 as f32,
+            one_minus_beta1: (1.0 - self.beta1) as f32,
+            beta2: self.beta2 as f32,
+            one_minus_beta2: (1.0 - self.beta2) as f32,
+            step: (c1 * self.lr) as f32,
+            c2: c2 as f32,
+            eps: self.eps as f32,
+        }
+    }
+
+    /// One step from `grads` (a variable without a gradient is left alone, its moments too).
+    pub fn step(&mut self, grads: &GradStore) -> Result<()> {
+        let k = self.next_step();
         for ((var, m), v) in self.vars.iter().zip(&mut self.m).zip(&mut self.v) {
             let Some(g) = grads.get(var.as_tensor()) else {
                 continue;
             };
             let g = g.contiguous()?;
-            let k = AdamKernel {
+            let op = AdamKernel {
                 m: RefCell::new(m),
                 v: RefCell::new(v),
-                beta1: self.beta1 as f32,
-                one_minus_beta1: (1.0 - self.beta1) as f32,
-                beta2: self.beta2 as f32,
-                one_minus_beta2: (1.0 - self.beta2) as f32,
-                step: (c1 * self.lr) as f32,
-                c2: c2 as f32,
-                eps: self.eps as f32,
+                host: None,
+                k,
             };
-            var.as_tensor().inplace_op2(&g, &k)?;
+            var.as_tensor().inplace_op2(&g, &op)?;
+        }
+        Ok(())
+    }
+
+    /// One step from host gradients, one per parameter in this optimiser's order (the host path of
+    /// `host.rs`); the same arithmetic as [`Adam::step`].
+    pub(crate) fn step_host<'g>(
+        &mut self,
+        grads: impl IntoIterator<Item = &'g [f32]>,
+    ) -> Result<()> {
+        let k = self.next_step();
+        let mut used = 0;
+        for (((var, m), v), g) in self
+            .vars
+            .iter()
+            .zip(&mut self.m)
+            .zip(&mut self.v)
+            .zip(grads)
+        {
+            let op = AdamKernel {
+                m: RefCell::new(m),
+                v: RefCell::new(v),
+                host: Some(g),
+                k,
+            };
+            var.as_tensor().inplace_op1(&op)?;
+            used += 1;
+        }
+        if used != self.vars.len() {
+            return Err(AgentError::InvalidConfig {
+                name: "host gradients",
+                value: format!("{used} for {} parameters", self.vars.len()),
+                hint: "one gradient per parameter, in the optimiser's order",
+            });
         }
         Ok(())
     }

@@ -300,7 +300,11 @@ impl OffPolicyMemory {
 
 /// The value of a scalar loss, or `NonFiniteLoss` naming the learner and the loss.
 pub(crate) fn finite_loss(learner: &'static str, loss: &'static str, t: &Tensor) -> Result<f64> {
-    let v = t.to_scalar::<f32>()? as f64;
+    finite_value(learner, loss, t.to_scalar::<f32>()? as f64)
+}
+
+/// `v`, or `NonFiniteLoss` naming the learner and the loss (a loss computed on the host).
+pub(crate) fn finite_value(learner: &'static str, loss: &'static str, v: f64) -> Result<f64> {
     if v.is_finite() {
         Ok(v)
     } else {

@@ -1,0 +1,365 @@
+//! MLP forward and backward written out on the host, outside candle's autograd: the path of SAC's and DDPG's
+//! gradient steps.
+//!
+//! At the sparse-reach tables' size (64-64 networks, minibatch 64) one SAC update is ≈ 3 MFLOP, and under
+//! candle most of its time was per-op cost: a tensor allocated per op and an autograd graph walked per loss
+//! (`docs/performance.md`, "tag-agents: SAC update"). Here a forward keeps every layer's activations in
+//! buffers reused from one step to the next, the backward of a layer is its ReLU mask, two products and a
+//! column sum, and every product runs on the `gemm` kernels candle itself uses (AVX-512 where the CPU has
+//! it). Parameters stay in candle [`Var`](candle_core::Var)s (checkpoints, Adam's moments and Polyak are
+//! unchanged); a step copies them in with [`Mlp::copy_to_host`](crate::nn::Mlp::copy_to_host) and hands
+//! its gradients to [`Adam::step_host`](crate::nn::Adam::step_host).
+//!
+//! The gradients equal candle's autograd on the same losses to round-off: tests here (one network) and in
+//! `sac.rs` and `ddpg.rs` (whole updates, against the candle graph those learners keep for SACfD's
+//! behaviour-cloning term).
+
+use gemm::{Parallelism, gemm};
+
+/// One MLP's parameters on the host: layer `l` maps `sizes[l]` inputs to `sizes[l + 1]` outputs, with `w[l]`
+/// of shape `[out, in]` (row-major, as in [`Linear`](crate::nn::Linear)) and `b[l]` of length `out`. ReLU
+/// follows every layer but the last.
+#[derive(Debug, Default)]
+pub(crate) struct HostNet {
+    pub(crate) sizes: Vec<usize>,
+    pub(crate) w: Vec<Vec<f32>>,
+    pub(crate) b: Vec<Vec<f32>>,
+}
+
+/// Gradients shaped like a [`HostNet`]'s parameters.
+#[derive(Debug, Default)]
+pub(crate) struct NetGrads {
+    pub(crate) w: Vec<Vec<f32>>,
+    pub(crate) b: Vec<Vec<f32>>,
+}
+
+impl NetGrads {
+    /// W, b, W, b, … in layer order: the order of [`Mlp::vars`](crate::nn::Mlp::vars).
+    pub(crate) fn slices(&self) -> impl Iterator<Item = &[f32]> {
+        self.w
+            .iter()
+            .zip(&self.b)
+            .flat_map(|(w, b)| [w.as_slice(), b.as_slice()])
+    }
+
+    /// The same, mutable (for clipping).
+    pub(crate) fn slices_mut(&mut self) -> impl Iterator<Item = &mut [f32]> {
+        self.w
+            .iter_mut()
+            .zip(&mut self.b)
+            .flat_map(|(w, b)| [w.as_mut_slice(), b.as_mut_slice()])
+    }
+}
+
+/// The activations of one forward pass of `rows` inputs: `h[0]` is the input, `h[l + 1]` the output of layer
+/// `l` (after its ReLU on hidden layers); the backward reads them.
+#[derive(Debug, Default)]
+pub(crate) struct Acts {
+    pub(crate) rows: usize,
+    pub(crate) h: Vec<Vec<f32>>,
+}
+
+impl Acts {
+    /// The network's output, `rows × out`.
+    pub(crate) fn output(&self) -> &[f32] {
+        self.h.last().map_or(&[], |h| h.as_slice())
+    }
+
+    /// The input buffer, sized for `rows × width`, for the caller to fill (then call [`HostNet::forward`]).
+    pub(crate) fn input_mut(&mut self, rows: usize, width: usize) -> &mut [f32] {
+        if self.h.is_empty() {
+            self.h.push(Vec::new());
+        }
+        self.rows = rows;
+        self.h[0].resize(rows * width, 0.0);
+        &mut self.h[0]
+    }
+}
+
+/// Runs `f` compiled for the best instruction set of this CPU (AVX-512, AVX2 or the x86-64 baseline), so that
+/// the element-wise loops written inside it vectorise. Only element-wise arithmetic goes through here, and Rust
+/// never fuses a multiply and an add on its own, so every instruction set gives the same bits.
+#[inline(always)]
+pub(crate) fn simd<R>(f: impl FnOnce() -> R) -> R {
+    pulp::Arch::new().dispatch(f)
+}
+
+/// `dst = A · B` for `dst` of `m × n` (row-major, overwritten), A of `m × k` with A(i, p) = `a[i·a_rs + p·a_cs]`
+/// and B of `k × n` with B(p, j) = `b[p·b_rs + j·b_cs]`: transposed operands are strides, never copies.
+/// Single-threaded (`Parallelism::None`): at these sizes a second thread costs more than it brings, and the
+/// result cannot depend on the thread count.
+#[allow(clippy::too_many_arguments)]
+fn matmul(
+    (m, n, k): (usize, usize, usize),
+    dst: &mut [f32],
+    a: &[f32],
+    (a_rs, a_cs): (usize, usize),
+    b: &[f32],
+    (b_rs, b_cs): (usize, usize),
+) {
+    let last = |rows: usize, cols: usize, rs: usize, cs: usize| (rows - 1) * rs + (cols - 1) * cs;
+    assert!(m > 0 && n > 0 && k > 0, "matmul: empty operand");
+    assert_eq!(dst.len(), m * n, "matmul: destination size");
+    assert!(
+        a.len() > last(m, k, a_rs, a_cs),
+        "matmul: left operand size"
+    );
+    assert!(
+        b.len() > last(k, n, b_rs, b_cs),
+        "matmul: right operand size"
+    );
+    // SAFETY: the asserts above keep every index the kernel reads (A, B) or writes (dst, m × n contiguous rows)
+    // inside its slice; `dst` is borrowed mutably, so it aliases neither operand.
+    unsafe {
+        gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            false,
+            a.as_ptr(),
+            a_cs as isize,
+            a_rs as isize,
+            b.as_ptr(),
+            b_cs as isize,
+            b_rs as isize,
+            0.0,
+            1.0,
+            false,
+            false,
+            false,
+            Parallelism::None,
+        );
+    }
+}
+
+impl HostNet {
+    /// Number of layers.
+    pub(crate) fn depth(&self) -> usize {
+        self.w.len()
+    }
+
+    /// The forward pass on the `acts.rows` inputs already in `acts.h[0]` ([`Acts::input_mut`]): layer by
+    /// layer z = h Wᵀ + b, then ReLU on hidden layers (`v < 0 → 0`, so a NaN stays a NaN and is reported as a
+    /// non-finite loss).
+    pub(crate) fn forward(&self, acts: &mut Acts) {
+        let rows = acts.rows;
+        let depth = self.depth();
+        acts.h.resize_with(depth + 1, Vec::new);
+        for l in 0..depth {
+            let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
+            let (done, rest) = acts.h.split_at_mut(l + 1);
+            let (x, z) = (&done[l], &mut rest[0]);
+            z.resize(rows * fan_out, 0.0);
+            // Wᵀ(p, j) = W(j, p) = w[j·in + p]: row stride 1, column stride `in`.
+            matmul(
+                (rows, fan_out, fan_in),
+                z,
+                x,
+                (fan_in, 1),
+                &self.w[l],
+                (1, fan_in),
+            );
+            let (relu, bias) = (l + 1 < depth, &self.b[l]);
+            simd(
+                #[inline(always)]
+                || {
+                    for row in z.chunks_exact_mut(fan_out) {
+                        for (v, &bj) in row.iter_mut().zip(bias) {
+                            let y = *v + bj;
+                            *v = if relu && y < 0.0 { 0.0 } else { y };
+                        }
+                    }
+                },
+            );
+        }
+    }
+
+    /// The backward pass from `g` = ∂L/∂(output) (`rows × out`, consumed) through the forward that filled
+    /// `acts`. With `grads`, ∂L/∂W = gᵀ h and ∂L/∂b = column sums of g are written for every layer (not
+    /// accumulated). With `want_input`, `g` holds ∂L/∂x (`rows × in`) on return; otherwise the first layer's
+    /// input product is skipped. Under ReLU, g is masked by the layer's output > 0 (candle's convention here,
+    /// and PyTorch's: the derivative at exactly 0 is 0). `tmp` is scratch.
+    pub(crate) fn backward(
+        &self,
+        acts: &Acts,
+        g: &mut Vec<f32>,
+        tmp: &mut Vec<f32>,
+        mut grads: Option<&mut NetGrads>,
+        want_input: bool,
+    ) {
+        let rows = acts.rows;
+        let depth = self.depth();
+        if let Some(gr) = grads.as_deref_mut() {
+            gr.w.resize_with(depth, Vec::new);
+            gr.b.resize_with(depth, Vec::new);
+        }
+        for l in (0..depth).rev() {
+            let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
+            if l + 1 < depth {
+                let y = &acts.h[l + 1];
+                simd(
+                    #[inline(always)]
+                    || {
+                        for (gi, &y) in g.iter_mut().zip(y) {
+                            *gi = if y > 0.0 { *gi } else { 0.0 };
+                        }
+                    },
+                );
+            }
+            if let Some(gr) = grads.as_deref_mut() {
+                // ∂W = gᵀ h: gᵀ(i, p) = g[p·out + i] (row stride 1, column stride `out`).
+                let dw = &mut gr.w[l];
+                dw.resize(fan_out * fan_in, 0.0);
+                matmul(
+                    (fan_out, fan_in, rows),
+                    dw,
+                    g,
+                    (1, fan_out),
+                    &acts.h[l],
+                    (fan_in, 1),
+                );
+                let db = &mut gr.b[l];
+                db.clear();
+                db.resize(fan_out, 0.0);
+                let g: &[f32] = g;
+                simd(
+                    #[inline(always)]
+                    || {
+                        for row in g.chunks_exact(fan_out) {
+                            for (a, &v) in db.iter_mut().zip(row) {
+                                *a += v;
+                            }
+                        }
+                    },
+                );
+            }
+            if l > 0 || want_input {
+                // ∂x = g W.
+                tmp.resize(rows * fan_in, 0.0);
+                matmul(
+                    (rows, fan_in, fan_out),
+                    tmp,
+                    g,
+                    (fan_out, 1),
+                    &self.w[l],
+                    (fan_in, 1),
+                );
+                std::mem::swap(g, tmp);
+            }
+        }
+    }
+}
+
+/// Scales every gradient by `max_norm / (norm + 1e-6)` when their global L2 norm exceeds `max_norm`, as
+/// [`clip_grad_norm`](crate::nn::clip_grad_norm) does on candle's gradients. Returns the norm before clipping.
+pub(crate) fn clip_host(grads: &mut [&mut [f32]], max_norm: f64) -> f64 {
+    let sq: f64 = grads
+        .iter()
+        .map(|g| g.iter().map(|&x| x * x).sum::<f32>() as f64)
+        .sum();
+    let norm = sq.sqrt();
+    if norm > max_norm && norm.is_finite() {
+        let scale = (max_norm / (norm + 1e-6)) as f32;
+        for g in grads.iter_mut() {
+            g.iter_mut().for_each(|x| *x *= scale);
+        }
+    }
+    norm
+}
+
+/// Writes the rows `[a | b]` (`rows × (wa + wb)`) into `dst`: a critic's input [s, a].
+pub(crate) fn concat_rows(dst: &mut [f32], a: &[f32], wa: usize, b: &[f32], wb: usize) {
+    for ((d, ra), rb) in dst
+        .chunks_exact_mut(wa + wb)
+        .zip(a.chunks_exact(wa))
+        .zip(b.chunks_exact(wb))
+    {
+        d[..wa].copy_from_slice(ra);
+        d[wa..].copy_from_slice(rb);
+    }
+}
+
+/// The weight of min(q1, q2)'s gradient on each side, as candle's `minimum` backward gives it: 1 to the
+/// smaller, 0 to the larger, ½ to each on a tie.
+pub(crate) fn min_split(q1: f32, q2: f32) -> (f32, f32) {
+    if q1 < q2 {
+        (1.0, 0.0)
+    } else if q2 < q1 {
+        (0.0, 1.0)
+    } else {
+        (0.5, 0.5)
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::nn::Mlp;
+    use candle_core::{Device, Tensor};
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// One network's parameter and input gradients for L = Σ c ⊙ f(x), against candle's autograd through
+    /// the fused candle layers, on random sizes and batches.
+    #[test]
+    fn mlp_gradients_equal_candle_autograd() {
+        let dev = Device::Cpu;
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for (sizes, rows) in [
+            (vec![4, 64, 64, 1], 64),
+            (vec![6, 32, 17, 5], 7),
+            (vec![23, 256, 256, 12], 256),
+            (vec![3, 2], 1),
+        ] {
+            let net = Mlp::new(&sizes, &mut rng, &dev).unwrap();
+            let (fin, fout) = (sizes[0], *sizes.last().unwrap());
+            let mut draw =
+                |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-2.0f32..2.0)).collect() };
+            let x = draw(rows * fin);
+            let c = draw(rows * fout);
+
+            // candle: L = sum(c ⊙ f(x)), gradients to the parameters and to x.
+            let xv = candle_core::Var::from_vec(x.clone(), (rows, fin), &dev).unwrap();
+            let ct = Tensor::from_vec(c.clone(), (rows, fout), &dev).unwrap();
+            let out = net.forward(xv.as_tensor()).unwrap();
+            let loss = (out.clone() * &ct).unwrap().sum_all().unwrap();
+            let store = loss.backward().unwrap();
+
+            let mut host = HostNet::default();
+            net.copy_to_host(&mut host).unwrap();
+            let mut acts = Acts::default();
+            acts.input_mut(rows, fin).copy_from_slice(&x);
+            host.forward(&mut acts);
+            let want_out = out.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+            assert_close(acts.output(), &want_out, "output");
+            let (mut g, mut tmp, mut grads) = (c.clone(), Vec::new(), NetGrads::default());
+            host.backward(&acts, &mut g, &mut tmp, Some(&mut grads), true);
+            let want_dx = store.get(xv.as_tensor()).unwrap();
+            assert_close(&g, &want_dx.flatten_all().unwrap().to_vec1().unwrap(), "dx");
+            for (var, got) in net.vars().iter().zip(grads.slices()) {
+                let want = store.get(var.as_tensor()).unwrap();
+                assert_close(
+                    got,
+                    &want.flatten_all().unwrap().to_vec1().unwrap(),
+                    "param",
+                );
+            }
+        }
+    }
+
+    /// |got − want| ≤ 1e-4 · (1 + max |want|) element by element (f32 products of up to 256 terms summed in
+    /// another order).
+    pub(crate) fn assert_close(got: &[f32], want: &[f32], what: &str) {
+        assert_eq!(got.len(), want.len(), "{what}: lengths");
+        let scale = 1.0 + want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        for (i, (a, b)) in got.iter().zip(want).enumerate() {
+            assert!(
+                (a - b).abs() <= 1e-4 * scale,
+                "{what}[{i}]: host {a} vs candle {b} (scale {scale})"
+            );
+        }
+    }
+}

@@ -1,0 +1,398 @@
+//! SAC's gradient step on the host (`crate::host`): the losses of [`SacCore::step_candle`], in its order,
+//! with their gradients written out. The actor's loss reaches its parameters through three pieces:
+//! ∂Q_j/∂a from each critic's backward (input gradient only, as the candle path's frozen critics), the tanh
+//! squash, and log π's direct dependence on log σ and on a (its tanh correction).
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use super::SacCore;
+use crate::agent::Losses;
+use crate::buffer::Batch;
+use crate::error::Result;
+use crate::host::{Acts, HostNet, NetGrads, clip_host, concat_rows, min_split};
+use crate::offpolicy::finite_value;
+
+/// The host step's buffers, reused from one step to the next.
+#[derive(Debug, Default)]
+pub(crate) struct Scratch {
+    actor: HostNet,
+    q: [HostNet; 2],
+    q_target: [HostNet; 2],
+    actor_acts: Acts,
+    q_acts: [Acts; 2],
+    actor_grads: NetGrads,
+    q_grads: [NetGrads; 2],
+    sample: Squashed,
+    y: Vec<f32>,
+    g: Vec<f32>,
+    g_a: Vec<f32>,
+    tmp: Vec<f32>,
+}
+
+/// A batch of squashed-Gaussian samples a = tanh(μ + σ ε), log π(a|s), and what their backward needs.
+#[derive(Debug, Default)]
+struct Squashed {
+    a: Vec<f32>,
+    logp: Vec<f32>,
+    eps: Vec<f32>,
+    std: Vec<f32>,
+    /// ∂(clamped log σ)/∂(raw log σ): 1 inside the bounds, 0 outside, ½ on a bound (candle's
+    /// `maximum`/`minimum` backward).
+    clamp_w: Vec<f32>,
+}
+
+impl Squashed {
+    /// Samples from the actor's output `out` (rows × 2m: μ, then log σ before its clamp to `bounds`),
+    /// drawing ε row-major from `rng` as `SacCore::sample_squashed` does, with
+    /// log π(a|s) = Σ_i [log N(u_i; μ_i, σ_i) − log(1 − tanh²(u_i) + 1e-6)].
+    fn draw(
+        &mut self,
+        out: &[f32],
+        (rows, m): (usize, usize),
+        (lo, hi): (f32, f32),
+        rng: &mut ChaCha8Rng,
+    ) {
+        let n = rows * m;
+        self.eps.clear();
+        self.eps
+            .extend((0..n).map(|_| rng.sample::<f32, _>(StandardNormal)));
+        for v in [&mut self.a, &mut self.std, &mut self.clamp_w] {
+            v.resize(n, 0.0);
+        }
+        self.logp.resize(rows, 0.0);
+        let half_log_2pi = (0.5 * (2.0 * std::f64::consts::PI).ln()) as f32;
+        let one = (1.0f64 + 1e-6) as f32;
+        for (i, row) in out.chunks_exact(2 * m).enumerate() {
+            let mut logp = 0.0f32;
+            for j in 0..m {
+                let k = i * m + j;
+                let raw = row[m + j];
+                let log_std = raw.max(lo).min(hi);
+                self.clamp_w[k] = if raw > lo && raw < hi {
+                    1.0
+                } else if raw == lo || raw == hi {
+                    0.5
+                } else {
+                    0.0
+                };
+                let (std, eps) = (log_std.exp(), self.eps[k]);
+                self.std[k] = std;
+                let a = (row[j] + std * eps).tanh();
+                self.a[k] = a;
+                let log_n = (eps * eps * -0.5 - log_std) - half_log_2pi;
+                logp += log_n - (one - a * a).ln();
+            }
+            self.logp[i] = logp;
+        }
+    }
+
+    /// ∂L/∂(actor output) (rows × 2m, into `out`) from ∂L/∂a (`g_a`, rows × m) and ∂L/∂log π (`g_logp`, the
+    /// same for every row). With u = μ + σ ε: ∂a/∂u = 1 − a², ∂u/∂μ = 1, ∂u/∂log σ = σ ε; log π depends on
+    /// a through −log(1 − a² + 1e-6) and on log σ directly (−1).
+    fn backward(&self, g_a: &[f32], g_logp: f32, m: usize, out: &mut Vec<f32>) {
+        let rows = self.logp.len();
+        let one = (1.0f64 + 1e-6) as f32;
+        out.resize(rows * 2 * m, 0.0);
+        for (i, row) in out.chunks_exact_mut(2 * m).enumerate() {
+            for j in 0..m {
+                let k = i * m + j;
+                let a = self.a[k];
+                let ga = g_a[k] + g_logp * (2.0 * a / (one - a * a));
+                let gu = ga * (1.0 - a * a);
+                row[j] = gu;
+                row[m + j] = (gu * self.std[k] * self.eps[k] - g_logp) * self.clamp_w[k];
+            }
+        }
+    }
+}
+
+impl SacCore {
+    /// One gradient step on the host: [`SacCore::step_candle`] without an actor term, same order (critics,
+    /// then the actor against the updated critics, then α, then Polyak), same random draws.
+    pub(crate) fn step_host(
+        &mut self,
+        name: &'static str,
+        b: &Batch,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Losses> {
+        let mut s = std::mem::take(&mut self.scratch);
+        let out = self.step_host_in(&mut s, name, b, rng);
+        self.scratch = s;
+        out
+    }
+
+    fn step_host_in(
+        &mut self,
+        s: &mut Scratch,
+        name: &'static str,
+        b: &Batch,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Losses> {
+        let clip = self.cfg.max_grad_norm;
+        let critic = finite_value(name, "critic", self.critic_grads(s, b, rng)? as f64)?;
+        {
+            let [g1, g2] = &mut s.q_grads;
+            if let Some(c) = clip {
+                let mut all: Vec<&mut [f32]> = g1.slices_mut().chain(g2.slices_mut()).collect();
+                clip_host(&mut all, c);
+            }
+            self.opt_critic.step_host(g1.slices().chain(g2.slices()))?;
+        }
+
+        let actor = finite_value(name, "actor", self.actor_grads(s, b, rng)? as f64)?;
+        if let Some(c) = clip {
+            clip_host(&mut s.actor_grads.slices_mut().collect::<Vec<_>>(), c);
+        }
+        self.opt_actor.step_host(s.actor_grads.slices())?;
+
+        // Temperature: L_α = −mean(log α · (log π + H̄)), so ∂L_α/∂log α = −mean(log π + H̄).
+        let log_alpha = self.log_alpha.as_tensor().to_vec1::<f32>()?[0];
+        let h = self.target_entropy as f32;
+        let mean_gap = s.sample.logp.iter().map(|&lp| lp + h).sum::<f32>() / b.len as f32;
+        let alpha_l = finite_value(name, "alpha", -(mean_gap * log_alpha) as f64)?;
+        let mut g_alpha = [-mean_gap];
+        if let Some(c) = clip {
+            clip_host(&mut [&mut g_alpha[..]], c);
+        }
+        self.opt_alpha.step_host([&g_alpha[..]])?;
+
+        self.q1_target.polyak_from(&self.q1, self.cfg.tau)?;
+        self.q2_target.polyak_from(&self.q2, self.cfg.tau)?;
+        Ok(vec![
+            ("critic", critic),
+            ("actor", actor),
+            ("alpha_loss", alpha_l),
+            ("alpha", self.alpha()?),
+        ])
+    }
+
+    /// The critics' loss L_Q = ½ Σ_j mean (Q_j(s, a) − y)² with
+    /// y = r + γ (1 − terminated) (min_j Q̄_j(s', a') − α log π(a'|s')), a' ~ π(·|s'); its gradients to
+    /// Q_1's and Q_2's parameters go to `s.q_grads`. Draws a' from `rng`.
+    pub(super) fn critic_grads(
+        &self,
+        s: &mut Scratch,
+        b: &Batch,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<f32> {
+        let (n, m) = (b.len, self.act_dim);
+        let o = b.obs.len() / n;
+        let alpha = self.log_alpha.as_tensor().to_vec1::<f32>()?[0].exp();
+        let bounds = (self.cfg.log_std_min as f32, self.cfg.log_std_max as f32);
+        self.actor.copy_to_host(&mut s.actor)?;
+        self.q1_target.copy_to_host(&mut s.q_target[0])?;
+        self.q2_target.copy_to_host(&mut s.q_target[1])?;
+        self.q1.copy_to_host(&mut s.q[0])?;
+        self.q2.copy_to_host(&mut s.q[1])?;
+
+        // The target (no gradient).
+        s.actor_acts.input_mut(n, o).copy_from_slice(&b.next_obs);
+        s.actor.forward(&mut s.actor_acts);
+        s.sample.draw(s.actor_acts.output(), (n, m), bounds, rng);
+        for (net, acts) in s.q_target.iter().zip(&mut s.q_acts) {
+            concat_rows(acts.input_mut(n, o + m), &b.next_obs, o, &s.sample.a, m);
+            net.forward(acts);
+        }
+        let (q1, q2) = (s.q_acts[0].output(), s.q_acts[1].output());
+        let gamma = self.cfg.gamma as f32;
+        s.y.clear();
+        s.y.extend((0..n).map(|i| {
+            let soft = q1[i].min(q2[i]) - s.sample.logp[i] * alpha;
+            b.reward[i] + soft * (1.0 - b.terminated[i]) * gamma
+        }));
+
+        // ∂L_Q/∂Q_j(s_i, a_i) = (Q_j − y_i) / n.
+        let inv_n = 1.0 / n as f32;
+        let mut loss = 0.0f32;
+        for ((net, acts), grads) in s.q.iter().zip(&mut s.q_acts).zip(&mut s.q_grads) {
+            concat_rows(acts.input_mut(n, o + m), &b.obs, o, &b.action, m);
+            net.forward(acts);
+            s.g.clear();
+            let mut sq = 0.0f32;
+            for (&q, &y) in acts.output().iter().zip(&s.y) {
+                let d = q - y;
+                sq += d * d;
+                s.g.push(d * inv_n);
+            }
+            loss += sq * inv_n;
+            net.backward(acts, &mut s.g, &mut s.tmp, Some(grads), false);
+        }
+        Ok(loss * 0.5)
+    }
+
+    /// The actor's loss L_π = mean(α log π(ã|s) − min_j Q_j(s, ã)), ã ~ π(·|s) drawn from `rng`, against the
+    /// critics as they are now; its gradient to the actor's parameters goes to `s.actor_grads` and log π(ã|s)
+    /// stays in `s.sample` (the temperature's loss uses it).
+    pub(super) fn actor_grads(
+        &self,
+        s: &mut Scratch,
+        b: &Batch,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<f32> {
+        let (n, m) = (b.len, self.act_dim);
+        let o = b.obs.len() / n;
+        let alpha = self.log_alpha.as_tensor().to_vec1::<f32>()?[0].exp();
+        let bounds = (self.cfg.log_std_min as f32, self.cfg.log_std_max as f32);
+        self.actor.copy_to_host(&mut s.actor)?;
+        self.q1.copy_to_host(&mut s.q[0])?;
+        self.q2.copy_to_host(&mut s.q[1])?;
+
+        s.actor_acts.input_mut(n, o).copy_from_slice(&b.obs);
+        s.actor.forward(&mut s.actor_acts);
+        s.sample.draw(s.actor_acts.output(), (n, m), bounds, rng);
+        for (net, acts) in s.q.iter().zip(&mut s.q_acts) {
+            concat_rows(acts.input_mut(n, o + m), &b.obs, o, &s.sample.a, m);
+            net.forward(acts);
+        }
+        let inv_n = 1.0 / n as f32;
+        let (q1, q2) = (s.q_acts[0].output(), s.q_acts[1].output());
+        let mut loss = 0.0f32;
+        for i in 0..n {
+            loss += s.sample.logp[i] * alpha - q1[i].min(q2[i]);
+        }
+        let weights: Vec<(f32, f32)> = (0..n).map(|i| min_split(q1[i], q2[i])).collect();
+
+        // ∂L_π/∂ã through each critic: ∂L/∂Q_j = −w_j / n, then the action columns of ∂Q_j/∂[s, a].
+        s.g_a.clear();
+        s.g_a.resize(n * m, 0.0);
+        for (j, (net, acts)) in s.q.iter().zip(&s.q_acts).enumerate() {
+            s.g.clear();
+            s.g.extend(weights.iter().map(|w| -[w.0, w.1][j] * inv_n));
+            net.backward(acts, &mut s.g, &mut s.tmp, None, true);
+            for (ga, row) in s.g_a.chunks_exact_mut(m).zip(s.g.chunks_exact(o + m)) {
+                for (x, &d) in ga.iter_mut().zip(&row[o..]) {
+                    *x += d;
+                }
+            }
+        }
+        s.sample.backward(&s.g_a, alpha * inv_n, m, &mut s.g);
+        s.actor.backward(
+            &s.actor_acts,
+            &mut s.g,
+            &mut s.tmp,
+            Some(&mut s.actor_grads),
+            false,
+        );
+        Ok(loss * inv_n)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_core::{Device, Tensor};
+    use rand::SeedableRng;
+
+    use super::*;
+    use crate::host::tests::assert_close;
+    use crate::offpolicy::batch_tensors;
+    use crate::sac::SacConfig;
+
+    fn batch(rows: usize, o: usize, m: usize, rng: &mut ChaCha8Rng) -> Batch {
+        let mut v =
+            |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect() };
+        Batch {
+            len: rows,
+            obs: v(rows * o),
+            action: v(rows * m),
+            reward: v(rows),
+            next_obs: v(rows * o),
+            terminated: (0..rows).map(|i| (i % 5 == 0) as u8 as f32).collect(),
+        }
+    }
+
+    /// The host step's critic and actor gradients equal candle's autograd on the candle path's own losses,
+    /// at the sparse-reach and the paper's sizes, from the same parameters and the same random draws.
+    #[test]
+    fn host_gradients_equal_candle_autograd() {
+        let dev = Device::Cpu;
+        for (o, m, hidden, rows, alpha) in [
+            (4, 2, 64, 64, 1.0),
+            (17, 6, 256, 32, 0.2),
+            (3, 1, 16, 5, 0.05),
+        ] {
+            let cfg = SacConfig {
+                hidden: vec![hidden, hidden],
+                init_alpha: alpha,
+                ..SacConfig::default()
+            };
+            let mut init = ChaCha8Rng::seed_from_u64(3);
+            let core = SacCore::new(o, m, cfg, &mut init, &dev).unwrap();
+            let b = batch(rows, o, m, &mut init);
+            let t = batch_tensors(&b, &dev).unwrap();
+
+            let mut rng_c = ChaCha8Rng::seed_from_u64(9);
+            let critic_loss = core.critic_loss(&t, &mut rng_c).unwrap();
+            let critic_store = critic_loss.backward().unwrap();
+            let alpha_t = core.log_alpha.as_tensor().exp().unwrap().detach();
+            let (actor_loss, _) = core.actor_loss(&t[0], &alpha_t, &mut rng_c).unwrap();
+            let actor_store = actor_loss.backward().unwrap();
+
+            let mut rng_h = ChaCha8Rng::seed_from_u64(9);
+            let mut s = Scratch::default();
+            let critic = core.critic_grads(&mut s, &b, &mut rng_h).unwrap();
+            let actor = core.actor_grads(&mut s, &b, &mut rng_h).unwrap();
+
+            let scalar = |t: &Tensor| t.to_scalar::<f32>().unwrap();
+            assert_close(&[critic], &[scalar(&critic_loss)], "critic loss");
+            assert_close(&[actor], &[scalar(&actor_loss)], "actor loss");
+            let q_vars = core.q1.vars().into_iter().chain(core.q2.vars());
+            let q_grads = s.q_grads[0].slices().chain(s.q_grads[1].slices());
+            for (var, got) in q_vars.zip(q_grads) {
+                let want = critic_store.get(var.as_tensor()).unwrap();
+                assert_close(
+                    got,
+                    &want.flatten_all().unwrap().to_vec1().unwrap(),
+                    "critic grad",
+                );
+            }
+            for (var, got) in core.actor.vars().iter().zip(s.actor_grads.slices()) {
+                let want = actor_store.get(var.as_tensor()).unwrap();
+                assert_close(
+                    got,
+                    &want.flatten_all().unwrap().to_vec1().unwrap(),
+                    "actor grad",
+                );
+            }
+            // Both paths drew the same numbers.
+            assert_eq!(rng_c.random::<u64>(), rng_h.random::<u64>());
+        }
+    }
+
+    /// A whole host step and a whole candle step from the same state agree on their losses (the candle
+    /// step here has a zero actor term, which forces the candle path).
+    #[test]
+    fn host_step_matches_the_candle_step() {
+        let dev = Device::Cpu;
+        let (o, m) = (4, 2);
+        let cfg = SacConfig {
+            hidden: vec![64, 64],
+            max_grad_norm: Some(0.5),
+            ..SacConfig::default()
+        };
+        let build = || {
+            let mut init = ChaCha8Rng::seed_from_u64(3);
+            SacCore::new(o, m, cfg.clone(), &mut init, &dev).unwrap()
+        };
+        let (mut a, mut c) = (build(), build());
+        let mut data = ChaCha8Rng::seed_from_u64(4);
+        let b = batch(64, o, m, &mut data);
+        let (mut rng_a, mut rng_c) = (ChaCha8Rng::seed_from_u64(9), ChaCha8Rng::seed_from_u64(9));
+        for _ in 0..3 {
+            let host = a.step_host("SAC", &b, &mut rng_a).unwrap();
+            let t = batch_tensors(&b, &dev).unwrap();
+            let zero = Tensor::zeros((), candle_core::DType::F32, &dev).unwrap();
+            let cand = c
+                .step_candle("SAC", t, &mut rng_c, Some(("zero", zero)))
+                .unwrap();
+            for ((name, h), (name_c, v)) in host.iter().zip(&cand) {
+                assert_eq!(name, name_c);
+                assert!(
+                    (h - v).abs() <= 1e-3 * (1.0 + v.abs()),
+                    "{name}: host {h} vs candle {v}"
+                );
+            }
+        }
+    }
+}
