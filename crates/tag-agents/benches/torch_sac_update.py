@@ -4,7 +4,7 @@ tanh-squashed Gaussian actor, learned temperature, Adam lr 1e-3 for all three, b
 deterministic inference and a DDPG step at the paper size, each on 1 and 2 threads.
 
     python3 -m venv /tmp/torchvenv && /tmp/torchvenv/bin/pip install torch
-    /tmp/torchvenv/bin/python crates/tag-agents/benches/torch_sac_update.py
+    /tmp/torchvenv/bin/python crates/tag-agents/benches/torch_sac_update.py [SECONDS] [THREADS, e.g. 1,2]
 
 Prints min and median over repeats (milliseconds for updates, microseconds for inference).
 """
@@ -36,7 +36,8 @@ def mlp(sizes):
 
 
 class Replay:
-    def __init__(self, obs_dim, act_dim, gen):
+    def __init__(self, obs_dim, act_dim, gen, batch=BATCH):
+        self.batch = batch
         u = lambda *s: torch.rand(*s, generator=gen) * 2 - 1
         self.obs = u(FILL, obs_dim)
         self.act = u(FILL, act_dim)
@@ -46,7 +47,7 @@ class Replay:
         self.gen = gen
 
     def sample(self):
-        i = torch.randint(0, FILL, (BATCH,), generator=self.gen)
+        i = torch.randint(0, FILL, (self.batch,), generator=self.gen)
         return self.obs[i], self.act[i], self.rew[i], self.next_obs[i], self.term[i]
 
 
@@ -174,27 +175,33 @@ def main():
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 5.0
     print(f"torch {torch.__version__}, MKL {torch.backends.mkl.is_available()}, "
           f"oneDNN {torch.backends.mkldnn.is_available()}, {seconds} s per figure")
-    for threads in (1, 2):
+    threads_list = [int(t) for t in sys.argv[2].split(",")] if len(sys.argv) > 2 else [1, 2]
+    sizes = (
+        ("paper_17x6_h256", 17, 6, 256, BATCH),
+        ("sparse_reach_4x2_h64", 4, 2, 64, BATCH),
+        ("sparse_reach_4x2_h64_batch64", 4, 2, 64, 64),
+    )
+    for threads in threads_list:
         torch.set_num_threads(threads)
-        for name, o, a, h in (("paper_17x6_h256", 17, 6, 256), ("sparse_reach_4x2_h64", 4, 2, 64)):
+        for name, o, a, h, batch in sizes:
             torch.manual_seed(7)
-            gen = torch.Generator().manual_seed(11)
-            replay = Replay(o, a, gen)
+            replay = Replay(o, a, torch.Generator().manual_seed(11), batch)
             sac = Sac(o, a, h)
             for _ in range(3):
                 sac.gradient_step(replay.sample())
             mn, md, n = timeit(lambda: sac.gradient_step(replay.sample()), seconds, 1e3)
             print(f"threads={threads} sac_gradient_step_{name}: min {mn:.3f} ms, median {md:.3f} ms ({n} runs)")
-            state = torch.tensor([[math.sin(0.3 * i) for i in range(o)]], dtype=torch.float32)
-            mn, md, n = timeit(lambda: sac.act_deterministic(state).tolist(), min(seconds, 2.0), 1e6)
-            print(f"threads={threads} sac_act_deterministic_{name}: min {mn:.1f} us, median {md:.1f} us ({n} runs)")
-        torch.manual_seed(7)
-        replay = Replay(17, 6, torch.Generator().manual_seed(11))
-        ddpg = Ddpg(17, 6, 256)
-        for _ in range(3):
-            ddpg.gradient_step(replay.sample())
-        mn, md, n = timeit(lambda: ddpg.gradient_step(replay.sample()), seconds, 1e3)
-        print(f"threads={threads} ddpg_gradient_step_paper_17x6_h256: min {mn:.3f} ms, median {md:.3f} ms ({n} runs)")
+            if batch == BATCH:
+                state = torch.tensor([[math.sin(0.3 * i) for i in range(o)]], dtype=torch.float32)
+                mn, md, n = timeit(lambda: sac.act_deterministic(state).tolist(), min(seconds, 2.0), 1e6)
+                print(f"threads={threads} sac_act_deterministic_{name}: min {mn:.1f} us, median {md:.1f} us ({n} runs)")
+            torch.manual_seed(7)
+            replay = Replay(o, a, torch.Generator().manual_seed(11), batch)
+            ddpg = Ddpg(o, a, h)
+            for _ in range(3):
+                ddpg.gradient_step(replay.sample())
+            mn, md, n = timeit(lambda: ddpg.gradient_step(replay.sample()), seconds, 1e3)
+            print(f"threads={threads} ddpg_gradient_step_{name}: min {mn:.3f} ms, median {md:.3f} ms ({n} runs)")
         for m, k, n_ in ((256, 256, 256), (256, 64, 64)):
             a, b = torch.rand(m, k), torch.rand(k, n_)
             mn, md, n = timeit(lambda: torch.mm(a, b), min(seconds, 2.0), 1e6)
