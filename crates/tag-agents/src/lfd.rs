@@ -322,14 +322,17 @@ impl OffPolicyCore for SacFdCore {
         self.sac.deterministic(obs)
     }
 
+    /// SAC's host step on the mixed minibatch with the behaviour-cloning term added to the actor's loss
+    /// (`SacCore::bc_term`, the host form of [`SacFdCore::bc_term`]). The term reads the critics at the
+    /// start of the step (before SAC's critic update) for its Q-filter; its gradient reaches the actor through
+    /// SAC's actor step.
     fn gradient_step(&mut self, replay: &Batch, rng: &mut ChaCha8Rng) -> Result<Losses> {
         let batch = self.mix(replay, rng)?;
-        let t = batch_tensors(&batch, self.sac.device())?;
-        let (n, k) = (batch.len, self.cfg.demo_rows());
-        // The BC term reads the critics at the start of the step (before SAC's critic update) for its
-        // Q-filter; its gradient reaches the actor through SAC's actor step.
-        let bc = self.bc_term(&t[0].narrow(0, n - k, k)?, &t[1].narrow(0, n - k, k)?)?;
-        self.sac.step_on("SACfD", t, rng, Some(("bc", bc)))
+        let from = batch.len - self.cfg.demo_rows();
+        let bc = self
+            .sac
+            .bc_term(&batch, from, self.cfg.bc_weight, self.cfg.q_filter)?;
+        self.sac.step_host_with("SACfD", &batch, rng, Some(bc))
     }
 
     fn parts(&mut self) -> Parts<'_> {
@@ -877,6 +880,63 @@ mod tests {
                 .unwrap()
                 .to_string();
             assert!(e.contains("demo_share"), "{share}: {e}");
+        }
+    }
+
+    /// SACfD's host step (behaviour cloning on the host) against the candle path it replaced (the BC term as
+    /// a candle tensor added to SAC's actor loss on candle's autograd): the same losses, step after step, with
+    /// and without the Q-filter.
+    #[test]
+    fn the_host_sacfd_step_matches_the_candle_step() {
+        for q_filter in [true, false] {
+            let cfg = SacFdConfig {
+                sac: small_sac(),
+                q_filter,
+                bc_weight: 2.0,
+                ..SacFdConfig::default()
+            };
+            let mk = || SacFd::new(2, &[-1.0; 2], &[1.0; 2], cfg.clone(), &toy_demos(10)).unwrap();
+            let (mut host, mut cand) = (mk(), mk());
+            let mut data = ChaCha8Rng::seed_from_u64(8);
+            let mut v = |n: usize| -> Vec<f32> {
+                (0..n).map(|_| data.random_range(-1.0f32..1.0)).collect()
+            };
+            let replay = Batch {
+                len: 12,
+                obs: v(24),
+                action: v(24),
+                reward: v(12),
+                next_obs: v(24),
+                terminated: vec![0.0; 12],
+            };
+            let (mut rng_h, mut rng_c) =
+                (ChaCha8Rng::seed_from_u64(1), ChaCha8Rng::seed_from_u64(1));
+            let dev = Device::Cpu;
+            for step in 0..3 {
+                let h = host.core.gradient_step(&replay, &mut rng_h).unwrap();
+                let core = &mut cand.core;
+                let batch = core.mix(&replay, &mut rng_c).unwrap();
+                let t = batch_tensors(&batch, &dev).unwrap();
+                let (n, k) = (batch.len, core.cfg.demo_rows());
+                let bc = core
+                    .bc_term(
+                        &t[0].narrow(0, n - k, k).unwrap(),
+                        &t[1].narrow(0, n - k, k).unwrap(),
+                    )
+                    .unwrap();
+                let c = core
+                    .sac
+                    .step_candle("SACfD", t, &mut rng_c, Some(("bc", bc)))
+                    .unwrap();
+                assert_eq!(h.len(), c.len());
+                for ((name, a), (name_c, b)) in h.iter().zip(&c) {
+                    assert_eq!(name, name_c);
+                    assert!(
+                        (a - b).abs() <= 1e-3 * (1.0 + b.abs()),
+                        "q_filter {q_filter}, step {step}, {name}: host {a} vs candle {b}"
+                    );
+                }
+            }
         }
     }
 

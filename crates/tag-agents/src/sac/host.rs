@@ -31,6 +31,16 @@ pub(crate) struct Scratch {
     tmp: Vec<f32>,
 }
 
+/// A term added to the actor's loss whose gradient reaches the actor through the mean head μ only (SACfD's
+/// behaviour cloning): its value and ∂term/∂μ for the minibatch rows `from..`, `(rows − from) × m`.
+#[derive(Debug)]
+pub(crate) struct ActorTerm {
+    pub(crate) name: &'static str,
+    pub(crate) value: f32,
+    pub(crate) from: usize,
+    pub(crate) g_mu: Vec<f32>,
+}
+
 /// A batch of squashed-Gaussian samples a = tanh(μ + σ ε), log π(a|s), and what their backward needs.
 #[derive(Debug, Default)]
 struct Squashed {
@@ -117,10 +127,29 @@ impl SacCore {
         b: &Batch,
         rng: &mut ChaCha8Rng,
     ) -> Result<Losses> {
+        self.step_host_with(name, b, rng, None)
+    }
+
+    /// [`SacCore::step_host`] with `extra` added to the actor's loss (reported under its name, and inside
+    /// the actor's loss, as [`SacCore::step_candle`] reports its `actor_extra`).
+    pub(crate) fn step_host_with(
+        &mut self,
+        name: &'static str,
+        b: &Batch,
+        rng: &mut ChaCha8Rng,
+        extra: Option<ActorTerm>,
+    ) -> Result<Losses> {
+        if let Some(t) = &extra {
+            finite_value(name, t.name, t.value as f64)?;
+        }
         let mut s = std::mem::take(&mut self.scratch);
-        let out = self.step_host_in(&mut s, name, b, rng);
+        let out = self.step_host_in(&mut s, name, b, rng, extra.as_ref());
         self.scratch = s;
-        out
+        let mut losses = out?;
+        if let Some(t) = extra {
+            losses.push((t.name, t.value as f64));
+        }
+        Ok(losses)
     }
 
     fn step_host_in(
@@ -129,6 +158,7 @@ impl SacCore {
         name: &'static str,
         b: &Batch,
         rng: &mut ChaCha8Rng,
+        extra: Option<&ActorTerm>,
     ) -> Result<Losses> {
         let clip = self.cfg.max_grad_norm;
         let critic = finite_value(name, "critic", self.critic_grads(s, b, rng)? as f64)?;
@@ -141,7 +171,7 @@ impl SacCore {
             self.opt_critic.step_host(g1.slices().chain(g2.slices()))?;
         }
 
-        let actor = finite_value(name, "actor", self.actor_grads(s, b, rng)? as f64)?;
+        let actor = finite_value(name, "actor", self.actor_grads(s, b, rng, extra)? as f64)?;
         if let Some(c) = clip {
             clip_host(&mut s.actor_grads.slices_mut().collect::<Vec<_>>(), c);
         }
@@ -230,6 +260,7 @@ impl SacCore {
         s: &mut Scratch,
         b: &Batch,
         rng: &mut ChaCha8Rng,
+        extra: Option<&ActorTerm>,
     ) -> Result<f32> {
         let (n, m) = (b.len, self.act_dim);
         let o = b.obs.len() / n;
@@ -268,6 +299,16 @@ impl SacCore {
             }
         }
         s.sample.backward(&s.g_a, alpha * inv_n, m, &mut s.g);
+        let mut loss = loss * inv_n;
+        if let Some(t) = extra {
+            let rows = s.g.chunks_exact_mut(2 * m).skip(t.from);
+            for (row, g) in rows.zip(t.g_mu.chunks_exact(m)) {
+                for (x, &d) in row[..m].iter_mut().zip(g) {
+                    *x += d;
+                }
+            }
+            loss += t.value;
+        }
         s.actor.backward(
             &s.actor_acts,
             &mut s.g,
@@ -275,7 +316,74 @@ impl SacCore {
             Some(&mut s.actor_grads),
             false,
         );
-        Ok(loss * inv_n)
+        Ok(loss)
+    }
+
+    /// SACfD's behaviour-cloning term on the minibatch rows `from..` (the demonstration rows), on the host:
+    /// λ · mean_i m_i ‖π(s_i) − a_i‖² with π(s) = tanh(μ(s)) and, under the Q-filter,
+    /// m_i = 1{min_j Q_j(s_i, a_i) > min_j Q_j(s_i, π(s_i))} (else 1), read from the networks as they are now;
+    /// ∂/∂μ_ij = λ / k · m_i · 2 (π_ij − a_ij) (1 − π_ij²) for the k rows.
+    pub(crate) fn bc_term(
+        &mut self,
+        b: &Batch,
+        from: usize,
+        weight: f64,
+        q_filter: bool,
+    ) -> Result<ActorTerm> {
+        let (n, m) = (b.len, self.act_dim);
+        let o = b.obs.len() / n;
+        let k = n - from;
+        let s = &mut self.scratch;
+        let (obs, act) = (&b.obs[from * o..], &b.action[from * m..]);
+        self.actor.copy_to_host(&mut s.actor)?;
+        s.actor_acts.input_mut(k, o).copy_from_slice(obs);
+        s.actor.forward(&mut s.actor_acts);
+        let pi: Vec<f32> = s
+            .actor_acts
+            .output()
+            .chunks_exact(2 * m)
+            .flat_map(|row| row[..m].iter().map(|u| u.tanh()))
+            .collect();
+        let mask: Vec<f32> = if q_filter {
+            self.q1.copy_to_host(&mut s.q[0])?;
+            self.q2.copy_to_host(&mut s.q[1])?;
+            let mut q_min = |a: &[f32]| -> Vec<f32> {
+                for (net, acts) in s.q.iter().zip(s.q_acts.iter_mut()) {
+                    concat_rows(acts.input_mut(k, o + m), obs, o, a, m);
+                    net.forward(acts);
+                }
+                let (q1, q2) = (s.q_acts[0].output(), s.q_acts[1].output());
+                q1.iter().zip(q2).map(|(a, b)| a.min(*b)).collect()
+            };
+            let q_demo = q_min(act);
+            let q_pi = q_min(&pi);
+            q_demo
+                .iter()
+                .zip(&q_pi)
+                .map(|(d, p)| if d > p { 1.0 } else { 0.0 })
+                .collect()
+        } else {
+            vec![1.0; k]
+        };
+        let w = weight as f32;
+        let scale = w / k as f32;
+        let mut sum = 0.0f32;
+        let mut g_mu = Vec::with_capacity(k * m);
+        for ((p, a), &mi) in pi.chunks_exact(m).zip(act.chunks_exact(m)).zip(&mask) {
+            let mut sq = 0.0f32;
+            for (&p, &a) in p.iter().zip(a) {
+                let d = p - a;
+                sq += d * d;
+                g_mu.push(scale * mi * 2.0 * d * (1.0 - p * p));
+            }
+            sum += sq * mi;
+        }
+        Ok(ActorTerm {
+            name: "bc",
+            value: sum / k as f32 * w,
+            from,
+            g_mu,
+        })
     }
 }
 
@@ -332,7 +440,7 @@ mod tests {
             let mut rng_h = ChaCha8Rng::seed_from_u64(9);
             let mut s = Scratch::default();
             let critic = core.critic_grads(&mut s, &b, &mut rng_h).unwrap();
-            let actor = core.actor_grads(&mut s, &b, &mut rng_h).unwrap();
+            let actor = core.actor_grads(&mut s, &b, &mut rng_h, None).unwrap();
 
             let scalar = |t: &Tensor| t.to_scalar::<f32>().unwrap();
             assert_close(&[critic], &[scalar(&critic_loss)], "critic loss");
