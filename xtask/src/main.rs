@@ -149,7 +149,19 @@ enum Cmd {
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
+    let cli = Cli::parse();
+    if matches!(cli.command, Cmd::ReproduceTable { .. })
+        && std::env::var_os("RAYON_NUM_THREADS").is_none()
+    {
+        // Every cell runs on one thread (tag-bench's pool gives each worker a one-thread rayon pool), but
+        // candle reads RAYON_NUM_THREADS on every matmul and, unset, splits each small product into as many
+        // tasks as the machine has cores, all queued on that one thread: measured, GAIL-SAC's cells took twice
+        // as long. The split does not change the numbers (a cell's records are the same either way).
+        // SAFETY: nothing else runs yet (no thread has been spawned), so no one reads the environment
+        // concurrently.
+        unsafe { std::env::set_var("RAYON_NUM_THREADS", "1") };
+    }
+    match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
