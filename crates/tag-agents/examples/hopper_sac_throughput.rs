@@ -3,7 +3,9 @@
 //!
 //! ```sh
 //! cargo xtask setup   # MuJoCo's library and the model files
-//! RAYON_NUM_THREADS=1 cargo run --release -p tag-agents --features mujoco --example hopper_sac_throughput -- 1000 4000
+//! # tag-envs embeds libmujoco's rpath only in its own binaries, so an example of this crate is told where it is:
+//! LD_LIBRARY_PATH=target/mujoco-3.17.0/lib RAYON_NUM_THREADS=1 \
+//!     cargo run --release -p tag-agents --features mujoco --example hopper_sac_throughput -- 1000 4000
 //! /tmp/torchvenv/bin/python crates/tag-agents/benches/sb3_sac_hopper.py 1000 4000
 //! ```
 //!
