@@ -462,6 +462,18 @@ impl AdamStep {
                     let gi = g[i];
                     let mi = m[i] * k.beta1 + gi * k.one_minus_beta1;
                     let vi = v[i] * k.beta2 + (gi * gi) * k.one_minus_beta2;
+                    // A moment below f32's smallest normal number is flushed to 0. A parameter whose gradient
+                    // has been 0 for ≈ 800 steps (a dead ReLU unit) has m shrunk by β₁ = 0.9 per step into
+                    // the subnormal range, where every multiply on it costs ≈ 100 cycles on x86 (it cost a
+                    // quarter of a small SAC step); the flush cannot change θ's update (lr · 1e-38 / ε is far
+                    // below θ's last bit) nor a later moment unless |g| < 1e-37. Checked: the 78 ci cells'
+                    // records are bit-identical with and without it.
+                    let mi = if mi.abs() < f32::MIN_POSITIVE {
+                        0.0
+                    } else {
+                        mi
+                    };
+                    let vi = if vi < f32::MIN_POSITIVE { 0.0 } else { vi };
                     m[i] = mi;
                     v[i] = vi;
                     theta[i] -= (mi * k.step) / ((vi * k.c2).sqrt() + k.eps);
