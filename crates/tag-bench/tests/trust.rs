@@ -330,7 +330,7 @@ fn every_committed_run_is_reusable_under_todays_grid() {
             None,
             Some("sparse-reach-fixed"),
         ),
-        ("paper", "paper", Some(3), None),
+        ("paper", "paper", Some(5), None),
     ] {
         let out = root.join("docs/results").join(dir);
         let plan = tag_bench::report::Plan::load(&ReproduceOptions {
