@@ -339,15 +339,26 @@ pub(crate) mod tests {
             host.backward(&acts, &mut g, &mut tmp, Some(&mut grads), true);
             let want_dx = store.get(xv.as_tensor()).unwrap();
             assert_close(&g, &want_dx.flatten_all().unwrap().to_vec1().unwrap(), "dx");
-            for (var, got) in net.vars().iter().zip(grads.slices()) {
-                let want = store.get(var.as_tensor()).unwrap();
-                assert_close(
-                    got,
-                    &want.flatten_all().unwrap().to_vec1().unwrap(),
-                    "param",
-                );
-            }
+            assert_grads_close(net.vars(), grads.slices(), &store, "param");
         }
+    }
+
+    /// Each host gradient in `got` against candle's gradient of the matching parameter in `store`.
+    pub(crate) fn assert_grads_close<'a>(
+        vars: impl IntoIterator<Item = candle_core::Var>,
+        got: impl Iterator<Item = &'a [f32]>,
+        store: &candle_core::backprop::GradStore,
+        what: &str,
+    ) {
+        let mut n = 0;
+        for (var, got) in vars.into_iter().zip(got) {
+            let want = store
+                .get(var.as_tensor())
+                .expect("candle has a gradient for it");
+            assert_close(got, &want.flatten_all().unwrap().to_vec1().unwrap(), what);
+            n += 1;
+        }
+        assert!(n > 0, "{what}: no gradients compared");
     }
 
     /// |got − want| ≤ 1e-4 · (1 + max |want|) element by element (f32 products of up to 256 terms summed in

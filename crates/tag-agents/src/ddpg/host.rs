@@ -147,7 +147,7 @@ mod tests {
 
     use super::*;
     use crate::ddpg::{Ddpg, DdpgConfig};
-    use crate::host::tests::assert_close;
+    use crate::host::tests::{assert_close, assert_grads_close};
     use crate::nn::Mlp;
     use crate::offpolicy::batch_tensors;
 
@@ -227,22 +227,19 @@ mod tests {
             let scalar = |t: &Tensor| t.to_scalar::<f32>().unwrap();
             assert_close(&[critic], &[scalar(&critic_loss)], "critic loss");
             assert_close(&[actor], &[scalar(&actor_loss)], "actor loss");
-            for (var, got) in core.critic.vars().iter().zip(s.critic_grads.slices()) {
-                let want = critic_store.get(var.as_tensor()).unwrap();
-                assert_close(
-                    got,
-                    &want.flatten_all().unwrap().to_vec1().unwrap(),
-                    "critic grad",
-                );
-            }
-            for (var, got) in core.actor.vars().iter().zip(s.actor_grads.slices()) {
-                let want = actor_store.get(var.as_tensor()).unwrap();
-                assert_close(
-                    got,
-                    &want.flatten_all().unwrap().to_vec1().unwrap(),
-                    "actor grad",
-                );
-            }
+            let critic_grads = s.critic_grads.slices();
+            assert_grads_close(
+                core.critic.vars(),
+                critic_grads,
+                &critic_store,
+                "critic grad",
+            );
+            assert_grads_close(
+                core.actor.vars(),
+                s.actor_grads.slices(),
+                &actor_store,
+                "actor grad",
+            );
         }
     }
 }

@@ -198,6 +198,40 @@ impl SacCore {
         ])
     }
 
+    /// α = exp(log α) in `f32`.
+    fn alpha_f32(&self) -> Result<f32> {
+        Ok(self.log_alpha.as_tensor().to_vec1::<f32>()?[0].exp())
+    }
+
+    /// The actor on the `rows` states `obs`, ã ~ π(·|s) drawn from `rng` into `s.sample`, then the critic pair
+    /// (the targets Q̄_j, which the caller has copied in, or the online Q_j, copied here) on [s, ã] into
+    /// `s.q_acts`.
+    fn sample_and_score(
+        &self,
+        s: &mut Scratch,
+        obs: &[f32],
+        rows: usize,
+        targets: bool,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<()> {
+        let (o, m) = (obs.len() / rows, self.act_dim);
+        let bounds = (self.cfg.log_std_min as f32, self.cfg.log_std_max as f32);
+        self.actor.copy_to_host(&mut s.actor)?;
+        if !targets {
+            self.q1.copy_to_host(&mut s.q[0])?;
+            self.q2.copy_to_host(&mut s.q[1])?;
+        }
+        s.actor_acts.input_mut(rows, o).copy_from_slice(obs);
+        s.actor.forward(&mut s.actor_acts);
+        s.sample.draw(s.actor_acts.output(), (rows, m), bounds, rng);
+        let nets = if targets { &s.q_target } else { &s.q };
+        for (net, acts) in nets.iter().zip(&mut s.q_acts) {
+            concat_rows(acts.input_mut(rows, o + m), obs, o, &s.sample.a, m);
+            net.forward(acts);
+        }
+        Ok(())
+    }
+
     /// The critics' loss L_Q = ½ Σ_j mean (Q_j(s, a) − y)² with
     /// y = r + γ (1 − terminated) (min_j Q̄_j(s', a') − α log π(a'|s')), a' ~ π(·|s'); its gradients to
     /// Q_1's and Q_2's parameters go to `s.q_grads`. Draws a' from `rng`.
@@ -209,22 +243,12 @@ impl SacCore {
     ) -> Result<f32> {
         let (n, m) = (b.len, self.act_dim);
         let o = b.obs.len() / n;
-        let alpha = self.log_alpha.as_tensor().to_vec1::<f32>()?[0].exp();
-        let bounds = (self.cfg.log_std_min as f32, self.cfg.log_std_max as f32);
-        self.actor.copy_to_host(&mut s.actor)?;
+        let alpha = self.alpha_f32()?;
         self.q1_target.copy_to_host(&mut s.q_target[0])?;
         self.q2_target.copy_to_host(&mut s.q_target[1])?;
-        self.q1.copy_to_host(&mut s.q[0])?;
-        self.q2.copy_to_host(&mut s.q[1])?;
 
         // The target (no gradient).
-        s.actor_acts.input_mut(n, o).copy_from_slice(&b.next_obs);
-        s.actor.forward(&mut s.actor_acts);
-        s.sample.draw(s.actor_acts.output(), (n, m), bounds, rng);
-        for (net, acts) in s.q_target.iter().zip(&mut s.q_acts) {
-            concat_rows(acts.input_mut(n, o + m), &b.next_obs, o, &s.sample.a, m);
-            net.forward(acts);
-        }
+        self.sample_and_score(s, &b.next_obs, n, true, rng)?;
         let (q1, q2) = (s.q_acts[0].output(), s.q_acts[1].output());
         let gamma = self.cfg.gamma as f32;
         s.y.clear();
@@ -234,6 +258,8 @@ impl SacCore {
         }));
 
         // ∂L_Q/∂Q_j(s_i, a_i) = (Q_j − y_i) / n.
+        self.q1.copy_to_host(&mut s.q[0])?;
+        self.q2.copy_to_host(&mut s.q[1])?;
         let inv_n = 1.0 / n as f32;
         let mut loss = 0.0f32;
         for ((net, acts), grads) in s.q.iter().zip(&mut s.q_acts).zip(&mut s.q_grads) {
@@ -264,19 +290,8 @@ impl SacCore {
     ) -> Result<f32> {
         let (n, m) = (b.len, self.act_dim);
         let o = b.obs.len() / n;
-        let alpha = self.log_alpha.as_tensor().to_vec1::<f32>()?[0].exp();
-        let bounds = (self.cfg.log_std_min as f32, self.cfg.log_std_max as f32);
-        self.actor.copy_to_host(&mut s.actor)?;
-        self.q1.copy_to_host(&mut s.q[0])?;
-        self.q2.copy_to_host(&mut s.q[1])?;
-
-        s.actor_acts.input_mut(n, o).copy_from_slice(&b.obs);
-        s.actor.forward(&mut s.actor_acts);
-        s.sample.draw(s.actor_acts.output(), (n, m), bounds, rng);
-        for (net, acts) in s.q.iter().zip(&mut s.q_acts) {
-            concat_rows(acts.input_mut(n, o + m), &b.obs, o, &s.sample.a, m);
-            net.forward(acts);
-        }
+        let alpha = self.alpha_f32()?;
+        self.sample_and_score(s, &b.obs, n, false, rng)?;
         let inv_n = 1.0 / n as f32;
         let (q1, q2) = (s.q_acts[0].output(), s.q_acts[1].output());
         let mut loss = 0.0f32;
@@ -393,7 +408,7 @@ mod tests {
     use rand::SeedableRng;
 
     use super::*;
-    use crate::host::tests::assert_close;
+    use crate::host::tests::{assert_close, assert_grads_close};
     use crate::offpolicy::batch_tensors;
     use crate::sac::SacConfig;
 
@@ -447,22 +462,9 @@ mod tests {
             assert_close(&[actor], &[scalar(&actor_loss)], "actor loss");
             let q_vars = core.q1.vars().into_iter().chain(core.q2.vars());
             let q_grads = s.q_grads[0].slices().chain(s.q_grads[1].slices());
-            for (var, got) in q_vars.zip(q_grads) {
-                let want = critic_store.get(var.as_tensor()).unwrap();
-                assert_close(
-                    got,
-                    &want.flatten_all().unwrap().to_vec1().unwrap(),
-                    "critic grad",
-                );
-            }
-            for (var, got) in core.actor.vars().iter().zip(s.actor_grads.slices()) {
-                let want = actor_store.get(var.as_tensor()).unwrap();
-                assert_close(
-                    got,
-                    &want.flatten_all().unwrap().to_vec1().unwrap(),
-                    "actor grad",
-                );
-            }
+            assert_grads_close(q_vars, q_grads, &critic_store, "critic grad");
+            let actor_grads = s.actor_grads.slices();
+            assert_grads_close(core.actor.vars(), actor_grads, &actor_store, "actor grad");
             // Both paths drew the same numbers.
             assert_eq!(rng_c.random::<u64>(), rng_h.random::<u64>());
         }
