@@ -276,9 +276,19 @@ impl Rollout {
         })
     }
 
-    /// The [−1, 1]^m actions, flat (a diagnostic).
+    /// The [−1, 1]^m actions, flat, `len() × m` row-major.
     pub fn actions(&self) -> &[f32] {
         &self.steps.act
+    }
+
+    /// The observations s_t, flat, `len() × obs_dim` row-major.
+    pub fn obs(&self) -> &[f32] {
+        &self.steps.obs
+    }
+
+    /// The next observations s′_t, flat, `len() × obs_dim` row-major.
+    pub fn next_obs(&self) -> &[f32] {
+        &self.steps.next_obs
     }
 
     fn push(&mut self, t: &Transition, unit_action: &[f64]) {

@@ -10,7 +10,9 @@ use rand_distr::StandardNormal;
 use crate::checkpoint::Parts;
 use crate::error::{AgentError, Result, check_finite, check_len, check_network};
 use crate::nn::{Adam, Mlp};
-use crate::onpolicy::{Rollout, RolloutTensors};
+use crate::onpolicy::Rollout;
+
+mod host;
 
 /// Generalised advantage estimation (Schulman et al. 2016) over one rollout in time order.
 ///
@@ -112,7 +114,6 @@ impl Common<'_> {
 pub struct GaussianActorCritic {
     /// The learner's name, for errors.
     learner: &'static str,
-    dev: Device,
     act_dim: usize,
     /// The mean μ(s).
     mean: Mlp,
@@ -124,6 +125,8 @@ pub struct GaussianActorCritic {
     opt_policy: Adam,
     /// Adam on V's parameters.
     opt_value: Adam,
+    /// The host path's buffers (`host.rs`).
+    scratch: host::Scratch,
 }
 
 impl GaussianActorCritic {
@@ -147,13 +150,13 @@ impl GaussianActorCritic {
         policy_vars.push(log_std.clone());
         Ok(Self {
             learner,
-            dev: dev.clone(),
             act_dim,
             opt_policy: Adam::new(policy_vars, lr)?,
             opt_value: Adam::new(value.vars(), lr)?,
             mean,
             log_std,
             value,
+            scratch: host::Scratch::default(),
         })
     }
 
@@ -200,21 +203,18 @@ impl GaussianActorCritic {
         Ok(self.value.forward(obs)?.squeeze(1)?)
     }
 
-    /// GAE advantages (normalised to mean 0, std 1 over the rollout when `normalize`) and value targets, as
-    /// `[n]` tensors.
-    pub fn advantages(
-        &self,
+    /// GAE advantages (normalised to mean 0, std 1 over the rollout when `normalize`) and value targets, in
+    /// `f32` as the losses use them; V(s) and V(s′) on the host.
+    pub(crate) fn advantages(
+        &mut self,
         rollout: &Rollout,
-        b: &RolloutTensors,
         gamma: f64,
         lambda: f64,
         normalize: bool,
-    ) -> Result<(Tensor, Tensor)> {
-        let host = |t: Tensor| -> Result<Vec<f64>> {
-            Ok(t.to_vec1::<f32>()?.into_iter().map(f64::from).collect())
-        };
-        let values = host(self.v(&b.obs)?)?;
-        let next_values = host(self.v(&b.next_obs)?)?;
+    ) -> Result<(Vec<f32>, Vec<f32>)> {
+        let n = rollout.len();
+        let values = self.values_host(rollout.obs(), n)?;
+        let next_values = self.values_host(rollout.next_obs(), n)?;
         let (mut adv, ret) = gae(
             rollout.rewards(),
             &values,
@@ -237,17 +237,14 @@ impl GaussianActorCritic {
             },
             e => e,
         })?;
-        if normalize && b.n > 1 {
+        if normalize && n > 1 {
             let (m, s) = crate::train::mean_std(&adv);
             for a in &mut adv {
                 *a = (*a - m) / (s + 1e-8);
             }
         }
-        let t = |xs: Vec<f64>| -> Result<Tensor> {
-            let v: Vec<f32> = xs.into_iter().map(|x| x as f32).collect();
-            Ok(Tensor::from_vec(v, b.n, &self.dev)?)
-        };
-        Ok((t(adv)?, t(ret)?))
+        let f32s = |xs: Vec<f64>| -> Vec<f32> { xs.into_iter().map(|x| x as f32).collect() };
+        Ok((f32s(adv), f32s(ret)))
     }
 
     /// log π_θ(a|s) of a batch of [−1, 1] actions, shape `[n]`:
@@ -271,6 +268,11 @@ impl GaussianActorCritic {
             .as_tensor()
             .sum_all()?
             .affine(1.0, c * self.act_dim as f64)?)
+    }
+
+    /// The entropy as a number (the loss reports it).
+    pub(crate) fn entropy_value(&self) -> Result<f64> {
+        Ok(f64::from(self.entropy()?.to_scalar::<f32>()?))
     }
 
     /// mean(V(s) − R)² over `obs`, `ret`.

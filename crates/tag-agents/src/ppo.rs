@@ -1,7 +1,7 @@
 //! Proximal policy optimisation with the clipped surrogate (Schulman et al. 2017), the second policy-based
 //! learner of Algorithm 1 (TAG-PPO).
 
-use candle_core::{Device, Tensor};
+use candle_core::Tensor;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::agent::Losses;
 use crate::checkpoint::Parts;
 use crate::error::Result;
-use crate::offpolicy::finite_loss;
+use crate::offpolicy::finite_value;
 use crate::onpolicy::{OnPolicy, OnPolicyCore, Rollout};
 use crate::policy_gradient::{Common, GaussianActorCritic, bad};
 
@@ -185,50 +185,58 @@ impl OnPolicyCore for PpoCore {
     /// All passes over the rollout. Losses are means over the minibatches; `clip_frac` is the share of
     /// samples whose ratio was outside [1 − ε, 1 + ε].
     fn learn(&mut self, rollout: &Rollout, rng: &mut ChaCha8Rng) -> Result<Losses> {
-        let dev = Device::Cpu;
-        let b = rollout.tensors(&dev)?;
+        let n = rollout.len();
+        let (o, m) = (rollout.obs().len() / n, rollout.actions().len() / n);
         let (adv, ret) = self.ac.advantages(
             rollout,
-            &b,
             self.cfg.gamma,
             self.cfg.gae_lambda,
             self.cfg.normalize_advantages,
         )?;
-        let old_logp = self.ac.log_prob(&b.obs, &b.act)?.detach();
-        let eps = self.cfg.clip_ratio;
-        let mut idx: Vec<u32> = (0..b.n as u32).collect();
+        let old_logp = self
+            .ac
+            .log_prob_host(rollout.obs(), rollout.actions(), n)?
+            .to_vec();
+        let eps = self.cfg.clip_ratio as f32;
+        let (lo, hi) = (
+            (1.0 - self.cfg.clip_ratio) as f32,
+            (1.0 + self.cfg.clip_ratio) as f32,
+        );
+        let mut idx: Vec<u32> = (0..n as u32).collect();
+        let (mut obs, mut act, mut a, mut r, mut old) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut dlogp = Vec::new();
         let (mut sp, mut sv, mut sc, mut count) = (0.0, 0.0, 0.0, 0usize);
         for _ in 0..self.cfg.update_epochs {
             idx.shuffle(rng);
             for chunk in idx.chunks(self.cfg.minibatch_size) {
-                let ix = Tensor::from_slice(chunk, chunk.len(), &dev)?;
-                let obs = b.obs.index_select(&ix, 0)?;
-                let act = b.act.index_select(&ix, 0)?;
-                let a = adv.index_select(&ix, 0)?;
-                let r = ret.index_select(&ix, 0)?;
-                let old = old_logp.index_select(&ix, 0)?;
-                // The clipped surrogate, with the entropy bonus when c_H > 0.
-                let ratio = (self.ac.log_prob(&obs, &act)? - old)?.exp()?;
-                let clipped = ratio.clamp(1.0 - eps, 1.0 + eps)?;
-                let surr = (&ratio * &a)?.minimum(&(clipped * &a)?)?;
-                let mut policy_loss = surr.mean_all()?.neg()?;
-                if self.cfg.entropy_coef > 0.0 {
-                    let bonus = (self.ac.entropy()? * self.cfg.entropy_coef)?;
-                    policy_loss = (policy_loss - bonus)?;
+                let k = chunk.len();
+                let inv_k = 1.0 / k as f32;
+                gather(&mut obs, rollout.obs(), o, chunk);
+                gather(&mut act, rollout.actions(), m, chunk);
+                gather(&mut a, &adv, 1, chunk);
+                gather(&mut r, &ret, 1, chunk);
+                gather(&mut old, &old_logp, 1, chunk);
+                let logp = self.ac.log_prob_host(&obs, &act, k)?;
+                // L_clip = −mean min(ρ A, clip(ρ, 1 − ε, 1 + ε) A), ρ = exp(log π − log π_old):
+                // ∂L/∂log π_i = −ρ_i ∂min/∂ρ_i / k.
+                let (mut surr_sum, mut outside) = (0.0f32, 0usize);
+                dlogp.clear();
+                for ((&lp, &old), &adv) in logp.iter().zip(&old).zip(&a) {
+                    let (surr, rho, d_surr) = clipped_surrogate(lp, old, adv, lo, hi);
+                    surr_sum += surr;
+                    outside += usize::from((rho - 1.0).abs() > eps);
+                    dlogp.push(-d_surr * inv_k);
                 }
-                sp += finite_loss("PPO", "policy", &policy_loss)?;
-                let out = ratio
-                    .affine(1.0, -1.0)?
-                    .abs()?
-                    .gt(eps)?
-                    .to_dtype(candle_core::DType::F32)?
-                    .mean_all()?;
-                sc += f64::from(out.to_scalar::<f32>()?);
-                self.ac.step_policy(&policy_loss, self.cfg.max_grad_norm)?;
-                // One value step on the same minibatch.
-                let value_loss = self.ac.value_loss(&obs, &r)?;
-                sv += finite_loss("PPO", "value", &value_loss)?;
-                self.ac.step_value(&value_loss, self.cfg.max_grad_norm)?;
+                let mut policy_loss = f64::from(-surr_sum * inv_k);
+                if self.cfg.entropy_coef > 0.0 {
+                    policy_loss -= self.cfg.entropy_coef * self.ac.entropy_value()?;
+                }
+                sp += finite_value("PPO", "policy", policy_loss)?;
+                sc += outside as f64 / k as f64;
+                self.ac
+                    .step_policy_host(&dlogp, self.cfg.entropy_coef, self.cfg.max_grad_norm)?;
+                sv += self.ac.step_value_host(&obs, &r, self.cfg.max_grad_norm)?;
                 count += 1;
             }
         }
@@ -243,5 +251,101 @@ impl OnPolicyCore for PpoCore {
 
     fn parts(&mut self) -> Parts<'_> {
         self.ac.parts()
+    }
+}
+
+/// The rows `rows` of `src` (`width` columns), in order, into `dst`: a minibatch.
+fn gather<T: Copy>(dst: &mut Vec<T>, src: &[T], width: usize, rows: &[u32]) {
+    dst.clear();
+    for &i in rows {
+        let i = i as usize * width;
+        dst.extend_from_slice(&src[i..i + width]);
+    }
+}
+
+/// One row of PPO's clipped surrogate: ρ = exp(log π − log π_old), min(ρ A, clip(ρ, lo, hi) A), and that
+/// minimum's derivative with respect to log π, ρ A (w_ρ + w_clip ∂clip/∂ρ), with the weights of candle's
+/// `minimum` backward (1 to the smaller side, ½ each on a tie: inside the clip range both sides are equal,
+/// so the gradient is ρ A, as unclipped).
+fn clipped_surrogate(logp: f32, old: f32, adv: f32, lo: f32, hi: f32) -> (f32, f32, f32) {
+    let rho = (logp - old).exp();
+    let (plain, clipped) = (rho * adv, rho.max(lo).min(hi) * adv);
+    let (w_plain, w_clip) = crate::host::min_split(plain, clipped);
+    let d = adv * (w_plain + w_clip * clip_slope(rho, lo, hi)) * rho;
+    (plain.min(clipped), rho, d)
+}
+
+/// ∂ clip(ρ, lo, hi)/∂ρ as candle's `maximum`/`minimum` backward gives it: 1 inside, 0 outside, ½ on a bound.
+fn clip_slope(rho: f32, lo: f32, hi: f32) -> f32 {
+    if rho > lo && rho < hi {
+        1.0
+    } else if rho == lo || rho == hi {
+        0.5
+    } else {
+        0.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{Device, Var};
+    use rand::{Rng, SeedableRng};
+
+    /// The clipped surrogate's value and ∂/∂log π against candle's autograd of the loss as written with
+    /// tensors, on ratios inside, below and above the clip range and advantages of both signs.
+    #[test]
+    fn clipped_surrogate_equals_candle_autograd() {
+        let dev = Device::Cpu;
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let n = 400;
+        let logp: Vec<f32> = (0..n).map(|_| rng.random_range(-3.0f32..0.0)).collect();
+        let old: Vec<f32> = logp
+            .iter()
+            .map(|l| l + rng.random_range(-0.6f32..0.6))
+            .collect();
+        let adv: Vec<f32> = (0..n).map(|_| rng.random_range(-2.0f32..2.0)).collect();
+        let eps = 0.2;
+        let lp = Var::from_slice(&logp, n, &dev).unwrap();
+        let old_t = Tensor::from_slice(&old, n, &dev).unwrap();
+        let adv_t = Tensor::from_slice(&adv, n, &dev).unwrap();
+        let ratio = (lp.as_tensor() - &old_t).unwrap().exp().unwrap();
+        let clipped = ratio.clamp(1.0 - eps, 1.0 + eps).unwrap();
+        let surr = (&ratio * &adv_t)
+            .unwrap()
+            .minimum(&(clipped * &adv_t).unwrap())
+            .unwrap();
+        let loss = surr.mean_all().unwrap().neg().unwrap();
+        let want = loss
+            .backward()
+            .unwrap()
+            .get(lp.as_tensor())
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap();
+
+        let (lo, hi) = ((1.0 - eps) as f32, (1.0 + eps) as f32);
+        let (mut sum, mut inside) = (0.0f32, 0);
+        let mut got = Vec::new();
+        for i in 0..n {
+            let (s, rho, d) = clipped_surrogate(logp[i], old[i], adv[i], lo, hi);
+            sum += s;
+            inside += usize::from(rho > lo && rho < hi);
+            got.push(-d / n as f32);
+        }
+        assert!(
+            inside > n / 5 && inside < n * 4 / 5,
+            "ratios on both sides of the range: {inside}"
+        );
+        crate::host::tests::assert_close(&got, &want, "dL/dlog pi");
+        let want_loss = loss.to_scalar::<f32>().unwrap();
+        assert!(
+            (-sum / n as f32 - want_loss).abs() < 1e-5,
+            "{} vs {want_loss}",
+            -sum / n as f32
+        );
+        assert_eq!(clip_slope(lo, lo, hi), 0.5);
+        assert_eq!(clip_slope(1.0, lo, hi), 1.0);
+        assert_eq!(clip_slope(2.0, lo, hi), 0.0);
     }
 }

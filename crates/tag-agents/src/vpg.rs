@@ -2,13 +2,13 @@
 
 use serde::{Deserialize, Serialize};
 
-use candle_core::{Device, Tensor};
+use candle_core::Tensor;
 use rand_chacha::ChaCha8Rng;
 
 use crate::agent::Losses;
 use crate::checkpoint::Parts;
 use crate::error::Result;
-use crate::offpolicy::finite_loss;
+use crate::offpolicy::finite_value;
 use crate::onpolicy::{OnPolicy, OnPolicyCore, Rollout};
 use crate::policy_gradient::{Common, GaussianActorCritic, bad};
 
@@ -150,29 +150,30 @@ impl OnPolicyCore for VpgCore {
     }
 
     fn learn(&mut self, rollout: &Rollout, _rng: &mut ChaCha8Rng) -> Result<Losses> {
-        let b = rollout.tensors(&Device::Cpu)?;
+        let n = rollout.len();
         let (adv, ret) = self.ac.advantages(
             rollout,
-            &b,
             self.cfg.gamma,
             self.cfg.gae_lambda,
             self.cfg.normalize_advantages,
         )?;
-        // The policy step: −mean(log π_θ(a|s) Â).
-        let logp = self.ac.log_prob(&b.obs, &b.act)?;
-        let policy_loss = (logp * &adv)?.mean_all()?.neg()?;
-        let policy = finite_loss("VPG", "policy", &policy_loss)?;
-        self.ac.step_policy(&policy_loss, self.cfg.max_grad_norm)?;
-        // `critic_steps` full-batch steps on V.
+        // L_π = −mean(log π(a|s) · A): ∂L/∂log π_i = −A_i / n.
+        let logp = self.ac.log_prob_host(rollout.obs(), rollout.actions(), n)?;
+        let inv_n = 1.0 / n as f32;
+        let policy_loss = -logp.iter().zip(&adv).map(|(l, a)| l * a).sum::<f32>() * inv_n;
+        let policy = finite_value("VPG", "policy", f64::from(policy_loss))?;
+        let dlogp: Vec<f32> = adv.iter().map(|a| -a * inv_n).collect();
+        self.ac
+            .step_policy_host(&dlogp, 0.0, self.cfg.max_grad_norm)?;
         let mut first = f64::NAN;
         let mut last = f64::NAN;
         for i in 0..self.cfg.critic_steps {
-            let l = self.ac.value_loss(&b.obs, &ret)?;
-            last = finite_loss("VPG", "value", &l)?;
+            last = self
+                .ac
+                .step_value_host(rollout.obs(), &ret, self.cfg.max_grad_norm)?;
             if i == 0 {
                 first = last;
             }
-            self.ac.step_value(&l, self.cfg.max_grad_norm)?;
         }
         Ok(vec![
             ("policy", policy),
