@@ -203,5 +203,110 @@ fn anchors(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, bench, on_policy, anchors);
+/// The matmuls of one SAC gradient step alone, at the shapes and operand layouts of the host path
+/// (`tag_agents`' `host.rs`), on preallocated buffers: the step's arithmetic floor on this core, against which
+/// the whole step's time is read (what is left is element-wise work, copies and sampling).
+fn sac_step_matmuls(c: &mut Criterion) {
+    /// (m, n, k, lhs strides, rhs strides) of one product dst = A · B, dst row-major.
+    type Product = (usize, usize, usize, (usize, usize), (usize, usize));
+    fn forward(sizes: &[usize], rows: usize, out: &mut Vec<Product>) {
+        for l in 0..sizes.len() - 1 {
+            let (fan_in, fan_out) = (sizes[l], sizes[l + 1]);
+            out.push((rows, fan_out, fan_in, (fan_in, 1), (1, fan_in)));
+        }
+    }
+    fn backward(
+        sizes: &[usize],
+        rows: usize,
+        grads: bool,
+        want_input: bool,
+        out: &mut Vec<Product>,
+    ) {
+        for l in (0..sizes.len() - 1).rev() {
+            let (fan_in, fan_out) = (sizes[l], sizes[l + 1]);
+            if grads {
+                out.push((fan_out, fan_in, rows, (1, fan_out), (fan_in, 1)));
+            }
+            if l > 0 || want_input {
+                out.push((rows, fan_in, fan_out, (fan_out, 1), (fan_in, 1)));
+            }
+        }
+    }
+    for (name, o, a, h) in SIZES {
+        for batch in [BATCH, 64] {
+            if name.starts_with("paper") && batch != BATCH {
+                continue;
+            }
+            let actor = [o, h, h, 2 * a];
+            let critic = [o + a, h, h, 1];
+            let mut p = Vec::new();
+            // Critic target: actor and both target critics on s′.
+            forward(&actor, batch, &mut p);
+            forward(&critic, batch, &mut p);
+            forward(&critic, batch, &mut p);
+            // Critic loss: both critics forward and backward to their parameters.
+            for _ in 0..2 {
+                forward(&critic, batch, &mut p);
+                backward(&critic, batch, true, false, &mut p);
+            }
+            // Actor loss: actor and both critics on s, the critics back to their input, the actor to its
+            // parameters.
+            forward(&actor, batch, &mut p);
+            forward(&critic, batch, &mut p);
+            forward(&critic, batch, &mut p);
+            backward(&critic, batch, false, true, &mut p);
+            backward(&critic, batch, false, true, &mut p);
+            backward(&actor, batch, true, false, &mut p);
+            // One buffer per operand, shared by every product: each product finds its operands in cache, so
+            // this is the floor of the step's matmuls (the step itself reads some of its operands cold).
+            let mut rng = ChaCha8Rng::seed_from_u64(3);
+            let mut v = |len: usize| -> Vec<f32> {
+                (0..len).map(|_| rng.random_range(-1.0..1.0)).collect()
+            };
+            let most = |f: fn(&Product) -> usize| p.iter().map(f).max().unwrap_or(0);
+            let x = v(most(|q| q.0 * q.2));
+            let y = v(most(|q| q.2 * q.1));
+            let mut d = vec![0.0f32; most(|q| q.0 * q.1)];
+            let label = if batch == BATCH {
+                format!("anchor_sac_step_matmuls_{name}")
+            } else {
+                format!("anchor_sac_step_matmuls_{name}_batch{batch}")
+            };
+            c.bench_function(&label, |bch| {
+                bch.iter(|| {
+                    for &(m, n, k, (ars, acs), (brs, bcs)) in &p {
+                        // SAFETY: the operands hold at least m × k, k × n and m × n values, and the strides
+                        // address a row-major or transposed view of exactly that many.
+                        unsafe {
+                            gemm::gemm(
+                                m,
+                                n,
+                                k,
+                                d.as_mut_ptr(),
+                                1,
+                                n as isize,
+                                false,
+                                x.as_ptr(),
+                                acs as isize,
+                                ars as isize,
+                                y.as_ptr(),
+                                bcs as isize,
+                                brs as isize,
+                                0.0,
+                                1.0,
+                                false,
+                                false,
+                                false,
+                                gemm::Parallelism::None,
+                            );
+                        }
+                    }
+                    black_box(&d);
+                })
+            });
+        }
+    }
+}
+
+criterion_group!(benches, bench, on_policy, anchors, sac_step_matmuls);
 criterion_main!(benches);

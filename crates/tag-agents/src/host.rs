@@ -1,5 +1,5 @@
-//! MLP forward and backward written out on the host, outside candle's autograd: the path of SAC's and DDPG's
-//! gradient steps.
+//! MLP forward and backward written out on the host, outside candle's autograd: the path of every learner's
+//! update (SAC's, DDPG's, SACfD's, VPG's and PPO's).
 //!
 //! At the sparse-reach tables' size (64-64 networks, minibatch 64) one SAC update is ≈ 3 MFLOP, and under
 //! candle most of its time was per-op cost: a tensor allocated per op and an autograd graph walked per loss
@@ -11,8 +11,8 @@
 //! its gradients to [`Adam::step_host`](crate::nn::Adam::step_host).
 //!
 //! The gradients equal candle's autograd on the same losses to round-off: tests here (one network) and in
-//! `sac.rs` and `ddpg.rs` (whole updates, against the candle graph those learners keep for SACfD's
-//! behaviour-cloning term).
+//! `sac/host.rs`, `ddpg/host.rs` and `policy_gradient/host.rs` (whole updates, against the candle graphs those
+//! learners keep as the reference).
 
 use gemm::{Parallelism, gemm};
 
