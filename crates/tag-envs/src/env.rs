@@ -89,8 +89,8 @@ pub trait Env {
     /// The env's whole dynamic state (position, RNG, step counters, …) for checkpoints, so that
     /// [`Env::restore`] on a freshly built env of the same kind continues the same stream of steps.
     ///
-    /// The default says the env cannot be snapshotted (`EnvError::Snapshot`); the MuJoCo envs do not support
-    /// it yet.
+    /// The default says the env cannot be snapshotted (`EnvError::Snapshot`); every env of this crate
+    /// implements it.
     fn snapshot(&self) -> Result<serde_json::Value> {
         Err(crate::EnvError::Snapshot {
             env: self.id().to_string(),

@@ -60,3 +60,47 @@ fn a_foreign_snapshot_is_an_error_not_a_panic() {
     let err = s.restore(&snap).unwrap_err();
     assert!(matches!(err, EnvError::Snapshot { .. }), "{err}");
 }
+
+/// The MuJoCo stacks the tables use (the delayed envs: `DelayedReward` over `TimeLimit` over the robot), snapped
+/// mid-episode and restored into a freshly built env, continue bit for bit through episode ends and the resets
+/// that follow (the reset RNG is in the snapshot). The actions are a fixed, state-independent sequence.
+#[cfg(feature = "mujoco")]
+#[test]
+fn mujoco_stacks_resume_bit_identically() {
+    use tag_envs::mujoco::{Locomotion, delayed};
+    for kind in [
+        Locomotion::Hopper,
+        Locomotion::Walker2d,
+        Locomotion::HalfCheetah,
+    ] {
+        let m = kind.spec().id.len(); // a cheap, kind-dependent phase for the action pattern
+        let act_dim = match kind {
+            Locomotion::Hopper => 3,
+            _ => 6,
+        };
+        let act = move |i: usize| -> Vec<f64> {
+            (0..act_dim)
+                .map(|j| (((i + m) * (j + 3)) % 11) as f64 / 5.0 - 1.0)
+                .collect()
+        };
+        check(&|| Box::new(delayed(kind).unwrap()), &act);
+    }
+}
+
+/// A Hopper snapshot restored into Walker2d is refused with a message, and the Walker2d env is left usable.
+#[cfg(feature = "mujoco")]
+#[test]
+fn a_mujoco_snapshot_of_another_robot_is_refused() {
+    use tag_envs::mujoco::{Locomotion, locomotion};
+    let mut h = locomotion(Locomotion::Hopper).unwrap();
+    h.reset(Some(1)).unwrap();
+    let snap = h.snapshot().unwrap();
+    let mut w = locomotion(Locomotion::Walker2d).unwrap();
+    w.reset(Some(1)).unwrap();
+    let err = w.restore(&snap).unwrap_err();
+    assert!(
+        matches!(&err, EnvError::Snapshot { message, .. } if message.contains("Hopper-v5")),
+        "{err}"
+    );
+    w.step(&[0.0; 6]).unwrap();
+}

@@ -12,6 +12,7 @@
 use std::path::{Path, PathBuf};
 
 use mujoco_rs::prelude::{MjData, MjModel};
+use mujoco_rs::wrappers::mj_data::MjtState;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -326,9 +327,83 @@ impl LocomotionEnv {
     }
 }
 
+/// What [`LocomotionEnv`]'s snapshot holds: MuJoCo's integration state (`mj_getState` with
+/// `mjSTATE_INTEGRATION`: time, qpos, qvel, act, the solver's warm start qacc_warmstart, ctrl, applied forces,
+/// mocap, equality flags, user data, plugin state: everything the next `mj_step` reads) as the bits of its
+/// `f64`s, so that a restore is exact, with the episode's start state, the reset RNG and the phase.
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct LocomotionSnapshot {
+    id: String,
+    mj_integration_state: Vec<u64>,
+    start_qpos: Vec<u64>,
+    start_qvel: Vec<u64>,
+    rng: ChaCha8Rng,
+    phase: Phase,
+}
+
+/// The `mjSTATE_INTEGRATION` bit mask.
+const INTEGRATION: u32 = MjtState::mjSTATE_INTEGRATION as u32;
+
+fn bits(xs: &[f64]) -> Vec<u64> {
+    xs.iter().map(|x| x.to_bits()).collect()
+}
+
+fn from_bits(xs: &[u64]) -> Vec<f64> {
+    xs.iter().map(|&b| f64::from_bits(b)).collect()
+}
+
 impl Env for LocomotionEnv {
     fn id(&self) -> &str {
         self.spec.id
+    }
+
+    fn snapshot(&self) -> Result<serde_json::Value> {
+        crate::env::to_snapshot(
+            self.spec.id,
+            &LocomotionSnapshot {
+                id: self.spec.id.to_string(),
+                mj_integration_state: bits(&self.data.state(INTEGRATION)),
+                start_qpos: bits(&self.start_qpos),
+                start_qvel: bits(&self.start_qvel),
+                rng: self.rng.clone(),
+                phase: self.phase,
+            },
+        )
+    }
+
+    fn restore(&mut self, state: &serde_json::Value) -> Result<()> {
+        let snap: LocomotionSnapshot = crate::env::from_snapshot(self.spec.id, state)?;
+        let id = self.spec.id;
+        let refuse = |message: String| EnvError::Snapshot {
+            env: id.to_string(),
+            message,
+        };
+        if snap.id != id {
+            return Err(refuse(format!(
+                "the snapshot is of {}, not {id}; restore it into an env of its own kind",
+                snap.id
+            )));
+        }
+        let want = self.data.state(INTEGRATION).len();
+        if snap.mj_integration_state.len() != want
+            || snap.start_qpos.len() != self.start_qpos.len()
+            || snap.start_qvel.len() != self.start_qvel.len()
+        {
+            return Err(refuse(format!(
+                "the snapshot's MuJoCo state has {} values where this model has {want}: it was taken from \
+                 another model file; restore it into an env built from the same MJCF",
+                snap.mj_integration_state.len()
+            )));
+        }
+        self.data
+            .set_state(&from_bits(&snap.mj_integration_state), INTEGRATION)
+            .map_err(|e| refuse(format!("MuJoCo refused the state: {e:?}")))?;
+        self.start_qpos = from_bits(&snap.start_qpos);
+        self.start_qvel = from_bits(&snap.start_qvel);
+        self.rng = snap.rng;
+        self.phase = snap.phase;
+        Ok(())
     }
     fn observation_space(&self) -> &BoxSpace {
         &self.observation_space
