@@ -37,7 +37,15 @@ fn a_bench_cell_equals_the_library_run_of_its_config() {
         .unwrap();
     let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("bench-runs-the-library");
     let _ = std::fs::remove_dir_all(&out);
-    run_cell(cell, &root, &out, "test", &|_| {}).unwrap();
+    let opts = tag_bench::pool::RunOptions {
+        root: root.clone(),
+        out: out.clone(),
+        jobs: 1,
+        progress: false,
+        git_commit: "test".into(),
+        checkpoint_every_s: tag_bench::runner::DEFAULT_CHECKPOINT_EVERY_S,
+    };
+    run_cell(cell, &opts, &|_| {}).unwrap();
     let from_bench = load_records(&out, &cell.id).unwrap();
 
     // The same run from the libraries alone.

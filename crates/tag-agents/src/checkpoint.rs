@@ -163,6 +163,12 @@ pub struct CheckpointConfig {
     pub dir: PathBuf,
     /// Write after every `every_epochs` epochs (and after the last one); ≥ 1.
     pub every_epochs: usize,
+    /// Also write at the end of an epoch when at least this many seconds have passed since the last write
+    /// (or the start), so that a kill loses at most about this much work whatever an epoch costs. Writing a
+    /// checkpoint reads the state and changes nothing, so when checkpoints fall does not change the run's
+    /// numbers. `None`: by epochs only.
+    #[serde(default)]
+    pub every_seconds: Option<f64>,
 }
 
 /// The training loop's position at an epoch boundary.

@@ -215,7 +215,8 @@ where
 
 /// [`train`] with checkpoints in `ckpt.dir`: when the directory holds a checkpoint, the learner, the training
 /// env, the guide's RNG and the loop's position are restored from it and training continues with the next
-/// epoch; a checkpoint is written atomically after every `ckpt.every_epochs` epochs and after the last.
+/// epoch; a checkpoint is written atomically after every `ckpt.every_epochs` epochs, after an epoch that ends
+/// `ckpt.every_seconds` or more after the last write, and after the last epoch.
 /// Returns the epoch the run started from (0 for a fresh run). Records of epochs before it are not re-emitted
 /// (see [`RecordFiles::resume`]).
 ///
@@ -242,6 +243,15 @@ where
             name: "checkpoint every_epochs",
             value: "0".into(),
             hint: "write a checkpoint every >= 1 epochs",
+        });
+    }
+    if let Some(s) = ckpt.every_seconds
+        && !(s.is_finite() && s >= 0.0)
+    {
+        return Err(AgentError::InvalidConfig {
+            name: "checkpoint every_seconds",
+            value: s.to_string(),
+            hint: "a finite number of seconds >= 0, or none",
         });
     }
     run(agent, env, test_env, guide, cfg, sink, Some(ckpt))
@@ -284,6 +294,8 @@ where
         mut episode_return,
         mut env_steps,
     } = start(agent, env, guide.as_deref_mut(), cfg, ckpt)?;
+    // When the last checkpoint was written (or the run started), for `CheckpointConfig::every_seconds`.
+    let mut last_write = std::time::Instant::now();
     if let Some(g) = guide.as_deref_mut() {
         g.take_stats();
     }
@@ -370,7 +382,10 @@ where
         );
         sink.record(&record).map_err(in_epoch)?;
         if let Some(c) = ckpt
-            && ((epoch + 1) % c.every_epochs == 0 || epoch + 1 == cfg.epochs)
+            && ((epoch + 1) % c.every_epochs == 0
+                || epoch + 1 == cfg.epochs
+                || c.every_seconds
+                    .is_some_and(|s| last_write.elapsed().as_secs_f64() >= s))
         {
             let position = LoopStart {
                 epoch: epoch + 1,
@@ -380,6 +395,7 @@ where
                 env_steps,
             };
             save(agent, env, guide.as_deref(), cfg, c, position).map_err(in_epoch)?;
+            last_write = std::time::Instant::now();
         }
     }
     Ok(start_epoch)

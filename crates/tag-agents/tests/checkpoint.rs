@@ -108,6 +108,7 @@ fn straight_and_resumed<A: Agent>(
     let c = CheckpointConfig {
         dir: dir.to_path_buf(),
         every_epochs: every,
+        every_seconds: None,
     };
     let mut parts = Vec::new();
     assert_eq!(go(stop, Some(&c), &mut parts), 0);
@@ -250,6 +251,7 @@ fn sacfd_gail_sac_and_vail_sac_resumed_runs_equal_uninterrupted_runs() {
     let c = CheckpointConfig {
         dir: dir.clone(),
         every_epochs: 1,
+        every_seconds: None,
     };
     let (mut env, mut test_env) = (
         tag_envs::sparse_reach(10).unwrap(),
@@ -294,6 +296,7 @@ fn resuming_with_another_config_or_guide_is_an_error() {
     let c = CheckpointConfig {
         dir: dir.clone(),
         every_epochs: 1,
+        every_seconds: None,
     };
     let mut env = tag_envs::sparse_reach(10).unwrap();
     let mut test_env = tag_envs::sparse_reach(10).unwrap();
@@ -442,6 +445,7 @@ fn sac_checkpoint(name: &str) -> CheckpointConfig {
     let c = CheckpointConfig {
         dir: tmp(name),
         every_epochs: 1,
+        every_seconds: None,
     };
     let mut env = tag_envs::sparse_reach(10).unwrap();
     let mut test_env = tag_envs::sparse_reach(10).unwrap();

@@ -194,14 +194,24 @@ pub(crate) struct CellSink<'a> {
 }
 
 impl<'a> CellSink<'a> {
-    pub(crate) fn create(dir: &Path, on_epoch: &'a (dyn Fn(&EpochRecord) + Sync)) -> Result<Self> {
+    /// Fresh records files in `dir`, or, with `resume_from` = the epochs a checkpoint holds, the files there
+    /// continued after that epoch ([`RecordFiles::resume`]). A `summary.json` left there goes first: it must
+    /// not outlive the records it described.
+    pub(crate) fn open(
+        dir: &Path,
+        resume_from: Option<usize>,
+        on_epoch: &'a (dyn Fn(&EpochRecord) + Sync),
+    ) -> Result<Self> {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
-        // A summary left from an earlier, untrusted run must not outlive the records it described.
         let summary = dir.join("summary.json");
         if summary.exists() {
             std::fs::remove_file(&summary).map_err(io_err(&summary))?;
         }
-        let files = RecordFiles::create(dir).map_err(|source| BenchError::Agent {
+        let files = match resume_from {
+            Some(done) => RecordFiles::resume(dir, done),
+            None => RecordFiles::create(dir),
+        }
+        .map_err(|source| BenchError::Agent {
             cell: dir.display().to_string(),
             source,
         })?;

@@ -62,6 +62,10 @@ pub struct RunOptions {
     pub progress: bool,
     /// The commit recorded in each summary.
     pub git_commit: String,
+    /// A learner cell writes a checkpoint under `cells/<id>/checkpoint/` at the end of an epoch once this
+    /// many seconds have passed since its last one, and a cell killed mid-run resumes from it
+    /// ([`crate::runner::run_cell`]).
+    pub checkpoint_every_s: f64,
 }
 
 /// Runs `cells` (duplicates by id once) on `opts.jobs` worker threads, reusing finished ones ([`cached`]).
@@ -95,6 +99,8 @@ pub fn run_grid(
             Cached::Absent => pending.push(i),
             Cached::Stale(why) => {
                 tracing::warn!(cell = %c.id, "{}: found on disk but rerun: {why}", c.label());
+                // Files that cannot be trusted: the cell starts afresh, not from a checkpoint among them.
+                crate::runner::discard_checkpoint(&crate::cell::cell_dir(&opts.out, &c.id))?;
                 rerun_because[i] = Some(why);
                 pending.push(i);
             }
@@ -177,7 +183,7 @@ pub fn run_grid(
                         tracing::info!(cell = %cell.id, "{}: started", cell.label());
                         let t0 = Instant::now();
                         let res = pool.install(|| {
-                            run_cell(cell, &opts.root, &opts.out, &opts.git_commit, &on_epoch)
+                            run_cell(cell, opts, &on_epoch)
                         });
                         let status = match res {
                             Ok(s) => {

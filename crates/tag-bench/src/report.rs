@@ -373,6 +373,7 @@ impl Plan {
 /// [`reproduce`] under a lock the caller already holds on `opts.out`.
 pub fn reproduce_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<ReproduceReport> {
     let git_commit = crate::runner::git_commit(&opts.root);
+    let checkpoint_every_s = crate::runner::checkpoint_every_s()?;
     let plan = Plan::load(opts)?;
     let all_cells: Vec<crate::grid::Cell> = plan
         .tables
@@ -388,6 +389,7 @@ pub fn reproduce_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<R
             jobs: opts.jobs,
             progress: opts.progress,
             git_commit: git_commit.clone(),
+            checkpoint_every_s,
         },
         lock,
     )?;

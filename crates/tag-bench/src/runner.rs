@@ -145,16 +145,71 @@ fn evaluate_teacher<E: Env>(
     })
 }
 
+/// The environment variable that sets how often a learner cell checkpoints, in seconds (default
+/// [`DEFAULT_CHECKPOINT_EVERY_S`]).
+pub const CHECKPOINT_EVERY_ENV: &str = "TAG_CHECKPOINT_EVERY_S";
+
+/// Seconds between a cell's checkpoints unless `TAG_CHECKPOINT_EVERY_S` says otherwise: a kill loses at most
+/// about this much of a cell's work (plus the epoch under way), and a cell shorter than this (every
+/// sparse-reach cell of the ci and quick presets) writes none but its last.
+pub const DEFAULT_CHECKPOINT_EVERY_S: f64 = 60.0;
+
+/// The checkpoint interval from `TAG_CHECKPOINT_EVERY_S`, checked before any cell runs.
+pub fn checkpoint_every_s() -> Result<f64> {
+    parse_checkpoint_every(std::env::var(CHECKPOINT_EVERY_ENV).ok().as_deref())
+}
+
+/// The interval a `TAG_CHECKPOINT_EVERY_S` value gives (`None`: unset, the default).
+fn parse_checkpoint_every(value: Option<&str>) -> Result<f64> {
+    let Some(v) = value else {
+        return Ok(DEFAULT_CHECKPOINT_EVERY_S);
+    };
+    v.trim()
+        .parse::<f64>()
+        .ok()
+        .filter(|s| s.is_finite() && *s >= 0.0)
+        .ok_or_else(|| BenchError::Invalid {
+            file: CHECKPOINT_EVERY_ENV.into(),
+            message: format!(
+                "{v:?} is not a number of seconds >= 0; unset it for the default of \
+                 {DEFAULT_CHECKPOINT_EVERY_S} s"
+            ),
+        })
+}
+
+/// A cell's checkpoint directory.
+fn checkpoint_dir(cell_dir: &Path) -> std::path::PathBuf {
+    cell_dir.join("checkpoint")
+}
+
+/// Removes a cell's checkpoint, if any (a finished cell's, or one among files that cannot be trusted).
+pub(crate) fn discard_checkpoint(cell_dir: &Path) -> Result<()> {
+    let d = checkpoint_dir(cell_dir);
+    match std::fs::remove_dir_all(&d) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(io_err(&d)(e)),
+        _ => Ok(()),
+    }
+}
+
 /// Runs one cell and writes `records.csv`, `records.jsonl` and (last) `summary.json` under
 /// `cell_dir(out, id)`. `on_epoch` is called after every epoch. Runs on the calling thread; the caller
 /// decides the rayon pool (the runner uses a one-thread pool per worker, so that a seed fixes the GP fit).
+///
+/// A learner cell checkpoints into `cells/<id>/checkpoint/` every `opts.checkpoint_every_s` seconds (at an
+/// epoch's end). When it finds a checkpoint there (the cell was killed mid-run), it resumes from it: the
+/// records of the epochs after the checkpoint are dropped and the run continues, and its records come out
+/// equal to an uninterrupted run's (the training loop's resume guarantee; the cell's `wall_time_s` then
+/// counts the resumed part only). The checkpoint is removed when the cell finishes.
 pub fn run_cell(
     cell: &Cell,
-    root: &Path,
-    out: &Path,
-    git_commit: &str,
+    opts: &crate::pool::RunOptions,
     on_epoch: &(dyn Fn(&EpochRecord) + Sync),
 ) -> Result<CellSummary> {
+    let (root, out, git_commit) = (
+        opts.root.as_path(),
+        opts.out.as_path(),
+        opts.git_commit.as_str(),
+    );
     let cfg = &cell.config;
     let label = format!("{} ({})", cell.label(), cell.id);
     let method = cfg.method()?;
@@ -180,7 +235,26 @@ pub fn run_cell(
     let space = env.action_space().clone();
     let obs_dim = env.observation_space().dim();
     let dir = cell_dir(out, &cell.id);
-    let mut sink = CellSink::create(&dir, on_epoch)?;
+    let ckpt = tag_agents::CheckpointConfig {
+        dir: checkpoint_dir(&dir),
+        every_epochs: usize::MAX,
+        every_seconds: Some(opts.checkpoint_every_s),
+    };
+    let resume_from = match method {
+        Method::TeacherOnly => None,
+        _ => match tag_agents::checkpoint_epochs(&ckpt.dir) {
+            Ok(done) => done,
+            Err(e) => {
+                tracing::warn!(cell = %cell.id, "{label}: its checkpoint cannot be read ({e}); starting afresh");
+                discard_checkpoint(&dir)?;
+                None
+            }
+        },
+    };
+    if let Some(done) = resume_from {
+        tracing::info!(cell = %cell.id, "{label}: resuming from its checkpoint after epoch {done}");
+    }
+    let mut sink = CellSink::open(&dir, resume_from, on_epoch)?;
     let mut teacher_info = None;
     match method {
         Method::TeacherOnly => {
@@ -260,13 +334,14 @@ pub fn run_cell(
                 }
                 _ => None,
             };
-            tag_agents::train(
+            tag_agents::train_with_checkpoints(
                 &mut *agent,
                 &mut env,
                 &mut test_env,
                 guide,
                 &cfg.train,
                 &mut sink,
+                &ckpt,
             )
             .map_err(agent_err)?;
         }
@@ -293,6 +368,30 @@ pub fn run_cell(
         teacher: teacher_info,
         migrated: None,
     };
+    // The summary marks the cell finished; the checkpoint goes after it, so a kill in between loses nothing.
     write_summary(&dir, &summary)?;
+    discard_checkpoint(&dir)?;
     Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_checkpoint_interval_is_read_and_checked() {
+        assert_eq!(
+            parse_checkpoint_every(None).unwrap(),
+            DEFAULT_CHECKPOINT_EVERY_S
+        );
+        assert_eq!(parse_checkpoint_every(Some(" 0 ")).unwrap(), 0.0);
+        assert_eq!(parse_checkpoint_every(Some("2.5")).unwrap(), 2.5);
+        for bad in ["-1", "soon", "inf", "NaN", ""] {
+            let e = parse_checkpoint_every(Some(bad)).unwrap_err().to_string();
+            assert!(
+                e.contains(CHECKPOINT_EVERY_ENV) && e.contains("seconds"),
+                "{bad}: {e}"
+            );
+        }
+    }
 }

@@ -285,14 +285,16 @@ fn a_learner_field_the_config_lacks_is_an_error_naming_it_before_any_cell_runs()
     let sac = cells.iter().find(|c| c.config.algorithm == "sac").unwrap();
     let mut cfg = sac.config.clone();
     cfg.algorithm = "gail-sac".into();
-    let e = tag_bench::runner::run_cell(
-        &tag_bench::grid::Cell::new(cfg).unwrap(),
-        &root,
-        &dir,
-        "test",
-        &|_| {},
-    )
-    .unwrap_err()
-    .to_string();
+    let opts = tag_bench::pool::RunOptions {
+        root: root.clone(),
+        out: dir.clone(),
+        jobs: 1,
+        progress: false,
+        git_commit: "test".into(),
+        checkpoint_every_s: tag_bench::runner::DEFAULT_CHECKPOINT_EVERY_S,
+    };
+    let e = tag_bench::runner::run_cell(&tag_bench::grid::Cell::new(cfg).unwrap(), &opts, &|_| {})
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("needs demonstrations"), "{e}");
 }
