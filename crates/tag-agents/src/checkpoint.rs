@@ -206,7 +206,7 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> AgentError + '_ {
     }
 }
 
-fn write_tensors(path: &Path, map: &TensorMap) -> Result<()> {
+pub(crate) fn write_tensors(path: &Path, map: &TensorMap) -> Result<()> {
     let tmp = path.with_extension("safetensors.tmp");
     let owned: HashMap<&str, Tensor> = map.0.iter().map(|(k, v)| (k.as_str(), v.clone())).collect();
     candle_core::safetensors::save(&owned, &tmp)?;
@@ -223,7 +223,7 @@ fn write_tensors(path: &Path, map: &TensorMap) -> Result<()> {
 /// written; either way resuming would train on garbage. Every float tensor (weights, optimiser moments,
 /// replay contents) is checked in one pass over its values; integer tensors cannot hold non-finite values
 /// and are skipped.
-fn read_tensors(path: &Path) -> Result<TensorMap> {
+pub(crate) fn read_tensors(path: &Path) -> Result<TensorMap> {
     if !path.exists() {
         return Err(AgentError::Checkpoint(format!(
             "{} is missing; the checkpoint directory is incomplete (delete it to start afresh)",

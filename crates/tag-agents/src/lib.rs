@@ -30,6 +30,7 @@ mod buffer;
 mod checkpoint;
 mod ddpg;
 mod error;
+mod expert;
 mod host;
 mod lfd;
 pub mod nn;
@@ -47,6 +48,7 @@ pub use buffer::{Batch, ReplayBuffer};
 pub use checkpoint::{AgentState, CheckpointConfig, Parts, checkpoint_epochs};
 pub use ddpg::{Ddpg, DdpgConfig, DdpgCore};
 pub use error::{AgentError, Result};
+pub use expert::{PolicyMeta, SacPolicy};
 pub use lfd::{
     AdversarialConfig, AdversarialCore, Bottleneck, DemoBuffer, Discriminator, DiscriminatorConfig,
     DiscriminatorStep, GailSac, SacFd, SacFdConfig, SacFdCore, VailSac, dual_step,

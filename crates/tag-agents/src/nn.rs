@@ -295,6 +295,19 @@ impl Mlp {
         Ok(())
     }
 
+    /// The layer widths `[in, hidden…, out]`.
+    pub fn sizes(&self) -> Vec<usize> {
+        let mut sizes = Vec::with_capacity(self.layers.len() + 1);
+        for (i, l) in self.layers.iter().enumerate() {
+            let dims = l.weight.as_tensor().dims();
+            if i == 0 {
+                sizes.push(dims[1]);
+            }
+            sizes.push(dims[0]);
+        }
+        sizes
+    }
+
     /// The parameters, in layer order (W, b, W, b, …).
     pub fn vars(&self) -> Vec<Var> {
         self.layers

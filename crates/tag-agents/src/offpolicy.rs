@@ -69,6 +69,11 @@ pub struct OffPolicy<C> {
 }
 
 impl<C: OffPolicyCore> OffPolicy<C> {
+    /// The env's action box the learner maps its [−1, 1] actions onto.
+    pub(crate) fn action_box(&self) -> &ActionBox {
+        self.mem.action_box()
+    }
+
     /// A shell around a core built by `build` from the learner's seeded RNG (network initialisation draws
     /// from it first, then exploration and minibatch sampling continue the same stream).
     pub(crate) fn build(

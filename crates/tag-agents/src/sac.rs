@@ -416,6 +416,16 @@ impl SacCore {
         to_f64(&mu.tanh()?)
     }
 
+    /// The actor network (output: μ, then log σ before its clamp).
+    pub(crate) fn actor(&self) -> &Mlp {
+        &self.actor
+    }
+
+    /// The actor's layer widths `[obs_dim, hidden…, 2 × act_dim]`.
+    pub(crate) fn actor_sizes(&self) -> Vec<usize> {
+        self.actor.sizes()
+    }
+
     /// The device of its tensors.
     pub(crate) fn device(&self) -> &Device {
         &self.dev
