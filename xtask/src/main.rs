@@ -82,6 +82,28 @@ enum Cmd {
     },
     /// Fetch what the optional features need (MuJoCo's library and model files) under `target/`.
     Setup,
+    /// Train a MuJoCo expert (SAC on the dense v5 env) into `data/experts/`; resumes a killed run from its
+    /// checkpoint under `target/experts/<env>/`. Needs the `mujoco` feature: `cargo xtask-mujoco`.
+    TrainExpert {
+        /// `hopper`, `walker2d` or `halfcheetah`.
+        #[arg(long)]
+        env: String,
+        /// Env steps of training (a multiple of 5000).
+        #[arg(long, default_value_t = 1_000_000)]
+        steps: usize,
+        /// Seed of the learner and of the training env.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Seconds between checkpoints.
+        #[arg(long, default_value_t = 120.0)]
+        checkpoint_every: f64,
+        /// Where the expert goes (default: data/experts/ of the workspace).
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+        /// Where the run keeps its checkpoint, records and log (default: target/experts/<env>/).
+        #[arg(long)]
+        work: Option<std::path::PathBuf>,
+    },
     /// Record the scripted sparse-reach expert's demonstrations into `data/demos/`.
     Demos {
         /// `sparse-reach` (random target, the tables' default) or `sparse-reach-fixed` (target at the centre).
@@ -150,8 +172,10 @@ enum Cmd {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    if matches!(cli.command, Cmd::ReproduceTable { .. })
-        && std::env::var_os("RAYON_NUM_THREADS").is_none()
+    if matches!(
+        cli.command,
+        Cmd::ReproduceTable { .. } | Cmd::TrainExpert { .. }
+    ) && std::env::var_os("RAYON_NUM_THREADS").is_none()
     {
         // Every cell runs on one thread (tag-bench's pool gives each worker a one-thread rayon pool), but
         // candle reads RAYON_NUM_THREADS on every matmul and, unset, splits each small product into as many
@@ -230,6 +254,14 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             out,
         } => demos::run(&env, &sizes, pairs, seed, out),
+        Cmd::TrainExpert {
+            env,
+            steps,
+            seed,
+            checkpoint_every,
+            out,
+            work,
+        } => train_expert(&env, steps, seed, checkpoint_every, out, work),
         Cmd::Test { args } => {
             setup::run()?;
             let status = Command::new(env!("CARGO"))
@@ -244,6 +276,80 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
     }
+}
+
+#[cfg(feature = "mujoco")]
+fn train_expert(
+    env: &str,
+    steps: usize,
+    seed: u64,
+    checkpoint_every: f64,
+    out: Option<std::path::PathBuf>,
+    work: Option<std::path::PathBuf>,
+) -> Result<()> {
+    use tag_bench::expert;
+    let kind = expert::parse_env(env)?;
+    if !(checkpoint_every.is_finite() && checkpoint_every >= 0.0) {
+        bail!("--checkpoint-every {checkpoint_every}: give a number of seconds >= 0");
+    }
+    let root = workspace_root();
+    let name = expert::env_name(kind);
+    let work = work.unwrap_or_else(|| root.join("target/experts").join(name));
+    // One run per work directory (its checkpoint and records).
+    let _lock = tag_bench::ResultsLock::acquire(&work)?;
+    let log_path = work.join("train.log");
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log_path)
+        .with_context(|| format!("opening {}", log_path.display()))?;
+    let _ = tracing_subscriber::fmt()
+        .with_writer(std::sync::Mutex::new(log))
+        .with_ansi(false)
+        .try_init();
+    eprintln!(
+        "training the {name} expert; progress in {}",
+        log_path.display()
+    );
+    let out = out.unwrap_or_else(|| root.join("data/experts"));
+    let report = expert::train_expert(&expert::ExpertOptions {
+        env: kind,
+        steps,
+        seed,
+        out: out.clone(),
+        work,
+        checkpoint_every_s: checkpoint_every,
+        git_commit: tag_bench::runner::git_commit(&root),
+        command: format!(
+            "cargo xtask-mujoco train-expert --env {name} --steps {steps} --seed {seed}"
+        ),
+    })?;
+    println!(
+        "{}: {} env steps in {:.0} s of training; final actor over 10 deterministic episodes {:.1} ± {:.1} \
+         (target {}); written to {}",
+        report.env,
+        report.env_steps,
+        report.training_wall_time_s,
+        report.evaluation_mean,
+        report.evaluation_std,
+        report.target,
+        out.display()
+    );
+    Ok(())
+}
+
+#[cfg(not(feature = "mujoco"))]
+fn train_expert(
+    _env: &str,
+    _steps: usize,
+    _seed: u64,
+    _checkpoint_every: f64,
+    _out: Option<std::path::PathBuf>,
+    _work: Option<std::path::PathBuf>,
+) -> Result<()> {
+    bail!(
+        "this xtask was built without MuJoCo: run `cargo xtask setup`, then `cargo xtask-mujoco train-expert ...`"
+    )
 }
 
 /// The workspace root: the parent of this crate's manifest directory.

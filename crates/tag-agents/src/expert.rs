@@ -134,7 +134,9 @@ impl SacPolicy {
                 format!("not a policy description ({e}); it is written by SacPolicy::save"),
             )
         })?;
-        if meta.kind != KIND || meta.sizes.len() < 2 || meta.sizes.last() != Some(&(2 * meta.low.len()))
+        if meta.kind != KIND
+            || meta.sizes.len() < 2
+            || meta.sizes.last() != Some(&(2 * meta.low.len()))
         {
             return Err(bad_file(
                 &json,
@@ -209,7 +211,10 @@ mod tests {
         other.policy().unwrap().save(&other_path).unwrap();
         std::fs::copy(&other_path, &path).unwrap();
         let e = SacPolicy::load(&path).unwrap_err().to_string();
-        assert!(e.contains("SHA-256") && e.contains("different saves"), "{e}");
+        assert!(
+            e.contains("SHA-256") && e.contains("different saves"),
+            "{e}"
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

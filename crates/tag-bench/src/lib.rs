@@ -18,6 +18,8 @@
 pub mod cell;
 pub mod check;
 mod error;
+#[cfg(feature = "mujoco")]
+pub mod expert;
 pub mod grid;
 pub mod learner;
 pub mod lock;

@@ -1,0 +1,272 @@
+//! The MuJoCo experts the demonstrations are recorded with (Section V-A-3: "collected by the best-trained agent
+//! in the dense reward setting"): SAC trained on the dense v5 env, resumable across kills, its final actor
+//! written under `data/experts/` with an evaluation of 10 deterministic episodes and provenance.
+//!
+//! Hyperparameters: those of the SAC authors' benchmark (Haarnoja et al., "Soft Actor-Critic Algorithms and
+//! Applications", 2018, Table 1: Adam at 3·10⁻⁴ for every network, batch 256, replay 10⁶, 2 × 256 hidden ReLU
+//! layers, γ = 0.99, τ = 0.005, one gradient step per env step, the learned temperature with target entropy
+//! −dim(A)), with the 10 000 uniformly random steps before learning that rl-baselines3-zoo's SAC configs for
+//! Hopper, Walker2d and HalfCheetah use (`learning_starts: 10000`). α starts at 1 (the SB3 default).
+//!
+//! Which actor: the one at the end of training. The paper does not say how "best-trained" was chosen; the
+//! per-epoch test returns of the run are kept beside it (`<env>.records.csv`), so a late collapse shows.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+use tag_agents::{
+    CheckpointConfig, RecordFiles, Sac, SacConfig, TrainConfig, checkpoint_epochs, evaluate,
+    mean_std, train_with_checkpoints,
+};
+use tag_envs::Env;
+use tag_envs::mujoco::{Locomotion, MAX_EPISODE_STEPS, locomotion};
+
+use crate::error::{BenchError, Result, io_err, write_atomic};
+
+/// Env steps per epoch (one evaluation of 10 episodes each), as the paper's MuJoCo epochs (Fig. 7).
+pub const STEPS_PER_EPOCH: usize = 5000;
+
+/// What to train.
+#[derive(Clone, Debug)]
+pub struct ExpertOptions {
+    /// The robot (dense reward, 1000-step limit).
+    pub env: Locomotion,
+    /// Env steps of training, a multiple of [`STEPS_PER_EPOCH`].
+    pub steps: usize,
+    /// Seed of the learner and of the training env.
+    pub seed: u64,
+    /// Where the expert goes (`data/experts/`).
+    pub out: PathBuf,
+    /// Where the run keeps its checkpoint and records while it trains (not committed).
+    pub work: PathBuf,
+    /// Seconds between checkpoints.
+    pub checkpoint_every_s: f64,
+    /// The commit recorded in the provenance.
+    pub git_commit: String,
+    /// The command recorded in the provenance.
+    pub command: String,
+}
+
+/// The 10-episode evaluation and provenance written as `<env>.eval.json`.
+#[derive(Clone, Debug, Serialize)]
+pub struct ExpertReport {
+    /// e.g. `Hopper-v5`.
+    pub env: String,
+    /// How it was made.
+    pub command: String,
+    /// `git rev-parse HEAD` when the run finished.
+    pub git_commit: String,
+    /// The learner as trained.
+    pub sac: SacConfig,
+    /// The loop as run.
+    pub train: TrainConfig,
+    /// Env steps of training.
+    pub env_steps: usize,
+    /// Training wall time summed over the epochs (over every resume), seconds.
+    pub training_wall_time_s: f64,
+    /// The last epoch's test return (10 deterministic episodes, the loop's own evaluation).
+    pub last_epoch_return: f64,
+    /// The best epoch's test return, and which epoch.
+    pub best_epoch_return: (usize, f64),
+    /// Seed of the final evaluation's first episode (episode i: seed + i), apart from the loop's.
+    pub evaluation_seed: u64,
+    /// The final actor's returns on 10 deterministic episodes of the dense env.
+    pub evaluation_returns: Vec<f64>,
+    /// Their mean.
+    pub evaluation_mean: f64,
+    /// Their population std.
+    pub evaluation_std: f64,
+    /// The issue's target for the mean.
+    pub target: f64,
+    /// The files written.
+    pub files: Vec<String>,
+}
+
+/// The lowercase name used in file names and on the command line: `hopper`, `walker2d`, `halfcheetah`.
+pub fn env_name(kind: Locomotion) -> &'static str {
+    match kind {
+        Locomotion::Hopper => "hopper",
+        Locomotion::Walker2d => "walker2d",
+        Locomotion::HalfCheetah => "halfcheetah",
+    }
+}
+
+/// The robot a command-line name means.
+pub fn parse_env(name: &str) -> Result<Locomotion> {
+    match name {
+        "hopper" => Ok(Locomotion::Hopper),
+        "walker2d" => Ok(Locomotion::Walker2d),
+        "halfcheetah" | "half-cheetah" => Ok(Locomotion::HalfCheetah),
+        other => Err(BenchError::Invalid {
+            file: "--env".into(),
+            message: format!("{other:?} is not an expert env; use hopper, walker2d or halfcheetah"),
+        }),
+    }
+}
+
+/// The mean dense return an expert should reach (published SAC runs reach these around 10⁶ steps).
+pub fn target_return(kind: Locomotion) -> f64 {
+    match kind {
+        Locomotion::Hopper => 3000.0,
+        Locomotion::Walker2d => 3500.0,
+        Locomotion::HalfCheetah => 8000.0,
+    }
+}
+
+/// The SAC configuration of every expert (see the module docs).
+pub fn expert_sac_config(seed: u64) -> SacConfig {
+    SacConfig {
+        hidden: vec![256, 256],
+        lr: 3e-4,
+        gamma: 0.99,
+        tau: 0.005,
+        batch_size: 256,
+        buffer_capacity: 1_000_000,
+        warmup_steps: 10_000,
+        updates_per_step: 1,
+        init_alpha: 1.0,
+        target_entropy: None,
+        log_std_min: -20.0,
+        log_std_max: 2.0,
+        max_grad_norm: None,
+        seed,
+    }
+}
+
+/// Trains (or resumes) the expert, then writes `<out>/<env>-v5.safetensors` (+ `.json`), `<env>-v5.eval.json`
+/// and `<env>-v5.records.csv`. Checks the options before any work.
+pub fn train_expert(o: &ExpertOptions) -> Result<ExpertReport> {
+    if o.steps == 0 || !o.steps.is_multiple_of(STEPS_PER_EPOCH) {
+        return Err(BenchError::Invalid {
+            file: "--steps".into(),
+            message: format!(
+                "{} is not a positive multiple of the {STEPS_PER_EPOCH}-step epoch",
+                o.steps
+            ),
+        });
+    }
+    let env_err = |e| BenchError::Env {
+        cell: format!("expert {}", env_name(o.env)),
+        source: e,
+    };
+    let agent_err = |e| BenchError::Agent {
+        cell: format!("expert {}", env_name(o.env)),
+        source: e,
+    };
+    let mut env = locomotion(o.env).map_err(env_err)?;
+    let mut test_env = locomotion(o.env).map_err(env_err)?;
+    let space = env.action_space().clone();
+    let sac_cfg = expert_sac_config(o.seed);
+    let mut sac = Sac::new(
+        env.observation_space().dim(),
+        space.low(),
+        space.high(),
+        sac_cfg.clone(),
+    )
+    .map_err(agent_err)?;
+    let train = TrainConfig {
+        epochs: o.steps / STEPS_PER_EPOCH,
+        steps_per_epoch: STEPS_PER_EPOCH,
+        eval_episodes: 10,
+        train_seed: o.seed,
+        eval_seed: 1_000_000_000 + o.seed,
+        max_eval_episode_steps: MAX_EPISODE_STEPS,
+        shaping: None,
+    };
+    let ckpt = CheckpointConfig {
+        dir: o.work.join("checkpoint"),
+        every_epochs: usize::MAX,
+        every_seconds: Some(o.checkpoint_every_s),
+    };
+    let done = checkpoint_epochs(&ckpt.dir).map_err(agent_err)?;
+    let mut sink = match done {
+        Some(d) => {
+            tracing::info!("resuming the {} expert after epoch {d}", env_name(o.env));
+            RecordFiles::resume(&o.work, d)
+        }
+        None => RecordFiles::create(&o.work),
+    }
+    .map_err(agent_err)?;
+    train_with_checkpoints(
+        &mut sac,
+        &mut env,
+        &mut test_env,
+        None,
+        &train,
+        &mut sink,
+        &ckpt,
+    )
+    .map_err(agent_err)?;
+    drop(sink);
+
+    // The run's records: the loop's own evaluations and wall times.
+    let jsonl_path = o.work.join(tag_agents::RECORDS_JSONL);
+    let jsonl = std::fs::read_to_string(&jsonl_path).map_err(io_err(&jsonl_path))?;
+    let records: Vec<tag_agents::EpochRecord> = jsonl
+        .lines()
+        .map(serde_json::from_str)
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|e| BenchError::Invalid {
+            file: jsonl_path.display().to_string(),
+            message: format!("not the training loop's records ({e})"),
+        })?;
+    let last = records.last().ok_or_else(|| BenchError::Invalid {
+        file: jsonl_path.display().to_string(),
+        message: "no epoch was recorded".into(),
+    })?;
+    let best = records
+        .iter()
+        .map(|r| (r.epoch, r.eval_mean))
+        .fold((0, f64::NEG_INFINITY), |b, r| if r.1 > b.1 { r } else { b });
+
+    // The final actor, and its evaluation on episodes the loop never tested.
+    let policy = sac.policy().map_err(agent_err)?;
+    let stem = format!("{}-v5", env_name(o.env));
+    let weights = o.out.join(format!("{stem}.safetensors"));
+    std::fs::create_dir_all(&o.out).map_err(io_err(&o.out))?;
+    policy.save(&weights).map_err(agent_err)?;
+    let evaluation_seed = 2_000_000_000 + o.seed;
+    let returns =
+        evaluate(&sac, &mut test_env, 10, evaluation_seed, MAX_EPISODE_STEPS).map_err(agent_err)?;
+    let (mean, std) = mean_std(&returns);
+    let records_csv = o.out.join(format!("{stem}.records.csv"));
+    let csv_src = o.work.join(tag_agents::RECORDS_CSV);
+    std::fs::copy(&csv_src, &records_csv).map_err(io_err(&csv_src))?;
+    let eval_path = o.out.join(format!("{stem}.eval.json"));
+    let rel = |p: &Path| {
+        p.file_name()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    };
+    let report = ExpertReport {
+        env: env.id().to_string(),
+        command: o.command.clone(),
+        git_commit: o.git_commit.clone(),
+        sac: sac_cfg,
+        train,
+        env_steps: last.env_steps,
+        training_wall_time_s: records.iter().map(|r| r.wall_time_s).sum(),
+        last_epoch_return: last.eval_mean,
+        best_epoch_return: best,
+        evaluation_seed,
+        evaluation_returns: returns,
+        evaluation_mean: mean,
+        evaluation_std: std,
+        target: target_return(o.env),
+        files: [
+            weights.clone(),
+            weights.with_extension("json"),
+            eval_path.clone(),
+            records_csv,
+        ]
+        .iter()
+        .map(|p| rel(p))
+        .collect(),
+    };
+    let text = serde_json::to_string_pretty(&report).map_err(|e| BenchError::Invalid {
+        file: eval_path.display().to_string(),
+        message: format!("could not serialise the report: {e}"),
+    })?;
+    write_atomic(&eval_path, (text + "\n").as_bytes())?;
+    Ok(report)
+}
