@@ -9,14 +9,19 @@ use tag_envs::{Demonstrations, SparseReachExpert, SparseReachFamily};
 /// that tests and evaluation use.
 pub const DEFAULT_SEED: u64 = 1_000_000;
 
-/// Records `pairs` pairs per size into `<out>/<family>-L<size>.jsonl` (`sparse-reach` or `sparse-reach-fixed`).
+/// Records `pairs` pairs per size into `<out>/<family>-L<size>.jsonl` (`sparse-reach` or `sparse-reach-fixed`),
+/// or a MuJoCo expert's `pairs` on its delayed env (`delayed-<robot>`).
 pub fn run(
     family: &str,
     sizes: &[u32],
-    pairs: usize,
+    pairs: Option<usize>,
     seed: u64,
     out: Option<PathBuf>,
 ) -> Result<()> {
+    if let Some(robot) = family.strip_prefix("delayed-") {
+        return mujoco(robot, pairs.unwrap_or(1000), seed, out);
+    }
+    let pairs = pairs.unwrap_or(50);
     let family = SparseReachFamily::parse(family)?;
     if sizes.is_empty() {
         bail!("no sizes given; pass e.g. --sizes 10,20,30,40,50");
@@ -53,6 +58,40 @@ pub fn run(
         );
     }
     Ok(())
+}
+
+/// `pairs` pairs of the committed expert of `robot` on its delayed env into `<out>/delayed-<robot>-v5.jsonl`.
+#[cfg(feature = "mujoco")]
+fn mujoco(robot: &str, pairs: usize, seed: u64, out: Option<PathBuf>) -> Result<()> {
+    use tag_bench::expert;
+    let kind = expert::parse_env(robot)?;
+    let root = crate::workspace_root();
+    let weights = expert::expert_path(&root, kind);
+    let name = expert::env_name(kind);
+    let command =
+        format!("cargo xtask-mujoco demos --env delayed-{name} --pairs {pairs} --seed {seed}");
+    let demos = expert::record_demos(kind, &weights, pairs, seed, &utc_date(), &command)?;
+    let path = match out {
+        Some(dir) => dir.join(format!("delayed-{name}-v5.jsonl")),
+        None => expert::demos_path(&root, kind),
+    };
+    demos.save(&path)?;
+    let r_max = demos.max_return().unwrap_or(f64::NAN);
+    println!(
+        "{}: {} pairs in {} episodes, r_max {r_max:.1} (T_r = 0.8 r_max = {:.1})",
+        path.display(),
+        demos.len(),
+        demos.episodes.len(),
+        0.8 * r_max
+    );
+    Ok(())
+}
+
+#[cfg(not(feature = "mujoco"))]
+fn mujoco(_robot: &str, _pairs: usize, _seed: u64, _out: Option<PathBuf>) -> Result<()> {
+    bail!(
+        "this xtask was built without MuJoCo: run `cargo xtask setup`, then `cargo xtask-mujoco demos --env delayed-...`"
+    )
 }
 
 /// Today's UTC date as `YYYY-MM-DD` (civil-from-days, proleptic Gregorian).

@@ -104,17 +104,19 @@ enum Cmd {
         #[arg(long)]
         work: Option<std::path::PathBuf>,
     },
-    /// Record the scripted sparse-reach expert's demonstrations into `data/demos/`.
+    /// Record demonstrations into `data/demos/`: the scripted sparse-reach expert's, or (with `cargo
+    /// xtask-mujoco`) a committed MuJoCo expert's on its delayed env.
     Demos {
-        /// `sparse-reach` (random target, the tables' default) or `sparse-reach-fixed` (target at the centre).
+        /// `sparse-reach` (random target, the tables' default), `sparse-reach-fixed` (target at the centre), or
+        /// `delayed-hopper`, `delayed-walker2d`, `delayed-halfcheetah` (the expert of `data/experts/`).
         #[arg(long, default_value = "sparse-reach")]
         env: String,
         /// Arena sizes L, comma-separated.
         #[arg(long, value_delimiter = ',', default_value = "10,20,30,40,50")]
         sizes: Vec<u32>,
-        /// State-action pairs per size (the paper uses 50).
-        #[arg(long, default_value_t = 50)]
-        pairs: usize,
+        /// State-action pairs per size (default: the paper's 50 on sparse-reach, 1000 on MuJoCo).
+        #[arg(long)]
+        pairs: Option<usize>,
         /// Base seed: episode i is reset with seed + i.
         #[arg(long, default_value_t = demos::DEFAULT_SEED)]
         seed: u64,

@@ -15,8 +15,8 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 use tag_agents::{
-    CheckpointConfig, RecordFiles, Sac, SacConfig, TrainConfig, checkpoint_epochs, evaluate,
-    mean_std, train_with_checkpoints,
+    CheckpointConfig, RecordFiles, Sac, SacConfig, SacPolicy, TrainConfig, checkpoint_epochs,
+    evaluate, mean_std, train_with_checkpoints,
 };
 use tag_envs::Env;
 use tag_envs::mujoco::{Locomotion, MAX_EPISODE_STEPS, locomotion};
@@ -269,4 +269,74 @@ pub fn train_expert(o: &ExpertOptions) -> Result<ExpertReport> {
     })?;
     write_atomic(&eval_path, (text + "\n").as_bytes())?;
     Ok(report)
+}
+
+/// A saved expert actor as a demonstrator ([`tag_envs::Expert`]).
+pub struct PolicyExpert {
+    name: String,
+    policy: SacPolicy,
+}
+
+impl PolicyExpert {
+    /// The expert saved at `weights` (with its `.json`), named after the file in the demonstrations'
+    /// provenance.
+    pub fn load(weights: &Path) -> Result<Self> {
+        let policy = SacPolicy::load(weights).map_err(|source| BenchError::Agent {
+            cell: weights.display().to_string(),
+            source,
+        })?;
+        let file = weights
+            .file_name()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        Ok(Self {
+            name: format!("SAC expert {file} (deterministic tanh(mu))"),
+            policy,
+        })
+    }
+}
+
+impl tag_envs::Expert for PolicyExpert {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn act(&mut self, obs: &[f64]) -> tag_envs::Result<Vec<f64>> {
+        self.policy
+            .act(obs)
+            .map_err(|e| tag_envs::EnvError::Config(format!("{}: {e}", self.name)))
+    }
+}
+
+/// The committed expert of a robot: `<root>/data/experts/<env>-v5.safetensors`.
+pub fn expert_path(root: &Path, kind: Locomotion) -> PathBuf {
+    root.join("data/experts")
+        .join(format!("{}-v5.safetensors", env_name(kind)))
+}
+
+/// The committed demonstrations of a delayed robot: `<root>/data/demos/delayed-<env>-v5.jsonl`.
+pub fn demos_path(root: &Path, kind: Locomotion) -> PathBuf {
+    root.join("data/demos")
+        .join(format!("delayed-{}-v5.jsonl", env_name(kind)))
+}
+
+/// Records `pairs` state–action pairs of the expert at `weights` on the delayed robot (the paper's h), episode
+/// i reset with `seed + i`; rewards are the undelayed ones, so r_max (the best episode's dense return, for
+/// T_r = 0.8 r_max) is the expert's.
+pub fn record_demos(
+    kind: Locomotion,
+    weights: &Path,
+    pairs: usize,
+    seed: u64,
+    date: &str,
+    command: &str,
+) -> Result<tag_envs::Demonstrations> {
+    let mut expert = PolicyExpert::load(weights)?;
+    let env_err = |e| BenchError::Env {
+        cell: format!("demonstrations of delayed {}", env_name(kind)),
+        source: e,
+    };
+    let mut env = tag_envs::mujoco::delayed(kind).map_err(env_err)?;
+    tag_envs::Demonstrations::record(&mut env, &mut expert, pairs, seed, date, command)
+        .map_err(env_err)
 }
