@@ -300,15 +300,7 @@ fn train_expert(
     // One run per work directory (its checkpoint and records).
     let _lock = tag_bench::ResultsLock::acquire(&work)?;
     let log_path = work.join("train.log");
-    let log = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&log_path)
-        .with_context(|| format!("opening {}", log_path.display()))?;
-    let _ = tracing_subscriber::fmt()
-        .with_writer(std::sync::Mutex::new(log))
-        .with_ansi(false)
-        .try_init();
+    log_to(&log_path)?;
     eprintln!(
         "training the {name} expert; progress in {}",
         log_path.display()
@@ -352,6 +344,20 @@ fn train_expert(
     bail!(
         "this xtask was built without MuJoCo: run `cargo xtask setup`, then `cargo xtask-mujoco train-expert ...`"
     )
+}
+
+/// Sends the `tracing` events (ours and the libraries') to `path`, appended, without colour codes.
+fn log_to(path: &std::path::Path) -> Result<()> {
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    let _ = tracing_subscriber::fmt()
+        .with_writer(std::sync::Mutex::new(log))
+        .with_ansi(false)
+        .try_init();
+    Ok(())
 }
 
 /// The workspace root: the parent of this crate's manifest directory.

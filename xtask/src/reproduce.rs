@@ -131,15 +131,7 @@ pub fn run(a: Args) -> Result<()> {
     // One writer per results directory: taken before anything is written there, the log included.
     let lock = ResultsLock::acquire(&out)?;
     let log_path = out.join("run.log");
-    let log = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&log_path)
-        .with_context(|| format!("opening {}", log_path.display()))?;
-    let _ = tracing_subscriber::fmt()
-        .with_writer(std::sync::Mutex::new(log))
-        .with_ansi(false)
-        .try_init();
+    crate::log_to(&log_path)?;
     let jobs = a.jobs.unwrap_or_else(|| {
         std::thread::available_parallelism()
             .map(|n| n.get())

@@ -31,15 +31,24 @@ pub(crate) struct Scratch {
 }
 
 impl GaussianActorCritic {
-    /// V(s) of `n` observations (`n × obs_dim`, row-major).
-    pub(crate) fn values_host(&mut self, obs: &[f32], n: usize) -> Result<Vec<f64>> {
+    /// V's forward on `n` observations (`n × obs_dim`, row-major) into `scratch.value_acts`, V's parameters
+    /// copied in first.
+    fn value_forward(&mut self, obs: &[f32], n: usize) -> Result<()> {
         let s = &mut self.scratch;
         self.value.copy_to_host(&mut s.value)?;
         s.value_acts
             .input_mut(n, obs.len() / n.max(1))
             .copy_from_slice(obs);
         s.value.forward(&mut s.value_acts);
-        Ok(s.value_acts
+        Ok(())
+    }
+
+    /// V(s) of `n` observations (`n × obs_dim`, row-major).
+    pub(crate) fn values_host(&mut self, obs: &[f32], n: usize) -> Result<Vec<f64>> {
+        self.value_forward(obs, n)?;
+        Ok(self
+            .scratch
+            .value_acts
             .output()
             .iter()
             .map(|&v| f64::from(v))
@@ -129,12 +138,8 @@ impl GaussianActorCritic {
         max_grad_norm: Option<f64>,
     ) -> Result<f64> {
         let n = ret.len();
+        self.value_forward(obs, n)?;
         let s = &mut self.scratch;
-        self.value.copy_to_host(&mut s.value)?;
-        s.value_acts
-            .input_mut(n, obs.len() / n.max(1))
-            .copy_from_slice(obs);
-        s.value.forward(&mut s.value_acts);
         // ∂L/∂V_i = 2 (V_i − R_i) / n.
         let inv_n = 1.0 / n as f32;
         let mut sq = 0.0f32;
