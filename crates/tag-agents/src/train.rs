@@ -210,7 +210,7 @@ where
     E: Env + ?Sized,
     F: Env + ?Sized,
 {
-    run(agent, env, test_env, guide, cfg, sink, None).map(|_| ())
+    run(agent, env, test_env, guide, cfg, sink, None, None).map(|_| ())
 }
 
 /// [`train`] with checkpoints in `ckpt.dir`: when the directory holds a checkpoint, the learner, the training
@@ -238,6 +238,32 @@ where
     E: Env + ?Sized,
     F: Env + ?Sized,
 {
+    train_with_checkpoints_and_hook(agent, env, test_env, guide, cfg, sink, ckpt, &mut |_, _| {
+        Ok(())
+    })
+}
+
+/// [`train_with_checkpoints`], calling `on_epoch(agent, record)` at the end of every epoch, after the record
+/// is written and before that epoch's checkpoint, if any (so an epoch redone after a resume calls it again
+/// with the same agent and record). What it does cannot change the run: it sees the agent read-only. An error
+/// it returns stops the run, naming the epoch. Keeping the best policy so far is its use
+/// (`tag_bench::expert`).
+#[allow(clippy::too_many_arguments)]
+pub fn train_with_checkpoints_and_hook<A, E, F>(
+    agent: &mut A,
+    env: &mut E,
+    test_env: &mut F,
+    guide: Option<&mut dyn Guide>,
+    cfg: &TrainConfig,
+    sink: &mut dyn RecordSink,
+    ckpt: &CheckpointConfig,
+    on_epoch: &mut dyn FnMut(&A, &EpochRecord) -> Result<()>,
+) -> Result<usize>
+where
+    A: Agent + ?Sized,
+    E: Env + ?Sized,
+    F: Env + ?Sized,
+{
     if ckpt.every_epochs == 0 {
         return Err(AgentError::InvalidConfig {
             name: "checkpoint every_epochs",
@@ -254,9 +280,19 @@ where
             hint: "a finite number of seconds >= 0, or none",
         });
     }
-    run(agent, env, test_env, guide, cfg, sink, Some(ckpt))
+    run(
+        agent,
+        env,
+        test_env,
+        guide,
+        cfg,
+        sink,
+        Some(ckpt),
+        Some(on_epoch),
+    )
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run<A, E, F>(
     agent: &mut A,
     env: &mut E,
@@ -265,6 +301,7 @@ fn run<A, E, F>(
     cfg: &TrainConfig,
     sink: &mut dyn RecordSink,
     ckpt: Option<&CheckpointConfig>,
+    mut on_epoch: Option<&mut dyn FnMut(&A, &EpochRecord) -> Result<()>>,
 ) -> Result<usize>
 where
     A: Agent + ?Sized,
@@ -381,6 +418,9 @@ where
             "epoch done"
         );
         sink.record(&record).map_err(in_epoch)?;
+        if let Some(hook) = on_epoch.as_deref_mut() {
+            hook(agent, &record).map_err(in_epoch)?;
+        }
         if let Some(c) = ckpt
             && ((epoch + 1) % c.every_epochs == 0
                 || epoch + 1 == cfg.epochs

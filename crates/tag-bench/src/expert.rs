@@ -8,15 +8,18 @@
 //! −dim(A)), with the 10 000 uniformly random steps before learning that rl-baselines3-zoo's SAC configs for
 //! Hopper, Walker2d and HalfCheetah use (`learning_starts: 10000`). α starts at 1 (the SB3 default).
 //!
-//! Which actor: the one at the end of training. The paper does not say how "best-trained" was chosen; the
-//! per-epoch test returns of the run are kept beside it (`<env>.records.csv`), so a late collapse shows.
+//! Which actor: the one of the epoch with the best test return of the loop's own evaluation (10 deterministic
+//! episodes per epoch), the reading of the paper's "best-trained agent" that SAC's oscillating returns call for
+//! (measured on Hopper: 3300 at one epoch, 1300 five epochs later). Because that choice is made on the loop's
+//! test episodes, the committed evaluation uses 10 other episodes; the final actor's evaluation is reported
+//! beside it, and the run's per-epoch test returns are kept (`<env>.records.csv`).
 
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 use tag_agents::{
-    CheckpointConfig, RecordFiles, Sac, SacConfig, SacPolicy, TrainConfig, checkpoint_epochs,
-    evaluate, mean_std, train_with_checkpoints,
+    CheckpointConfig, EpochRecord, RecordFiles, Sac, SacConfig, SacPolicy, TrainConfig,
+    checkpoint_epochs, evaluate, mean_std, train_with_checkpoints_and_hook,
 };
 use tag_envs::Env;
 use tag_envs::mujoco::{Locomotion, MAX_EPISODE_STEPS, locomotion};
@@ -66,16 +69,20 @@ pub struct ExpertReport {
     pub training_wall_time_s: f64,
     /// The last epoch's test return (10 deterministic episodes, the loop's own evaluation).
     pub last_epoch_return: f64,
-    /// The best epoch's test return, and which epoch.
-    pub best_epoch_return: (usize, f64),
+    /// The epoch whose actor is the expert, and its test return in the loop's evaluation.
+    pub selected_epoch: (usize, f64),
+    /// The first epoch whose actor could be kept: 0, or the epoch a run of a build that kept none resumed at.
+    pub selection_from_epoch: usize,
     /// Seed of the final evaluation's first episode (episode i: seed + i), apart from the loop's.
     pub evaluation_seed: u64,
-    /// The final actor's returns on 10 deterministic episodes of the dense env.
+    /// The expert's returns on 10 deterministic episodes of the dense env.
     pub evaluation_returns: Vec<f64>,
     /// Their mean.
     pub evaluation_mean: f64,
     /// Their population std.
     pub evaluation_std: f64,
+    /// The final actor's mean return on the same 10 episodes.
+    pub final_actor_evaluation_mean: f64,
     /// The target for the mean.
     pub target: f64,
     /// The files written.
@@ -187,7 +194,42 @@ pub fn train_expert(o: &ExpertOptions) -> Result<ExpertReport> {
         None => RecordFiles::create(&o.work),
     }
     .map_err(agent_err)?;
-    train_with_checkpoints(
+    // The best actor so far, kept in the work directory with its epoch; one of an epoch the resume will redo
+    // (or of another run) does not count.
+    let best_actor = o.work.join("best-actor.safetensors");
+    let best_note = o.work.join("best-actor.epoch.json");
+    let resumed_at = done.unwrap_or(0);
+    let mut best: Option<(usize, f64)> = std::fs::read_to_string(&best_note)
+        .ok()
+        .and_then(|t| serde_json::from_str::<(usize, f64)>(&t).ok())
+        .filter(|&(epoch, _)| epoch < resumed_at && best_actor.is_file());
+    let selection_from_epoch = match &best {
+        Some(_) => std::fs::read_to_string(o.work.join("best-actor.from.json"))
+            .ok()
+            .and_then(|t| t.trim().parse().ok())
+            .unwrap_or(0),
+        None => {
+            write_atomic(
+                &o.work.join("best-actor.from.json"),
+                resumed_at.to_string().as_bytes(),
+            )?;
+            resumed_at
+        }
+    };
+    let mut keep_best = |sac: &Sac, r: &EpochRecord| -> tag_agents::Result<()> {
+        if best.is_none_or(|(_, m)| r.eval_mean > m) {
+            sac.policy()?.save(&best_actor)?;
+            let note = serde_json::to_string(&(r.epoch, r.eval_mean))
+                .map_err(|e| tag_agents::AgentError::Checkpoint(e.to_string()))?;
+            std::fs::write(&best_note, note).map_err(|source| tag_agents::AgentError::Io {
+                path: best_note.clone(),
+                source,
+            })?;
+            best = Some((r.epoch, r.eval_mean));
+        }
+        Ok(())
+    };
+    train_with_checkpoints_and_hook(
         &mut sac,
         &mut env,
         &mut test_env,
@@ -195,6 +237,7 @@ pub fn train_expert(o: &ExpertOptions) -> Result<ExpertReport> {
         &train,
         &mut sink,
         &ckpt,
+        &mut keep_best,
     )
     .map_err(agent_err)?;
     drop(sink);
@@ -214,19 +257,20 @@ pub fn train_expert(o: &ExpertOptions) -> Result<ExpertReport> {
         file: jsonl_path.display().to_string(),
         message: "no epoch was recorded".into(),
     })?;
-    let best = records
-        .iter()
-        .map(|r| (r.epoch, r.eval_mean))
-        .fold((0, f64::NEG_INFINITY), |b, r| if r.1 > b.1 { r } else { b });
+    let selected = best.ok_or_else(|| BenchError::Invalid {
+        file: best_note.display().to_string(),
+        message: "no epoch's actor was kept; rerun train-expert".into(),
+    })?;
 
-    // The final actor, and its evaluation on episodes the loop never tested.
-    let policy = sac.policy().map_err(agent_err)?;
+    // The selected actor, and its evaluation (and the final actor's) on episodes the loop never tested.
+    let policy = SacPolicy::load(&best_actor).map_err(agent_err)?;
     let stem = format!("{}-v5", env_name(o.env));
     let weights = o.out.join(format!("{stem}.safetensors"));
     std::fs::create_dir_all(&o.out).map_err(io_err(&o.out))?;
     policy.save(&weights).map_err(agent_err)?;
     let evaluation_seed = 2_000_000_000 + o.seed;
-    let returns =
+    let returns = evaluate_policy(&policy, &mut test_env, evaluation_seed).map_err(env_err)?;
+    let final_returns =
         evaluate(&sac, &mut test_env, 10, evaluation_seed, MAX_EPISODE_STEPS).map_err(agent_err)?;
     let (mean, std) = mean_std(&returns);
     let records_csv = o.out.join(format!("{stem}.records.csv"));
@@ -247,11 +291,13 @@ pub fn train_expert(o: &ExpertOptions) -> Result<ExpertReport> {
         env_steps: last.env_steps,
         training_wall_time_s: records.iter().map(|r| r.wall_time_s).sum(),
         last_epoch_return: last.eval_mean,
-        best_epoch_return: best,
+        selected_epoch: selected,
+        selection_from_epoch,
         evaluation_seed,
         evaluation_returns: returns,
         evaluation_mean: mean,
         evaluation_std: std,
+        final_actor_evaluation_mean: mean_std(&final_returns).0,
         target: target_return(o.env),
         files: [
             weights.clone(),
@@ -269,6 +315,28 @@ pub fn train_expert(o: &ExpertOptions) -> Result<ExpertReport> {
     })?;
     write_atomic(&eval_path, (text + "\n").as_bytes())?;
     Ok(report)
+}
+
+/// 10 deterministic episodes of `policy` on `env`, episode i reset with `seed + i`: their returns.
+fn evaluate_policy(policy: &SacPolicy, env: &mut dyn Env, seed: u64) -> tag_envs::Result<Vec<f64>> {
+    let mut returns = Vec::with_capacity(10);
+    for i in 0..10 {
+        let mut obs = env.reset(Some(seed + i))?;
+        let mut ret = 0.0;
+        for _ in 0..MAX_EPISODE_STEPS {
+            let a = policy
+                .act(&obs)
+                .map_err(|e| tag_envs::EnvError::Config(e.to_string()))?;
+            let s = env.step(&a)?;
+            ret += s.reward;
+            if s.done() {
+                break;
+            }
+            obs = s.obs;
+        }
+        returns.push(ret);
+    }
+    Ok(returns)
 }
 
 /// A saved expert actor as a demonstrator ([`tag_envs::Expert`]).

@@ -35,6 +35,13 @@ fn a_saved_expert_replays_its_evaluation_and_records_demonstrations() {
     assert_eq!(report.env, "Hopper-v5");
     assert_eq!(report.env_steps, STEPS_PER_EPOCH);
     assert_eq!(report.evaluation_returns.len(), 10);
+    // One epoch: its actor is the one kept, and (no learning in the warm-up) the final one too.
+    assert_eq!(report.selected_epoch, (0, report.last_epoch_return));
+    assert_eq!(report.selection_from_epoch, 0);
+    assert_eq!(
+        report.final_actor_evaluation_mean,
+        tag_agents::mean_std(&report.evaluation_returns).0
+    );
     let weights = dir.join("out/hopper-v5.safetensors");
     for f in &report.files {
         assert!(dir.join("out").join(f).is_file(), "{f} missing");
