@@ -60,7 +60,7 @@ pub use ppo::{Ppo, PpoConfig, PpoCore};
 pub use sac::{Sac, SacConfig, SacCore};
 pub use sink::{CSV_HEADER, RECORDS_CSV, RECORDS_JSONL, RecordFiles};
 pub use train::{
-    EpochRecord, Guide, RecordSink, TrainConfig, evaluate, mean_std, train, train_with_checkpoints,
-    train_with_checkpoints_and_hook,
+    EpochHook, EpochRecord, Guide, RecordSink, TrainConfig, evaluate, mean_std, train,
+    train_with_checkpoints, train_with_checkpoints_and_hook,
 };
 pub use vpg::{Vpg, VpgConfig, VpgCore};

@@ -243,6 +243,9 @@ where
     })
 }
 
+/// What [`train_with_checkpoints_and_hook`] calls at the end of every epoch.
+pub type EpochHook<'a, A> = dyn FnMut(&A, &EpochRecord) -> Result<()> + 'a;
+
 /// [`train_with_checkpoints`], calling `on_epoch(agent, record)` at the end of every epoch, after the record
 /// is written and before that epoch's checkpoint, if any (so an epoch redone after a resume calls it again
 /// with the same agent and record). What it does cannot change the run: it sees the agent read-only. An error
@@ -257,7 +260,7 @@ pub fn train_with_checkpoints_and_hook<A, E, F>(
     cfg: &TrainConfig,
     sink: &mut dyn RecordSink,
     ckpt: &CheckpointConfig,
-    on_epoch: &mut dyn FnMut(&A, &EpochRecord) -> Result<()>,
+    on_epoch: &mut EpochHook<'_, A>,
 ) -> Result<usize>
 where
     A: Agent + ?Sized,
@@ -301,7 +304,7 @@ fn run<A, E, F>(
     cfg: &TrainConfig,
     sink: &mut dyn RecordSink,
     ckpt: Option<&CheckpointConfig>,
-    mut on_epoch: Option<&mut dyn FnMut(&A, &EpochRecord) -> Result<()>>,
+    mut on_epoch: Option<&mut EpochHook<'_, A>>,
 ) -> Result<usize>
 where
     A: Agent + ?Sized,
