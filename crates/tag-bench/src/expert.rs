@@ -1,6 +1,6 @@
 //! The MuJoCo experts the demonstrations are recorded with (Section V-A-3: "collected by the best-trained agent
-//! in the dense reward setting"): SAC trained on the dense v5 env, resumable across kills, its final actor
-//! written under `data/experts/` with an evaluation of 10 deterministic episodes and provenance.
+//! in the dense reward setting"): SAC trained on the dense v5 env, resumable across kills, its best epoch's
+//! actor written under `data/experts/` with an evaluation of 10 deterministic episodes and provenance.
 //!
 //! Hyperparameters: those of the SAC authors' benchmark (Haarnoja et al., "Soft Actor-Critic Algorithms and
 //! Applications", 2018, Table 1: Adam at 3·10⁻⁴ for every network, batch 256, replay 10⁶, 2 × 256 hidden ReLU
