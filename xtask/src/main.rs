@@ -319,11 +319,12 @@ fn train_expert(
         ),
     })?;
     println!(
-        "{}: {} env steps in {:.0} s of training; final actor over 10 deterministic episodes {:.1} ± {:.1} \
-         (target {}); written to {}",
+        "{}: {} env steps in {:.0} s of training; the expert (epoch {}'s actor) over 10 deterministic \
+         episodes {:.1} ± {:.1} (target {}); written to {}",
         report.env,
         report.env_steps,
         report.training_wall_time_s,
+        report.selected_epoch.0,
         report.evaluation_mean,
         report.evaluation_std,
         report.target,
