@@ -83,7 +83,7 @@ pub struct ExpertReport {
     pub evaluation_std: f64,
     /// The final actor's mean return on the same 10 episodes.
     pub final_actor_evaluation_mean: f64,
-    /// The target for the mean.
+    /// The mean dense return this robot's expert should reach ([`target_return`]).
     pub target: f64,
     /// The files written.
     pub files: Vec<String>,
