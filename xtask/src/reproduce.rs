@@ -185,12 +185,7 @@ pub fn run(a: Args) -> Result<()> {
         t0.elapsed().as_secs_f64()
     );
     for u in unavailable_summary(&rep.outcomes) {
-        println!("not available yet: {u}");
-    }
-    if rep.tables.iter().any(|t| t.table == 4) {
-        println!(
-            "not available yet: Table IV (delayed MuJoCo): no experiment spec yet; the paper's numbers are in table-4.md"
-        );
+        println!("not run: {u}");
     }
     for t in &rep.tables {
         let held = t.claims.iter().filter(|c| c.ours.held()).count();

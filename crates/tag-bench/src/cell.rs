@@ -66,7 +66,12 @@ impl RecordsSummary {
     /// The summary of `records` (the cell's records, in order) and its two records files' bytes.
     pub fn of(cfg: &CellConfig, records: &[EpochRecord], csv: &[u8], jsonl: &[u8]) -> Result<Self> {
         let last = records.last().ok_or_else(|| BenchError::Invalid {
-            file: format!("cell {} L={} seed {}", cfg.algorithm, cfg.size, cfg.seed),
+            file: format!(
+                "cell {} {} seed {}",
+                cfg.algorithm,
+                cfg.row_label(),
+                cfg.seed
+            ),
             message: "the run produced no epoch record".into(),
         })?;
         let steps = records.len() * cfg.train.steps_per_epoch;

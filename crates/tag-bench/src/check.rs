@@ -7,14 +7,14 @@ use serde::{Deserialize, Serialize};
 use crate::error::{BenchError, Result, read_toml};
 use crate::report::RunResults;
 
-/// The band of one (algorithm, size) of a committed run.
+/// The band of one (algorithm, row) of a committed run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ExpectedCell {
     /// Algorithm id.
     pub algorithm: String,
-    /// Sparse-reach size L.
-    pub size: u32,
+    /// The row ([`crate::grid::CellConfig::row`]: `sparse-reach-10`, `delayed-hopper`).
+    pub row: String,
     /// Seeds of the committed run.
     pub seeds: usize,
     /// Mean over seeds of the final return in the committed run.
@@ -55,7 +55,7 @@ pub struct Expected {
     pub git_commit: String,
     /// How the bands were set.
     pub rule: String,
-    /// One per (algorithm, size).
+    /// One per (algorithm, row).
     pub cells: Vec<ExpectedCell>,
     /// Every claim with a value in the committed run.
     pub claims: Vec<ExpectedClaim>,
@@ -77,14 +77,14 @@ impl Expected {
         let mut cells: Vec<ExpectedCell> = Vec::new();
         let mut claims = Vec::new();
         for t in &r.tables {
-            for ((alg, size), a) in &t.values {
-                if cells.iter().any(|c| &c.algorithm == alg && c.size == *size) {
+            for ((alg, row), a) in &t.values {
+                if cells.iter().any(|c| &c.algorithm == alg && &c.row == row) {
                     continue;
                 }
                 let h = (SEED_STDS * a.seed_std).max(MIN_HALF_WIDTH);
                 cells.push(ExpectedCell {
                     algorithm: alg.clone(),
-                    size: *size,
+                    row: row.clone(),
                     seeds: a.seeds,
                     mean: a.mean,
                     seed_std: a.seed_std,
@@ -101,7 +101,7 @@ impl Expected {
                     table: t.table,
                     text: c.claim.text.clone(),
                     held,
-                    enforced: held && holds_beyond_bands(&c.claim, &t.values),
+                    enforced: held && holds_beyond_bands(&c.claim, &t.values, &t.rows),
                 });
             }
         }
@@ -126,45 +126,44 @@ impl Expected {
 }
 
 /// Whether `claim` holds with `a` at the lower edge of its band and every other algorithm at the upper edge
-/// of its band (bands as in [`Expected::from_run`]). Rows are sparse-reach labels `SR-S<L>`.
+/// of its band (bands as in [`Expected::from_run`]). `rows` maps the claim's row labels (`SR-S10`) to the rows
+/// of `values` (`sparse-reach-10`).
 fn holds_beyond_bands(
     claim: &crate::paper::Claim,
-    values: &[((String, u32), crate::report::Aggregate)],
+    values: &[((String, String), crate::report::Aggregate)],
+    rows: &std::collections::BTreeMap<String, String>,
 ) -> bool {
     use crate::paper::ClaimKind;
-    let band = |alg: &str, size: u32| {
+    let band = |alg: &str, row: &str| {
         values
             .iter()
-            .find(|((a, s), _)| a == alg && *s == size)
+            .find(|((a, r), _)| a == alg && r == row)
             .map(|(_, v)| {
                 let h = (SEED_STDS * v.seed_std).max(MIN_HALF_WIDTH);
                 (v.mean - h, v.mean + h)
             })
     };
-    let rows = claim.row_labels();
-    if rows.is_empty() {
+    let labels = claim.row_labels();
+    if labels.is_empty() {
         return false;
     }
-    rows.iter().all(|label| {
-        let Some(size) = label
-            .strip_prefix("SR-S")
-            .and_then(|s| s.parse::<u32>().ok())
-        else {
+    labels.iter().all(|label| {
+        let Some(row) = rows.get(label).map(String::as_str) else {
             return false;
         };
-        let Some((a_lo, _)) = band(&claim.a, size) else {
+        let Some((a_lo, _)) = band(&claim.a, row) else {
             return false;
         };
         match claim.kind {
             ClaimKind::Greater => claim
                 .b
                 .as_deref()
-                .and_then(|b| band(b, size))
+                .and_then(|b| band(b, row))
                 .is_some_and(|(_, b_hi)| a_lo > b_hi),
             ClaimKind::Best => values
                 .iter()
-                .filter(|((alg, s), _)| *s == size && alg != &claim.a)
-                .all(|((alg, _), _)| band(alg, size).is_some_and(|(_, hi)| a_lo > hi)),
+                .filter(|((alg, r), _)| r == row && alg != &claim.a)
+                .all(|((alg, _), _)| band(alg, row).is_some_and(|(_, hi)| a_lo > hi)),
             ClaimKind::Decreasing => false,
         }
     })
@@ -185,17 +184,17 @@ pub fn check(expected: &Expected, run: &RunResults) -> Vec<String> {
         let ours = run.tables.iter().find_map(|t| {
             t.values
                 .iter()
-                .find(|((a, s), _)| a == &e.algorithm && *s == e.size)
+                .find(|((a, r), _)| a == &e.algorithm && r == &e.row)
                 .map(|(_, v)| v)
         });
         match ours {
             None => failures.push(format!(
-                "{} L={}: no result in this run (expected {:.2} in [{:.2}, {:.2}])",
-                e.algorithm, e.size, e.mean, e.lo, e.hi
+                "{} {}: no result in this run (expected {:.2} in [{:.2}, {:.2}])",
+                e.algorithm, e.row, e.mean, e.lo, e.hi
             )),
             Some(v) if v.mean < e.lo || v.mean > e.hi => failures.push(format!(
-                "{} L={}: final return {:.2} left its band [{:.2}, {:.2}] (committed run {:.2}, seed std {:.2})",
-                e.algorithm, e.size, v.mean, e.lo, e.hi, e.mean, e.seed_std
+                "{} {}: final return {:.2} left its band [{:.2}, {:.2}] (committed run {:.2}, seed std {:.2})",
+                e.algorithm, e.row, v.mean, e.lo, e.hi, e.mean, e.seed_std
             )),
             Some(_) => {}
         }
@@ -252,28 +251,42 @@ mod tests {
 
     #[test]
     fn a_claim_is_enforced_only_when_it_holds_beyond_the_bands() {
+        let row = || "sparse-reach-10".to_string();
+        let rows = [("SR-S10".to_string(), row())].into_iter().collect();
         let values = vec![
-            (("tag-sac".to_string(), 10), agg(90.0, 3.0)), // band [84, 96]
-            (("sac".to_string(), 10), agg(70.0, 5.0)),     // band [60, 80]
-            (("ddpg".to_string(), 10), agg(85.0, 1.0)),    // band [83, 87]
+            (("tag-sac".to_string(), row()), agg(90.0, 3.0)), // band [84, 96]
+            (("sac".to_string(), row()), agg(70.0, 5.0)),     // band [60, 80]
+            (("ddpg".to_string(), row()), agg(85.0, 1.0)),    // band [83, 87]
         ];
-        assert!(holds_beyond_bands(&greater("tag-sac", "sac"), &values));
+        assert!(holds_beyond_bands(
+            &greater("tag-sac", "sac"),
+            &values,
+            &rows
+        ));
         // 90 > 85 holds, but inside the noise: 84 < 87.
-        assert!(!holds_beyond_bands(&greater("tag-sac", "ddpg"), &values));
+        assert!(!holds_beyond_bands(
+            &greater("tag-sac", "ddpg"),
+            &values,
+            &rows
+        ));
         let best = Claim {
             kind: ClaimKind::Best,
             b: None,
             ..greater("tag-sac", "")
         };
-        assert!(!holds_beyond_bands(&best, &values));
+        assert!(!holds_beyond_bands(&best, &values, &rows));
         let values = &values[..2];
-        assert!(holds_beyond_bands(&best, values));
-        // A missing algorithm or a row that is not sparse-reach is never enforced.
-        assert!(!holds_beyond_bands(&greater("tag-sac", "vpg"), values));
+        assert!(holds_beyond_bands(&best, values, &rows));
+        // A missing algorithm, or a row the table does not have, is never enforced.
+        assert!(!holds_beyond_bands(
+            &greater("tag-sac", "vpg"),
+            values,
+            &rows
+        ));
         let other_row = Claim {
             row: Some("Hopper".into()),
             ..greater("tag-sac", "sac")
         };
-        assert!(!holds_beyond_bands(&other_row, values));
+        assert!(!holds_beyond_bands(&other_row, values, &rows));
     }
 }

@@ -59,11 +59,11 @@ pub enum BenchError {
         /// The registry's learner ids, comma-separated.
         learners: String,
     },
-    /// An algorithm that this build cannot run yet.
-    #[error("{algorithm} is not available yet: {reason}")]
+    /// Something a cell needs that this build cannot run (a MuJoCo env without the `mujoco` feature).
+    #[error("{what} is not available in this build: {reason}")]
     NotAvailable {
-        /// The algorithm's display name.
-        algorithm: String,
+        /// What: a method's display name, or an env (`delayed-hopper`).
+        what: String,
         /// Why.
         reason: String,
     },

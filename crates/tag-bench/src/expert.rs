@@ -91,24 +91,15 @@ pub struct ExpertReport {
 
 /// The lowercase name used in file names and on the command line: `hopper`, `walker2d`, `halfcheetah`.
 pub fn env_name(kind: Locomotion) -> &'static str {
-    match kind {
-        Locomotion::Hopper => "hopper",
-        Locomotion::Walker2d => "walker2d",
-        Locomotion::HalfCheetah => "halfcheetah",
-    }
+    kind.name()
 }
 
 /// The robot a command-line name means.
 pub fn parse_env(name: &str) -> Result<Locomotion> {
-    match name {
-        "hopper" => Ok(Locomotion::Hopper),
-        "walker2d" => Ok(Locomotion::Walker2d),
-        "halfcheetah" | "half-cheetah" => Ok(Locomotion::HalfCheetah),
-        other => Err(BenchError::Invalid {
-            file: "--env".into(),
-            message: format!("{other:?} is not an expert env; use hopper, walker2d or halfcheetah"),
-        }),
-    }
+    Locomotion::parse(name).ok_or_else(|| BenchError::Invalid {
+        file: "--env".into(),
+        message: format!("{name:?} is not an expert env; use hopper, walker2d or halfcheetah"),
+    })
 }
 
 /// The mean dense return an expert should reach (published SAC runs reach these around 10⁶ steps).

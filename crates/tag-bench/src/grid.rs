@@ -7,6 +7,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use tag_agents::TrainConfig;
+use tag_envs::locomotion::Locomotion;
 use tag_envs::{Demonstrations, Env};
 use tag_policy::{GpTeacherConfig, RewardShaping};
 
@@ -45,9 +46,11 @@ pub struct TeacherConfig {
 pub struct CellConfig {
     /// Algorithm id, e.g. `tag-sac`.
     pub algorithm: String,
-    /// Env family, `sparse-reach` or `sparse-reach-fixed`.
+    /// Env: a sparse-reach family (`sparse-reach`, `sparse-reach-fixed`) at `size`, or a named env
+    /// (`delayed-hopper`, …).
     pub env: String,
-    /// Arena size L.
+    /// Arena size L of a sparse-reach cell; 0, and then outside the hash, for a named env.
+    #[serde(default, skip_serializing_if = "is_zero")]
     pub size: u32,
     /// Seed of the learner, the guided policy and the training env (`train.train_seed`).
     pub seed: u64,
@@ -110,10 +113,26 @@ impl CellConfig {
         self.train.epochs.max(1)
     }
 
+    /// The table row the cell belongs to, as the paper's table files name it (`data/paper/table-N.toml`):
+    /// `sparse-reach-L` for a sparse-reach cell of either family, the env id for a named env.
+    pub fn row(&self) -> String {
+        row_of(&self.env, self.size)
+    }
+
+    /// The row in a label: `L=10`, or the named env.
+    pub fn row_label(&self) -> String {
+        row_label(&self.env, self.size)
+    }
+
     /// Checks what the id cannot see: non-finite floats in the typed parts, a learner config that is not a JSON
     /// object of finite numbers, and `seed` equal to the loop's `train_seed`.
     fn check(&self) -> Result<()> {
-        let what = format!("cell {} L={} seed {}", self.algorithm, self.size, self.seed);
+        let what = format!(
+            "cell {} {} seed {}",
+            self.algorithm,
+            self.row_label(),
+            self.seed
+        );
         check_finite(&format!("{what}: train"), &self.train)?;
         if let Some(t) = &self.teacher {
             check_finite(&format!("{what}: teacher"), t)?;
@@ -129,6 +148,10 @@ impl CellConfig {
         }
         Ok(())
     }
+}
+
+fn is_zero(n: &u32) -> bool {
+    *n == 0
 }
 
 fn write_canonical(v: &serde_json::Value, out: &mut String) {
@@ -179,12 +202,16 @@ impl Cell {
         })
     }
 
-    /// A short label, e.g. `TAG-SAC L=10 seed 0`.
+    /// A short label, e.g. `TAG-SAC L=10 seed 0` or `SAC delayed-hopper seed 1`.
     pub fn label(&self) -> String {
         let name = Method::parse(&self.config.algorithm)
             .map(|m| m.name())
             .unwrap_or_else(|_| self.config.algorithm.clone());
-        format!("{name} L={} seed {}", self.config.size, self.config.seed)
+        format!(
+            "{name} {} seed {}",
+            self.config.row_label(),
+            self.config.seed
+        )
     }
 }
 
@@ -200,25 +227,74 @@ pub struct GridOverrides {
     pub env: Option<String>,
 }
 
-/// The env of a cell: family (`sparse-reach` or `sparse-reach-fixed`) and size L, with its time limit.
-pub fn make_env(
-    family: &str,
-    size: u32,
-) -> std::result::Result<tag_envs::TimeLimit<tag_envs::SparseReach>, tag_envs::EnvError> {
-    tag_envs::SparseReachFamily::parse(family)?.make(size)
+/// The row of a table an (env, size) belongs to: `sparse-reach-L` for either sparse-reach family, the env id
+/// for a named env (size 0). The paper's table files key their rows so.
+pub fn row_of(env: &str, size: u32) -> String {
+    if size == 0 {
+        env.to_string()
+    } else {
+        format!("sparse-reach-{size}")
+    }
 }
 
-/// The max episode length of sparse-reach L (its `TimeLimit`, 2L steps; the same in both families).
-pub fn sparse_reach_max_steps(size: u32) -> Result<usize> {
-    use tag_envs::Env;
-    let env = tag_envs::sparse_reach(size).map_err(|e| BenchError::Env {
-        cell: format!("sparse-reach L={size}"),
-        source: e,
+/// The env of a cell: a sparse-reach family at size L (with its time limit of 2L steps), or a named env
+/// (size 0): the paper's delayed MuJoCo robot, Gymnasium's v5 env with its 1000-step limit inside the paper's
+/// `DelayedReward` h (Fig. 8), which needs the `mujoco` feature ([`BenchError::NotAvailable`] without it).
+pub fn make_env(env: &str, size: u32) -> Result<Box<dyn Env>> {
+    let env_err = |source| BenchError::Env {
+        cell: row_of(env, size),
+        source,
+    };
+    if let Some(robot) = Locomotion::parse_delayed(env) {
+        return make_delayed(robot);
+    }
+    let family = tag_envs::SparseReachFamily::parse(env).map_err(env_err)?;
+    Ok(Box::new(family.make(size).map_err(env_err)?))
+}
+
+#[cfg(feature = "mujoco")]
+fn make_delayed(robot: Locomotion) -> Result<Box<dyn Env>> {
+    let env = tag_envs::mujoco::delayed(robot).map_err(|source| BenchError::Env {
+        cell: robot.delayed_id(),
+        source,
     })?;
-    env.max_episode_steps().ok_or_else(|| BenchError::Invalid {
-        file: "sparse-reach".into(),
-        message: format!("L={size} has no time limit"),
+    Ok(Box::new(env))
+}
+
+#[cfg(not(feature = "mujoco"))]
+fn make_delayed(robot: Locomotion) -> Result<Box<dyn Env>> {
+    Err(BenchError::NotAvailable {
+        what: robot.delayed_id(),
+        reason: NO_MUJOCO.into(),
     })
+}
+
+/// Why a build without the `mujoco` feature cannot run a MuJoCo cell, and what to do.
+#[cfg(not(feature = "mujoco"))]
+pub const NO_MUJOCO: &str = "this build has no MuJoCo; run `cargo xtask setup`, then the same command as \
+                             `cargo xtask-mujoco reproduce-table ...`";
+
+/// The max episode length of a cell's env: sparse-reach's `TimeLimit` of 2L steps (the same in both families),
+/// Gymnasium's 1000 steps for a MuJoCo robot. Needs no MuJoCo.
+pub fn max_episode_steps(env: &str, size: u32) -> Result<usize> {
+    if Locomotion::parse_delayed(env).is_some() {
+        return Ok(tag_envs::locomotion::MAX_EPISODE_STEPS);
+    }
+    let e = make_env(env, size)?;
+    e.max_episode_steps().ok_or_else(|| BenchError::Invalid {
+        file: row_of(env, size),
+        message: "the env has no time limit".into(),
+    })
+}
+
+/// The observation and action dimensions of a cell's env. Needs no MuJoCo.
+fn env_dims(env: &str, size: u32) -> Result<(usize, usize)> {
+    if let Some(robot) = Locomotion::parse_delayed(env) {
+        let spec = robot.spec();
+        return Ok((spec.obs_dim, spec.action_dim));
+    }
+    let e = make_env(env, size)?;
+    Ok((e.observation_space().dim(), e.action_space().dim()))
 }
 
 /// The most cells one grid may have: the `paper` preset of all tables is a few hundred; far more is almost surely
@@ -235,7 +311,7 @@ pub fn expand(
 ) -> Result<Vec<Cell>> {
     let p = spec.preset(preset)?;
     let algorithms = p.algorithms.as_ref().unwrap_or(&spec.algorithms);
-    let sizes = p.sizes.as_ref().unwrap_or(&spec.sizes);
+    let rows = rows(spec, p, over)?;
     let seeds = over.seeds.unwrap_or(p.seeds);
     if seeds == 0 || seeds > MAX_SEEDS {
         return Err(BenchError::Invalid {
@@ -243,15 +319,15 @@ pub fn expand(
             message: format!("{seeds}: give between 1 and {MAX_SEEDS} seeds"),
         });
     }
-    let n_cells = algorithms.len() * sizes.len() * seeds as usize;
+    let n_cells = algorithms.len() * rows.len() * seeds as usize;
     if n_cells > MAX_CELLS {
         return Err(BenchError::Invalid {
             file: "--seeds".into(),
             message: format!(
-                "{} algorithms × {} sizes × {seeds} seeds = {n_cells} cells, more than the {MAX_CELLS} a grid \
+                "{} algorithms × {} rows × {seeds} seeds = {n_cells} cells, more than the {MAX_CELLS} a grid \
                  may have; ask for fewer seeds",
                 algorithms.len(),
-                sizes.len()
+                rows.len()
             ),
         });
     }
@@ -263,11 +339,6 @@ pub fn expand(
         });
     }
     let network = p.network.clone().unwrap_or_else(|| spec.network.clone());
-    let env = over.env.as_deref().unwrap_or(&spec.env);
-    make_env(env, 2).map_err(|e| BenchError::Invalid {
-        file: "--env".into(),
-        message: e.to_string(),
-    })?;
     let mut demos = DemoDigests::default();
     let mut cells = Vec::with_capacity(n_cells);
     for a in algorithms {
@@ -290,12 +361,13 @@ pub fn expand(
                 }
             }
         }
-        for &size in sizes {
-            let max_steps = sparse_reach_max_steps(size)?;
+        for (env, size) in &rows {
+            let (env, size) = (env.as_str(), *size);
+            let max_steps = max_episode_steps(env, size)?;
             let steps_per_epoch = p.steps_per_epoch_factor * max_steps;
             for k in 0..seeds as u64 {
                 let seed = p.first_seed + k;
-                let label = format!("{} L={size} seed {seed}", method.name());
+                let label = format!("{} {} seed {seed}", method.name(), row_label(env, size));
                 let demos_path = spec
                     .tag
                     .demos
@@ -304,14 +376,14 @@ pub fn expand(
                 let teacher = match method.teacher() {
                     Some(kind) => {
                         let path = demos_path.clone();
-                        let demos_sha256 = demos.digest(root, &path, env, size)?;
+                        let file = demos.digest(root, &path, env, size)?;
                         Some(TeacherConfig {
                             kind,
                             demos: path,
-                            demos_sha256,
+                            demos_sha256: file.sha256.clone(),
                             beta: spec.tag.beta,
                             t_gp: spec.tag.t_gp,
-                            t_r: spec.tag.t_r,
+                            t_r: t_r(&spec.tag, &file, &label)?,
                             delta: spec.tag.delta,
                             t_eu: (kind == TeacherKind::Euclidean).then_some(spec.tag.t_eu),
                             gp: (kind == TeacherKind::Gp).then(|| spec.tag.gp.clone()),
@@ -349,7 +421,7 @@ pub fn expand(
                 };
                 let lfd_demos = match learner.filter(|l| l.uses_demos) {
                     Some(_) => Some(DemoFile {
-                        sha256: demos.digest(root, &demos_path, env, size)?,
+                        sha256: demos.digest(root, &demos_path, env, size)?.sha256,
                         path: demos_path.clone(),
                     }),
                     None => None,
@@ -370,14 +442,76 @@ pub fn expand(
     Ok(cells)
 }
 
-/// The SHA-256 of each demonstrations file a grid uses, each file read and checked once.
+/// The rows of a spec at a preset, as (env, size): a table of sizes gives (its family, or the `--env`
+/// override, L) per size; a table of named envs gives (env, 0) per env (the override is for sparse-reach
+/// families and leaves it alone).
+fn rows(
+    spec: &ExperimentSpec,
+    p: &crate::spec::PresetSpec,
+    over: &GridOverrides,
+) -> Result<Vec<(String, u32)>> {
+    if !spec.envs.is_empty() {
+        let envs = p.envs.as_ref().unwrap_or(&spec.envs);
+        return Ok(envs.iter().map(|e| (e.clone(), 0)).collect());
+    }
+    let env = over.env.as_deref().unwrap_or(&spec.env);
+    make_env(env, 2).map_err(|e| BenchError::Invalid {
+        file: "--env".into(),
+        message: e.to_string(),
+    })?;
+    let sizes = p.sizes.as_ref().unwrap_or(&spec.sizes);
+    Ok(sizes.iter().map(|&l| (env.to_string(), l)).collect())
+}
+
+/// The row in a label ([`CellConfig::row_label`]).
+fn row_label(env: &str, size: u32) -> String {
+    if size == 0 {
+        env.to_string()
+    } else {
+        format!("L={size}")
+    }
+}
+
+/// T_r of eq. 16 for a cell: the spec's return, or its share of the demonstrations' r_max.
+fn t_r(tag: &crate::spec::TagSpec, file: &DemoDigest, label: &str) -> Result<f64> {
+    match (tag.t_r, tag.t_r_of_r_max) {
+        (Some(t_r), _) => Ok(t_r),
+        (None, Some(share)) => match file.r_max {
+            Some(r_max) if r_max.is_finite() => Ok(share * r_max),
+            _ => Err(BenchError::Invalid {
+                file: file.path.clone(),
+                message: format!(
+                    "{label}: T_r is {share} × r_max, but the demonstrations record no episode return; \
+                     record them again (`cargo xtask-mujoco demos`)"
+                ),
+            }),
+        },
+        (None, None) => Err(BenchError::Invalid {
+            file: label.to_string(),
+            message: "no T_r: give tag.t_r or tag.t_r_of_r_max".into(),
+        }),
+    }
+}
+
+/// A demonstrations file as a grid uses it.
+#[derive(Clone)]
+struct DemoDigest {
+    /// Relative to the workspace root.
+    path: String,
+    /// SHA-256 (hex) of its bytes.
+    sha256: String,
+    /// The best episode return it records (the paper's r_max).
+    r_max: Option<f64>,
+}
+
+/// Each demonstrations file a grid uses, each read and checked once.
 #[derive(Default)]
-struct DemoDigests(BTreeMap<String, String>);
+struct DemoDigests(BTreeMap<String, DemoDigest>);
 
 impl DemoDigests {
     /// The digest of `path` (relative to `root`), after checking that it parses as demonstrations whose
-    /// dimensions fit the env family `env` at size L.
-    fn digest(&mut self, root: &Path, path: &str, env: &str, size: u32) -> Result<String> {
+    /// dimensions fit the env `env` at size L.
+    fn digest(&mut self, root: &Path, path: &str, env: &str, size: u32) -> Result<DemoDigest> {
         if let Some(d) = self.0.get(path) {
             return Ok(d.clone());
         }
@@ -392,19 +526,24 @@ impl DemoDigests {
             message: format!("not UTF-8 text ({e}); demonstrations are JSON Lines"),
         })?;
         let demos = Demonstrations::parse(text, &full.display().to_string()).map_err(env_err)?;
-        let e = make_env(env, size).map_err(env_err)?;
-        let (obs, act) = (e.observation_space().dim(), e.action_space().dim());
+        let (obs, act) = env_dims(env, size)?;
         if demos.state_dim != obs || demos.action_dim != act {
             return Err(BenchError::Invalid {
                 file: full.display().to_string(),
                 message: format!(
-                    "demonstrations of state dim {} and action dim {}, but {env} L={size} has {obs} and {act}; \
+                    "demonstrations of state dim {} and action dim {}, but {} has {obs} and {act}; \
                      record them for this env (`cargo xtask demos --env {env}`)",
-                    demos.state_dim, demos.action_dim
+                    demos.state_dim,
+                    demos.action_dim,
+                    row_of(env, size)
                 ),
             });
         }
-        let d = sha256_hex(&bytes);
+        let d = DemoDigest {
+            path: path.to_string(),
+            sha256: sha256_hex(&bytes),
+            r_max: demos.max_return(),
+        };
         self.0.insert(path.to_string(), d.clone());
         Ok(d)
     }

@@ -1,5 +1,6 @@
 //! Figures as PNG (plotters, bitmap backend, the embedded DejaVu Sans font so that no system font is needed):
-//! Fig. 5 (learning curves, learner rows × sizes, with and without TAG) and Fig. 6 (Table II methods).
+//! Fig. 5 (learning curves, learner rows × sizes, with and without TAG), Fig. 6 (Table II methods per size) and
+//! Fig. 7 (Table IV methods per delayed MuJoCo robot).
 
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -41,18 +42,18 @@ pub fn smooth(ys: &[f64], w: usize) -> Vec<f64> {
         .collect()
 }
 
-/// The learning curve of `algorithm` at `size`: (env steps, mean over seeds of the epoch's mean test return),
+/// The learning curve of `algorithm` in `row` ([`crate::grid::CellConfig::row`]): (env steps, mean over seeds of the epoch's mean test return),
 /// over the epochs every seed has, smoothed with a window of 3. `None` when no seed finished.
 pub fn curve(
     cells: &[CellOutcome],
     out: &Path,
     algorithm: &str,
-    size: u32,
+    row: &str,
 ) -> Result<Option<Vec<(f64, f64)>>> {
     let mut runs = Vec::new();
     for o in cells {
         if o.cell.config.algorithm == algorithm
-            && o.cell.config.size == size
+            && o.cell.config.row() == row
             && o.status.summary().is_some()
         {
             runs.push(load_records(out, &o.cell.id)?);
@@ -76,12 +77,26 @@ fn unavailable(cells: &[CellOutcome], algorithm: &str) -> Option<String> {
     })
 }
 
-fn sizes(cells: &[CellOutcome]) -> Vec<u32> {
-    cells
-        .iter()
-        .map(|o| o.cell.config.size)
-        .collect::<BTreeSet<_>>()
-        .into_iter()
+/// The rows of the cells, one panel each: (row, panel title). Sparse-reach sizes ascending (`L = 10`), then
+/// named envs in the order the cells list them (their spec's order: `delayed-hopper`, …).
+fn rows(cells: &[CellOutcome]) -> Vec<(String, String)> {
+    let mut seen = BTreeSet::new();
+    let mut rows: Vec<(u32, String, String)> = Vec::new();
+    for o in cells {
+        let c = &o.cell.config;
+        if seen.insert(c.row()) {
+            let title = if c.size == 0 {
+                c.env.clone()
+            } else {
+                format!("L = {}", c.size)
+            };
+            rows.push((c.size, c.row(), title));
+        }
+    }
+    // Stable: named envs (size 0) keep their order, before any size (a figure has one kind or the other).
+    rows.sort_by_key(|r| r.0);
+    rows.into_iter()
+        .map(|(_, row, title)| (row, title))
         .collect()
 }
 
@@ -211,15 +226,15 @@ fn plot_err(path: &Path) -> impl Fn(String) -> BenchError + '_ {
 /// The rows of Fig. 5 (the paper's base learners), by registry id.
 const FIG5_LEARNERS: [&str; 4] = ["vpg", "ppo", "ddpg", "sac"];
 
-/// The methods of Fig. 6 (Table II's columns), by algorithm id.
+/// The methods of Figs. 6 and 7 (Tables II and IV's columns), by algorithm id.
 const FIG6_METHODS: [&str; 5] = ["sac", "sacfd", "gail-sac", "vail-sac", "tag-sac"];
 
 /// Fig. 5: rows VPG, PPO, DDPG, SAC; columns the sizes of the run; in each panel the learner with and without
 /// TAG (mean over seeds, window 3).
 pub fn fig5(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
     register_font()?;
-    let sizes = sizes(cells);
-    let cols = sizes.len().max(1);
+    let panels = rows(cells);
+    let cols = panels.len().max(1);
     let rows = FIG5_LEARNERS.len();
     let (pw, ph) = (380u32, 270u32);
     let root = BitMapBackend::new(path, ((pw * cols as u32).max(900), ph * rows as u32 + 40))
@@ -237,19 +252,19 @@ pub fn fig5(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
     for (r, l) in FIG5_LEARNERS.iter().enumerate() {
         let l =
             &Learner::parse(l).ok_or_else(|| err(format!("{l} is not in the learner registry")))?;
-        for (c, &size) in sizes.iter().enumerate() {
+        for (c, (row, title)) in panels.iter().enumerate() {
             let plain = Method::Plain(*l).id();
             let tag = Method::Tag(*l).id();
             let series = vec![
                 (
                     l.name().to_string(),
                     COLORS[0],
-                    curve(cells, out, &plain, size)?,
+                    curve(cells, out, &plain, row)?,
                 ),
                 (
                     format!("TAG-{}", l.name()),
                     COLORS[1],
-                    curve(cells, out, &tag, size)?,
+                    curve(cells, out, &tag, row)?,
                 ),
             ];
             let note = unavailable(cells, &plain)
@@ -259,7 +274,7 @@ pub fn fig5(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
             let letter = (b'a' + r as u8) as char;
             panel(
                 &areas[r * cols + c],
-                &format!("({letter}{}) {} L = {size}", c + 1, l.name()),
+                &format!("({letter}{}) {} {title}", c + 1, l.name()),
                 &series,
                 &note,
             )
@@ -272,16 +287,38 @@ pub fn fig5(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
 
 /// Fig. 6: one panel per size, TAG-SAC and the Table II methods of the run (mean over seeds, window 3).
 pub fn fig6(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
+    methods_figure(
+        path,
+        cells,
+        out,
+        "Fig. 6: TAG-SAC vs the Table II methods (ours; smoothed, window 3)",
+    )
+}
+
+/// Fig. 7: one panel per delayed MuJoCo robot, TAG-SAC and the Table IV methods of the run (mean over seeds,
+/// window 3; the paper smooths "with a sliding window" of unstated length).
+pub fn fig7(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
+    methods_figure(
+        path,
+        cells,
+        out,
+        "Fig. 7: TAG-SAC vs the Table IV methods on delayed MuJoCo (ours; smoothed, window 3)",
+    )
+}
+
+/// One panel per row of the cells, each with the curves of SAC, the learning-from-demonstration baselines and
+/// TAG-SAC (Figs. 6 and 7 share this layout).
+fn methods_figure(path: &Path, cells: &[CellOutcome], out: &Path, heading: &str) -> Result<()> {
     register_font()?;
-    let sizes = sizes(cells);
-    let cols = sizes.len().max(1);
+    let panels = rows(cells);
+    let cols = panels.len().max(1);
     let (pw, ph) = (380u32, 300u32);
     let root = BitMapBackend::new(path, ((pw * cols as u32).max(900), ph + 40)).into_drawing_area();
     let err = plot_err(path);
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let (top, body) = root.split_vertically(40);
     top.draw_text(
-        "Fig. 6: TAG-SAC vs the Table II methods (ours; smoothed, window 3)",
+        heading,
         &TextStyle::from((FAMILY, 18).into_font()).color(&BLACK),
         (10, 10),
     )
@@ -291,11 +328,11 @@ pub fn fig6(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
         .map(|id| Method::parse(id))
         .collect::<Result<Vec<_>>>()?;
     let areas = body.split_evenly((1, cols));
-    for (c, &size) in sizes.iter().enumerate() {
+    for (c, (row, title)) in panels.iter().enumerate() {
         let mut series = Vec::new();
         let mut missing = Vec::new();
         for (k, m) in methods.iter().enumerate() {
-            let d = curve(cells, out, &m.id(), size)?;
+            let d = curve(cells, out, &m.id(), row)?;
             if d.is_none() && unavailable(cells, &m.id()).is_some() {
                 missing.push(m.name());
             }
@@ -307,7 +344,7 @@ pub fn fig6(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
             format!("not available: {}", missing.join(", "))
         };
         let letter = (b'a' + c as u8) as char;
-        panel(&areas[c], &format!("({letter}) L = {size}"), &series, &note).map_err(&err)?;
+        panel(&areas[c], &format!("({letter}) {title}"), &series, &note).map_err(&err)?;
     }
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())

@@ -106,10 +106,12 @@ pub fn run_grid(
             }
         }
     }
-    // Longest first: better packing of the pool.
+    // Longest first: better packing of the pool. A sparse-reach step costs more the larger L (longer epochs of
+    // the same nets); a named env's (MuJoCo, with the 256-256 nets of its table) more than any of them.
     let cost = |i: &usize| {
         let c = &cells[*i].config;
-        c.total_steps() * c.size as usize
+        let per_step = if c.size == 0 { 10_000 } else { c.size as usize };
+        c.total_steps() * per_step
     };
     pending.sort_by_key(|i| std::cmp::Reverse(cost(i)));
 

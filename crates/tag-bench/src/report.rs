@@ -18,10 +18,10 @@ use crate::spec::{ExperimentSpec, Method};
 pub const TABLES: [u32; 4] = [1, 2, 3, 4];
 
 /// The tables with an experiment spec (`data/experiments/table-N.toml`); a missing spec of one of them is an
-/// error. The others are printed with the paper's numbers only.
-pub const SPEC_TABLES: [u32; 3] = [1, 2, 3];
+/// error. Any other would be printed with the paper's numbers only.
+pub const SPEC_TABLES: [u32; 4] = [1, 2, 3, 4];
 
-/// One (algorithm, size) over its seeds.
+/// One (algorithm, row) over its seeds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Aggregate {
     /// Seeds with a result.
@@ -38,12 +38,13 @@ pub struct Aggregate {
     pub wall_time_s: f64,
 }
 
-/// Averages the finished cells' finals per (algorithm id, size).
-pub fn aggregate(outcomes: &[CellOutcome]) -> BTreeMap<(String, u32), Aggregate> {
-    let mut by: BTreeMap<(String, u32), Vec<&crate::cell::CellSummary>> = BTreeMap::new();
+/// Averages the finished cells' finals per (algorithm id, row): the row as the paper's table files key theirs
+/// ([`crate::grid::CellConfig::row`]: `sparse-reach-10`, `delayed-hopper`).
+pub fn aggregate(outcomes: &[CellOutcome]) -> BTreeMap<(String, String), Aggregate> {
+    let mut by: BTreeMap<(String, String), Vec<&crate::cell::CellSummary>> = BTreeMap::new();
     for o in outcomes {
         if let Some(s) = o.status.summary() {
-            by.entry((o.cell.config.algorithm.clone(), o.cell.config.size))
+            by.entry((o.cell.config.algorithm.clone(), o.cell.config.row()))
                 .or_default()
                 .push(s);
         }
@@ -78,11 +79,6 @@ pub fn aggregate(outcomes: &[CellOutcome]) -> BTreeMap<(String, u32), Aggregate>
         .collect()
 }
 
-/// The size L of a paper row's env id `sparse-reach-L` (`None` for other envs).
-pub fn row_size(env: &str) -> Option<u32> {
-    env.strip_prefix("sparse-reach-")?.parse().ok()
-}
-
 /// A claim of the paper and what became of it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ClaimResult {
@@ -105,8 +101,11 @@ pub struct TableReport {
     pub markdown: String,
     /// The claims.
     pub claims: Vec<ClaimResult>,
-    /// Per (algorithm, size): our aggregate.
-    pub values: Vec<((String, u32), Aggregate)>,
+    /// Per (algorithm, row): our aggregate.
+    pub values: Vec<((String, String), Aggregate)>,
+    /// The paper's row labels (`SR-S10`, `Delayed-Hopper`, what claims name) and their rows (`sparse-reach-10`,
+    /// `delayed-hopper`, the keys of `values`).
+    pub rows: BTreeMap<String, String>,
 }
 
 fn roman(n: u32) -> &'static str {
@@ -129,11 +128,10 @@ pub fn table_report(
     no_spec_reason: Option<&str>,
 ) -> TableReport {
     let aggs = aggregate(outcomes);
-    let status_of = |alg: &str, size: Option<u32>| -> Option<String> {
-        let size = size?;
+    let status_of = |alg: &str, row: &str| -> Option<String> {
         let mine: Vec<&CellOutcome> = outcomes
             .iter()
-            .filter(|o| o.cell.config.algorithm == alg && o.cell.config.size == size)
+            .filter(|o| o.cell.config.algorithm == alg && o.cell.config.row() == row)
             .collect();
         if mine.is_empty() {
             return Some("not in this preset".into());
@@ -146,8 +144,7 @@ pub fn table_report(
     };
     let value = |alg: &str, label: &str| -> Option<f64> {
         let r = paper.rows.iter().find(|r| r.label == label)?;
-        aggs.get(&(alg.to_string(), row_size(&r.env)?))
-            .map(|a| a.mean)
+        aggs.get(&(alg.to_string(), r.env.clone())).map(|a| a.mean)
     };
     let paper_value = |alg: &str, label: &str| paper.value(alg, label).map(|(m, _)| m);
 
@@ -175,7 +172,7 @@ pub fn table_report(
         let _ = write!(md, "| {} |", r.label);
         for (ci, c) in paper.columns.iter().enumerate() {
             let (pm, ps) = (r.mean[ci], r.std[ci]);
-            let ours = row_size(&r.env).and_then(|l| aggs.get(&(c.algorithm.clone(), l)));
+            let ours = aggs.get(&(c.algorithm.clone(), r.env.clone()));
             match ours {
                 Some(a) => {
                     let mark = if (a.mean - pm).abs() > ps { " ⚠" } else { "" };
@@ -186,7 +183,7 @@ pub fn table_report(
                     );
                 }
                 None => {
-                    let why = status_of(&c.algorithm, row_size(&r.env))
+                    let why = status_of(&c.algorithm, &r.env)
                         .or_else(|| no_spec_reason.map(str::to_string))
                         .unwrap_or_else(|| "not run".into());
                     reasons.entry((ci, why)).or_default().push(r.label.clone());
@@ -232,6 +229,11 @@ pub fn table_report(
         markdown: md,
         claims,
         values: aggs.into_iter().collect(),
+        rows: paper
+            .rows
+            .iter()
+            .map(|r| (r.label.clone(), r.env.clone()))
+            .collect(),
     }
 }
 
@@ -278,7 +280,7 @@ pub struct RunResults {
     pub preset: String,
     /// The commit.
     pub git_commit: String,
-    /// Per table: (algorithm, size) → aggregate.
+    /// Per table: (algorithm, row) → aggregate.
     pub tables: Vec<TableReport>,
 }
 
@@ -408,10 +410,9 @@ pub fn reproduce_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<R
             .iter()
             .filter_map(|c| by_id.get(c.id.as_str()).map(|o| (*o).clone()))
             .collect();
-        let reason = spec.is_none().then_some(
-            "no experiment spec for this table yet (delayed MuJoCo needs the MuJoCo experts and the \
-             learning-from-demonstration baselines)",
-        );
+        let reason = spec
+            .is_none()
+            .then_some("no experiment spec for this table yet");
         let label = match opts.env_override() {
             Some(env) => format!("{}` on `{env}", opts.preset),
             None => opts.preset.clone(),
@@ -433,6 +434,11 @@ pub fn reproduce_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<R
     if let Some(cells) = per_table.get(&2) {
         let p = opts.out.join("fig-6.png");
         crate::plot::fig6(&p, cells, &opts.out)?;
+        figures.push(p);
+    }
+    if let Some(cells) = per_table.get(&4) {
+        let p = opts.out.join("fig-7.png");
+        crate::plot::fig7(&p, cells, &opts.out)?;
         figures.push(p);
     }
     let results = RunResults {
@@ -581,18 +587,28 @@ fn render_readme(
     md
 }
 
-/// The method names of a set of cells, for messages.
+/// The cells that could not run in this build, one line per reason: the rows and methods it kept out.
 pub fn unavailable_summary(outcomes: &[CellOutcome]) -> Vec<String> {
-    let mut m: BTreeMap<String, String> = BTreeMap::new();
+    let mut m: BTreeMap<&str, (Vec<String>, Vec<String>)> = BTreeMap::new();
     for o in outcomes {
         if let CellStatus::Unavailable(r) = &o.status {
-            let name = Method::parse(&o.cell.config.algorithm)
+            let (rows, methods) = m.entry(r.as_str()).or_default();
+            let c = &o.cell.config;
+            let name = Method::parse(&c.algorithm)
                 .map(|m| m.name())
-                .unwrap_or_else(|_| o.cell.config.algorithm.clone());
-            m.entry(name).or_insert_with(|| r.clone());
+                .unwrap_or_else(|_| c.algorithm.clone());
+            for (list, v) in [(&mut *rows, c.row_label()), (&mut *methods, name)] {
+                if !list.contains(&v) {
+                    list.push(v);
+                }
+            }
         }
     }
-    m.into_iter().map(|(k, v)| format!("{k}: {v}")).collect()
+    m.into_iter()
+        .map(|(why, (rows, methods))| {
+            format!("{} ({}): {why}", rows.join(", "), methods.join(", "))
+        })
+        .collect()
 }
 
 /// Loads `results.json` of a run directory.

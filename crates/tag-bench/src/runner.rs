@@ -218,10 +218,6 @@ pub fn run_cell(
         .map(|d| d.as_secs())
         .unwrap_or(0);
     let start = Instant::now();
-    let env_err = |e| BenchError::Env {
-        cell: label.clone(),
-        source: e,
-    };
     let agent_err = |e| BenchError::Agent {
         cell: label.clone(),
         source: e,
@@ -230,8 +226,8 @@ pub fn run_cell(
         cell: label.clone(),
         source: e,
     };
-    let mut env = crate::grid::make_env(&cfg.env, cfg.size).map_err(env_err)?;
-    let mut test_env = crate::grid::make_env(&cfg.env, cfg.size).map_err(env_err)?;
+    let mut env = crate::grid::make_env(&cfg.env, cfg.size)?;
+    let mut test_env = crate::grid::make_env(&cfg.env, cfg.size)?;
     let space = env.action_space().clone();
     let obs_dim = env.observation_space().dim();
     let dir = cell_dir(out, &cell.id);

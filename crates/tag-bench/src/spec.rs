@@ -164,15 +164,21 @@ pub struct TagSpec {
     pub beta: f64,
     /// T_gp (paper: 0.04 on sparse-reach).
     pub t_gp: f64,
-    /// T_r (paper: 80 on sparse-reach).
-    pub t_r: f64,
+    /// T_r of eq. 16 as a return (paper: 80 on sparse-reach). Exactly one of `t_r` and `t_r_of_r_max`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t_r: Option<f64>,
+    /// T_r of eq. 16 as a share of the demonstrations' r_max, the best episode return they hold (paper: 0.8 on
+    /// delayed MuJoCo, Section V-A-2); resolved per env from its demonstrations file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t_r_of_r_max: Option<f64>,
     /// δ of eq. 15 (ours: 0.1).
     pub delta: f64,
     /// c of eq. 24 for value-based learners (ours: 1).
     pub shaping_c: f64,
     /// T_eu of eq. 25 for TAE, in normalised state units.
     pub t_eu: f64,
-    /// Demonstrations per size, relative to the workspace root; `{size}` is replaced by L.
+    /// Demonstrations per row, relative to the workspace root: `{size}` is replaced by L and `{env}` by the
+    /// env (the family of a sized spec, the env id of a spec of `envs`).
     pub demos: String,
     /// How the GP teacher is built and fitted (`[tag.gp]`, fields of `tag_policy::GpTeacherConfig`; omitted
     /// fields take its defaults).
@@ -215,6 +221,9 @@ pub struct PresetSpec {
     /// A subset of the spec's sizes (default: all).
     #[serde(default)]
     pub sizes: Option<Vec<u32>>,
+    /// A subset of the spec's envs (default: all).
+    #[serde(default)]
+    pub envs: Option<Vec<String>>,
     /// A subset of the spec's algorithms (default: all).
     #[serde(default)]
     pub algorithms: Option<Vec<String>>,
@@ -244,10 +253,17 @@ pub struct ExperimentSpec {
     pub description: String,
     /// Algorithm ids (see [`Method::parse`]).
     pub algorithms: Vec<String>,
-    /// Environment family: `sparse-reach` (random target) or `sparse-reach-fixed` (target at the centre).
+    /// Environment family of a table whose rows are sizes: `sparse-reach` (random target) or
+    /// `sparse-reach-fixed` (target at the centre). Empty for a table of `envs`.
+    #[serde(default)]
     pub env: String,
-    /// Sparse-reach sizes L.
+    /// Sparse-reach sizes L, the rows of a sparse-reach table.
+    #[serde(default)]
     pub sizes: Vec<u32>,
+    /// The rows of a table of named envs (`delayed-hopper`, `delayed-walker2d`, `delayed-halfcheetah`): given
+    /// instead of `env` and `sizes`.
+    #[serde(default)]
+    pub envs: Vec<String>,
     /// TAG parameters.
     pub tag: TagSpec,
     /// Network sizes.
@@ -286,23 +302,43 @@ impl ExperimentSpec {
             file: file.to_string(),
             message,
         };
-        if tag_envs::SparseReachFamily::parse(&self.env).is_err() {
-            return Err(bad(format!(
-                "env `{}`: only `sparse-reach` and `sparse-reach-fixed` are supported so far",
-                self.env
-            )));
+        match (
+            self.envs.is_empty(),
+            self.env.is_empty(),
+            self.sizes.is_empty(),
+        ) {
+            (true, false, false) => {
+                if tag_envs::SparseReachFamily::parse(&self.env).is_err() {
+                    return Err(bad(format!(
+                        "env `{}`: a table of sizes runs `sparse-reach` or `sparse-reach-fixed`",
+                        self.env
+                    )));
+                }
+                if self.sizes.iter().any(|&l| l < 2) {
+                    return Err(bad(format!("`sizes` {:?}: each must be >= 2", self.sizes)));
+                }
+            }
+            (false, true, true) => {
+                if let Some(e) = self.envs.iter().find(|e| !is_named_env(e)) {
+                    return Err(bad(format!(
+                        "envs: `{e}` is not a named env; use {}",
+                        named_envs().join(", ")
+                    )));
+                }
+            }
+            _ => {
+                return Err(bad(
+                    "give either `env` (a sparse-reach family) and `sizes`, or `envs` (named envs such as \
+                     `delayed-hopper`), not both or neither"
+                        .into(),
+                ));
+            }
         }
         if self.algorithms.is_empty() {
             return Err(bad("`algorithms` is empty; list at least one".into()));
         }
         for a in &self.algorithms {
             Method::parse(a).map_err(|e| bad(e.to_string()))?;
-        }
-        if self.sizes.is_empty() || self.sizes.iter().any(|&l| l < 2) {
-            return Err(bad(format!(
-                "`sizes` {:?}: give at least one size, each >= 2",
-                self.sizes
-            )));
         }
         let t = &self.tag;
         if !(0.0..=1.0).contains(&t.beta) {
@@ -320,11 +356,26 @@ impl ExperimentSpec {
         // T_r is a test return below which the teacher is asked (eq. 16); on every env of the paper the
         // returns the teacher should help reach are positive (sparse-reach ≤ 100, T_r = 0.8 · r_max on MuJoCo),
         // so a T_r ≤ 0 would silently switch the teacher off for good.
-        if !(t.t_r > 0.0 && t.t_r.is_finite()) {
-            return Err(bad(format!(
-                "tag.t_r = {}: must be a finite return > 0 (the paper: 80 on sparse-reach)",
-                t.t_r
-            )));
+        match (t.t_r, t.t_r_of_r_max) {
+            (Some(t_r), None) if !(t_r > 0.0 && t_r.is_finite()) => {
+                return Err(bad(format!(
+                    "tag.t_r = {t_r}: must be a finite return > 0 (the paper: 80 on sparse-reach)"
+                )));
+            }
+            (None, Some(f)) if !(f > 0.0 && f.is_finite()) => {
+                return Err(bad(format!(
+                    "tag.t_r_of_r_max = {f}: must be a finite share > 0 of r_max (the paper: 0.8 on \
+                     delayed MuJoCo)"
+                )));
+            }
+            (Some(_), None) | (None, Some(_)) => {}
+            _ => {
+                return Err(bad(
+                    "give exactly one of tag.t_r (a return) and tag.t_r_of_r_max (a share of the \
+                     demonstrations' r_max)"
+                        .into(),
+                ));
+            }
         }
         if !(t.shaping_c >= 0.0 && t.shaping_c.is_finite()) {
             return Err(bad(format!(
@@ -333,9 +384,14 @@ impl ExperimentSpec {
             )));
         }
         crate::error::check_finite("tag.gp", &t.gp).map_err(|e| bad(e.to_string()))?;
-        if !t.demos.contains("{size}") {
+        let (needs, rows) = if self.envs.is_empty() {
+            ("{size}", "sizes")
+        } else {
+            ("{env}", "envs")
+        };
+        if !t.demos.contains(needs) {
             return Err(bad(format!(
-                "tag.demos = `{}`: must contain `{{size}}`",
+                "tag.demos = `{}`: must contain `{needs}`, one file per entry of `{rows}`",
                 t.demos
             )));
         }
@@ -370,6 +426,14 @@ impl ExperimentSpec {
                     self.sizes
                 )));
             }
+            if let Some(envs) = &p.envs
+                && let Some(e) = envs.iter().find(|e| !self.envs.contains(e))
+            {
+                return Err(bad(format!(
+                    "env `{e}` is not among the spec's envs {:?}",
+                    self.envs
+                )));
+            }
             if let Some(algs) = &p.algorithms
                 && let Some(a) = algs.iter().find(|a| !self.algorithms.contains(a))
             {
@@ -395,6 +459,19 @@ impl ExperimentSpec {
                 known: self.presets.keys().cloned().collect::<Vec<_>>().join(", "),
             })
     }
+}
+
+/// Whether `id` is a named env a spec's `envs` may hold (the paper's delayed MuJoCo robots).
+pub fn is_named_env(id: &str) -> bool {
+    tag_envs::locomotion::Locomotion::parse_delayed(id).is_some()
+}
+
+/// The named envs, for messages.
+pub fn named_envs() -> Vec<String> {
+    tag_envs::locomotion::Locomotion::ALL
+        .iter()
+        .map(|l| l.delayed_id())
+        .collect()
 }
 
 fn check_network(n: &NetworkSpec) -> std::result::Result<(), String> {

@@ -290,3 +290,96 @@ fn paper_tables_load_and_every_claim_holds_on_the_papers_own_numbers() {
         Some((9441.17, 456.89))
     );
 }
+
+#[test]
+fn the_table_of_named_envs_expands_by_env_with_t_r_from_each_robots_demonstrations() {
+    let r = root();
+    let t4 = ExperimentSpec::load_table(&r, 4).unwrap();
+    let none = GridOverrides::default();
+    let quick = expand(&t4, "quick", &none, &r).unwrap();
+    assert_eq!(quick.len(), t4.algorithms.len() * t4.envs.len());
+    for c in &quick {
+        let cfg = &c.config;
+        // A named env has no size, and so keeps it out of the hash; its row is the env (the paper's key).
+        assert_eq!(cfg.size, 0);
+        assert!(!cfg.canonical_json().unwrap().contains("\"size\""));
+        assert_eq!(cfg.row(), cfg.env);
+        assert!(c.label().contains(&cfg.env), "{}", c.label());
+        // Epochs of 5000 steps (Fig. 7): 5 × the 1000-step limit.
+        assert_eq!(cfg.train.steps_per_epoch, 5000);
+        let robot = tag_envs::locomotion::Locomotion::parse_delayed(&cfg.env).unwrap();
+        let path = format!("data/demos/delayed-{}-v5.jsonl", robot.name());
+        if let Some(t) = &cfg.teacher {
+            // T_r = 0.8 r_max of this robot's demonstrations (Section V-A-2).
+            let demos = tag_envs::Demonstrations::load(&r.join(&path)).unwrap();
+            assert_eq!(t.demos, path);
+            assert_eq!(t.t_r, 0.8 * demos.max_return().unwrap());
+            assert_eq!((t.beta, t.t_gp), (0.5, 0.0025));
+        }
+        if cfg.algorithm == "sacfd" {
+            assert_eq!(cfg.demos.as_ref().unwrap().path, path);
+        }
+        let l = cfg.learner.as_ref().unwrap();
+        assert_eq!(l["hidden"], serde_json::json!([256, 256]));
+        assert_eq!(l["warmup_steps"], serde_json::json!(10000));
+    }
+    // The ci preset: every method on delayed Hopper only.
+    let ci = expand(&t4, "ci", &none, &r).unwrap();
+    assert_eq!(ci.len(), t4.algorithms.len());
+    assert!(ci.iter().all(|c| c.config.env == "delayed-hopper"));
+    // The env-family override is for sparse-reach tables and leaves this one alone.
+    let fixed = GridOverrides {
+        env: Some("sparse-reach-fixed".into()),
+        ..GridOverrides::default()
+    };
+    let ids = |cells: &[tag_bench::Cell]| cells.iter().map(|c| c.id.clone()).collect::<Vec<_>>();
+    assert_eq!(ids(&expand(&t4, "ci", &fixed, &r).unwrap()), ids(&ci));
+}
+
+#[test]
+fn a_spec_of_named_envs_is_checked_before_any_cell_runs() {
+    let r = root();
+    let text = std::fs::read_to_string(r.join("data/experiments/table-4.toml")).unwrap();
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("bad-specs-4");
+    std::fs::create_dir_all(&dir).unwrap();
+    let try_spec = |name: &str, t: String| {
+        let p = dir.join(name);
+        std::fs::write(&p, t).unwrap();
+        ExperimentSpec::load(&p).unwrap_err().to_string()
+    };
+    let envs_line = text.lines().find(|l| l.starts_with("envs = ")).unwrap();
+    let e = try_spec(
+        "robot.toml",
+        text.replace(envs_line, "envs = [\"delayed-ant\"]"),
+    );
+    assert!(
+        e.contains("delayed-ant") && e.contains("delayed-hopper"),
+        "{e}"
+    );
+    let e = try_spec(
+        "both.toml",
+        text.replace(
+            envs_line,
+            &format!("{envs_line}\nenv = \"sparse-reach\"\nsizes = [10]"),
+        ),
+    );
+    assert!(e.contains("not both"), "{e}");
+    let e = try_spec(
+        "two-t-r.toml",
+        text.replace("t_r_of_r_max = 0.8", "t_r_of_r_max = 0.8\nt_r = 80.0"),
+    );
+    assert!(e.contains("exactly one of tag.t_r"), "{e}");
+    let e = try_spec(
+        "demos.toml",
+        text.replace("{env}-v5.jsonl", "hopper-v5.jsonl"),
+    );
+    assert!(e.contains("{env}"), "{e}");
+    let e = try_spec(
+        "preset-env.toml",
+        text.replace(
+            "envs = [\"delayed-hopper\"]\nlearners = { sac",
+            "envs = [\"delayed-ant\"]\nlearners = { sac",
+        ),
+    );
+    assert!(e.contains("presets.ci") && e.contains("delayed-ant"), "{e}");
+}

@@ -95,9 +95,25 @@ fn smoke_end_to_end_writes_tables_figures_and_parseable_records() {
         "{t1}"
     );
     assert!(t1.contains("TAG-SAC > SAC at L = 10 —"));
+    // Table IV runs on delayed MuJoCo: with the `mujoco` feature its smoke cells run, without it they are
+    // reported as not run, saying what to do.
     let t4 = std::fs::read_to_string(out.join("table-4.md")).unwrap();
-    assert!(t4.contains("Not reproduced yet"));
-    for f in ["fig-5.png", "fig-6.png"] {
+    if cfg!(feature = "mujoco") {
+        assert!(t4.contains("| Delayed-Hopper | **"), "{t4}");
+        for a in ["sac", "sacfd", "gail-sac", "vail-sac", "tag-sac"] {
+            assert!(
+                rep.outcomes
+                    .iter()
+                    .any(|o| o.cell.config.env == "delayed-hopper"
+                        && o.cell.config.algorithm == a
+                        && matches!(o.status, CellStatus::Ran(_))),
+                "{a} on delayed-hopper did not run"
+            );
+        }
+    } else {
+        assert!(t4.contains("this build has no MuJoCo"), "{t4}");
+    }
+    for f in ["fig-5.png", "fig-6.png", "fig-7.png"] {
         let bytes = std::fs::read(out.join(f)).unwrap();
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{f}");
         assert!(bytes.len() > 10_000, "{f} is suspiciously small");
@@ -108,6 +124,7 @@ fn smoke_end_to_end_writes_tables_figures_and_parseable_records() {
         "table-4.md",
         "fig-5.png",
         "fig-6.png",
+        "fig-7.png",
         "records.csv",
     ] {
         assert!(readme.contains(link), "README lacks {link}");
@@ -254,7 +271,7 @@ fn check_passes_on_its_own_run_and_fails_on_a_doctored_expected_file() {
     );
     // A missing cell is a failure too.
     let mut bad = expected.clone();
-    bad.cells[0].size = 999;
+    bad.cells[0].row = "sparse-reach-999".into();
     assert!(
         check(&bad, &results)
             .iter()

@@ -12,6 +12,7 @@
 pub mod demos;
 pub mod env;
 pub mod error;
+pub mod locomotion;
 #[cfg(feature = "mujoco")]
 pub mod mujoco;
 pub mod pendulum;

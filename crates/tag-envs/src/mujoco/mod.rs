@@ -22,111 +22,8 @@ use crate::error::{EnvError, Result, check_vector};
 use crate::space::BoxSpace;
 use crate::wrappers::{DelayedReward, TimeLimit};
 
-/// Gymnasium's time limit for the v5 locomotion envs.
-pub const MAX_EPISODE_STEPS: usize = 1000;
-
-/// Which robot.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Locomotion {
-    /// Hopper-v5: 11-D observation, 3-D action.
-    Hopper,
-    /// Walker2d-v5: 17-D observation, 6-D action.
-    Walker2d,
-    /// HalfCheetah-v5: 17-D observation, 6-D action; never terminates.
-    HalfCheetah,
-}
-
-/// How the reset noise is drawn for qvel.
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum VelNoise {
-    /// `U(-scale, scale)` (Hopper, Walker2d).
-    Uniform,
-    /// `scale · N(0, 1)` (HalfCheetah).
-    Normal,
-}
-
-/// The v5 parameters of one robot (Gymnasium's constructor defaults).
-#[derive(Debug, Clone, PartialEq)]
-pub struct LocomotionSpec {
-    /// Env id, e.g. `Hopper-v5`.
-    pub id: &'static str,
-    /// MJCF file name inside the Gymnasium assets directory.
-    pub xml_file: &'static str,
-    /// `mj_step` calls per env step.
-    pub frame_skip: usize,
-    /// Weight of the forward velocity reward.
-    pub forward_reward_weight: f64,
-    /// Weight of the control cost `Σ a²`.
-    pub ctrl_cost_weight: f64,
-    /// Reward per healthy step (`None`: no such term, HalfCheetah).
-    pub healthy_reward: Option<f64>,
-    /// Open interval for `qpos[1]` (torso height).
-    pub healthy_z_range: Option<(f64, f64)>,
-    /// Open interval for `qpos[2]` (torso angle).
-    pub healthy_angle_range: Option<(f64, f64)>,
-    /// Open interval for every entry of `concat(qpos, qvel)[2..]` (Hopper only).
-    pub healthy_state_range: Option<(f64, f64)>,
-    /// Reset noise scale.
-    pub reset_noise_scale: f64,
-    /// Observation clip of qvel (`None`: no clip, HalfCheetah).
-    pub qvel_clip: Option<f64>,
-    vel_noise: VelNoise,
-    /// The paper's reward delay h (Fig. 8).
-    pub paper_delay: usize,
-}
-
-impl Locomotion {
-    /// Gymnasium v5's defaults for this robot.
-    pub fn spec(self) -> LocomotionSpec {
-        match self {
-            Locomotion::Hopper => LocomotionSpec {
-                id: "Hopper-v5",
-                xml_file: "hopper.xml",
-                frame_skip: 4,
-                forward_reward_weight: 1.0,
-                ctrl_cost_weight: 1e-3,
-                healthy_reward: Some(1.0),
-                healthy_z_range: Some((0.7, f64::INFINITY)),
-                healthy_angle_range: Some((-0.2, 0.2)),
-                healthy_state_range: Some((-100.0, 100.0)),
-                reset_noise_scale: 5e-3,
-                qvel_clip: Some(10.0),
-                vel_noise: VelNoise::Uniform,
-                paper_delay: 25,
-            },
-            Locomotion::Walker2d => LocomotionSpec {
-                id: "Walker2d-v5",
-                xml_file: "walker2d_v5.xml",
-                frame_skip: 4,
-                forward_reward_weight: 1.0,
-                ctrl_cost_weight: 1e-3,
-                healthy_reward: Some(1.0),
-                healthy_z_range: Some((0.8, 2.0)),
-                healthy_angle_range: Some((-1.0, 1.0)),
-                healthy_state_range: None,
-                reset_noise_scale: 5e-3,
-                qvel_clip: Some(10.0),
-                vel_noise: VelNoise::Uniform,
-                paper_delay: 20,
-            },
-            Locomotion::HalfCheetah => LocomotionSpec {
-                id: "HalfCheetah-v5",
-                xml_file: "half_cheetah.xml",
-                frame_skip: 5,
-                forward_reward_weight: 1.0,
-                ctrl_cost_weight: 0.1,
-                healthy_reward: None,
-                healthy_z_range: None,
-                healthy_angle_range: None,
-                healthy_state_range: None,
-                reset_noise_scale: 0.1,
-                qvel_clip: None,
-                vel_noise: VelNoise::Normal,
-                paper_delay: 10,
-            },
-        }
-    }
-}
+use crate::locomotion::VelNoise;
+pub use crate::locomotion::{Locomotion, LocomotionSpec, MAX_EPISODE_STEPS};
 
 /// The directory holding Gymnasium's MJCF files: `$TAG_ENVS_MUJOCO_ASSETS` at run time, else the value
 /// `.cargo/config.toml` gave it at build time (`target/gymnasium-1.4.0/assets` of the workspace).
@@ -213,6 +110,18 @@ impl LocomotionEnv {
         let init_qvel = data.qvel().to_vec();
         debug_assert_eq!((init_qpos.len(), init_qvel.len()), (nq, nv));
         let obs_dim = nq - 1 + nv;
+        // The dims a run is planned with ([`LocomotionSpec`]) must be the model's.
+        if (obs_dim, ranges.len()) != (spec.obs_dim, spec.action_dim) {
+            return Err(EnvError::Mujoco(format!(
+                "{} has a {obs_dim}-D observation and {} actuators, not the {} and {} of {}; use Gymnasium \
+                 1.4's model files (`cargo xtask setup`)",
+                path.display(),
+                ranges.len(),
+                spec.obs_dim,
+                spec.action_dim,
+                spec.id
+            )));
+        }
         Ok(Self {
             kind,
             observation_space: BoxSpace::uniform(obs_dim, f64::NEG_INFINITY, f64::INFINITY)?,
