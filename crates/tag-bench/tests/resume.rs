@@ -17,30 +17,43 @@ use tag_bench::report::{ReproduceOptions, reproduce};
 const CHILD_ROOT: &str = "TAG_RESUME_TEST_ROOT";
 /// Tells the child where to write its results.
 const CHILD_OUT: &str = "TAG_RESUME_TEST_OUT";
+/// Tells the child which table's smoke grid to run, and for how many epochs: `<table>:<epochs>`.
+const CHILD_GRID: &str = "TAG_RESUME_TEST_GRID";
 
-fn opts(root: &Path, out: &Path) -> ReproduceOptions {
+/// The smoke grid of `table` with `epochs` per cell: long enough that the kill lands mid-cell (the smoke
+/// preset's own epochs take milliseconds).
+fn opts(root: &Path, out: &Path, table: u32, epochs: usize) -> ReproduceOptions {
     ReproduceOptions {
         root: root.to_path_buf(),
         out: out.to_path_buf(),
-        // SAC, TAG-SAC, TAE-SAC and the GP alone at L = 10 on the smoke preset's small nets.
-        tables: vec![3],
+        tables: vec![table],
         preset: "smoke".into(),
         jobs: 1,
         seeds: None,
-        // Long enough that the kill lands mid-cell (the smoke preset's 2 epochs take milliseconds).
-        epochs: Some(150),
+        epochs: Some(epochs),
         env: None,
         progress: false,
     }
 }
 
-/// The run the parent kills. Ignored unless the parent starts it (with the two variables set).
+/// The run the parent kills. Ignored unless the parent starts it (with the three variables set).
 #[test]
-#[ignore = "the child process of a_killed_cell_resumes_and_matches_an_uninterrupted_run"]
+#[ignore = "the child process of the kill-and-resume tests"]
 fn child_runs_the_grid() {
-    let root = PathBuf::from(std::env::var(CHILD_ROOT).expect("started by the parent test"));
-    let out = PathBuf::from(std::env::var(CHILD_OUT).expect("started by the parent test"));
-    reproduce(&opts(&root, &out)).unwrap();
+    let var = |k| std::env::var(k).expect("started by the parent test");
+    let (root, out) = (
+        PathBuf::from(var(CHILD_ROOT)),
+        PathBuf::from(var(CHILD_OUT)),
+    );
+    let grid = var(CHILD_GRID);
+    let (table, epochs) = grid.split_once(':').unwrap();
+    reproduce(&opts(
+        &root,
+        &out,
+        table.parse().unwrap(),
+        epochs.parse().unwrap(),
+    ))
+    .unwrap();
 }
 
 /// Each cell's `records.jsonl` lines without their wall times, by cell id.
@@ -81,16 +94,30 @@ fn checkpointed_unfinished(out: &Path) -> Option<(PathBuf, usize)> {
     None
 }
 
+/// SAC, TAG-SAC, TAE-SAC and the GP alone at L = 10 on the smoke preset's small nets (Table III's smoke grid).
 #[test]
 fn a_killed_cell_resumes_and_matches_an_uninterrupted_run() {
-    let root = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("resume");
+    kill_and_resume("resume", 3, 150);
+}
+
+/// The five methods of Table IV on delayed Hopper (its smoke grid: epochs of 1000 steps, small nets), so that a
+/// MuJoCo cell resumes bit for bit too (the env's state travels in the checkpoint).
+#[cfg(feature = "mujoco")]
+#[test]
+fn a_killed_mujoco_cell_resumes_and_matches_an_uninterrupted_run() {
+    kill_and_resume("resume-mujoco", 4, 8);
+}
+
+/// Runs the smoke grid of `table` straight, then again in a child killed mid-cell and rerun, and compares.
+fn kill_and_resume(name: &str, table: u32, epochs: usize) {
+    let root = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
     let _ = std::fs::remove_dir_all(&root);
     copy_dir(
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../data"),
         &root.join("data"),
     );
     let (straight, killed) = (root.join("straight"), root.join("killed"));
-    reproduce(&opts(&root, &straight)).unwrap();
+    reproduce(&opts(&root, &straight, table, epochs)).unwrap();
 
     // The child checkpoints after every epoch; it is killed (SIGKILL) once a cell holds a checkpoint of two
     // epochs or more and has not finished.
@@ -98,6 +125,7 @@ fn a_killed_cell_resumes_and_matches_an_uninterrupted_run() {
         .args(["--exact", "child_runs_the_grid", "--ignored", "--quiet"])
         .env(CHILD_ROOT, &root)
         .env(CHILD_OUT, &killed)
+        .env(CHILD_GRID, format!("{table}:{epochs}"))
         .env(tag_bench::runner::CHECKPOINT_EVERY_ENV, "0")
         .spawn()
         .unwrap();
@@ -112,7 +140,7 @@ fn a_killed_cell_resumes_and_matches_an_uninterrupted_run() {
             "the child finished before a cell could be caught mid-run"
         );
         assert!(
-            t.elapsed() < Duration::from_secs(120),
+            t.elapsed() < Duration::from_secs(300),
             "no checkpoint appeared"
         );
         std::thread::sleep(Duration::from_millis(2));
@@ -123,9 +151,9 @@ fn a_killed_cell_resumes_and_matches_an_uninterrupted_run() {
     let resumable = tag_agents::checkpoint_epochs(&cell.join("checkpoint"))
         .unwrap()
         .unwrap();
-    assert!(resumable >= done && resumable < 150, "{resumable}");
+    assert!(resumable >= done && resumable < epochs, "{resumable}");
 
-    reproduce(&opts(&root, &killed)).unwrap();
+    reproduce(&opts(&root, &killed, table, epochs)).unwrap();
     assert!(cell.join("summary.json").exists());
     assert!(
         !cell.join("checkpoint").exists(),
@@ -134,7 +162,7 @@ fn a_killed_cell_resumes_and_matches_an_uninterrupted_run() {
     let (a, b) = (records(&straight), records(&killed));
     assert_eq!(a.len(), b.len());
     let id = cell.file_name().unwrap().to_string_lossy().into_owned();
-    assert_eq!(a[&id].len(), 150);
+    assert_eq!(a[&id].len(), epochs);
     assert_eq!(
         a, b,
         "the resumed grid's records differ from the uninterrupted grid's"
