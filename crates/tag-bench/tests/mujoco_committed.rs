@@ -1,5 +1,5 @@
-//! The committed MuJoCo files hold: the Hopper expert's demonstrations are what the committed expert records
-//! today, and a GP teacher fitted on them plays dense Hopper, alone, near the expert's return.
+//! The committed MuJoCo files hold: each robot's demonstrations are what its committed expert records today, and
+//! a GP teacher fitted on Hopper's plays dense Hopper, alone, near the expert's return.
 #![cfg(feature = "mujoco")]
 
 use std::path::{Path, PathBuf};
@@ -15,26 +15,33 @@ fn root() -> PathBuf {
 }
 
 #[test]
-fn committed_hopper_demonstrations_match_a_fresh_recording() {
+fn committed_demonstrations_match_a_fresh_recording() {
     let root = root();
-    let path = demos_path(&root, Locomotion::Hopper);
-    let d = Demonstrations::load(&path).unwrap();
-    assert_eq!((d.len(), d.state_dim, d.action_dim), (1000, 11, 3));
-    let fresh = record_demos(
-        Locomotion::Hopper,
-        &expert_path(&root, Locomotion::Hopper),
-        1000,
-        d.provenance.seed,
-        &d.provenance.date,
-        &d.provenance.command,
-    )
-    .unwrap();
-    assert_eq!(
-        fresh.episodes,
-        d.episodes,
-        "{} is stale: rerun `cargo xtask-mujoco demos --env delayed-hopper`",
-        path.display()
-    );
+    for robot in Locomotion::ALL {
+        let path = demos_path(&root, robot);
+        let d = Demonstrations::load(&path).unwrap();
+        let spec = robot.spec();
+        assert_eq!(
+            (d.len(), d.state_dim, d.action_dim),
+            (1000, spec.obs_dim, spec.action_dim)
+        );
+        let fresh = record_demos(
+            robot,
+            &expert_path(&root, robot),
+            1000,
+            d.provenance.seed,
+            &d.provenance.date,
+            &d.provenance.command,
+        )
+        .unwrap();
+        assert_eq!(
+            fresh.episodes,
+            d.episodes,
+            "{} is stale: rerun `cargo xtask-mujoco demos --env {}`",
+            path.display(),
+            robot.delayed_id()
+        );
+    }
 }
 
 /// Measured (2026-12-15, `mujoco_teacher_study`): this teacher alone returns 3357.8 over 10 episodes against the
