@@ -13,6 +13,15 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
+/// The error of loading spec text `t`, written as `<tmp>/<dir>/<name>` (the spec must be refused).
+fn spec_error(dir: &str, name: &str, t: String) -> String {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join(name);
+    std::fs::write(&p, t).unwrap();
+    ExperimentSpec::load(&p).unwrap_err().to_string()
+}
+
 fn config() -> CellConfig {
     CellConfig {
         algorithm: "tag-sac".into(),
@@ -231,13 +240,7 @@ fn specs_expand_into_the_expected_cells() {
 fn bad_specs_are_errors_that_say_what_is_wrong() {
     let r = root();
     let text = std::fs::read_to_string(r.join("data/experiments/table-1.toml")).unwrap();
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("bad-specs");
-    std::fs::create_dir_all(&dir).unwrap();
-    let try_spec = |name: &str, t: String| {
-        let p = dir.join(name);
-        std::fs::write(&p, t).unwrap();
-        ExperimentSpec::load(&p).unwrap_err().to_string()
-    };
+    let try_spec = |name: &str, t: String| spec_error("bad-specs", name, t);
     let e = try_spec("typo.toml", text.replace("t_gp = 0.04", "t_gpp = 0.04"));
     assert!(e.contains("t_gpp"), "{e}");
     let e = try_spec("alg.toml", text.replace("\"tag-sac\"]", "\"tag-foo\"]"));
@@ -340,13 +343,7 @@ fn the_table_of_named_envs_expands_by_env_with_t_r_from_each_robots_demonstratio
 fn a_spec_of_named_envs_is_checked_before_any_cell_runs() {
     let r = root();
     let text = std::fs::read_to_string(r.join("data/experiments/table-4.toml")).unwrap();
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("bad-specs-4");
-    std::fs::create_dir_all(&dir).unwrap();
-    let try_spec = |name: &str, t: String| {
-        let p = dir.join(name);
-        std::fs::write(&p, t).unwrap();
-        ExperimentSpec::load(&p).unwrap_err().to_string()
-    };
+    let try_spec = |name: &str, t: String| spec_error("bad-specs-4", name, t);
     let envs_line = text.lines().find(|l| l.starts_with("envs = ")).unwrap();
     let e = try_spec(
         "robot.toml",
