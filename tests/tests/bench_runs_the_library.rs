@@ -44,6 +44,7 @@ fn a_bench_cell_equals_the_library_run_of_its_config() {
         progress: false,
         git_commit: "test".into(),
         checkpoint_every_s: tag_bench::runner::DEFAULT_CHECKPOINT_EVERY_S,
+        stop: Default::default(),
     };
     run_cell(cell, &opts, &|_| {}).unwrap();
     let from_bench = load_records(&out, &cell.id).unwrap();

@@ -23,43 +23,27 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Reproduce the paper's tables and figures (Tables I-IV, Figs. 5-7), our numbers beside the paper's.
-    ReproduceTable {
-        /// Which table: 1, 2, 3, 4 or all.
-        #[arg(long, default_value = "all")]
-        table: String,
-        /// Preset: smoke, ci, quick or paper.
-        #[arg(long, default_value = "quick")]
-        preset: String,
-        /// Cells run in parallel (default: the number of cores).
+    /// Reproduce the paper's tables and figures (Tables I-IV, Figs. 5-7), our numbers beside the paper's: here,
+    /// or on a Slurm cluster (--launcher slurm; docs/cluster.md).
+    ReproduceTable(reproduce::Args),
+    /// Run one cell of a grid by id into its results directory, as a cluster's array task does (the job script
+    /// that `reproduce-table --launcher slurm` writes calls it). Resumes the cell from its checkpoint; on SIGTERM
+    /// it checkpoints at the epoch's end and exits with status 75.
+    RunCell {
+        #[command(flatten)]
+        grid: reproduce::GridArgs,
+        /// The cell's id.
+        #[arg(long, conflicts_with_all = ["cells_file", "index"])]
+        cell: Option<String>,
+        /// A submission's list of cell ids, one per line (with --index).
+        #[arg(long, requires = "index")]
+        cells_file: Option<std::path::PathBuf>,
+        /// The line of --cells-file to run (the array task's index).
+        #[arg(long, requires = "cells_file")]
+        index: Option<usize>,
+        /// The commit the cell's summary records (the submitting checkout's; default: this checkout's).
         #[arg(long)]
-        jobs: Option<usize>,
-        /// Replaces the preset's number of seeds.
-        #[arg(long)]
-        seeds: Option<u32>,
-        /// Replaces the preset's epochs (timing probes; the cells get other ids).
-        #[arg(long)]
-        epochs: Option<usize>,
-        /// Env family for every table: sparse-reach (random target, the default) or sparse-reach-fixed (the
-        /// target at the centre in every episode; docs/reproduction.md). Another family's run is named
-        /// <preset>-<env> (its default results directory).
-        #[arg(long)]
-        env: Option<String>,
-        /// Output directory (default: results/<preset>/, or results/<preset>-<env>/ with --env).
-        #[arg(long)]
-        out: Option<std::path::PathBuf>,
-        /// Compare the finals with data/expected/<preset>.toml; exit non-zero on a regression. With
-        /// --seeds, --epochs, --table or --env the run is another grid: name its bands with --expected.
-        #[arg(long)]
-        check: bool,
-        /// Write data/expected/<preset>.toml from this run (bands from the seed spread). With overrides,
-        /// --expected FILE must name another file.
-        #[arg(long)]
-        write_expected: bool,
-        /// The expected file of --check or --write-expected (default: data/expected/<preset>.toml, refused
-        /// with overrides).
-        #[arg(long)]
-        expected: Option<std::path::PathBuf>,
+        commit: Option<String>,
     },
     /// Carry a results directory of the first cell-id scheme over to today's ids, cell by cell, after checking
     /// that each cell ran what today's grid would run (then rerun reproduce-table on it to redraw the tables).
@@ -176,7 +160,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     if matches!(
         cli.command,
-        Cmd::ReproduceTable { .. } | Cmd::TrainExpert { .. }
+        Cmd::ReproduceTable { .. } | Cmd::RunCell { .. } | Cmd::TrainExpert { .. }
     ) && std::env::var_os("RAYON_NUM_THREADS").is_none()
     {
         // Every cell runs on one thread (tag-bench's pool gives each worker a one-thread rayon pool), but
@@ -198,29 +182,14 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Cmd::ReproduceTable {
-            table,
-            preset,
-            jobs,
-            seeds,
-            epochs,
-            env,
-            out,
-            check,
-            write_expected,
-            expected,
-        } => reproduce::run(reproduce::Args {
-            table,
-            preset,
-            jobs,
-            seeds,
-            epochs,
-            env,
-            out,
-            check,
-            write_expected,
-            expected,
-        }),
+        Cmd::ReproduceTable(a) => reproduce::run(a),
+        Cmd::RunCell {
+            grid,
+            cell,
+            cells_file,
+            index,
+            commit,
+        } => reproduce::run_cell(&grid, cell, cells_file, index, commit),
         Cmd::MigrateResults {
             preset,
             seeds,

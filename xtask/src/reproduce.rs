@@ -1,23 +1,152 @@
 //! `cargo xtask reproduce-table`: the paper's tables and figures, ours beside the paper's (tag-bench).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use tag_bench::ResultsLock;
 use tag_bench::check::{Expected, check};
-use tag_bench::report::{ReproduceOptions, load_results, reproduce_locked, unavailable_summary};
+use tag_bench::report::{
+    ReproduceOptions, ReproduceReport, collect_locked, load_results, reproduce_locked,
+    unavailable_summary,
+};
 
-/// The options of the subcommand.
-pub struct Args {
+/// The grid of a run: which tables, at which preset, with which overrides, into which directory. The same for
+/// `reproduce-table` and a cluster task's `run-cell`, so that a task expands the grid its submission did.
+#[derive(clap::Args, Clone, Debug)]
+pub struct GridArgs {
+    /// Which table: 1, 2, 3, 4 or all.
+    #[arg(long, default_value = "all")]
     pub table: String,
+    /// Preset: smoke, ci, quick or paper.
+    #[arg(long, default_value = "quick")]
     pub preset: String,
-    pub jobs: Option<usize>,
+    /// Replaces the preset's number of seeds.
+    #[arg(long)]
     pub seeds: Option<u32>,
+    /// Replaces the preset's epochs (timing probes; the cells get other ids).
+    #[arg(long)]
     pub epochs: Option<usize>,
+    /// Env family for every table: sparse-reach (random target, the default) or sparse-reach-fixed (the
+    /// target at the centre in every episode; docs/reproduction.md). Another family's run is named
+    /// <preset>-<env> (its default results directory).
+    #[arg(long)]
     pub env: Option<String>,
+    /// Output directory (default: results/<preset>/, or results/<preset>-<env>/ with --env).
+    #[arg(long)]
     pub out: Option<PathBuf>,
+}
+
+impl GridArgs {
+    /// The results directory: `--out`, else `results/<preset>[-<env>]/` of the workspace.
+    pub fn out_dir(&self, root: &Path) -> PathBuf {
+        let run_name = match self.env.as_deref() {
+            None | Some("sparse-reach") => self.preset.clone(),
+            Some(env) => format!("{}-{env}", self.preset),
+        };
+        self.out
+            .clone()
+            .unwrap_or_else(|| root.join("results").join(run_name))
+    }
+
+    /// The library's options of this grid.
+    pub fn options(&self, root: &Path, jobs: usize, progress: bool) -> Result<ReproduceOptions> {
+        Ok(ReproduceOptions {
+            root: root.to_path_buf(),
+            out: self.out_dir(root),
+            tables: tables(&self.table)?,
+            preset: self.preset.clone(),
+            jobs,
+            seeds: self.seeds,
+            epochs: self.epochs,
+            env: self.env.clone(),
+            progress,
+        })
+    }
+
+    /// The same grid as command-line arguments, the results directory absolute (for a cluster task).
+    fn to_args(&self, out: &Path) -> Vec<String> {
+        let mut v = vec![
+            "--table".into(),
+            self.table.clone(),
+            "--preset".into(),
+            self.preset.clone(),
+        ];
+        if let Some(s) = self.seeds {
+            v.extend(["--seeds".into(), s.to_string()]);
+        }
+        if let Some(e) = self.epochs {
+            v.extend(["--epochs".into(), e.to_string()]);
+        }
+        if let Some(env) = &self.env {
+            v.extend(["--env".into(), env.clone()]);
+        }
+        v.extend(["--out".into(), out.display().to_string()]);
+        v
+    }
+}
+
+/// Where the cells run.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Launcher {
+    /// On this machine's cores (`--jobs`).
+    Local,
+    /// As one Slurm job array of the unfinished cells (docs/cluster.md).
+    Slurm,
+}
+
+/// The `sbatch` options of `--launcher slurm`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct SlurmArgs {
+    /// Slurm partition of the array (default: the cluster's default partition).
+    #[arg(long)]
+    pub partition: Option<String>,
+    /// Time limit of each array task, HH:MM:SS or D-HH:MM:SS (default: the partition's).
+    #[arg(long)]
+    pub time: Option<String>,
+    /// CPUs reserved per task. A cell computes on one thread whatever this is, so that its numbers are a local
+    /// run's; more is for clusters that hand out memory per CPU.
+    #[arg(long, default_value_t = 1)]
+    pub cpus_per_task: u32,
+    /// At most this many tasks of the array at once (sbatch's `%K` throttle; default: no limit).
+    #[arg(long)]
+    pub max_parallel: Option<u32>,
+    /// Seconds before the time limit at which a task is sent SIGTERM: it checkpoints at its epoch's end and exits.
+    #[arg(long, default_value_t = tag_bench::slurm::DEFAULT_SIGNAL_MARGIN_S)]
+    pub signal_margin: u32,
+}
+
+/// The options of `reproduce-table`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct Args {
+    #[command(flatten)]
+    pub grid: GridArgs,
+    /// Cells run in parallel (default: the number of cores; local launcher).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Where the cells run: local (this machine) or slurm (one sbatch job array of the unfinished cells, each
+    /// task a `run-cell`; run the command again, or with --collect, once they are done).
+    #[arg(long, value_enum, default_value_t = Launcher::Local)]
+    pub launcher: Launcher,
+    #[command(flatten)]
+    pub slurm: SlurmArgs,
+    /// Render the tables, figures and README from the cells on disk, running none (after a cluster run).
+    #[arg(long)]
+    pub collect: bool,
+    /// List the grid's cells as finished / running / pending / stopped / failed / lost (from the results
+    /// directory and squeue), with the last log lines of failed tasks; runs and writes nothing.
+    #[arg(long)]
+    pub status: bool,
+    /// Compare the finals with data/expected/<preset>.toml; exit non-zero on a regression. With
+    /// --seeds, --epochs, --table or --env the run is another grid: name its bands with --expected.
+    #[arg(long)]
     pub check: bool,
+    /// Write data/expected/<preset>.toml from this run (bands from the seed spread). With overrides,
+    /// --expected FILE must name another file.
+    #[arg(long)]
     pub write_expected: bool,
+    /// The expected file of --check or --write-expected (default: data/expected/<preset>.toml, refused
+    /// with overrides).
+    #[arg(long)]
     pub expected: Option<PathBuf>,
 }
 
@@ -40,19 +169,20 @@ fn tables(s: &str) -> Result<Vec<u32>> {
 /// default expected file (`data/expected/<preset>.toml`) neither describes the run nor may be overwritten by it.
 fn overrides(a: &Args) -> Result<Vec<String>> {
     let mut v = Vec::new();
-    if let Some(s) = a.seeds {
+    let g = &a.grid;
+    if let Some(s) = g.seeds {
         v.push(format!("--seeds {s}"));
     }
-    if let Some(e) = a.epochs {
+    if let Some(e) = g.epochs {
         v.push(format!("--epochs {e}"));
     }
-    let mut asked = tables(&a.table)?;
+    let mut asked = tables(&g.table)?;
     asked.sort_unstable();
     asked.dedup();
     if asked != tag_bench::report::TABLES {
-        v.push(format!("--table {}", a.table));
+        v.push(format!("--table {}", g.table));
     }
-    if let Some(env) = a.env.as_deref().filter(|e| *e != "sparse-reach") {
+    if let Some(env) = g.env.as_deref().filter(|e| *e != "sparse-reach") {
         v.push(format!("--env {env}"));
     }
     Ok(v)
@@ -76,7 +206,7 @@ fn expected_file(a: &Args, root: &std::path::Path) -> Result<Option<PathBuf>> {
     let over = overrides(a)?;
     let path = match &a.expected {
         Some(p) => p.clone(),
-        None if over.is_empty() => root.join(format!("data/expected/{}.toml", a.preset)),
+        None if over.is_empty() => root.join(format!("data/expected/{}.toml", a.grid.preset)),
         None => {
             let what = if a.check {
                 "--check"
@@ -88,7 +218,7 @@ fn expected_file(a: &Args, root: &std::path::Path) -> Result<Option<PathBuf>> {
                  (every table, its seeds, epochs and env); {} Drop the overrides, or name another file with \
                  --expected FILE",
                 over.join(" "),
-                a.preset,
+                a.grid.preset,
                 if a.check {
                     "this run's grid is another one, so every cell would be compared with the wrong band."
                 } else {
@@ -104,12 +234,12 @@ fn expected_file(a: &Args, root: &std::path::Path) -> Result<Option<PathBuf>> {
                 path.display()
             )
         })?;
-        if e.preset != a.preset {
+        if e.preset != a.grid.preset {
             bail!(
                 "{} holds the bands of preset `{}`, this run is preset `{}`",
                 path.display(),
                 e.preset,
-                a.preset
+                a.grid.preset
             );
         }
     }
@@ -118,20 +248,10 @@ fn expected_file(a: &Args, root: &std::path::Path) -> Result<Option<PathBuf>> {
 
 pub fn run(a: Args) -> Result<()> {
     let root = crate::workspace_root();
+    if a.status {
+        return status(&a, &root);
+    }
     let expected_path = expected_file(&a, &root)?;
-    // Another env family than the specs' own gets its own results directory: `<preset>-<env>`.
-    let run_name = match a.env.as_deref() {
-        None | Some("sparse-reach") => a.preset.clone(),
-        Some(env) => format!("{}-{env}", a.preset),
-    };
-    let out = a
-        .out
-        .clone()
-        .unwrap_or_else(|| root.join("results").join(&run_name));
-    // One writer per results directory: taken before anything is written there, the log included.
-    let lock = ResultsLock::acquire(&out)?;
-    let log_path = out.join("run.log");
-    crate::log_to(&log_path)?;
     let jobs = a.jobs.unwrap_or_else(|| {
         std::thread::available_parallelism()
             .map(|n| n.get())
@@ -140,29 +260,196 @@ pub fn run(a: Args) -> Result<()> {
     if jobs == 0 {
         bail!("--jobs 0: give at least 1");
     }
-    let tables = tables(&a.table)?;
-    eprintln!(
-        "reproduce-table: tables {tables:?}, preset {}, {jobs} jobs, out {} (log: {})",
-        a.preset,
-        out.display(),
-        log_path.display()
-    );
+    if a.launcher == Launcher::Slurm && a.jobs.is_some() {
+        bail!(
+            "--jobs is the local launcher's; with --launcher slurm, --max-parallel throttles the array"
+        );
+    }
+    let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let mut opts = a.grid.options(&root, jobs, progress)?;
+    // Absolute from here on: a cluster task's script names the directory, whatever the submitter's cwd.
+    std::fs::create_dir_all(&opts.out)
+        .with_context(|| format!("creating {}", opts.out.display()))?;
+    opts.out = std::fs::canonicalize(&opts.out)
+        .with_context(|| format!("resolving {}", opts.out.display()))?;
+    let slurm_opts = match a.launcher {
+        Launcher::Slurm => Some(tag_bench::slurm::SlurmOptions::new(
+            a.slurm.partition.clone(),
+            a.slurm.time.clone(),
+            a.slurm.cpus_per_task,
+            a.slurm.max_parallel,
+            a.slurm.signal_margin,
+        )?),
+        Launcher::Local => None,
+    };
+    let out = opts.out.clone();
+    // One writer per results directory: taken before anything is written there, the log included.
+    let lock = ResultsLock::acquire(&out)?;
+    let log_path = out.join("run.log");
+    crate::log_to(&log_path)?;
     let t0 = std::time::Instant::now();
-    let rep = reproduce_locked(
-        &ReproduceOptions {
-            root: root.clone(),
-            out: out.clone(),
-            tables,
-            preset: a.preset.clone(),
-            jobs,
-            seeds: a.seeds,
-            epochs: a.epochs,
-            env: a.env.clone(),
-            progress: std::io::IsTerminal::is_terminal(&std::io::stderr()),
-        },
-        &lock,
-    )?;
-    let (mut ran, mut cached, mut failed) = (0, 0, Vec::new());
+    let rep = if a.collect {
+        eprintln!(
+            "reproduce-table --collect: tables {:?}, preset {}, from {}",
+            opts.tables,
+            opts.preset,
+            out.display()
+        );
+        collect_locked(&opts, &lock)?
+    } else if let Some(so) = &slurm_opts {
+        match submit(&a, &opts, so, &root, lock)? {
+            Some(lock) => collect_locked(&opts, &lock)?,
+            None => {
+                if a.check || a.write_expected {
+                    bail!(
+                        "--check and --write-expected need every cell finished: run this command again (or                          with --collect) once the array is done"
+                    );
+                }
+                return Ok(());
+            }
+        }
+    } else {
+        eprintln!(
+            "reproduce-table: tables {:?}, preset {}, {jobs} jobs, out {} (log: {})",
+            opts.tables,
+            opts.preset,
+            out.display(),
+            log_path.display()
+        );
+        reproduce_locked(&opts, &lock)?
+    };
+    finish(&a, &rep, &out, expected_path.as_deref(), t0)
+}
+
+/// Submits the grid's unfinished cells as one Slurm job array. Returns the lock again when there was nothing to
+/// submit and every cell is finished (then the caller renders the tables), `None` otherwise.
+fn submit(
+    a: &Args,
+    opts: &ReproduceOptions,
+    so: &tag_bench::slurm::SlurmOptions,
+    root: &Path,
+    lock: ResultsLock,
+) -> Result<Option<ResultsLock>> {
+    use tag_bench::slurm;
+    let slurm = slurm::Slurm::find()?;
+    let plan = tag_bench::report::Plan::load(opts)?;
+    let cells = plan.cells();
+    let out = opts.out.clone();
+    let git_commit = tag_bench::runner::git_commit(root);
+    let mut task_args = vec!["run-cell".to_string()];
+    task_args.extend(a.grid.to_args(&out));
+    task_args.extend(["--commit".into(), git_commit.clone()]);
+    // What a task must see as the submitting command did.
+    let env = [
+        tag_bench::runner::CHECKPOINT_EVERY_ENV,
+        "TAG_ENVS_MUJOCO_ASSETS",
+    ]
+    .into_iter()
+    .filter_map(|k| std::env::var(k).ok().map(|v| (k.to_string(), v)))
+    .collect();
+    let exe = std::env::current_exe().context("finding this binary")?;
+    let req = slurm::SubmitRequest {
+        out: &out,
+        options: so,
+        exe: &exe,
+        task_args,
+        git_commit: &git_commit,
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+        env,
+    };
+    let o = slurm::submit(&req, &cells, &slurm, lock)?;
+    match &o.submission {
+        Some(s) => {
+            println!(
+                "submitted {} cell(s) as Slurm job array {} ({} finished earlier, {} running or queued, {} not                  available in this build); scripts and logs in {}",
+                s.cells.len(),
+                s.job_id.as_deref().unwrap_or("?"),
+                o.finished,
+                o.in_flight,
+                o.unavailable,
+                out.join(slurm::SLURM_DIR).join(&s.name).display()
+            );
+            println!(
+                "watch: the same command with --status; when done: the same command again (or with --collect)"
+            );
+            Ok(None)
+        }
+        None if o.in_flight > 0 => {
+            println!(
+                "nothing to submit: {} cell(s) finished, {} running or queued (--status lists them)",
+                o.finished, o.in_flight
+            );
+            Ok(None)
+        }
+        None => {
+            println!(
+                "every cell is finished ({} not available in this build): rendering the tables",
+                o.unavailable
+            );
+            Ok(Some(ResultsLock::acquire(&out)?))
+        }
+    }
+}
+
+/// `--status`: where each cell of the grid stands.
+fn status(a: &Args, root: &Path) -> Result<()> {
+    use tag_bench::slurm::{self, CellState};
+    let opts = a.grid.options(root, 1, false)?;
+    let cells = tag_bench::report::Plan::load(&opts)?.cells();
+    let queue = match slurm::Slurm::find() {
+        Ok(s) => Some(s.queue()?),
+        Err(_) => None,
+    };
+    let states = slurm::status(&opts.out, &cells, queue.as_deref())?;
+    let mut counts: std::collections::BTreeMap<&str, usize> = Default::default();
+    for s in &states {
+        *counts.entry(s.word()).or_default() += 1;
+    }
+    let summary: Vec<String> = counts.iter().map(|(w, n)| format!("{n} {w}")).collect();
+    println!(
+        "{} cells in {}: {}{}",
+        cells.len(),
+        opts.out.display(),
+        summary.join(", "),
+        if queue.is_none() {
+            " (no squeue on the PATH: the queue is not shown)"
+        } else {
+            ""
+        }
+    );
+    for (c, s) in cells.iter().zip(&states) {
+        let detail = match s {
+            CellState::Finished | CellState::NotStarted => continue,
+            CellState::Running { job, host } => {
+                format!("on {host}{}", job.as_ref().map(|j| format!(" ({j})")).unwrap_or_default())
+            }
+            CellState::Queued { job, state } => format!("{job} {state}"),
+            CellState::Stopped { message } => message.clone(),
+            CellState::Failed { message, .. } => message.clone(),
+            CellState::Lost { .. } => {
+                "killed, or failed before it could say why (its log below); a resubmission reruns it".into()
+            }
+            CellState::Unavailable(r) => r.clone(),
+        };
+        println!("{:<13} {} ({}): {detail}", s.word(), c.label(), c.id);
+        if let CellState::Failed { log_tail, .. } | CellState::Lost { log_tail } = s {
+            for l in log_tail {
+                println!("    | {l}");
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Prints what a run or a collection gave and applies --check / --write-expected.
+fn finish(
+    a: &Args,
+    rep: &ReproduceReport,
+    out: &Path,
+    expected_path: Option<&Path>,
+    t0: std::time::Instant,
+) -> Result<()> {
+    let (mut ran, mut cached, mut unfinished, mut failed) = (0, 0, 0, Vec::new());
     for o in &rep.outcomes {
         if let Some(why) = &o.rerun_because {
             println!(
@@ -176,10 +463,11 @@ pub fn run(a: Args) -> Result<()> {
             tag_bench::CellStatus::Cached(_) => cached += 1,
             tag_bench::CellStatus::Failed(e) => failed.push(format!("{}: {e}", o.cell.label())),
             tag_bench::CellStatus::Unavailable(_) => {}
+            tag_bench::CellStatus::Unfinished(_) => unfinished += 1,
         }
     }
     println!(
-        "{} cells: {ran} ran, {cached} finished earlier, {} failed, in {:.1} s",
+        "{} cells: {ran} ran, {cached} finished earlier, {} failed, {unfinished} not finished, in {:.1} s",
         rep.outcomes.len(),
         failed.len(),
         t0.elapsed().as_secs_f64()
@@ -205,8 +493,8 @@ pub fn run(a: Args) -> Result<()> {
     for f in &failed {
         eprintln!("failed: {f}");
     }
-    let results = load_results(&out)?;
-    if let Some(path) = expected_path.as_ref().filter(|_| a.write_expected) {
+    let results = load_results(out)?;
+    if let Some(path) = expected_path.filter(|_| a.write_expected) {
         let e = Expected::from_run(&results);
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir)?;
@@ -214,7 +502,7 @@ pub fn run(a: Args) -> Result<()> {
         std::fs::write(path, e.to_toml()?)
             .with_context(|| format!("writing {}", path.display()))?;
         println!("wrote {}", path.display());
-    } else if let Some(path) = &expected_path {
+    } else if let Some(path) = expected_path {
         let e = Expected::load(path)?;
         let failures = check(&e, &results);
         if !failures.is_empty() {
@@ -234,6 +522,64 @@ pub fn run(a: Args) -> Result<()> {
     }
     if !failed.is_empty() {
         bail!("{} cell(s) failed", failed.len());
+    }
+    Ok(())
+}
+
+/// The exit status of a task stopped on SIGTERM after checkpointing (BSD's `EX_TEMPFAIL`: try again).
+pub const STOPPED_EXIT: i32 = 75;
+
+/// `run-cell`: one cell of the grid by id, as an array task runs it.
+pub fn run_cell(
+    grid: &GridArgs,
+    cell: Option<String>,
+    cells_file: Option<PathBuf>,
+    index: Option<usize>,
+    commit: Option<String>,
+) -> Result<()> {
+    let root = crate::workspace_root();
+    let id = match (cell, cells_file, index) {
+        (Some(id), None, None) => id,
+        (None, Some(f), Some(i)) => tag_bench::slurm::cell_of_index(&f, i)?,
+        _ => bail!("give --cell ID, or --cells-file FILE with --index N"),
+    };
+    let _ = tracing_subscriber::fmt()
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .try_init();
+    let stop = tag_agents::StopFlag::default();
+    signal_hook::flag::register(signal_hook::consts::SIGTERM, stop.shared())
+        .context("installing the SIGTERM handler")?;
+    let job = match (
+        std::env::var("SLURM_ARRAY_JOB_ID"),
+        std::env::var("SLURM_ARRAY_TASK_ID"),
+    ) {
+        (Ok(j), Ok(t)) => Some(format!("{j}_{t}")),
+        _ => std::env::var("SLURM_JOB_ID").ok(),
+    };
+    let opts = tag_bench::task::TaskOptions {
+        reproduce: grid.options(&root, 1, false)?,
+        git_commit: commit.unwrap_or_else(|| tag_bench::runner::git_commit(&root)),
+        stop,
+        job,
+        log: None,
+        lock_wait: tag_bench::task::SHARED_LOCK_WAIT,
+    };
+    use tag_bench::task::TaskOutcome;
+    match tag_bench::task::run_task(&opts, &id)? {
+        TaskOutcome::Ran(s) => println!(
+            "{} ({id}): final return {:.2} in {:.1} s",
+            s.label, s.outcome.final_return, s.wall_time_s
+        ),
+        TaskOutcome::AlreadyFinished(s) => {
+            println!("{} ({id}): finished earlier, nothing ran", s.label)
+        }
+        TaskOutcome::Stopped { epochs_done } => {
+            println!(
+                "{id}: stopped on SIGTERM after {epochs_done} epochs, checkpointed; a resubmission resumes it"
+            );
+            std::process::exit(STOPPED_EXIT);
+        }
     }
     Ok(())
 }

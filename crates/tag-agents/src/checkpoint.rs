@@ -169,6 +169,40 @@ pub struct CheckpointConfig {
     /// numbers. `None`: by epochs only.
     #[serde(default)]
     pub every_seconds: Option<f64>,
+    /// Raised from outside (a batch scheduler's SIGTERM ahead of a time limit or a preemption): at the end of
+    /// the epoch under way the loop writes a checkpoint and returns [`crate::AgentError::Stopped`], so that a
+    /// rerun resumes from there. A checkpoint falls only between epochs (an on-policy learner's rollout is
+    /// not part of one), so the signal must come at least one epoch's time before the kill.
+    #[serde(skip)]
+    pub stop: StopFlag,
+}
+
+/// A flag another thread (a signal handler) raises to ask a training run to stop at its next checkpoint
+/// ([`CheckpointConfig::stop`]). Clones share the flag; two flags are equal when they are the same flag.
+#[derive(Clone, Debug, Default)]
+pub struct StopFlag(std::sync::Arc<std::sync::atomic::AtomicBool>);
+
+impl StopFlag {
+    /// Asks the run to stop.
+    pub fn raise(&self) {
+        self.0.store(true, std::sync::atomic::Ordering::SeqCst);
+    }
+
+    /// Whether a stop was asked for.
+    pub fn is_raised(&self) -> bool {
+        self.0.load(std::sync::atomic::Ordering::SeqCst)
+    }
+
+    /// The shared flag itself, for code that sets it (`signal_hook::flag::register`).
+    pub fn shared(&self) -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+        self.0.clone()
+    }
+}
+
+impl PartialEq for StopFlag {
+    fn eq(&self, other: &Self) -> bool {
+        std::sync::Arc::ptr_eq(&self.0, &other.0)
+    }
 }
 
 /// The training loop's position at an epoch boundary.

@@ -18,6 +18,14 @@ pub enum AgentError {
         /// The offending value.
         value: f64,
     },
+    /// The run stopped because its [`crate::StopFlag`] was raised; the checkpoint of the epochs done is written.
+    #[error(
+        "stopped on request after {epochs_done} epochs, its checkpoint written; run it again to resume from there"
+    )]
+    Stopped {
+        /// Epochs finished and checkpointed.
+        epochs_done: usize,
+    },
     /// An error raised during a given epoch of the training loop.
     #[error("epoch {epoch}: {source}")]
     InEpoch {

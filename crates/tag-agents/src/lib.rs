@@ -45,7 +45,7 @@ mod vpg;
 
 pub use agent::{Agent, LearnerKind, Losses, Transition};
 pub use buffer::{Batch, ReplayBuffer};
-pub use checkpoint::{AgentState, CheckpointConfig, Parts, checkpoint_epochs};
+pub use checkpoint::{AgentState, CheckpointConfig, Parts, StopFlag, checkpoint_epochs};
 pub use ddpg::{Ddpg, DdpgConfig, DdpgCore};
 pub use error::{AgentError, Result};
 pub use expert::{PolicyMeta, SacPolicy};

@@ -218,7 +218,8 @@ where
 /// epoch; a checkpoint is written atomically after every `ckpt.every_epochs` epochs, after an epoch that ends
 /// `ckpt.every_seconds` or more after the last write, and after the last epoch.
 /// Returns the epoch the run started from (0 for a fresh run). Records of epochs before it are not re-emitted
-/// (see [`RecordFiles::resume`]).
+/// (see [`RecordFiles::resume`]). When `ckpt.stop` is raised, the run writes a checkpoint at the end of the
+/// epoch under way and returns [`AgentError::Stopped`] (unless that epoch was the last).
 ///
 /// A resumed run produces exactly the records an uninterrupted run with the same seeds would have, provided
 /// the test env's episodes are fixed by `reset(Some(seed))` (true of every env in `tag-envs`). The checkpoint
@@ -424,8 +425,11 @@ where
         if let Some(hook) = on_epoch.as_deref_mut() {
             hook(agent, &record).map_err(in_epoch)?;
         }
+        // A stop asked for (a scheduler's SIGTERM) is honoured here, between epochs: checkpoint, then return.
+        let stop = ckpt.is_some_and(|c| c.stop.is_raised()) && epoch + 1 < cfg.epochs;
         if let Some(c) = ckpt
-            && ((epoch + 1) % c.every_epochs == 0
+            && (stop
+                || (epoch + 1) % c.every_epochs == 0
                 || epoch + 1 == cfg.epochs
                 || c.every_seconds
                     .is_some_and(|s| last_write.elapsed().as_secs_f64() >= s))
@@ -439,6 +443,15 @@ where
             };
             save(agent, env, guide.as_deref(), cfg, c, position).map_err(in_epoch)?;
             last_write = std::time::Instant::now();
+        }
+        if stop {
+            tracing::info!(
+                epochs_done = epoch + 1,
+                "stop asked for: checkpoint written, stopping"
+            );
+            return Err(AgentError::Stopped {
+                epochs_done: epoch + 1,
+            });
         }
     }
     Ok(start_epoch)

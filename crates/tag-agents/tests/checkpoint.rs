@@ -109,6 +109,7 @@ fn straight_and_resumed<A: Agent>(
         dir: dir.to_path_buf(),
         every_epochs: every,
         every_seconds: None,
+        stop: Default::default(),
     };
     let mut parts = Vec::new();
     assert_eq!(go(stop, Some(&c), &mut parts), 0);
@@ -142,6 +143,58 @@ fn tag_sac_resumed_run_equals_uninterrupted_run() {
             "weights-000006.safetensors"
         ]
     );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_raised_stop_flag_checkpoints_at_the_epoch_end_and_the_rerun_resumes_from_there() {
+    let dir = tmp("stop");
+    let total = 5;
+    let run = |c: &CheckpointConfig, out: &mut Vec<EpochRecord>| {
+        let (mut agent, mut env, mut test_env, mut g) = (
+            sac(),
+            tag_envs::sparse_reach(10).unwrap(),
+            tag_envs::sparse_reach(10).unwrap(),
+            guide(5),
+        );
+        train_with_checkpoints(
+            &mut agent,
+            &mut env,
+            &mut test_env,
+            Some(&mut g),
+            &cfg(total),
+            out,
+            c,
+        )
+    };
+    let mut straight = Vec::new();
+    let plain = CheckpointConfig {
+        dir: dir.join("straight"),
+        every_epochs: usize::MAX,
+        every_seconds: None,
+        stop: Default::default(),
+    };
+    assert_eq!(run(&plain, &mut straight).unwrap(), 0);
+    // Raised before the run (a SIGTERM during its first epoch): it stops after epoch 0, checkpointed, though
+    // neither `every_epochs` nor `every_seconds` would have written one there.
+    let c = CheckpointConfig {
+        dir: dir.join("stopped"),
+        ..plain.clone()
+    };
+    c.stop.raise();
+    let mut parts = Vec::new();
+    match run(&c, &mut parts) {
+        Err(AgentError::Stopped { epochs_done: 1 }) => {}
+        other => panic!("expected a stop after 1 epoch, got {other:?}"),
+    }
+    assert_eq!(parts.len(), 1);
+    assert_eq!(checkpoint_epochs(&c.dir).unwrap(), Some(1));
+    let resumed = CheckpointConfig {
+        stop: Default::default(),
+        ..c.clone()
+    };
+    assert_eq!(run(&resumed, &mut parts).unwrap(), 1);
+    assert_eq!(key(&straight), key(&parts));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -252,6 +305,7 @@ fn sacfd_gail_sac_and_vail_sac_resumed_runs_equal_uninterrupted_runs() {
         dir: dir.clone(),
         every_epochs: 1,
         every_seconds: None,
+        stop: Default::default(),
     };
     let (mut env, mut test_env) = (
         tag_envs::sparse_reach(10).unwrap(),
@@ -297,6 +351,7 @@ fn resuming_with_another_config_or_guide_is_an_error() {
         dir: dir.clone(),
         every_epochs: 1,
         every_seconds: None,
+        stop: Default::default(),
     };
     let mut env = tag_envs::sparse_reach(10).unwrap();
     let mut test_env = tag_envs::sparse_reach(10).unwrap();
@@ -446,6 +501,7 @@ fn sac_checkpoint(name: &str) -> CheckpointConfig {
         dir: tmp(name),
         every_epochs: 1,
         every_seconds: None,
+        stop: Default::default(),
     };
     let mut env = tag_envs::sparse_reach(10).unwrap();
     let mut test_env = tag_envs::sparse_reach(10).unwrap();

@@ -57,6 +57,7 @@ fn main() -> Res<()> {
             progress: false,
             git_commit: "throughput".into(),
             checkpoint_every_s: f64::INFINITY,
+            stop: Default::default(),
         };
         let summary = tag_bench::runner::run_cell(&cell, &opts, &|r| {
             walls.lock().unwrap().push((r.wall_time_s, r.guided_ratio));

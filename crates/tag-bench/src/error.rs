@@ -117,6 +117,12 @@ pub enum BenchError {
     /// A worker thread panicked or could not be started.
     #[error("runner: {0}")]
     Runner(String),
+    /// Slurm is missing, refused a request, or said something unexpected.
+    #[error("slurm: {message}")]
+    Slurm {
+        /// What went wrong and what to do.
+        message: String,
+    },
 }
 
 /// `Result` with [`BenchError`].

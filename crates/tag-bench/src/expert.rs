@@ -175,6 +175,7 @@ pub fn train_expert(o: &ExpertOptions) -> Result<ExpertReport> {
         dir: o.work.join("checkpoint"),
         every_epochs: usize::MAX,
         every_seconds: Some(o.checkpoint_every_s),
+        stop: Default::default(),
     };
     let done = checkpoint_epochs(&ckpt.dir).map_err(agent_err)?;
     let mut sink = match done {

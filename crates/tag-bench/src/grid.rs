@@ -269,6 +269,19 @@ fn make_delayed(robot: Locomotion) -> Result<Box<dyn Env>> {
     })
 }
 
+/// Whether this build can run a cell's env: `Err(BenchError::NotAvailable)` for a MuJoCo cell in a build without
+/// the `mujoco` feature. Cheap (builds no env): a cluster submission leaves such cells out.
+pub fn runnable(cfg: &CellConfig) -> Result<()> {
+    match Locomotion::parse_delayed(&cfg.env) {
+        #[cfg(not(feature = "mujoco"))]
+        Some(robot) => Err(BenchError::NotAvailable {
+            what: robot.delayed_id(),
+            reason: NO_MUJOCO.into(),
+        }),
+        _ => Ok(()),
+    }
+}
+
 /// Why a build without the `mujoco` feature cannot run a MuJoCo cell, and what to do.
 #[cfg(not(feature = "mujoco"))]
 pub const NO_MUJOCO: &str = "this build has no MuJoCo; run `cargo xtask setup`, then the same command as \

@@ -9,9 +9,11 @@
 //! * [`learner`]: a learner's config resolved from a spec (hashed into the cell id) and the agent built from it;
 //! * [`runner`]: one cell's run; [`cell`]: a cell's files (records, summary) and the check that lets a finished
 //!   cell be reused only while its files check out ([`cell::cached`]); [`pool`]: the local worker pool, one
-//!   thread per cell, with progress bars; [`lock`]: one writer per results directory;
+//!   thread per cell, with progress bars; [`lock`]: one local run, or many cluster tasks, per results directory;
 //! * [`report`]: Markdown tables "ours (paper)", claims, the combined README; [`plot`]: Figs. 5 and 6;
-//! * [`check`]: the CI regression of the `ci` preset against `data/expected/ci.toml`.
+//! * [`check`]: the CI regression of the `ci` preset against `data/expected/ci.toml`;
+//! * [`task`]: one cell run by id, as a cluster's array task runs it; [`slurm`]: the grid's unfinished cells as
+//!   one Slurm job array, and where each cell stands (`docs/cluster.md`).
 //!
 //! `cargo xtask reproduce-table` is the command line; `docs/reproduction.md` the budgets and findings.
 
@@ -28,7 +30,9 @@ pub mod plot;
 pub mod pool;
 pub mod report;
 pub mod runner;
+pub mod slurm;
 pub mod spec;
+pub mod task;
 
 pub use cell::{Cached, CellSummary};
 pub use error::{BenchError, Result};

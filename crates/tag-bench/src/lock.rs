@@ -1,8 +1,11 @@
-//! One writer per results directory: an exclusive lock on `<out>/.lock`, held for a whole run.
+//! Who may write a results directory: a local run alone, or many cluster tasks at once, never both.
 //!
-//! The lock is the operating system's (`File::try_lock`, `flock` on Unix), so it dies with its holder: a run
-//! killed with SIGKILL leaves the file behind but not the lock, and the next run takes it (a stale lock needs no
-//! cleaning). The file holds the holder's PID, host and start time, so that a second run can say who holds it.
+//! A local run holds an exclusive lock on `<out>/.lock` for its whole run; a cluster array task holds a shared
+//! lock on it (tasks run side by side) and an exclusive lock on its cell (`<out>/tasks/<id>.lock`), so that one
+//! cell never runs twice at once. The locks are the operating system's (`File::try_lock`, `flock` on Unix), so
+//! they die with their holder: a run killed with SIGKILL leaves the file behind but not the lock, and the next
+//! run takes it (a stale lock needs no cleaning). The exclusive holder writes its PID, host and start time into
+//! the file, so that a refused run can say who holds it.
 
 use std::fs::{File, OpenOptions, TryLockError};
 use std::io::{Read, Seek, SeekFrom, Write};
@@ -34,57 +37,35 @@ pub struct ResultsLock {
 }
 
 impl ResultsLock {
-    /// Takes the lock on `dir` (created when missing), or fails at once naming the holder.
+    /// Takes the exclusive lock on `dir` (created when missing), or fails at once naming the holder.
     pub fn acquire(dir: &Path) -> Result<Self> {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         let path = dir.join(LOCK_FILE);
-        let mut file = OpenOptions::new()
-            .read(true)
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(&path)
-            .map_err(io_err(&path))?;
-        // A lock just released can stay held for a moment: a process that forks (to run `git`, say) while
-        // the lock file is open lends the child its descriptor until the child's exec closes it. So a busy
-        // lock is tried again for up to a second before the run gives up.
-        let mut tries = 0;
-        let busy = loop {
-            match file.try_lock() {
-                Ok(()) => break false,
-                Err(TryLockError::WouldBlock) if tries < 50 => {
-                    tries += 1;
-                    std::thread::sleep(std::time::Duration::from_millis(20));
+        let mut file = open_lock_file(&path)?;
+        if !try_lock(&file, &path, Mode::Exclusive, BRIEF_HOLD)? {
+            let mut text = String::new();
+            let _ = file.read_to_string(&mut text);
+            let holder = match serde_json::from_str::<LockHolder>(&text) {
+                Ok(h) => format!(
+                    "process {} on host {} (since Unix time {}), or cluster tasks running its cells \
+                     (`reproduce-table --status` lists them)",
+                    h.pid, h.host, h.since_unix_s
+                ),
+                Err(_) => {
+                    "another process: a run that has not written its name yet, or cluster tasks \
+                           running its cells (`reproduce-table --status` lists them)"
+                        .into()
                 }
-                Err(TryLockError::WouldBlock) => break true,
-                Err(TryLockError::Error(e)) => return Err(io_err(&path)(e)),
-            }
-        };
-        match busy {
-            false => {}
-            true => {
-                let mut text = String::new();
-                let _ = file.read_to_string(&mut text);
-                let holder = match serde_json::from_str::<LockHolder>(&text) {
-                    Ok(h) => format!(
-                        "process {} on host {} (since Unix time {})",
-                        h.pid, h.host, h.since_unix_s
-                    ),
-                    Err(_) => "another process (it has not written its name yet)".into(),
-                };
-                return Err(BenchError::Locked {
-                    dir: dir.to_path_buf(),
-                    holder,
-                });
-            }
+            };
+            return Err(BenchError::Locked {
+                dir: dir.to_path_buf(),
+                holder,
+            });
         }
         let me = LockHolder {
             pid: std::process::id(),
             host: host_name(),
-            since_unix_s: std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map(|d| d.as_secs())
-                .unwrap_or(0),
+            since_unix_s: unix_now(),
         };
         let text = serde_json::to_string(&me).map_err(|source| BenchError::Json {
             what: path.display().to_string(),
@@ -101,14 +82,131 @@ impl ResultsLock {
         })
     }
 
+    /// Takes a shared lock on `dir`, as a cluster task does: other tasks may hold it too, a local run may not.
+    /// Waits up to `wait` for an exclusive holder to let go (the submitting command holds it for a moment).
+    pub fn acquire_shared(dir: &Path, wait: std::time::Duration) -> Result<Self> {
+        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
+        let path = dir.join(LOCK_FILE);
+        let file = open_lock_file(&path)?;
+        if !try_lock(&file, &path, Mode::Shared, wait)? {
+            return Err(BenchError::Locked {
+                dir: dir.to_path_buf(),
+                holder: "a local run (it holds the directory alone; wait for it, or stop it, then submit \
+                         again)"
+                    .into(),
+            });
+        }
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            _file: file,
+        })
+    }
+
     /// The directory it locks.
     pub fn dir(&self) -> &Path {
         &self.dir
     }
 }
 
+/// One cell's lock, held by the task that runs it ([`CellLock::acquire`]).
+#[derive(Debug)]
+pub struct CellLock {
+    _file: File,
+}
+
+/// The directory of the cluster tasks' per-cell files (locks, states) inside a results directory.
+pub const TASKS_DIR: &str = "tasks";
+
+impl CellLock {
+    /// The lock file of cell `id` under `out`.
+    pub fn path(out: &Path, id: &str) -> PathBuf {
+        out.join(TASKS_DIR).join(format!("{id}.lock"))
+    }
+
+    /// Takes the lock of cell `id`, or fails at once: another task is running that cell.
+    pub fn acquire(out: &Path, id: &str) -> Result<Self> {
+        let path = Self::path(out, id);
+        if let Some(d) = path.parent() {
+            std::fs::create_dir_all(d).map_err(io_err(d))?;
+        }
+        let file = open_lock_file(&path)?;
+        if !try_lock(&file, &path, Mode::Exclusive, BRIEF_HOLD)? {
+            return Err(BenchError::Locked {
+                dir: path.clone(),
+                holder: format!("another task running cell {id}"),
+            });
+        }
+        Ok(Self { _file: file })
+    }
+
+    /// Whether a task holds cell `id`'s lock now (it is running that cell).
+    pub fn is_held(out: &Path, id: &str) -> Result<bool> {
+        let path = Self::path(out, id);
+        let file = match OpenOptions::new().read(true).write(true).open(&path) {
+            Ok(f) => f,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(false),
+            Err(e) => return Err(io_err(&path)(e)),
+        };
+        // Taken and dropped at once when free.
+        Ok(!try_lock(
+            &file,
+            &path,
+            Mode::Exclusive,
+            std::time::Duration::ZERO,
+        )?)
+    }
+}
+
+#[derive(Clone, Copy)]
+enum Mode {
+    Exclusive,
+    Shared,
+}
+
+/// How long a busy lock is tried again. A lock just released can stay held for a moment: a process that forks
+/// (to run `git`, say) while the lock file is open lends the child its descriptor until the child's exec closes
+/// it.
+const BRIEF_HOLD: std::time::Duration = std::time::Duration::from_secs(1);
+
+fn open_lock_file(path: &Path) -> Result<File> {
+    OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(path)
+        .map_err(io_err(path))
+}
+
+/// Tries to take the lock for up to `wait`; `Ok(false)` when it stays busy.
+fn try_lock(file: &File, path: &Path, mode: Mode, wait: std::time::Duration) -> Result<bool> {
+    let start = std::time::Instant::now();
+    loop {
+        let r = match mode {
+            Mode::Exclusive => file.try_lock(),
+            Mode::Shared => file.try_lock_shared(),
+        };
+        match r {
+            Ok(()) => return Ok(true),
+            Err(TryLockError::WouldBlock) if start.elapsed() < wait => {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            Err(TryLockError::WouldBlock) => return Ok(false),
+            Err(TryLockError::Error(e)) => return Err(io_err(path)(e)),
+        }
+    }
+}
+
+/// Seconds since the Unix epoch (0 when the clock is before it).
+pub(crate) fn unix_now() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0)
+}
+
 /// This machine's host name (`unknown` when it cannot be read).
-fn host_name() -> String {
+pub(crate) fn host_name() -> String {
     std::fs::read_to_string("/proc/sys/kernel/hostname")
         .or_else(|_| std::fs::read_to_string("/etc/hostname"))
         .map(|s| s.trim().to_string())

@@ -26,6 +26,9 @@ pub enum CellStatus {
     Unavailable(String),
     /// It failed; the message says why.
     Failed(String),
+    /// Not finished on disk when the results were collected without running ([`crate::report::collect_locked`]):
+    /// queued, running or stopped on a cluster, or never run. Why.
+    Unfinished(String),
 }
 
 impl CellStatus {
@@ -66,6 +69,39 @@ pub struct RunOptions {
     /// many seconds have passed since its last one, and a cell killed mid-run resumes from it
     /// ([`crate::runner::run_cell`]).
     pub checkpoint_every_s: f64,
+    /// Raised to ask running cells to checkpoint at their next epoch's end and stop
+    /// ([`tag_agents::CheckpointConfig::stop`]; a cluster task's SIGTERM). Never raised in a local run.
+    pub stop: tag_agents::StopFlag,
+}
+
+/// What a cell's files on disk leave to do ([`prepare`]).
+pub(crate) enum Prepared {
+    /// Finished earlier and its files check out: reuse it.
+    Finished(Box<CellSummary>),
+    /// To run: from its checkpoint when it has one, afresh when its files could not be trusted (why).
+    ToRun { rerun_because: Option<String> },
+}
+
+/// Whether a cell is finished on disk and, when it is not, readies it to run: files that cannot be trusted
+/// ([`Cached::Stale`]) lose their checkpoint, so that the cell starts afresh rather than from one among them.
+/// The one rule of reuse for a local run and a cluster task alike.
+pub(crate) fn prepare(out: &std::path::Path, c: &Cell) -> Result<Prepared> {
+    Ok(match cached(out, c) {
+        Cached::Finished(s) => {
+            tracing::info!(cell = %c.id, "{}: finished earlier, skipped", c.label());
+            Prepared::Finished(s)
+        }
+        Cached::Absent => Prepared::ToRun {
+            rerun_because: None,
+        },
+        Cached::Stale(why) => {
+            tracing::warn!(cell = %c.id, "{}: found on disk but rerun: {why}", c.label());
+            crate::runner::discard_checkpoint(&crate::cell::cell_dir(out, &c.id))?;
+            Prepared::ToRun {
+                rerun_because: Some(why),
+            }
+        }
+    })
 }
 
 /// Runs `cells` (duplicates by id once) on `opts.jobs` worker threads, reusing finished ones ([`cached`]).
@@ -91,17 +127,10 @@ pub fn run_grid(
     for (i, c) in cells.iter().enumerate() {
         // An algorithm id that names no method is an error before any cell runs.
         c.config.method()?;
-        match cached(&opts.out, c) {
-            Cached::Finished(s) => {
-                tracing::info!(cell = %c.id, "{}: finished earlier, skipped", c.label());
-                outcomes[i] = Some(CellStatus::Cached(*s));
-            }
-            Cached::Absent => pending.push(i),
-            Cached::Stale(why) => {
-                tracing::warn!(cell = %c.id, "{}: found on disk but rerun: {why}", c.label());
-                // Files that cannot be trusted: the cell starts afresh, not from a checkpoint among them.
-                crate::runner::discard_checkpoint(&crate::cell::cell_dir(&opts.out, &c.id))?;
-                rerun_because[i] = Some(why);
+        match prepare(&opts.out, c)? {
+            Prepared::Finished(s) => outcomes[i] = Some(CellStatus::Cached(*s)),
+            Prepared::ToRun { rerun_because: why } => {
+                rerun_because[i] = why;
                 pending.push(i);
             }
         }

@@ -139,6 +139,7 @@ pub fn table_report(
         mine.iter().find_map(|o| match &o.status {
             CellStatus::Unavailable(r) => Some(format!("not available: {r}")),
             CellStatus::Failed(e) => Some(format!("failed: {e}")),
+            CellStatus::Unfinished(r) => Some(format!("not finished: {r}")),
             _ => None,
         })
     };
@@ -370,6 +371,17 @@ impl Plan {
         }
         Ok(Self { tables })
     }
+
+    /// Every distinct cell of the run (a cell shared by two tables once), in table order.
+    pub fn cells(&self) -> Vec<crate::grid::Cell> {
+        let mut seen = std::collections::HashSet::new();
+        self.tables
+            .iter()
+            .flat_map(|t| t.cells.iter())
+            .filter(|c| seen.insert(c.id.clone()))
+            .cloned()
+            .collect()
+    }
 }
 
 /// [`reproduce`] under a lock the caller already holds on `opts.out`.
@@ -377,14 +389,9 @@ pub fn reproduce_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<R
     let git_commit = crate::runner::git_commit(&opts.root);
     let checkpoint_every_s = crate::runner::checkpoint_every_s()?;
     let plan = Plan::load(opts)?;
-    let all_cells: Vec<crate::grid::Cell> = plan
-        .tables
-        .iter()
-        .flat_map(|t| t.cells.iter().cloned())
-        .collect();
     std::fs::create_dir_all(&opts.out).map_err(crate::error::io_err(&opts.out))?;
     let outcomes = run_grid(
-        &all_cells,
+        &plan.cells(),
         &RunOptions {
             root: opts.root.clone(),
             out: opts.out.clone(),
@@ -392,9 +399,65 @@ pub fn reproduce_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<R
             progress: opts.progress,
             git_commit: git_commit.clone(),
             checkpoint_every_s,
+            stop: Default::default(),
         },
         lock,
     )?;
+    render(opts, &plan, outcomes, &git_commit)
+}
+
+/// The tables, figures, `results.json` and README of the cells on disk, running none: what a cluster run's
+/// array tasks wrote, once they are done. A cell not finished there is [`CellStatus::Unfinished`] (or
+/// [`CellStatus::Unavailable`] when this build could not run it either), and its table entries say so.
+pub fn collect_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<ReproduceReport> {
+    if lock.dir() != opts.out {
+        return Err(BenchError::Runner(format!(
+            "the lock held is on {}, the results are in {}; lock the results directory",
+            lock.dir().display(),
+            opts.out.display()
+        )));
+    }
+    let git_commit = crate::runner::git_commit(&opts.root);
+    let plan = Plan::load(opts)?;
+    let outcomes = plan
+        .cells()
+        .into_iter()
+        .map(|cell| {
+            let status = match (
+                crate::cell::cached(&opts.out, &cell),
+                crate::grid::runnable(&cell.config),
+            ) {
+                (crate::cell::Cached::Finished(s), _) => CellStatus::Cached(*s),
+                (_, Err(BenchError::NotAvailable { reason, .. })) => {
+                    CellStatus::Unavailable(reason)
+                }
+                (_, Err(e)) => CellStatus::Failed(e.to_string()),
+                (crate::cell::Cached::Absent, Ok(())) => CellStatus::Unfinished(
+                    "no finished run on disk (`reproduce-table --status` says where it stands)"
+                        .into(),
+                ),
+                (crate::cell::Cached::Stale(why), Ok(())) => {
+                    CellStatus::Unfinished(format!("its files on disk do not check out: {why}"))
+                }
+            };
+            CellOutcome {
+                cell,
+                status,
+                rerun_because: None,
+            }
+        })
+        .collect();
+    render(opts, &plan, outcomes, &git_commit)
+}
+
+/// Writes the tables, figures, `results.json` and README of a run's outcomes.
+fn render(
+    opts: &ReproduceOptions,
+    plan: &Plan,
+    outcomes: Vec<CellOutcome>,
+    git_commit: &str,
+) -> Result<ReproduceReport> {
+    let git_commit = git_commit.to_string();
     let by_id: BTreeMap<&str, &CellOutcome> =
         outcomes.iter().map(|o| (o.cell.id.as_str(), o)).collect();
     let mut tables = Vec::new();
@@ -565,6 +628,7 @@ fn render_readme(
             ),
             CellStatus::Unavailable(_) => ("not available", "".into(), "".into(), "".into()),
             CellStatus::Failed(_) => ("failed", "".into(), "".into(), "".into()),
+            CellStatus::Unfinished(_) => ("not finished", "".into(), "".into(), "".into()),
         };
         let link = if o.status.summary().is_some() {
             format!(
@@ -573,7 +637,9 @@ fn render_readme(
             )
         } else {
             match &o.status {
-                CellStatus::Unavailable(r) | CellStatus::Failed(r) => r.replace('|', "/"),
+                CellStatus::Unavailable(r) | CellStatus::Failed(r) | CellStatus::Unfinished(r) => {
+                    r.replace('|', "/")
+                }
                 _ => String::new(),
             }
         };

@@ -235,6 +235,7 @@ pub fn run_cell(
         dir: checkpoint_dir(&dir),
         every_epochs: usize::MAX,
         every_seconds: Some(opts.checkpoint_every_s),
+        stop: opts.stop.clone(),
     };
     let resume_from = match method {
         Method::TeacherOnly => None,

@@ -309,6 +309,7 @@ fn a_learner_field_the_config_lacks_is_an_error_naming_it_before_any_cell_runs()
         progress: false,
         git_commit: "test".into(),
         checkpoint_every_s: tag_bench::runner::DEFAULT_CHECKPOINT_EVERY_S,
+        stop: Default::default(),
     };
     let e = tag_bench::runner::run_cell(&tag_bench::grid::Cell::new(cfg).unwrap(), &opts, &|_| {})
         .unwrap_err()
