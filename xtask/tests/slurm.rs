@@ -1,11 +1,13 @@
 //! `reproduce-table --launcher slurm` against a real Slurm: a one-node cluster (Debian's `slurm-wlm` and
 //! `munge`, started here from their own config under a temporary directory, stopped at the end by their PIDs).
 //!
+//! 0. An unknown partition is refused before anything is submitted.
 //! 1. The sparse-reach smoke grid submitted as a job array, waited for, collected: the tables equal a local
 //!    run's bit for bit.
 //! 2. A longer grid, one task at a time: one task cancelled mid-run (`scancel`: SIGTERM, then SIGKILL), one
-//!    killed outright (SIGKILL); the resubmission submits only those two, resumes them from their checkpoints,
-//!    and the collected tables equal a local run's.
+//!    killed outright (SIGKILL), one requeued (`scontrol requeue`, as a preemption does: it resumes within the
+//!    array); the resubmission submits only the first two, resumes them from their checkpoints, and the
+//!    collected tables equal a local run's.
 //!
 //! Needs root (the daemons run as root) and the packages: `apt-get install slurm-wlm munge`, as `.ci/run`
 //! does. Run with `cargo test -p xtask --test slurm -- --ignored`.
@@ -233,6 +235,12 @@ fn submitted(stdout: &str) -> (usize, String) {
     (w[1].parse().unwrap(), w[7].to_string())
 }
 
+fn fresh_exists(name: &str) -> bool {
+    PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(name)
+        .exists()
+}
+
 fn fresh(name: &str) -> PathBuf {
     let p = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
     let _ = std::fs::remove_dir_all(&p);
@@ -280,6 +288,29 @@ fn assert_same_tables(local: &Path, cluster: &Path) {
 #[ignore = "needs root and Debian's slurm-wlm and munge; .ci/run runs it"]
 fn a_slurm_run_equals_a_local_run_and_a_killed_task_resumes_from_its_checkpoint() {
     let cluster = Cluster::start();
+
+    // 0. A partition the cluster lacks is refused before anything is submitted.
+    let bad = cluster
+        .cmd(XTASK)
+        .args([
+            "reproduce-table",
+            "--preset",
+            "smoke",
+            "--table",
+            "1",
+            "--launcher",
+            "slurm",
+        ])
+        .args(["--partition", "no-such-partition", "--out"])
+        .arg(fresh("slurm-bad-partition"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(
+        !bad.status.success() && err.contains("no partition \"no-such-partition\""),
+        "{err}"
+    );
+    assert!(!fresh_exists("slurm-bad-partition/slurm"));
 
     // 1. The smoke grid of Tables I–III through the cluster, then collected.
     let (on_slurm, local) = (fresh("slurm-smoke"), fresh("slurm-smoke-local"));
@@ -356,6 +387,13 @@ fn a_slurm_run_equals_a_local_run_and_a_killed_task_resumes_from_its_checkpoint(
                     serde_json::from_str(&std::fs::read_to_string(record).unwrap()).unwrap();
                 sh(Command::new("kill").args(["-9", &r["pid"].to_string()]));
             }
+            // Back to the queue, as a preemption with `--requeue` does: the task runs again in the same array.
+            "requeue" => {
+                sh(cluster
+                    .cmd("scontrol")
+                    .arg("requeue")
+                    .arg(format!("{job}_{i}")));
+            }
             // Slurm's cancel: SIGTERM, then SIGKILL after KillWait.
             _ => {
                 sh(cluster.cmd("scancel").arg(format!("{job}_{i}")));
@@ -383,9 +421,22 @@ fn a_slurm_run_equals_a_local_run_and_a_killed_task_resumes_from_its_checkpoint(
         })
         .collect();
     assert!(learners.len() >= 2, "{learners:?}");
+    assert_eq!(learners.len(), 3, "SAC, TAE-SAC and TAG-SAC");
     interrupt(learners[0], "scancel");
     interrupt(learners[1], "SIGKILL");
+    interrupt(learners[2], "requeue");
     cluster.wait_for(&job, Duration::from_secs(900));
+    let sub1 = std::fs::read_dir(on_slurm.join("slurm"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.join("cells.txt").is_file())
+        .unwrap();
+    let requeued =
+        std::fs::read_to_string(sub1.join("logs").join(format!("{}.out", learners[2]))).unwrap();
+    assert!(
+        requeued.contains("resuming from its checkpoint"),
+        "the requeued task did not resume:\n{requeued}"
+    );
     let status = cluster.xtask(&s(&on_slurm, &["--status"]));
     assert!(
         status.contains("stopped") && status.contains("lost"),
