@@ -56,7 +56,8 @@ fn main() -> Res<()> {
             jobs: 1,
             progress: false,
             git_commit: "throughput".into(),
-            checkpoint_every_s: f64::INFINITY,
+            // No checkpoint but the last (a finite interval longer than the run).
+            checkpoint_every_s: 1e9,
             stop: Default::default(),
         };
         let summary = tag_bench::runner::run_cell(&cell, &opts, &|r| {
