@@ -106,6 +106,18 @@ impl ResultsLock {
     pub fn dir(&self) -> &Path {
         &self.dir
     }
+
+    /// Refuses work on a results directory other than the one this lock holds.
+    pub fn guards(&self, out: &Path) -> Result<()> {
+        if self.dir != out {
+            return Err(BenchError::Runner(format!(
+                "the lock held is on {}, the work is in {}; lock the results directory",
+                self.dir.display(),
+                out.display()
+            )));
+        }
+        Ok(())
+    }
 }
 
 /// One cell's lock, held by the task that runs it ([`CellLock::acquire`]).

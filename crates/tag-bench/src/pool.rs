@@ -112,13 +112,7 @@ pub fn run_grid(
     opts: &RunOptions,
     lock: &crate::lock::ResultsLock,
 ) -> Result<Vec<CellOutcome>> {
-    if lock.dir() != opts.out {
-        return Err(BenchError::Runner(format!(
-            "the lock held is on {}, the results go to {}; lock the results directory",
-            lock.dir().display(),
-            opts.out.display()
-        )));
-    }
+    lock.guards(&opts.out)?;
     let mut seen = HashSet::new();
     let cells: Vec<&Cell> = cells.iter().filter(|c| seen.insert(c.id.clone())).collect();
     let mut outcomes: Vec<Option<CellStatus>> = vec![None; cells.len()];

@@ -410,13 +410,7 @@ pub fn reproduce_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<R
 /// array tasks wrote, once they are done. A cell not finished there is [`CellStatus::Unfinished`] (or
 /// [`CellStatus::Unavailable`] when this build could not run it either), and its table entries say so.
 pub fn collect_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<ReproduceReport> {
-    if lock.dir() != opts.out {
-        return Err(BenchError::Runner(format!(
-            "the lock held is on {}, the results are in {}; lock the results directory",
-            lock.dir().display(),
-            opts.out.display()
-        )));
-    }
+    lock.guards(&opts.out)?;
     let git_commit = crate::runner::git_commit(&opts.root);
     let plan = Plan::load(opts)?;
     let outcomes = plan

@@ -486,13 +486,7 @@ pub fn submit(
     slurm: &Slurm,
     lock: ResultsLock,
 ) -> Result<SubmitOutcome> {
-    if lock.dir() != req.out {
-        return Err(BenchError::Runner(format!(
-            "the lock held is on {}, the results go to {}; lock the results directory",
-            lock.dir().display(),
-            req.out.display()
-        )));
-    }
+    lock.guards(req.out)?;
     if let Some(p) = &req.options.partition {
         slurm.check_partition(p)?;
     }
