@@ -11,7 +11,8 @@
 //!   cell be reused only while its files check out ([`cell::cached`]); [`pool`]: the local worker pool, one
 //!   thread per cell, with progress bars; [`lock`]: one local run, or many cluster tasks, per results directory;
 //! * [`report`]: Markdown tables "ours (paper)", claims, the combined README; [`plot`]: Figs. 5 and 6;
-//! * [`check`]: the CI regression of the `ci` preset against `data/expected/ci.toml`;
+//! * [`check`]: the CI regression of the `ci` preset against `data/expected/ci.toml`; [`stats`]: interquartile
+//!   means, bootstrap intervals over seeds and the probability of improvement (Agarwal et al. 2021);
 //! * [`task`]: one cell run by id, as a cluster's array task runs it; [`slurm`]: the grid's unfinished cells as
 //!   one Slurm job array, and where each cell stands (`docs/cluster.md`).
 //!
@@ -32,6 +33,7 @@ pub mod report;
 pub mod runner;
 pub mod slurm;
 pub mod spec;
+pub mod stats;
 pub mod task;
 
 pub use cell::{Cached, CellSummary};
