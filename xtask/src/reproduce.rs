@@ -396,9 +396,13 @@ fn status(a: &Args, root: &Path) -> Result<()> {
     use tag_bench::slurm::{self, CellState};
     let opts = a.grid.options(root, 1, false)?;
     let cells = tag_bench::report::Plan::load(&opts)?.cells();
-    let queue = match slurm::Slurm::find() {
-        Ok(s) => Some(s.queue()?),
-        Err(_) => None,
+    // Without Slurm here (or with its controller down) the status is the results directory's alone.
+    let queue = match slurm::Slurm::find().and_then(|s| s.queue()) {
+        Ok(q) => Some(q),
+        Err(e) => {
+            eprintln!("no queue: {e}");
+            None
+        }
     };
     let states = slurm::status(&opts.out, &cells, queue.as_deref())?;
     let mut counts: std::collections::BTreeMap<&str, usize> = Default::default();
