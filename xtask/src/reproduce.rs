@@ -397,12 +397,15 @@ fn status(a: &Args, root: &Path) -> Result<()> {
     let opts = a.grid.options(root, 1, false)?;
     let cells = tag_bench::report::Plan::load(&opts)?.cells();
     // Without Slurm here (or with its controller down) the status is the results directory's alone.
-    let queue = match slurm::Slurm::find().and_then(|s| s.queue()) {
-        Ok(q) => Some(q),
-        Err(e) => {
-            eprintln!("no queue: {e}");
-            None
-        }
+    let queue = match slurm::Slurm::find() {
+        Ok(s) => match s.queue() {
+            Ok(q) => Some(q),
+            Err(e) => {
+                eprintln!("no queue: {e}");
+                None
+            }
+        },
+        Err(_) => None,
     };
     let states = slurm::status(&opts.out, &cells, queue.as_deref())?;
     let mut counts: std::collections::BTreeMap<&str, usize> = Default::default();
