@@ -125,13 +125,23 @@ fn tag_ppo_reaches_80_on_sparse_reach_10() {
     check_tag_run(&rs);
 }
 
-/// VPG and PPO without a teacher, same seed and budgets as the TAG tests. The paper's Table I has VPG
-/// 97.7 ± 1.0 and PPO 48 ± 50 at L = 10 (last epoch): without TAG they still learn L = 10. Asserted: no guided
-/// step and the last evaluation ≥ 80 for both (what seed 0 does here; see `docs/agents.md` for the numbers).
-/// Nothing is asserted about which learns faster: one seed cannot say.
+/// PPO's budget without a teacher: twice TAG-PPO's. Seed 0 learns L = 10 at a different epoch on each kind of
+/// CPU (gemm's AVX-512 and AVX2 kernels round differently, and learning amplifies it): ≥ 80 from epoch ≈ 68 on
+/// the AVX-512 Xeon, first ≥ 80 at epoch 111 on an AVX2 AMD EPYC (57 at epoch 100). On the AVX2 machine seeds
+/// 0–3 first reach 80 at epochs 111, 51, 78, 58 and all end at 97.8 after 200 epochs (`docs/agents.md`).
+const PPO_EPOCHS_NO_TEACHER: usize = 200;
+
+/// VPG and PPO without a teacher, same seed as the TAG tests; VPG with TAG-VPG's budget, PPO with
+/// [`PPO_EPOCHS_NO_TEACHER`]. The paper's Table I has VPG 97.7 ± 1.0 and PPO 48 ± 50 at L = 10 (last epoch):
+/// without TAG they still learn L = 10. Asserted: no guided step and the last evaluation ≥ 80 for both (what
+/// seed 0 does here on both kinds of CPU; see `docs/agents.md` for the numbers). Nothing is asserted about which
+/// learns faster: one seed cannot say.
 #[test]
 fn vpg_and_ppo_without_teacher_sparse_reach_10() {
-    for (l, epochs) in [(Learner::Vpg, VPG_EPOCHS), (Learner::Ppo, PPO_EPOCHS)] {
+    for (l, epochs) in [
+        (Learner::Vpg, VPG_EPOCHS),
+        (Learner::Ppo, PPO_EPOCHS_NO_TEACHER),
+    ] {
         let rs = run(l, 0, false, epochs);
         show(&format!("{l:?} (no teacher)"), &rs);
         assert!(rs.iter().all(|r| r.guided_ratio == 0.0));

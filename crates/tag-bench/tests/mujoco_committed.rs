@@ -34,13 +34,62 @@ fn committed_demonstrations_match_a_fresh_recording() {
             &d.provenance.command,
         )
         .unwrap();
-        assert_eq!(
-            fresh.episodes,
-            d.episodes,
+        let stale = format!(
             "{} is stale: rerun `cargo xtask-mujoco demos --env {}`",
             path.display(),
             robot.delayed_id()
         );
+        if recorded_on_this_kind_of_cpu() {
+            assert_eq!(fresh.episodes, d.episodes, "{stale}");
+        } else {
+            same_up_to_round_off(&fresh, &d, &stale);
+        }
+    }
+}
+
+/// Whether this CPU's gemm kernels are those the committed demonstrations were recorded with: AVX-512's, the
+/// project's Xeon (`docs/design.md`, "Numerics and the CPU").
+fn recorded_on_this_kind_of_cpu() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Pairs of each episode compared on another kind of CPU, and how close. The expert's f32 products round
+/// differently under AVX2's kernels, and the rollouts part: measured on an AVX2 AMD EPYC against the committed
+/// files, the largest difference in a state or action is ≤ 3.3·10⁻⁶ over the first 5 steps on every robot,
+/// then grows (Walker2d 1·10⁻² by step 50, and its first episode ends at another step; HalfCheetah 5 by step 50; Hopper ≤
+/// 3.4·10⁻⁵ throughout). A stale file (another expert, seed or env) differs by far more at its first step.
+const ROUND_OFF_STEPS: usize = 5;
+const ROUND_OFF_TOL: f64 = 1e-4;
+
+/// On a CPU whose kernels round differently: the same number of pairs, the same first episode's seed and reset
+/// state (no product is involved there), and its first [`ROUND_OFF_STEPS`] pairs within [`ROUND_OFF_TOL`].
+fn same_up_to_round_off(fresh: &Demonstrations, committed: &Demonstrations, stale: &str) {
+    eprintln!(
+        "this CPU has no AVX-512: the committed demonstrations (recorded with AVX-512 kernels) are compared up \
+         to round-off over each first episode's first {ROUND_OFF_STEPS} steps"
+    );
+    assert_eq!(fresh.len(), committed.len(), "{stale}");
+    let (f, c) = (&fresh.episodes[0], &committed.episodes[0]);
+    assert_eq!(f.seed, c.seed, "{stale}");
+    assert_eq!(f.states[0], c.states[0], "{stale}");
+    for t in 0..ROUND_OFF_STEPS {
+        for (x, y) in f.states[t]
+            .iter()
+            .chain(&f.actions[t])
+            .zip(c.states[t].iter().chain(&c.actions[t]))
+        {
+            assert!(
+                (x - y).abs() <= ROUND_OFF_TOL,
+                "step {t}: {x} vs {y}; {stale}"
+            );
+        }
     }
 }
 
