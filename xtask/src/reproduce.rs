@@ -136,7 +136,8 @@ pub struct Args {
     /// directory and squeue), with the last log lines of failed tasks; runs and writes nothing.
     #[arg(long)]
     pub status: bool,
-    /// Compare the finals with data/expected/<preset>.toml; exit non-zero on a regression. With
+    /// Compare the finals with data/expected/<preset>.toml (on a CPU without AVX-512:
+    /// data/expected/<preset>-avx2.toml); exit non-zero on a regression. With
     /// --seeds, --epochs, --table or --env the run is another grid: name its bands with --expected.
     #[arg(long)]
     pub check: bool,
@@ -206,7 +207,7 @@ fn expected_file(a: &Args, root: &std::path::Path) -> Result<Option<PathBuf>> {
     let over = overrides(a)?;
     let path = match &a.expected {
         Some(p) => p.clone(),
-        None if over.is_empty() => root.join(format!("data/expected/{}.toml", a.grid.preset)),
+        None if over.is_empty() => tag_bench::check::default_expected(root, &a.grid.preset),
         None => {
             let what = if a.check {
                 "--check"

@@ -61,6 +61,28 @@ pub struct Expected {
     pub claims: Vec<ExpectedClaim>,
 }
 
+/// Whether this CPU runs gemm's AVX-512 kernels (AVX-512F), those `data/expected/<preset>.toml` was recorded with.
+pub fn cpu_has_avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// The committed bands of `preset` for this CPU. gemm's AVX-512 and AVX2 kernels round differently, and a
+/// one-seed cell's run parts after a few thousand steps (`docs/design.md`, "Numerics and the CPU"), so each kind
+/// has its own file: `data/expected/<preset>.toml` recorded on AVX-512, `data/expected/<preset>-avx2.toml` on
+/// AVX2. On a CPU without AVX-512 the second, whether or not it exists yet (`--write-expected` writes it there).
+pub fn default_expected(root: &std::path::Path, preset: &str) -> std::path::PathBuf {
+    let suffix = if cpu_has_avx512() { "" } else { "-avx2" };
+    root.join("data/expected")
+        .join(format!("{preset}{suffix}.toml"))
+}
+
 /// Band half-width: 2 sample stds of the seeds' finals, at least [`MIN_HALF_WIDTH`] return units.
 pub const SEED_STDS: f64 = 2.0;
 /// The least half-width: 2 return units (a seed spread of 0 would otherwise make any change a failure).
