@@ -235,6 +235,15 @@ fn submitted(stdout: &str) -> (usize, String) {
     (w[1].parse().unwrap(), w[7].to_string())
 }
 
+/// `reproduce-table` on `grid` into `out`, with `extra` options.
+fn reproduce_args(grid: &[&str], out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut v: Vec<String> = vec!["reproduce-table".into()];
+    v.extend(grid.iter().map(|x| x.to_string()));
+    v.extend(["--out".into(), out.display().to_string()]);
+    v.extend(extra.iter().map(|x| x.to_string()));
+    v
+}
+
 fn fresh_exists(name: &str) -> bool {
     PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
         .join(name)
@@ -315,13 +324,7 @@ fn a_slurm_run_equals_a_local_run_and_a_killed_task_resumes_from_its_checkpoint(
     // 1. The smoke grid of Tables I–III through the cluster, then collected.
     let (on_slurm, local) = (fresh("slurm-smoke"), fresh("slurm-smoke-local"));
     let grid = ["--preset", "smoke", "--table", "1,2,3"];
-    let s = |out: &Path, extra: &[&str]| {
-        let mut v: Vec<String> = vec!["reproduce-table".into()];
-        v.extend(grid.iter().map(|x| x.to_string()));
-        v.extend(["--out".into(), out.display().to_string()]);
-        v.extend(extra.iter().map(|x| x.to_string()));
-        v
-    };
+    let s = |out: &Path, extra: &[&str]| reproduce_args(&grid, out, extra);
     let first = cluster.xtask(&s(
         &on_slurm,
         &["--launcher", "slurm", "--max-parallel", "2"],
@@ -340,13 +343,7 @@ fn a_slurm_run_equals_a_local_run_and_a_killed_task_resumes_from_its_checkpoint(
     // 2. Longer cells, one task at a time; one cancelled and one killed mid-run, then resubmitted.
     let (on_slurm, local) = (fresh("slurm-kill"), fresh("slurm-kill-local"));
     let grid = ["--preset", "smoke", "--table", "3", "--epochs", "300"];
-    let s = |out: &Path, extra: &[&str]| {
-        let mut v: Vec<String> = vec!["reproduce-table".into()];
-        v.extend(grid.iter().map(|x| x.to_string()));
-        v.extend(["--out".into(), out.display().to_string()]);
-        v.extend(extra.iter().map(|x| x.to_string()));
-        v
-    };
+    let s = |out: &Path, extra: &[&str]| reproduce_args(&grid, out, extra);
     let first = cluster.xtask(&s(
         &on_slurm,
         &["--launcher", "slurm", "--max-parallel", "1"],
