@@ -83,12 +83,14 @@ impl ResultsLock {
     }
 
     /// Takes a shared lock on `dir`, as a cluster task does: other tasks may hold it too, a local run may not.
-    /// Waits up to `wait` for an exclusive holder to let go (the submitting command holds it for a moment).
+    /// Waits up to `wait` (at least a second) for an exclusive holder to let go (the submitting command holds it
+    /// for a moment).
     pub fn acquire_shared(dir: &Path, wait: std::time::Duration) -> Result<Self> {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
         let path = dir.join(LOCK_FILE);
         let file = open_lock_file(&path)?;
-        if !try_lock(&file, &path, Mode::Shared, wait)? {
+        // Never less than a brief hold: a lock just released may still be lent to a forked child.
+        if !try_lock(&file, &path, Mode::Shared, wait.max(BRIEF_HOLD))? {
             return Err(BenchError::Locked {
                 dir: dir.to_path_buf(),
                 holder: "a local run (it holds the directory alone; wait for it, or stop it, then submit \
