@@ -161,12 +161,13 @@ impl CellLock {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(false),
             Err(e) => return Err(io_err(&path)(e)),
         };
-        // Taken and dropped at once when free.
+        // Taken and dropped at once when free; a tenth of a second of retries rides out a lock lent for a moment
+        // to a forked child (see BRIEF_HOLD).
         Ok(!try_lock(
             &file,
             &path,
             Mode::Exclusive,
-            std::time::Duration::ZERO,
+            std::time::Duration::from_millis(100),
         )?)
     }
 }
