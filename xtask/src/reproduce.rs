@@ -484,19 +484,18 @@ fn finish(
         println!("not run: {u}");
     }
     for t in &rep.tables {
-        let held = t.claims.iter().filter(|c| c.ours.held()).count();
-        let checked = t
-            .claims
-            .iter()
-            .filter(|c| !matches!(c.ours, tag_bench::ClaimOutcome::NotAvailable(_)))
-            .count();
+        let count = |w: &str| t.claims.iter().filter(|c| c.ours.word() == w).count();
         println!(
-            "Table {}: {held} of {checked} checkable claims held ({} not checkable) -> {}",
+            "Table {}: claims {} held, {} inconclusive, {} did not hold, {} not available -> {}",
             t.table,
-            t.claims.len() - checked,
+            count("held"),
+            count("inconclusive"),
+            count("did not hold"),
+            count("not available"),
             out.join(format!("table-{}.md", t.table)).display()
         );
     }
+    println!("{}", tag_bench::report::agreement_line(&rep.tables));
     println!("all results: {}", rep.readme.display());
     for f in &failed {
         eprintln!("failed: {f}");

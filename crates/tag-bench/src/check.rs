@@ -35,7 +35,8 @@ pub struct ExpectedClaim {
     pub table: u32,
     /// The claim's text (as in `data/paper/table-N.toml`).
     pub text: String,
-    /// Whether it held.
+    /// Whether it held: the rule of the tables ([`crate::paper::Evidence::Seeds`]), the bootstrap interval over
+    /// seeds of each difference above 0.
     pub held: bool,
     /// Whether `--check` holds a later run to it: only a claim that held by more than the noise, i.e. still
     /// holds with every cell it involves moved to the unfavourable edge of its band (`a` at `lo`, the others
@@ -231,8 +232,11 @@ pub fn check(expected: &Expected, run: &RunResults) -> Vec<String> {
         match now {
             Some(x) if x.ours.held() => {}
             Some(x) => failures.push(format!(
-                "Table {} claim `{}` held in the committed run and does not now: {:?}",
-                c.table, c.text, x.ours
+                "Table {} claim `{}` held in the committed run and is {} now ({})",
+                c.table,
+                c.text,
+                x.ours.word(),
+                x.ours.detail()
             )),
             None => failures.push(format!(
                 "Table {} claim `{}` is not in this run",
@@ -256,6 +260,8 @@ mod tests {
             seed_std,
             pooled_std: 0.0,
             finals: vec![mean; 3],
+            iqm: mean,
+            mean_ci: None,
             wall_time_s: 0.0,
         }
     }

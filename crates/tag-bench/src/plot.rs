@@ -12,6 +12,7 @@ use crate::cell::load_records;
 use crate::error::{BenchError, Result};
 use crate::pool::{CellOutcome, CellStatus};
 use crate::spec::{Learner, Method};
+use crate::stats::{self, Interval};
 
 /// DejaVu Sans (Bitstream Vera / DejaVu licence, `assets/DejaVuSans-LICENSE.txt`).
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
@@ -42,14 +43,26 @@ pub fn smooth(ys: &[f64], w: usize) -> Vec<f64> {
         .collect()
 }
 
-/// The learning curve of `algorithm` in `row` ([`crate::grid::CellConfig::row`]): (env steps, mean over seeds of the epoch's mean test return),
-/// over the epochs every seed has, smoothed with a window of 3. `None` when no seed finished.
+/// One epoch of a learning curve over seeds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CurvePoint {
+    /// Env steps at the epoch's end.
+    pub env_steps: f64,
+    /// Mean over seeds of the epoch's mean test return.
+    pub mean: f64,
+    /// The 95 % bootstrap interval of that mean over seeds ([`crate::report::CELL_BOOTSTRAP`]); `None` with one
+    /// seed.
+    pub band: Option<Interval>,
+}
+
+/// The learning curve of `algorithm` in `row` ([`crate::grid::CellConfig::row`]) over the epochs every seed has:
+/// the mean over seeds and its 95 % bootstrap band, each smoothed with a window of 3. `None` when no seed finished.
 pub fn curve(
     cells: &[CellOutcome],
     out: &Path,
     algorithm: &str,
     row: &str,
-) -> Result<Option<Vec<(f64, f64)>>> {
+) -> Result<Option<Vec<CurvePoint>>> {
     let mut runs = Vec::new();
     for o in cells {
         if o.cell.config.algorithm == algorithm
@@ -64,10 +77,42 @@ pub fn curve(
         return Ok(None);
     }
     let xs: Vec<f64> = runs[0][..n].iter().map(|r| r.env_steps as f64).collect();
-    let ys: Vec<f64> = (0..n)
-        .map(|e| runs.iter().map(|r| r[e].eval_mean).sum::<f64>() / runs.len() as f64)
+    let per_epoch: Vec<Vec<f64>> = (0..n)
+        .map(|e| runs.iter().map(|r| r[e].eval_mean).collect())
         .collect();
-    Ok(Some(xs.into_iter().zip(smooth(&ys, 3)).collect()))
+    let ys: Vec<f64> = per_epoch
+        .iter()
+        .map(|v| stats::mean(v).unwrap_or(f64::NAN))
+        .collect();
+    let bands: Option<Vec<Interval>> = (runs.len() >= 2)
+        .then(|| {
+            per_epoch
+                .iter()
+                .map(|v| stats::mean_ci(v, &crate::report::CELL_BOOTSTRAP))
+                .collect()
+        })
+        .flatten();
+    let (lo, hi) = match &bands {
+        Some(b) => (
+            smooth(&b.iter().map(|i| i.lo).collect::<Vec<_>>(), 3),
+            smooth(&b.iter().map(|i| i.hi).collect::<Vec<_>>(), 3),
+        ),
+        None => (Vec::new(), Vec::new()),
+    };
+    Ok(Some(
+        xs.into_iter()
+            .zip(smooth(&ys, 3))
+            .enumerate()
+            .map(|(i, (env_steps, mean))| CurvePoint {
+                env_steps,
+                mean,
+                band: bands.as_ref().map(|_| Interval {
+                    lo: lo[i],
+                    hi: hi[i],
+                }),
+            })
+            .collect(),
+    ))
 }
 
 fn unavailable(cells: &[CellOutcome], algorithm: &str) -> Option<String> {
@@ -109,7 +154,7 @@ const COLORS: [RGBColor; 5] = [
 ];
 
 /// A named, coloured curve (or none, when nothing finished).
-type Series = (String, RGBColor, Option<Vec<(f64, f64)>>);
+type Series = (String, RGBColor, Option<Vec<CurvePoint>>);
 
 /// Draws one panel with the given series; a panel with no data says why.
 fn panel<DB: DrawingBackend>(
@@ -118,11 +163,15 @@ fn panel<DB: DrawingBackend>(
     series: &[Series],
     note: &str,
 ) -> std::result::Result<(), String> {
+    // Every value drawn, band edges included, so that the axes hold the bands.
     let pts: Vec<(f64, f64)> = series
         .iter()
         .filter_map(|s| s.2.as_ref())
         .flatten()
-        .copied()
+        .flat_map(|p| {
+            let band = p.band.map(|b| [(p.env_steps, b.lo), (p.env_steps, b.hi)]);
+            std::iter::once((p.env_steps, p.mean)).chain(band.into_iter().flatten())
+        })
         .collect();
     if pts.is_empty() {
         area.fill(&WHITE).map_err(|e| e.to_string())?;
@@ -170,11 +219,34 @@ fn panel<DB: DrawingBackend>(
         })
         .draw()
         .map_err(|e| e.to_string())?;
+    // The bands first, under every line: the upper edge left to right, then the lower edge back.
+    for (_, color, data) in series {
+        if let Some(d) = data.as_ref().filter(|d| d.iter().all(|p| p.band.is_some())) {
+            let outline: Vec<(f64, f64)> = d
+                .iter()
+                .filter_map(|p| p.band.map(|b| (p.env_steps, b.hi)))
+                .chain(
+                    d.iter()
+                        .rev()
+                        .filter_map(|p| p.band.map(|b| (p.env_steps, b.lo))),
+                )
+                .collect();
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    outline,
+                    color.mix(0.18).filled(),
+                )))
+                .map_err(|e| e.to_string())?;
+        }
+    }
     for (name, color, data) in series {
         if let Some(d) = data {
             let c = *color;
             chart
-                .draw_series(LineSeries::new(d.iter().copied(), c.stroke_width(2)))
+                .draw_series(LineSeries::new(
+                    d.iter().map(|p| (p.env_steps, p.mean)),
+                    c.stroke_width(2),
+                ))
                 .map_err(|e| e.to_string())?
                 .label(name.clone())
                 .legend(move |(x, y)| {
@@ -243,7 +315,7 @@ pub fn fig5(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let (top, body) = root.split_vertically(40);
     top.draw_text(
-        "Fig. 5: mean test return per epoch, with and without TAG (ours; smoothed, window 3)",
+        "Fig. 5: mean test return per epoch, with and without TAG (ours; mean over seeds, shaded: 95 % CI; window 3)",
         &TextStyle::from((FAMILY, 18).into_font()).color(&BLACK),
         (10, 10),
     )
@@ -291,7 +363,7 @@ pub fn fig6(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
         path,
         cells,
         out,
-        "Fig. 6: TAG-SAC vs the Table II methods (ours; smoothed, window 3)",
+        "Fig. 6: TAG-SAC vs the Table II methods (ours; mean over seeds, shaded: 95 % CI; window 3)",
     )
 }
 
@@ -302,7 +374,7 @@ pub fn fig7(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
         path,
         cells,
         out,
-        "Fig. 7: TAG-SAC vs the Table IV methods on delayed MuJoCo (ours; smoothed, window 3)",
+        "Fig. 7: TAG-SAC vs the Table IV methods, delayed MuJoCo (ours; shaded: 95 % CI over seeds)",
     )
 }
 

@@ -10,9 +10,10 @@ use serde::{Deserialize, Serialize};
 use crate::error::{BenchError, Result, write_atomic};
 use crate::grid::{GridOverrides, expand};
 use crate::lock::ResultsLock;
-use crate::paper::{Claim, ClaimOutcome, PaperTable, check_claim};
+use crate::paper::{Claim, ClaimOutcome, Evidence, PaperTable, check_claim};
 use crate::pool::{CellOutcome, CellStatus, RunOptions, run_grid};
 use crate::spec::{ExperimentSpec, Method};
+use crate::stats::{self, Bootstrap, Interval};
 
 /// The tables this build knows.
 pub const TABLES: [u32; 4] = [1, 2, 3, 4];
@@ -34,9 +35,24 @@ pub struct Aggregate {
     pub pooled_std: f64,
     /// The seeds' final returns.
     pub finals: Vec<f64>,
+    /// Interquartile mean of the seeds' finals ([`stats::iqm`]).
+    #[serde(default)]
+    pub iqm: f64,
+    /// 95 % percentile-bootstrap interval of the mean over seeds ([`stats::mean_ci`], [`CELL_BOOTSTRAP`]);
+    /// `None` with one seed, which has no spread to resample.
+    #[serde(default)]
+    pub mean_ci: Option<Interval>,
     /// Wall seconds, summed over seeds.
     pub wall_time_s: f64,
 }
+
+/// How the intervals of the tables are drawn: 2000 resamples, 95 %, seed 0 (rliable's defaults; the seed fixed
+/// so that a table renders the same intervals every time).
+pub const CELL_BOOTSTRAP: Bootstrap = Bootstrap {
+    reps: 2000,
+    level: 0.95,
+    seed: 0,
+};
 
 /// Averages the finished cells' finals per (algorithm id, row): the row as the paper's table files key theirs
 /// ([`crate::grid::CellConfig::row`]: `sparse-reach-10`, `delayed-hopper`).
@@ -64,6 +80,9 @@ pub fn aggregate(outcomes: &[CellOutcome]) -> BTreeMap<(String, String), Aggrega
                 .flat_map(|s| s.outcome.final_returns.clone())
                 .collect();
             let (_, pooled_std) = tag_agents::mean_std(&pooled);
+            let mean_ci = (finals.len() >= 2)
+                .then(|| stats::mean_ci(&finals, &CELL_BOOTSTRAP))
+                .flatten();
             (
                 k,
                 Aggregate {
@@ -71,6 +90,8 @@ pub fn aggregate(outcomes: &[CellOutcome]) -> BTreeMap<(String, String), Aggrega
                     mean,
                     seed_std,
                     pooled_std,
+                    iqm: stats::iqm(&finals).unwrap_or(f64::NAN),
+                    mean_ci,
                     finals,
                     wall_time_s: ss.iter().map(|s| s.wall_time_s).sum(),
                 },
@@ -106,6 +127,12 @@ pub struct TableReport {
     /// The paper's row labels (`SR-S10`, `Delayed-Hopper`, what claims name) and their rows (`sparse-reach-10`,
     /// `delayed-hopper`, the keys of `values`).
     pub rows: BTreeMap<String, String>,
+    /// Cells of the paper's table we have a result for.
+    #[serde(default)]
+    pub cells_compared: usize,
+    /// Of those, the cells whose mean lies inside the paper's mean ± std.
+    #[serde(default)]
+    pub cells_inside: usize,
 }
 
 fn roman(n: u32) -> &'static str {
@@ -143,9 +170,14 @@ pub fn table_report(
             _ => None,
         })
     };
-    let value = |alg: &str, label: &str| -> Option<f64> {
+    let finals = |alg: &str, label: &str| -> Option<Vec<f64>> {
         let r = paper.rows.iter().find(|r| r.label == label)?;
-        aggs.get(&(alg.to_string(), r.env.clone())).map(|a| a.mean)
+        aggs.get(&(alg.to_string(), r.env.clone()))
+            .map(|a| a.finals.clone())
+    };
+    let ours_evidence = Evidence::Seeds {
+        finals: &finals,
+        bootstrap: CELL_BOOTSTRAP,
     };
     let paper_value = |alg: &str, label: &str| paper.value(alg, label).map(|(m, _)| m);
 
@@ -169,6 +201,7 @@ pub fn table_report(
     let _ = writeln!(md);
     let _ = writeln!(md, "|---|{}", "---|".repeat(paper.columns.len()));
     let mut reasons: BTreeMap<(usize, String), Vec<String>> = BTreeMap::new();
+    let (mut cells_compared, mut cells_inside) = (0, 0);
     for (ri, r) in paper.rows.iter().enumerate() {
         let _ = write!(md, "| {} |", r.label);
         for (ci, c) in paper.columns.iter().enumerate() {
@@ -176,7 +209,10 @@ pub fn table_report(
             let ours = aggs.get(&(c.algorithm.clone(), r.env.clone()));
             match ours {
                 Some(a) => {
-                    let mark = if (a.mean - pm).abs() > ps { " ⚠" } else { "" };
+                    let inside = (a.mean - pm).abs() <= ps;
+                    cells_compared += 1;
+                    cells_inside += usize::from(inside);
+                    let mark = if inside { "" } else { " ⚠" };
                     let _ = write!(
                         md,
                         " **{:.2} ± {:.2}**{mark} ({pm:.2} ± {ps:.2}) |",
@@ -207,17 +243,54 @@ pub fn table_report(
             );
         }
     }
+    if aggs.values().any(|a| a.seeds > 1) {
+        let _ = writeln!(
+            md,
+            "\n## Over seeds\n\nEach cell: our mean over seeds [95 % percentile-bootstrap interval of the mean, \
+             2000 resamples] · the interquartile mean · the seeds (Agarwal et al. 2021). One seed has no interval.\n"
+        );
+        let _ = write!(md, "| {} |", paper.row_header);
+        for c in &paper.columns {
+            let _ = write!(md, " {} |", c.name);
+        }
+        let _ = writeln!(md);
+        let _ = writeln!(md, "|---|{}", "---|".repeat(paper.columns.len()));
+        for r in &paper.rows {
+            let _ = write!(md, "| {} |", r.label);
+            for c in &paper.columns {
+                match aggs.get(&(c.algorithm.clone(), r.env.clone())) {
+                    Some(a) => {
+                        let ci = a
+                            .mean_ci
+                            .map(|i| format!(" [{:.2}, {:.2}]", i.lo, i.hi))
+                            .unwrap_or_default();
+                        let _ = write!(md, " {:.2}{ci} · IQM {:.2} · {} |", a.mean, a.iqm, a.seeds);
+                    }
+                    None => {
+                        let _ = write!(md, " n/a |");
+                    }
+                }
+            }
+            let _ = writeln!(md);
+        }
+    }
     let mut claims = Vec::new();
     let _ = writeln!(md, "\n## The paper's claims on this run\n");
+    let _ = writeln!(
+        md,
+        "A claim \"X > Y\" **held** when the 95 % bootstrap interval over seeds of mean(X) − mean(Y) lies above 0 at \
+         every row it names, **did not hold** when it lies below 0 at one, and is **inconclusive** otherwise \
+         (also when a cell has one seed: one run has no interval). P(X>Y): the probability that a seed of X beats \
+         a seed of Y.\n"
+    );
     for c in &paper.claims {
-        let ours = check_claim(paper, c, &value);
-        let on_paper = check_claim(paper, c, &paper_value);
-        let (tag, detail) = match &ours {
-            ClaimOutcome::Held(d) => ("held", d),
-            ClaimOutcome::Failed(d) => ("**did not hold**", d),
-            ClaimOutcome::NotAvailable(d) => ("not available", d),
+        let ours = check_claim(paper, c, &ours_evidence);
+        let on_paper = check_claim(paper, c, &Evidence::Means(&paper_value));
+        let tag = match &ours {
+            ClaimOutcome::Failed(_) => "**did not hold**",
+            o => o.word(),
         };
-        let _ = writeln!(md, "- {} — {tag} ({detail})", c.text);
+        let _ = writeln!(md, "- {} — {tag} ({})", c.text, ours.detail());
         claims.push(ClaimResult {
             table: paper.table,
             claim: c.clone(),
@@ -235,7 +308,30 @@ pub fn table_report(
             .iter()
             .map(|r| (r.label.clone(), r.env.clone()))
             .collect(),
+        cells_compared,
+        cells_inside,
     }
+}
+
+/// The one line a results README opens with: cells inside the paper's mean ± std, and what became of the
+/// paper's claims.
+pub fn agreement_line(tables: &[TableReport]) -> String {
+    let (inside, compared) = tables.iter().fold((0, 0), |(i, c), t| {
+        (i + t.cells_inside, c + t.cells_compared)
+    });
+    let claims: Vec<&ClaimResult> = tables.iter().flat_map(|t| &t.claims).collect();
+    let count = |f: fn(&ClaimOutcome) -> bool| claims.iter().filter(|c| f(&c.ours)).count();
+    let held = count(|o| matches!(o, ClaimOutcome::Held(_)));
+    let inconclusive = count(|o| matches!(o, ClaimOutcome::Inconclusive(_)));
+    let failed = count(|o| matches!(o, ClaimOutcome::Failed(_)));
+    let na = count(|o| matches!(o, ClaimOutcome::NotAvailable(_)));
+    let on_paper = claims.iter().filter(|c| c.paper.held()).count();
+    format!(
+        "**Agreement:** {inside} of {compared} cells inside the paper's mean ± std; of the paper's {} claims \
+         ({on_paper} hold on its own numbers), {held} held, {inconclusive} inconclusive, {failed} did not hold, \
+         {na} not available.",
+        claims.len()
+    )
 }
 
 /// What [`reproduce`] should do.
@@ -540,6 +636,7 @@ fn render_readme(
         args.push_str(&format!(" --epochs {n}"));
     }
     let _ = writeln!(md, "# TAG reproduction: preset `{}`{on_env}\n", opts.preset);
+    let _ = writeln!(md, "{}\n", agreement_line(tables));
     let _ = writeln!(
         md,
         "Made by `cargo xtask reproduce-table --preset {}{args}` at commit `{git_commit}`. Tables: ours \

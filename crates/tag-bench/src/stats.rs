@@ -27,7 +27,7 @@ pub fn mean(xs: &[f64]) -> Option<f64> {
 }
 
 /// A two-sided confidence interval.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Interval {
     /// Lower end.
     pub lo: f64,

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use tag_agents::TrainConfig;
 use tag_bench::grid::{CellConfig, TeacherConfig};
-use tag_bench::paper::check_claim;
+use tag_bench::paper::{Evidence, check_claim};
 use tag_bench::spec::TeacherKind;
 use tag_bench::{ExperimentSpec, GridOverrides, PaperTable, expand};
 use tag_policy::{GpTeacherConfig, RewardShaping};
@@ -273,7 +273,7 @@ fn paper_tables_load_and_every_claim_holds_on_the_papers_own_numbers() {
         assert!(!t.rows.is_empty() && !t.claims.is_empty());
         let v = |a: &str, l: &str| t.value(a, l).map(|(m, _)| m);
         for c in &t.claims {
-            let o = check_claim(&t, c, &v);
+            let o = check_claim(&t, c, &Evidence::Means(&v));
             assert!(
                 o.held(),
                 "table {n}: `{}` on the paper's numbers: {o:?}",
