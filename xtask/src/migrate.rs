@@ -43,6 +43,8 @@ pub fn run(a: Args) -> Result<()> {
         seeds: a.seeds,
         epochs: a.epochs,
         env: a.env.clone(),
+        // The first id scheme predates readings: its cells ran the specs as they were.
+        reading: None,
         progress: false,
     };
     let plan = Plan::load(&opts)?;

@@ -31,6 +31,10 @@ pub struct GridArgs {
     /// <preset>-<env> (its default results directory).
     #[arg(long)]
     pub env: Option<String>,
+    /// A reading of the paper's setup, data/readings/<NAME>.toml (e.g. spinning-up): learner settings applied to
+    /// every method alike (docs/reproduction.md, "Readings"). Its run is named <preset>[-<env>]-<NAME>.
+    #[arg(long, value_name = "NAME")]
+    pub reading: Option<String>,
     /// Output directory (default: results/<preset>/, or results/<preset>-<env>/ with --env).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -39,10 +43,13 @@ pub struct GridArgs {
 impl GridArgs {
     /// The results directory: `--out`, else `results/<preset>[-<env>]/` of the workspace.
     pub fn out_dir(&self, root: &Path) -> PathBuf {
-        let run_name = match self.env.as_deref() {
+        let mut run_name = match self.env.as_deref() {
             None | Some("sparse-reach") => self.preset.clone(),
             Some(env) => format!("{}-{env}", self.preset),
         };
+        if let Some(r) = &self.reading {
+            run_name = format!("{run_name}-{r}");
+        }
         self.out
             .clone()
             .unwrap_or_else(|| root.join("results").join(run_name))
@@ -59,6 +66,7 @@ impl GridArgs {
             seeds: self.seeds,
             epochs: self.epochs,
             env: self.env.clone(),
+            reading: self.reading.clone(),
             progress,
         })
     }
@@ -79,6 +87,9 @@ impl GridArgs {
         }
         if let Some(env) = &self.env {
             v.extend(["--env".into(), env.clone()]);
+        }
+        if let Some(r) = &self.reading {
+            v.extend(["--reading".into(), r.clone()]);
         }
         v.extend(["--out".into(), out.display().to_string()]);
         v
@@ -185,6 +196,9 @@ fn overrides(a: &Args) -> Result<Vec<String>> {
     }
     if let Some(env) = g.env.as_deref().filter(|e| *e != "sparse-reach") {
         v.push(format!("--env {env}"));
+    }
+    if let Some(r) = &g.reading {
+        v.push(format!("--reading {r}"));
     }
     Ok(v)
 }

@@ -42,6 +42,14 @@ pub struct DdpgConfig {
     pub max_grad_norm: Option<f64>,
     /// Seed of the initialisation, the noise and the minibatch sampling.
     pub seed: u64,
+    /// Learning (and the update cadence) starts after this many transitions; `None`: after `warmup_steps`.
+    /// Spinning Up starts updating at 1000 while acting uniformly for 10 000.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub update_after: Option<usize>,
+    /// Update every this many transitions, `update_every × updates_per_step` gradient steps at once
+    /// (Spinning Up: 50); `None`: every transition.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub update_every: Option<usize>,
 }
 
 impl Default for DdpgConfig {
@@ -58,6 +66,8 @@ impl Default for DdpgConfig {
             exploration_std: 0.1,
             max_grad_norm: None,
             seed: 0,
+            update_after: None,
+            update_every: None,
         }
     }
 }
@@ -102,6 +112,13 @@ impl DdpgConfig {
                 "batch_size",
                 self.batch_size as f64,
                 "batch_size must be >= 1 and <= buffer_capacity",
+            ));
+        }
+        if self.update_every == Some(0) {
+            return Err(bad(
+                "update_every",
+                0.0,
+                "update_every must be >= 1 (or left out: every transition)",
             ));
         }
         Ok(())
@@ -155,6 +172,8 @@ impl OffPolicyCore for DdpgCore {
             batch_size: self.cfg.batch_size,
             replay_batch: self.cfg.batch_size,
             updates_per_step: self.cfg.updates_per_step,
+            update_after: self.cfg.update_after.unwrap_or(self.cfg.warmup_steps),
+            update_every: self.cfg.update_every.unwrap_or(1),
         }
     }
 

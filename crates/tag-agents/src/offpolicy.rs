@@ -26,6 +26,12 @@ pub struct Schedule {
     pub replay_batch: usize,
     /// Gradient steps per observed transition once learning has started.
     pub updates_per_step: usize,
+    /// Transitions observed before the first update (with `batch_size`); `warmup_steps` unless the learner
+    /// starts learning while it still acts uniformly (Spinning Up: 1000 of 10 000).
+    pub update_after: usize,
+    /// Updates come every `update_every` transitions, `update_every × updates_per_step` gradient steps each
+    /// (1: every transition; Spinning Up: 50). The update-to-data ratio is `updates_per_step` either way.
+    pub update_every: usize,
 }
 
 /// What an off-policy learner supplies to [`OffPolicy`]. Actions are in [−1, 1]^m; the shell maps them to the
@@ -157,14 +163,18 @@ impl<C: OffPolicyCore> Agent for OffPolicy<C> {
         self.mem.observe(t)
     }
 
-    /// `updates_per_step` gradient steps once the warm-up is over; the losses are their means.
+    /// Once `update_after` transitions are in, every `update_every`-th transition: `update_every ×
+    /// updates_per_step` gradient steps; the losses are their means.
     fn update(&mut self) -> Result<Option<Losses>> {
         let s = self.core.schedule();
-        if !self.mem.ready(s.warmup_steps, s.batch_size) {
+        if !self.mem.ready(s.update_after, s.batch_size)
+            || !self.mem.observed().is_multiple_of(s.update_every.max(1))
+        {
             return Ok(None);
         }
+        let steps = s.updates_per_step * s.update_every.max(1);
         let mut sum: Losses = Vec::new();
-        for _ in 0..s.updates_per_step {
+        for _ in 0..steps {
             let losses = self.gradient_step()?;
             if sum.is_empty() {
                 sum = losses;
@@ -174,8 +184,8 @@ impl<C: OffPolicyCore> Agent for OffPolicy<C> {
                 }
             }
         }
-        if s.updates_per_step > 1 {
-            let n = s.updates_per_step as f64;
+        if steps > 1 {
+            let n = steps as f64;
             sum.iter_mut().for_each(|(_, x)| *x /= n);
         }
         Ok(Some(sum))
@@ -266,9 +276,14 @@ impl OffPolicyMemory {
         self.observed < warmup
     }
 
-    /// Whether learning may start: at least max(`warmup`, `batch`) transitions observed.
-    pub(crate) fn ready(&self, warmup: usize, batch: usize) -> bool {
-        self.observed >= warmup.max(batch)
+    /// Whether learning may start: at least max(`after`, `batch`) transitions observed.
+    pub(crate) fn ready(&self, after: usize, batch: usize) -> bool {
+        self.observed >= after.max(batch)
+    }
+
+    /// Transitions observed so far.
+    pub(crate) fn observed(&self) -> usize {
+        self.observed
     }
 
     /// A minibatch drawn with the learner's RNG.

@@ -44,6 +44,14 @@ pub struct PpoConfig {
     pub max_grad_norm: Option<f64>,
     /// Seed of the network initialisation, the action noise and the minibatch shuffles.
     pub seed: u64,
+    /// Early stop of the policy passes (Spinning Up's PPO: 0.01): no further policy step once a minibatch's
+    /// approximate KL, mean(log π_old − log π), exceeds 1.5 × `target_kl`. `None`: every pass runs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target_kl: Option<f64>,
+    /// V apart from the policy (Spinning Up: 80 full-batch steps after the policy passes, however early those
+    /// stopped). `None`: one V step per policy minibatch, in the same passes (ours).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub value_steps: Option<usize>,
 }
 
 impl Default for PpoConfig {
@@ -62,6 +70,8 @@ impl Default for PpoConfig {
             normalize_advantages: true,
             max_grad_norm: Some(0.5),
             seed: 0,
+            target_kl: None,
+            value_steps: None,
         }
     }
 }
@@ -104,6 +114,22 @@ impl PpoConfig {
                 "entropy_coef",
                 self.entropy_coef,
                 "the entropy coefficient must be finite and >= 0",
+            ));
+        }
+        if let Some(k) = self.target_kl
+            && !(k.is_finite() && k > 0.0)
+        {
+            return Err(crate::AgentError::InvalidConfig {
+                name: "target_kl",
+                value: k.to_string(),
+                hint: "the target KL must be finite and > 0 (or left out: no early stop)",
+            });
+        }
+        if self.value_steps == Some(0) {
+            return Err(bad(
+                "value_steps",
+                0,
+                "value_steps must be >= 1 (or left out: V steps with the policy)",
             ));
         }
         Ok(())
@@ -207,7 +233,9 @@ impl OnPolicyCore for PpoCore {
             (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut dlogp = Vec::new();
         let (mut sp, mut sv, mut sc, mut count) = (0.0, 0.0, 0.0, 0usize);
-        for _ in 0..self.cfg.update_epochs {
+        let kl_stop = self.cfg.target_kl.map(|k| 1.5 * k as f32);
+        let mut stopped = false;
+        'passes: for _ in 0..self.cfg.update_epochs {
             idx.shuffle(rng);
             for chunk in idx.chunks(self.cfg.minibatch_size) {
                 let k = chunk.len();
@@ -218,6 +246,14 @@ impl OnPolicyCore for PpoCore {
                 gather(&mut r, &ret, 1, chunk);
                 gather(&mut old, &old_logp, 1, chunk);
                 let logp = self.ac.log_prob_host(&obs, &act, k)?;
+                // Spinning Up's early stop: the policy has moved far enough from the rollout's.
+                if let Some(limit) = kl_stop {
+                    let kl = old.iter().zip(logp.iter()).map(|(o, l)| o - l).sum::<f32>() * inv_k;
+                    if kl > limit {
+                        stopped = true;
+                        break 'passes;
+                    }
+                }
                 // L_clip = −mean min(ρ A, clip(ρ, 1 − ε, 1 + ε) A), ρ = exp(log π − log π_old):
                 // ∂L/∂log π_i = −ρ_i ∂min/∂ρ_i / k.
                 let (mut surr_sum, mut outside) = (0.0f32, 0usize);
@@ -236,17 +272,34 @@ impl OnPolicyCore for PpoCore {
                 sc += outside as f64 / k as f64;
                 self.ac
                     .step_policy_host(&dlogp, self.cfg.entropy_coef, self.cfg.max_grad_norm)?;
-                sv += self.ac.step_value_host(&obs, &r, self.cfg.max_grad_norm)?;
+                if self.cfg.value_steps.is_none() {
+                    sv += self.ac.step_value_host(&obs, &r, self.cfg.max_grad_norm)?;
+                }
                 count += 1;
             }
         }
-        let c = count as f64;
-        Ok(vec![
+        // V apart: full-batch steps on the whole rollout's returns.
+        let mut value_count = count;
+        if let Some(k) = self.cfg.value_steps {
+            for _ in 0..k {
+                sv += self
+                    .ac
+                    .step_value_host(rollout.obs(), &ret, self.cfg.max_grad_norm)?;
+            }
+            value_count = k;
+        }
+        let c = count.max(1) as f64;
+        let mut losses = vec![
             ("policy", sp / c),
-            ("value", sv / c),
+            ("value", sv / value_count.max(1) as f64),
             ("clip_frac", sc / c),
             ("log_std", self.ac.mean_log_std()?),
-        ])
+        ];
+        if kl_stop.is_some() {
+            losses.push(("policy_steps", count as f64));
+            losses.push(("kl_stopped", f64::from(u8::from(stopped))));
+        }
+        Ok(losses)
     }
 
     fn parts(&mut self) -> Parts<'_> {

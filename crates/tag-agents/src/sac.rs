@@ -49,6 +49,18 @@ pub struct SacConfig {
     pub max_grad_norm: Option<f64>,
     /// Seed of the network initialisation, the action noise and the minibatch sampling.
     pub seed: u64,
+    /// A fixed temperature α instead of the learned one (`init_alpha` and `target_entropy` then unused), as
+    /// Spinning Up's SAC (α = 0.2). `None`: α is learned toward the entropy target (ours).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fixed_alpha: Option<f64>,
+    /// Learning (and the update cadence) starts after this many transitions; `None`: after `warmup_steps`.
+    /// Spinning Up starts updating at 1000 while acting uniformly for 10 000.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub update_after: Option<usize>,
+    /// Update every this many transitions, `update_every × updates_per_step` gradient steps at once
+    /// (Spinning Up: 50); `None`: every transition.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub update_every: Option<usize>,
 }
 
 impl Default for SacConfig {
@@ -68,6 +80,9 @@ impl Default for SacConfig {
             log_std_max: 2.0,
             max_grad_norm: None,
             seed: 0,
+            fixed_alpha: None,
+            update_after: None,
+            update_every: None,
         }
     }
 }
@@ -88,6 +103,22 @@ impl SacConfig {
                 "init_alpha",
                 self.init_alpha,
                 "alpha must be finite and > 0",
+            ));
+        }
+        if let Some(a) = self.fixed_alpha
+            && !(a.is_finite() && a > 0.0)
+        {
+            return Err(bad(
+                "fixed_alpha",
+                a,
+                "a fixed alpha must be finite and > 0",
+            ));
+        }
+        if self.update_every == Some(0) {
+            return Err(bad(
+                "update_every",
+                0.0,
+                "update_every must be >= 1 (or left out: every transition)",
             ));
         }
         if self.batch_size == 0 || self.buffer_capacity < self.batch_size {
@@ -183,7 +214,8 @@ impl SacCore {
         let q2 = Mlp::layered(obs_dim + act_dim, &cfg.hidden, 1, rng, dev)?;
         let q1_target = q1.deep_clone()?;
         let q2_target = q2.deep_clone()?;
-        let log_alpha = Var::from_vec(vec![cfg.init_alpha.ln() as f32], 1, dev)?;
+        let alpha = cfg.fixed_alpha.unwrap_or(cfg.init_alpha);
+        let log_alpha = Var::from_vec(vec![alpha.ln() as f32], 1, dev)?;
         let mut critic_vars = q1.vars();
         critic_vars.extend(q2.vars());
         let opt_actor = Adam::new(actor.vars(), cfg.lr)?;
@@ -358,8 +390,10 @@ impl SacCore {
         let gap = logp.detach().affine(1.0, self.target_entropy)?;
         let alpha_loss = (gap.broadcast_mul(self.log_alpha.as_tensor())?.mean_all()? * -1.0)?;
         let alpha_l = finite_loss(name, "alpha", &alpha_loss)?;
-        self.opt_alpha
-            .minimize(&alpha_loss, self.cfg.max_grad_norm)?;
+        if self.cfg.fixed_alpha.is_none() {
+            self.opt_alpha
+                .minimize(&alpha_loss, self.cfg.max_grad_norm)?;
+        }
 
         self.q1_target.polyak_from(&self.q1, self.cfg.tau)?;
         self.q2_target.polyak_from(&self.q2, self.cfg.tau)?;
@@ -394,6 +428,8 @@ impl SacCore {
             batch_size: self.cfg.batch_size,
             replay_batch: self.cfg.batch_size,
             updates_per_step: self.cfg.updates_per_step,
+            update_after: self.cfg.update_after.unwrap_or(self.cfg.warmup_steps),
+            update_every: self.cfg.update_every.unwrap_or(1),
         }
     }
 

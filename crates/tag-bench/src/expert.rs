@@ -128,6 +128,9 @@ pub fn expert_sac_config(seed: u64) -> SacConfig {
         log_std_max: 2.0,
         max_grad_norm: None,
         seed,
+        fixed_alpha: None,
+        update_after: None,
+        update_every: None,
     }
 }
 

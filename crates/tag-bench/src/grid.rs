@@ -225,6 +225,10 @@ pub struct GridOverrides {
     /// Replaces the spec's env family (`sparse-reach-fixed`: the fixed-target reading; changes the cell ids and,
     /// through `{env}` in `tag.demos`, the demonstrations).
     pub env: Option<String>,
+    /// A reading of the paper's setup ([`crate::spec::Reading`], `data/readings/<name>.toml`): its learner
+    /// fields go over the spec's and the preset's, for every method (changes the cell ids of the learners it
+    /// touches).
+    pub reading: Option<String>,
 }
 
 /// The row of a table an (env, size) belongs to: `sparse-reach-L` for either sparse-reach family, the env id
@@ -352,17 +356,24 @@ pub fn expand(
         });
     }
     let network = p.network.clone().unwrap_or_else(|| spec.network.clone());
+    let reading = over
+        .reading
+        .as_deref()
+        .map(|name| crate::spec::Reading::load(root, name))
+        .transpose()?;
+    let no_fields = BTreeMap::new();
+    let reading_fields = reading.as_ref().map_or(&no_fields, |r| &r.learners);
     let mut demos = DemoDigests::default();
     let mut cells = Vec::with_capacity(n_cells);
     for a in algorithms {
         let method = Method::parse(a)?;
         let teacher_only = method == Method::TeacherOnly;
         let learner = method.trained();
-        // The fields of the learner's spec tables (a SAC-based baseline: `sac`'s, then its own), spec then
-        // preset.
+        // The fields of the learner's spec tables (a SAC-based baseline: `sac`'s, then its own): spec, then
+        // preset, then the reading.
         let mut fields: BTreeMap<String, serde_json::Value> = BTreeMap::new();
         if let Some(l) = learner {
-            for source in [&spec.learners, &p.learners] {
+            for source in [&spec.learners, &p.learners, reading_fields] {
                 for table in l.tables.iter().filter_map(|t| source.get(*t)) {
                     for (k, v) in table {
                         let v = serde_json::to_value(v).map_err(|source| BenchError::Json {

@@ -250,18 +250,29 @@ fn resolve<C: Serialize + DeserializeOwned + Default>(
     set("gamma", serde_json::json!(n.gamma));
     set("seed", serde_json::json!(inputs.seed));
     set("rollout_steps", serde_json::json!(inputs.rollout_steps));
+    // A field the default leaves out (an optional one, `None` by default) is still a field: the config must
+    // take it and give it back.
+    let defaults: Vec<String> = obj.keys().cloned().collect();
+    let not_a_field = |k: &str| BenchError::Invalid {
+        file: label.to_string(),
+        message: format!(
+            "learner field `{k}` is not a field of {type_name}; its fields: {} (and the optional fields its docs \
+             name)",
+            defaults.join(", ")
+        ),
+    };
     for (k, x) in inputs.fields {
-        if !obj.contains_key(k) {
-            return Err(BenchError::Invalid {
-                file: label.to_string(),
-                message: format!(
-                    "learner field `{k}` is not a field of {type_name}; its fields: {}",
-                    obj.keys().cloned().collect::<Vec<_>>().join(", ")
-                ),
-            });
-        }
         obj.insert(k.clone(), x.clone());
     }
-    let c: C = serde_json::from_value(v).map_err(json_err)?;
-    serde_json::to_value(&c).map_err(json_err)
+    let c: C = serde_json::from_value(v).map_err(|e| {
+        match inputs.fields.keys().find(|k| !defaults.contains(k)) {
+            Some(k) if e.to_string().contains("unknown field") => not_a_field(k),
+            _ => json_err(e),
+        }
+    })?;
+    let out = serde_json::to_value(&c).map_err(json_err)?;
+    if let Some(k) = inputs.fields.keys().find(|k| out.get(k.as_str()).is_none()) {
+        return Err(not_a_field(k));
+    }
+    Ok(out)
 }

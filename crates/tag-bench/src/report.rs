@@ -353,6 +353,8 @@ pub struct ReproduceOptions {
     pub epochs: Option<usize>,
     /// Replaces every spec's env family ([`GridOverrides::env`]).
     pub env: Option<String>,
+    /// A reading of the paper's setup ([`GridOverrides::reading`]).
+    pub reading: Option<String>,
     /// Draw progress bars.
     pub progress: bool,
 }
@@ -421,6 +423,7 @@ impl Plan {
             seeds: opts.seeds,
             epochs: opts.epochs,
             env: opts.env.clone(),
+            reading: opts.reading.clone(),
         };
         let mut tables = Vec::new();
         let mut n_cells = 0;
@@ -566,10 +569,13 @@ fn render(
         let reason = spec
             .is_none()
             .then_some("no experiment spec for this table yet");
-        let label = match opts.env_override() {
+        let mut label = match opts.env_override() {
             Some(env) => format!("{}` on `{env}", opts.preset),
             None => opts.preset.clone(),
         };
+        if let Some(r) = &opts.reading {
+            label.push_str(&format!("`, reading `{r}"));
+        }
         let rep = table_report(paper, &mine, &label, &git_commit, reason);
         write_atomic(
             &opts.out.join(format!("table-{t}.md")),
@@ -635,7 +641,19 @@ fn render_readme(
     if let Some(n) = opts.epochs {
         args.push_str(&format!(" --epochs {n}"));
     }
-    let _ = writeln!(md, "# TAG reproduction: preset `{}`{on_env}\n", opts.preset);
+    if let Some(r) = &opts.reading {
+        args.push_str(&format!(" --reading {r}"));
+    }
+    let on_reading = opts
+        .reading
+        .as_ref()
+        .map(|r| format!(", reading `{r}`"))
+        .unwrap_or_default();
+    let _ = writeln!(
+        md,
+        "# TAG reproduction: preset `{}`{on_env}{on_reading}\n",
+        opts.preset
+    );
     let _ = writeln!(md, "{}\n", agreement_line(tables));
     let _ = writeln!(
         md,

@@ -490,6 +490,69 @@ fn check_network(n: &NetworkSpec) -> std::result::Result<(), String> {
     Ok(())
 }
 
+/// A reading of the paper's setup where the paper is silent (`data/readings/<name>.toml`): learner fields
+/// applied to every method of every table at once (a TAG variant and its baseline always run under the same
+/// reading), merged last, over the spec's and the preset's `learners` tables. The default reading is none: the
+/// specs as they are.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Reading {
+    /// What the reading says and where its values come from (each value's source is in `docs/agents.md`).
+    pub description: String,
+    /// Per learner id, fields of its config (`tag_agents::SacConfig`, …); a SAC-based baseline takes `sac`'s.
+    #[serde(default)]
+    pub learners: BTreeMap<String, toml::Table>,
+}
+
+impl Reading {
+    /// Loads and checks `data/readings/<name>.toml` under `root`. A field that its learner's config lacks is an
+    /// error when the grid expands, before any cell runs.
+    pub fn load(root: &Path, name: &str) -> Result<Self> {
+        let bad = |message: String| BenchError::Invalid {
+            file: format!("--reading {name}"),
+            message,
+        };
+        if name.is_empty()
+            || !name
+                .chars()
+                .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '-')
+        {
+            return Err(bad(
+                "a reading's name is lowercase letters, digits and dashes (a file of data/readings/)".into(),
+            ));
+        }
+        let path = root.join("data/readings").join(format!("{name}.toml"));
+        if !path.is_file() {
+            let known: Vec<String> = std::fs::read_dir(root.join("data/readings"))
+                .into_iter()
+                .flatten()
+                .flatten()
+                .filter_map(|e| {
+                    e.file_name()
+                        .to_str()
+                        .and_then(|n| n.strip_suffix(".toml"))
+                        .map(str::to_string)
+                })
+                .collect();
+            return Err(bad(format!(
+                "no file {}; the readings are: {}",
+                path.display(),
+                if known.is_empty() {
+                    "none".into()
+                } else {
+                    known.join(", ")
+                }
+            )));
+        }
+        let r: Self = read_toml(&path)?;
+        check_learner_keys(&r.learners).map_err(|m| BenchError::Invalid {
+            file: path.display().to_string(),
+            message: format!("learners: {m}"),
+        })?;
+        Ok(r)
+    }
+}
+
 fn check_learner_keys(l: &BTreeMap<String, toml::Table>) -> std::result::Result<(), String> {
     for k in l.keys() {
         if crate::learner::entry(k).is_none() {

@@ -380,3 +380,62 @@ fn a_spec_of_named_envs_is_checked_before_any_cell_runs() {
     );
     assert!(e.contains("presets.ci") && e.contains("delayed-ant"), "{e}");
 }
+
+#[test]
+fn a_reading_changes_every_method_it_touches_alike_and_bad_readings_are_refused() {
+    let r = root();
+    let t1 = ExperimentSpec::load_table(&r, 1).unwrap();
+    let today = expand(&t1, "ci", &GridOverrides::default(), &r).unwrap();
+    let su = GridOverrides {
+        reading: Some("spinning-up".into()),
+        ..GridOverrides::default()
+    };
+    let read = expand(&t1, "ci", &su, &r).unwrap();
+    assert_eq!(today.len(), read.len());
+    for (a, b) in today.iter().zip(&read) {
+        assert_eq!(a.config.algorithm, b.config.algorithm);
+        let touched = ["sac", "tag-sac", "ddpg", "tag-ddpg", "ppo", "tag-ppo"];
+        if touched.contains(&a.config.algorithm.as_str()) {
+            // A TAG variant and its baseline get the same learner config.
+            assert_ne!(a.id, b.id, "{}", a.config.algorithm);
+        } else {
+            // VPG is Spinning Up's already: the reading leaves its cells (and their cached results) alone.
+            assert_eq!(a.id, b.id, "{}", a.config.algorithm);
+        }
+    }
+    let learner = |cells: &[tag_bench::Cell], alg: &str| {
+        cells
+            .iter()
+            .find(|c| c.config.algorithm == alg)
+            .unwrap()
+            .config
+            .learner
+            .clone()
+            .unwrap()
+    };
+    let (sac, tag_sac) = (learner(&read, "sac"), learner(&read, "tag-sac"));
+    assert_eq!(sac, tag_sac);
+    assert_eq!(sac["fixed_alpha"], 0.2);
+    assert_eq!(sac["warmup_steps"], 10000);
+    assert_eq!(sac["update_every"], 50);
+    assert_eq!(learner(&read, "ppo")["target_kl"], 0.01);
+    // Today's configs do not even name the new fields: the committed cells keep their ids.
+    assert!(learner(&today, "sac").get("fixed_alpha").is_none());
+
+    let e = expand(
+        &t1,
+        "ci",
+        &GridOverrides {
+            reading: Some("no-such-reading".into()),
+            ..GridOverrides::default()
+        },
+        &r,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("spinning-up"), "{e}");
+    let e = tag_bench::spec::Reading::load(&r, "../etc")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("lowercase"), "{e}");
+}

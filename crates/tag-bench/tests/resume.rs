@@ -32,6 +32,7 @@ fn opts(root: &Path, out: &Path, table: u32, epochs: usize) -> ReproduceOptions 
         seeds: None,
         epochs: Some(epochs),
         env: None,
+        reading: None,
         progress: false,
     }
 }

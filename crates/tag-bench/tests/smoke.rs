@@ -22,6 +22,7 @@ fn opts(out: &Path) -> ReproduceOptions {
         seeds: None,
         epochs: None,
         env: None,
+        reading: None,
         progress: false,
     }
 }

@@ -37,6 +37,7 @@ fn opts(root: &Path, out: &Path, tables: &[u32]) -> ReproduceOptions {
         seeds: None,
         epochs: None,
         env: None,
+        reading: None,
         progress: false,
     }
 }

@@ -186,7 +186,9 @@ impl SacCore {
         if let Some(c) = clip {
             clip_host(&mut [&mut g_alpha[..]], c);
         }
-        self.opt_alpha.step_host([&g_alpha[..]])?;
+        if self.cfg.fixed_alpha.is_none() {
+            self.opt_alpha.step_host([&g_alpha[..]])?;
+        }
 
         self.q1_target.polyak_from(&self.q1, self.cfg.tau)?;
         self.q2_target.polyak_from(&self.q2, self.cfg.tau)?;
