@@ -231,3 +231,49 @@ fn learners_and_records_can_move_across_threads() {
     send::<tag_agents::EpochRecord>();
     send::<tag_policy::GuidedPolicy<tag_policy::GpTeacher>>();
 }
+
+/// Spinning Up's schedule: learning from `update_after` transitions on while actions stay uniform until
+/// `warmup_steps`; updates every `update_every` transitions, that many gradient steps at once; a fixed α.
+#[test]
+fn sac_update_cadence_and_fixed_alpha_follow_the_config() {
+    let cfg = SacConfig {
+        hidden: vec![8],
+        batch_size: 4,
+        warmup_steps: 100,
+        update_after: Some(10),
+        update_every: Some(5),
+        fixed_alpha: Some(0.2),
+        ..SacConfig::default()
+    };
+    let mut sac = Sac::new(1, &[-1.0], &[1.0], cfg).unwrap();
+    let mut updated_at = Vec::new();
+    for t in 1..=30 {
+        sac.observe(&Transition {
+            obs: vec![0.1 * t as f64 % 1.0],
+            action: vec![0.0],
+            reward: 1.0,
+            next_obs: vec![0.0],
+            terminated: false,
+            truncated: false,
+            guided: false,
+        })
+        .unwrap();
+        if let Some(losses) = sac.update().unwrap() {
+            updated_at.push(t);
+            let alpha = losses.iter().find(|(k, _)| *k == "alpha").unwrap().1;
+            assert!((alpha - 0.2).abs() < 1e-6, "alpha {alpha}");
+        }
+    }
+    assert_eq!(updated_at, vec![10, 15, 20, 25, 30]);
+    assert!((sac.alpha().unwrap() - 0.2).abs() < 1e-6);
+    let bad = SacConfig {
+        update_every: Some(0),
+        ..SacConfig::default()
+    };
+    assert!(Sac::new(1, &[-1.0], &[1.0], bad).is_err());
+    let bad = SacConfig {
+        fixed_alpha: Some(-1.0),
+        ..SacConfig::default()
+    };
+    assert!(Sac::new(1, &[-1.0], &[1.0], bad).is_err());
+}

@@ -297,3 +297,63 @@ fn ppo_rollout_cycle_and_errors() {
         "PPO",
     );
 }
+
+/// Spinning Up's PPO update: full-batch policy steps stopped once the approximate KL passes 1.5 × target_kl, V
+/// trained apart for `value_steps` steps; a tiny target stops after the first policy step.
+#[test]
+fn ppo_target_kl_stops_the_policy_passes_and_value_steps_run_apart() {
+    let run = |target_kl: Option<f64>| {
+        let cfg = PpoConfig {
+            rollout_steps: 32,
+            hidden: vec![8],
+            minibatch_size: 1_000_000,
+            update_epochs: 80,
+            target_kl,
+            value_steps: Some(5),
+            lr: 1e-2,
+            ..PpoConfig::default()
+        };
+        let mut ppo = Ppo::new(4, &[-1.0; 2], &[1.0; 2], cfg).unwrap();
+        let mut losses = None;
+        for i in 0..32 {
+            let obs = vec![0.01 * i as f64, 0.2, 0.3, 0.4];
+            let action = ppo.select_action(&obs).unwrap();
+            ppo.observe(&Transition {
+                obs: obs.clone(),
+                action: action.clone(),
+                reward: action[0],
+                next_obs: obs,
+                terminated: i % 8 == 7,
+                truncated: false,
+                guided: false,
+            })
+            .unwrap();
+            losses = ppo.update().unwrap().or(losses);
+        }
+        losses.unwrap()
+    };
+    let get = |l: &[(&str, f64)], k: &str| l.iter().find(|(n, _)| *n == k).map(|x| x.1);
+    let tight = run(Some(1e-9));
+    assert_eq!(get(&tight, "kl_stopped"), Some(1.0));
+    // The first step moves the policy off the rollout's; the second sees the KL and stops.
+    assert_eq!(get(&tight, "policy_steps"), Some(1.0));
+    let loose = run(Some(1e9));
+    assert_eq!(get(&loose, "kl_stopped"), Some(0.0));
+    assert_eq!(get(&loose, "policy_steps"), Some(80.0));
+    assert!(get(&run(None), "policy_steps").is_none());
+    let new = |c: PpoConfig| Ppo::new(4, &[-1.0; 2], &[1.0; 2], c);
+    assert_eq!(
+        invalid_name(new(PpoConfig {
+            target_kl: Some(0.0),
+            ..PpoConfig::default()
+        })),
+        "target_kl"
+    );
+    assert_eq!(
+        invalid_name(new(PpoConfig {
+            value_steps: Some(0),
+            ..PpoConfig::default()
+        })),
+        "value_steps"
+    );
+}
