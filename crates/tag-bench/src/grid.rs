@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use tag_agents::TrainConfig;
 use tag_envs::locomotion::Locomotion;
-use tag_envs::{Demonstrations, Env};
+use tag_envs::{Demonstrations, Env, SparseReachOptions};
 use tag_policy::{GpTeacherConfig, RewardShaping};
 
 use crate::error::{BenchError, Result, check_finite, io_err};
@@ -66,6 +66,10 @@ pub struct CellConfig {
     /// hash, for every other method).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub demos: Option<DemoFile>,
+    /// Sparse-reach options of a reading (observation, time limit, reach radius); absent, and so outside the
+    /// hash, for the tables' env.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub env_options: Option<SparseReachOptions>,
 }
 
 /// A demonstrations file, by path and content.
@@ -244,16 +248,29 @@ pub fn row_of(env: &str, size: u32) -> String {
 /// The env of a cell: a sparse-reach family at size L (with its time limit of 2L steps), or a named env
 /// (size 0): the paper's delayed MuJoCo robot, Gymnasium's v5 env with its 1000-step limit inside the paper's
 /// `DelayedReward` h (Fig. 8), which needs the `mujoco` feature ([`BenchError::NotAvailable`] without it).
-pub fn make_env(env: &str, size: u32) -> Result<Box<dyn Env>> {
+/// `options`: a reading's sparse-reach options (`None`: the tables' env); an error for a named env.
+pub fn make_env(
+    env: &str,
+    size: u32,
+    options: Option<&SparseReachOptions>,
+) -> Result<Box<dyn Env>> {
     let env_err = |source| BenchError::Env {
         cell: row_of(env, size),
         source,
     };
     if let Some(robot) = Locomotion::parse_delayed(env) {
+        if options.is_some() {
+            return Err(BenchError::Invalid {
+                file: row_of(env, size),
+                message: "a reading's [env] options are sparse-reach's; a MuJoCo robot takes none"
+                    .into(),
+            });
+        }
         return make_delayed(robot);
     }
     let family = tag_envs::SparseReachFamily::parse(env).map_err(env_err)?;
-    Ok(Box::new(family.make(size).map_err(env_err)?))
+    let options = options.copied().unwrap_or_default();
+    Ok(Box::new(family.make_with(size, &options).map_err(env_err)?))
 }
 
 #[cfg(feature = "mujoco")]
@@ -293,11 +310,15 @@ pub const NO_MUJOCO: &str = "this build has no MuJoCo; run `cargo xtask setup`, 
 
 /// The max episode length of a cell's env: sparse-reach's `TimeLimit` of 2L steps (the same in both families),
 /// Gymnasium's 1000 steps for a MuJoCo robot. Needs no MuJoCo.
-pub fn max_episode_steps(env: &str, size: u32) -> Result<usize> {
-    if Locomotion::parse_delayed(env).is_some() {
+pub fn max_episode_steps(
+    env: &str,
+    size: u32,
+    options: Option<&SparseReachOptions>,
+) -> Result<usize> {
+    if Locomotion::parse_delayed(env).is_some() && options.is_none() {
         return Ok(tag_envs::locomotion::MAX_EPISODE_STEPS);
     }
-    let e = make_env(env, size)?;
+    let e = make_env(env, size, options)?;
     e.max_episode_steps().ok_or_else(|| BenchError::Invalid {
         file: row_of(env, size),
         message: "the env has no time limit".into(),
@@ -310,7 +331,7 @@ fn env_dims(env: &str, size: u32) -> Result<(usize, usize)> {
         let spec = robot.spec();
         return Ok((spec.obs_dim, spec.action_dim));
     }
-    let e = make_env(env, size)?;
+    let e = make_env(env, size, None)?;
     Ok((e.observation_space().dim(), e.action_space().dim()))
 }
 
@@ -387,7 +408,9 @@ pub fn expand(
         }
         for (env, size) in &rows {
             let (env, size) = (env.as_str(), *size);
-            let max_steps = max_episode_steps(env, size)?;
+            // A reading's env options apply to sparse-reach rows; a table of named envs keeps its robots.
+            let env_options = reading.as_ref().and_then(|r| r.env).filter(|_| size > 0);
+            let max_steps = max_episode_steps(env, size, env_options.as_ref())?;
             let steps_per_epoch = p.steps_per_epoch_factor * max_steps;
             for k in 0..seeds as u64 {
                 let seed = p.first_seed + k;
@@ -459,6 +482,7 @@ pub fn expand(
                     learner: learner_config,
                     teacher,
                     demos: lfd_demos,
+                    env_options,
                 })?);
             }
         }
@@ -479,7 +503,7 @@ fn rows(
         return Ok(envs.iter().map(|e| (e.clone(), 0)).collect());
     }
     let env = over.env.as_deref().unwrap_or(&spec.env);
-    make_env(env, 2).map_err(|e| BenchError::Invalid {
+    make_env(env, 2, None).map_err(|e| BenchError::Invalid {
         file: "--env".into(),
         message: e.to_string(),
     })?;

@@ -52,9 +52,37 @@ pub fn git_commit(root: &Path) -> String {
     if dirty { format!("{head}-dirty") } else { head }
 }
 
-/// The teacher's demonstrations of a cell ([`load_demo_file`]).
-fn load_demos(root: &Path, t: &TeacherConfig, label: &str) -> Result<Demonstrations> {
-    load_demo_file(root, &t.demos, &t.demos_sha256, label)
+/// The teacher's demonstrations of a cell ([`load_demo_file`]), in the cell env's observation units.
+fn load_demos(
+    root: &Path,
+    cfg: &CellConfig,
+    t: &TeacherConfig,
+    label: &str,
+) -> Result<Demonstrations> {
+    Ok(in_env_units(
+        cfg,
+        load_demo_file(root, &t.demos, &t.demos_sha256, label)?,
+    ))
+}
+
+/// The scale from the demonstrations' observations (recorded in unit coordinates) to the cell env's: 1, or L
+/// under a reading that observes arena units.
+fn observation_scale(cfg: &CellConfig) -> f64 {
+    cfg.env_options
+        .map_or(1.0, |o| o.observation_scale(cfg.size))
+}
+
+/// Demonstrations with their states scaled into the cell env's observation units (a no-op for the tables' env).
+fn in_env_units(cfg: &CellConfig, mut demos: Demonstrations) -> Demonstrations {
+    let k = observation_scale(cfg);
+    if k != 1.0 {
+        for e in &mut demos.episodes {
+            for s in &mut e.states {
+                s.iter_mut().for_each(|x| *x *= k);
+            }
+        }
+    }
+    demos
 }
 
 /// A cell's demonstrations, refused when the file's content is not the one the cell id hashed.
@@ -226,8 +254,8 @@ pub fn run_cell(
         cell: label.clone(),
         source: e,
     };
-    let mut env = crate::grid::make_env(&cfg.env, cfg.size)?;
-    let mut test_env = crate::grid::make_env(&cfg.env, cfg.size)?;
+    let mut env = crate::grid::make_env(&cfg.env, cfg.size, cfg.env_options.as_ref())?;
+    let mut test_env = crate::grid::make_env(&cfg.env, cfg.size, cfg.env_options.as_ref())?;
     let space = env.action_space().clone();
     let obs_dim = env.observation_space().dim();
     let dir = cell_dir(out, &cell.id);
@@ -259,7 +287,7 @@ pub fn run_cell(
                 file: label.clone(),
                 message: "the teacher alone needs a teacher config".into(),
             })?;
-            let demos = load_demos(root, t, &label)?;
+            let demos = load_demos(root, cfg, t, &label)?;
             let mut teacher = GpTeacher::fit(&demos, gp_config(t, &label)?).map_err(policy_err)?;
             teacher_info = Some(teacher_json(&teacher));
             let r = evaluate_teacher(&mut teacher, &mut test_env, cfg, &label)?;
@@ -275,7 +303,10 @@ pub fn run_cell(
                 message: "a learner cell needs a learner config".into(),
             })?;
             let own_demos = match (&cfg.demos, entry.uses_demos) {
-                (Some(d), true) => Some(load_demo_file(root, &d.path, &d.sha256, &label)?),
+                (Some(d), true) => Some(in_env_units(
+                    cfg,
+                    load_demo_file(root, &d.path, &d.sha256, &label)?,
+                )),
                 (None, false) => None,
                 _ => {
                     return Err(BenchError::Invalid {
@@ -306,7 +337,7 @@ pub fn run_cell(
             let mut eu_guide;
             let guide: Option<&mut dyn Guide> = match (method, &cfg.teacher) {
                 (Method::Tag(_), Some(t)) => {
-                    let demos = load_demos(root, t, &label)?;
+                    let demos = load_demos(root, cfg, t, &label)?;
                     let teacher =
                         GpTeacher::fit(&demos, gp_config(t, &label)?).map_err(policy_err)?;
                     teacher_info = Some(teacher_json(&teacher));
@@ -314,11 +345,13 @@ pub fn run_cell(
                     Some(&mut gp_guide)
                 }
                 (Method::Tae(_), Some(t)) => {
-                    let demos = load_demos(root, t, &label)?;
+                    let demos = load_demos(root, cfg, t, &label)?;
                     let t_eu = t.t_eu.ok_or_else(|| BenchError::Invalid {
                         file: label.clone(),
                         message: "TAE needs t_eu".into(),
                     })?;
+                    // T_eu is a distance between observations: the same neighbourhood in the env's units.
+                    let t_eu = t_eu * observation_scale(cfg);
                     let teacher = EuclideanTeacher::new(&demos, t_eu).map_err(policy_err)?;
                     eu_guide = guided(teacher, t, space.low(), space.high(), cfg.seed, &label)?;
                     Some(&mut eu_guide)

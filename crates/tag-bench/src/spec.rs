@@ -502,6 +502,10 @@ pub struct Reading {
     /// Per learner id, fields of its config (`tag_agents::SacConfig`, …); a SAC-based baseline takes `sac`'s.
     #[serde(default)]
     pub learners: BTreeMap<String, toml::Table>,
+    /// Sparse-reach options (`[env]`: `observation`, `time_limit_factor`, `reach_radius`), for every
+    /// sparse-reach row; a table of MuJoCo robots is left as it is.
+    #[serde(default)]
+    pub env: Option<tag_envs::SparseReachOptions>,
 }
 
 impl Reading {
@@ -545,10 +549,15 @@ impl Reading {
             )));
         }
         let r: Self = read_toml(&path)?;
-        check_learner_keys(&r.learners).map_err(|m| BenchError::Invalid {
+        let invalid = |message: String| BenchError::Invalid {
             file: path.display().to_string(),
-            message: format!("learners: {m}"),
-        })?;
+            message,
+        };
+        check_learner_keys(&r.learners).map_err(|m| invalid(format!("learners: {m}")))?;
+        if let Some(e) = &r.env {
+            // The paper's smallest arena: an option that breaks L = 10 is refused before any cell runs.
+            e.check(10).map_err(|err| invalid(format!("env: {err}")))?;
+        }
         Ok(r)
     }
 }

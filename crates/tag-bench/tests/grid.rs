@@ -52,6 +52,7 @@ fn config() -> CellConfig {
             gp: Some(GpTeacherConfig::default()),
         }),
         demos: None,
+        env_options: None,
     }
 }
 
@@ -126,6 +127,19 @@ fn cell_id_changes_with_every_field() {
             .unwrap()
             .fit
             .n_restarts = 3
+    });
+    v(&|c| c.env_options = Some(tag_envs::SparseReachOptions::default()));
+    v(&|c| {
+        c.env_options = Some(tag_envs::SparseReachOptions {
+            observation: tag_envs::Observation::Arena,
+            ..Default::default()
+        })
+    });
+    v(&|c| {
+        c.env_options = Some(tag_envs::SparseReachOptions {
+            reach_radius: 0.5,
+            ..Default::default()
+        })
     });
     let mut ids: Vec<String> = variants.iter().map(|c| c.id().unwrap()).collect();
     ids.push(base.id().unwrap());

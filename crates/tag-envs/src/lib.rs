@@ -25,5 +25,8 @@ pub use env::{Env, Info, StepResult};
 pub use error::{EnvError, Result};
 pub use pendulum::{Pendulum, pendulum};
 pub use space::{ActionBox, BoxSpace};
-pub use sparse_reach::{SparseReach, SparseReachExpert, SparseReachFamily, sparse_reach};
+pub use sparse_reach::{
+    Observation, SparseReach, SparseReachExpert, SparseReachFamily, SparseReachOptions,
+    sparse_reach,
+};
 pub use wrappers::{DelayedReward, EpisodeStatistics, EpisodeStats, TimeLimit};

@@ -24,6 +24,72 @@ pub const STEP_COST: f64 = 0.5;
 /// The longest step.
 pub const MAX_STEP_LENGTH: f64 = 1.0;
 
+/// What the agent observes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Observation {
+    /// (target, agent) / L, in [0, 1]⁴ (ours).
+    #[default]
+    Unit,
+    /// (target, agent) in arena units, in [0, L]⁴: the paper's "location" taken literally.
+    Arena,
+}
+
+/// Where the paper's description of sparse-reach is silent, as options: what is observed, the time limit, the
+/// reach radius. The defaults are the tables' env (`docs/environments.md`); a reading may change them
+/// (`docs/reproduction.md`, "Readings").
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SparseReachOptions {
+    /// What the agent observes (default: [`Observation::Unit`]).
+    pub observation: Observation,
+    /// The time limit, in multiples of L (default 2: 2L steps).
+    pub time_limit_factor: u32,
+    /// The target counts as reached within this distance (default [`REACH_RADIUS`] = 1).
+    pub reach_radius: f64,
+}
+
+impl Default for SparseReachOptions {
+    fn default() -> Self {
+        Self {
+            observation: Observation::Unit,
+            time_limit_factor: 2,
+            reach_radius: REACH_RADIUS,
+        }
+    }
+}
+
+impl SparseReachOptions {
+    /// Checks the options for an arena of size `size`.
+    pub fn check(&self, size: u32) -> Result<()> {
+        if self.time_limit_factor == 0 || self.time_limit_factor > 1000 {
+            return Err(EnvError::Config(format!(
+                "sparse-reach time_limit_factor = {}; give 1 <= factor <= 1000 (the limit is factor × L steps)",
+                self.time_limit_factor
+            )));
+        }
+        let l = f64::from(size);
+        if !(self.reach_radius.is_finite()
+            && self.reach_radius > 0.0
+            && self.reach_radius <= l / 2.0)
+        {
+            return Err(EnvError::Config(format!(
+                "sparse-reach reach_radius = {} at L = {size}; give 0 < radius <= L/2",
+                self.reach_radius
+            )));
+        }
+        Ok(())
+    }
+
+    /// The scale from a unit observation (the demonstrations') to this env's: 1, or L in arena units.
+    pub fn observation_scale(&self, size: u32) -> f64 {
+        match self.observation {
+            Observation::Unit => 1.0,
+            Observation::Arena => f64::from(size),
+        }
+    }
+}
+
 /// The sparse-reach environment of size L, without its time limit (see [`sparse_reach`]).
 #[derive(Debug, Clone)]
 pub struct SparseReach {
@@ -32,6 +98,7 @@ pub struct SparseReach {
     agent: [f64; 2],
     target: [f64; 2],
     fixed_target: Option<[f64; 2]>,
+    options: SparseReachOptions,
     rng: ChaCha8Rng,
     observation_space: BoxSpace,
     action_space: BoxSpace,
@@ -78,12 +145,21 @@ impl SparseReachFamily {
 
     /// The family's env of size L with its time limit of 2L steps (see [`sparse_reach`]).
     pub fn make(self, size: u32) -> Result<TimeLimit<SparseReach>> {
-        let mut env = SparseReach::new(size)?;
+        self.make_with(size, &SparseReachOptions::default())
+    }
+
+    /// The family's env of size L with `options` (its time limit `options.time_limit_factor × L` steps).
+    pub fn make_with(
+        self,
+        size: u32,
+        options: &SparseReachOptions,
+    ) -> Result<TimeLimit<SparseReach>> {
+        let mut env = SparseReach::new(size)?.with_options(*options)?;
         if self == Self::FixedCentre {
             let c = f64::from(size) / 2.0;
             env = env.with_fixed_target([c, c])?;
         }
-        TimeLimit::new(env, 2 * size as usize)
+        TimeLimit::new(env, options.time_limit_factor as usize * size as usize)
     }
 }
 
@@ -101,6 +177,7 @@ impl SparseReach {
             agent: [0.0; 2],
             target: [0.0; 2],
             fixed_target: None,
+            options: SparseReachOptions::default(),
             rng: ChaCha8Rng::seed_from_u64(0),
             observation_space: BoxSpace::uniform(4, 0.0, 1.0)?,
             action_space: BoxSpace::uniform(2, -1.0, 1.0)?,
@@ -123,11 +200,31 @@ impl SparseReach {
             )));
         }
         self.fixed_target = Some(target);
-        self.id = format!(
-            "SparseReach-L{}-target({},{})",
-            self.size, target[0], target[1]
-        );
+        self.id
+            .push_str(&format!("-target({},{})", target[0], target[1]));
         Ok(self)
+    }
+
+    /// A variant with other [`SparseReachOptions`] (observation, reach radius; the time limit is the
+    /// wrapper's, [`SparseReachFamily::make_with`]). Its id names every option that is not the default.
+    pub fn with_options(mut self, options: SparseReachOptions) -> Result<Self> {
+        options.check(self.size)?;
+        let l = f64::from(self.size);
+        if options.observation == Observation::Arena {
+            self.observation_space = BoxSpace::uniform(4, 0.0, l)?;
+            self.id.push_str("-obs(arena)");
+        }
+        if options.reach_radius != REACH_RADIUS {
+            self.id
+                .push_str(&format!("-radius({})", options.reach_radius));
+        }
+        self.options = options;
+        Ok(self)
+    }
+
+    /// The options.
+    pub fn options(&self) -> &SparseReachOptions {
+        &self.options
     }
 
     /// The fixed target, when [`SparseReach::with_fixed_target`] set one.
@@ -156,7 +253,10 @@ impl SparseReach {
     }
 
     fn obs(&self) -> Vec<f64> {
-        let l = f64::from(self.size);
+        let l = match self.options.observation {
+            Observation::Unit => f64::from(self.size),
+            Observation::Arena => 1.0,
+        };
         vec![
             self.target[0] / l,
             self.target[1] / l,
@@ -200,12 +300,12 @@ impl Env for SparseReach {
         self.agent = self.draw_point();
         if let Some(target) = self.fixed_target {
             self.target = target;
-            while self.distance() <= REACH_RADIUS {
+            while self.distance() <= self.options.reach_radius {
                 self.agent = self.draw_point();
             }
         } else {
             self.target = self.draw_point();
-            while self.distance() <= REACH_RADIUS {
+            while self.distance() <= self.options.reach_radius {
                 self.target = self.draw_point();
             }
         }
@@ -235,7 +335,7 @@ impl Env for SparseReach {
             (self.agent[1] + step[1]).clamp(0.0, l),
         ];
         let distance = self.distance();
-        let reached = distance <= REACH_RADIUS;
+        let reached = distance <= self.options.reach_radius;
         let step_cost = -STEP_COST * length;
         let goal = if reached { GOAL_REWARD } else { 0.0 };
         if reached {

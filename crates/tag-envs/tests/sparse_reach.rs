@@ -246,3 +246,76 @@ fn fixed_target_variant_keeps_the_target_and_draws_the_start() {
         assert!(matches!(err, Err(EnvError::Config(_))), "{bad:?}");
     }
 }
+
+/// The readings' options: arena-unit observations are the unit ones times L, the time limit is factor × L, a
+/// smaller reach radius needs a closer approach; bad options are errors, and the defaults are the tables' env.
+#[test]
+fn options_change_only_what_they_name() {
+    use tag_envs::{Observation, SparseReachFamily, SparseReachOptions};
+    let fam = SparseReachFamily::RandomTarget;
+    let arena = SparseReachOptions {
+        observation: Observation::Arena,
+        time_limit_factor: 3,
+        ..SparseReachOptions::default()
+    };
+    let (mut unit, mut raw) = (fam.make(20).unwrap(), fam.make_with(20, &arena).unwrap());
+    assert_eq!(raw.max_episode_steps(), Some(60));
+    assert_eq!(unit.max_episode_steps(), Some(40));
+    assert_eq!(raw.observation_space().high(), &[20.0; 4]);
+    let (a, b) = (unit.reset(Some(5)).unwrap(), raw.reset(Some(5)).unwrap());
+    for (x, y) in a.iter().zip(&b) {
+        assert!((x * 20.0 - y).abs() < 1e-12, "{x} {y}");
+    }
+    let (sa, sb) = (
+        unit.step(&[0.3, -0.2]).unwrap(),
+        raw.step(&[0.3, -0.2]).unwrap(),
+    );
+    assert_eq!(sa.reward, sb.reward);
+    assert_ne!(unit.id(), raw.id());
+    // The default options are the tables' env, id included.
+    let same = fam.make_with(20, &SparseReachOptions::default()).unwrap();
+    assert_eq!(same.id(), unit.id());
+    for bad in [
+        SparseReachOptions {
+            time_limit_factor: 0,
+            ..SparseReachOptions::default()
+        },
+        SparseReachOptions {
+            reach_radius: 0.0,
+            ..SparseReachOptions::default()
+        },
+        SparseReachOptions {
+            reach_radius: 10.0,
+            ..SparseReachOptions::default()
+        },
+    ] {
+        assert!(fam.make_with(20, &bad).is_err(), "{bad:?}");
+    }
+    // A radius of 0.5: the scripted expert from a point 0.8 away needs a step before it counts as reached.
+    let small = SparseReachOptions {
+        reach_radius: 0.5,
+        ..SparseReachOptions::default()
+    };
+    let mut env = fam.make_with(20, &small).unwrap();
+    let mut expert = tag_envs::SparseReachExpert;
+    let mut obs = env.reset(Some(1)).unwrap();
+    let mut reached_at = None;
+    for t in 0..40 {
+        let a = tag_envs::Expert::act(&mut expert, &obs).unwrap();
+        let s = env.step(&a).unwrap();
+        obs = s.obs.clone();
+        if s.terminated {
+            let d = s
+                .info
+                .extras
+                .iter()
+                .find(|(k, _)| *k == "distance")
+                .unwrap()
+                .1;
+            assert!(d <= 0.5, "reached at distance {d}");
+            reached_at = Some(t);
+            break;
+        }
+    }
+    assert!(reached_at.is_some());
+}
