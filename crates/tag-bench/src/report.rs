@@ -635,6 +635,13 @@ fn render_readme(
         Some(env) => (format!(" on `{env}`"), format!(" --env {env}")),
         None => (String::new(), String::new()),
     };
+    let mut asked = opts.tables.clone();
+    asked.sort_unstable();
+    asked.dedup();
+    if asked != TABLES {
+        let list: Vec<String> = opts.tables.iter().map(u32::to_string).collect();
+        args.push_str(&format!(" --table {}", list.join(",")));
+    }
     if let Some(n) = opts.seeds {
         args.push_str(&format!(" --seeds {n}"));
     }
