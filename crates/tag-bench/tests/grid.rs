@@ -452,4 +452,16 @@ fn a_reading_changes_every_method_it_touches_alike_and_bad_readings_are_refused(
         .unwrap_err()
         .to_string();
     assert!(e.contains("lowercase"), "{e}");
+    // A field its config does not have is refused at expansion, before any cell runs; an optional field the
+    // default leaves out (`fixed_alpha`) is a field.
+    let mut typo = t1.clone();
+    let sac = typo.learners.get_mut("sac").unwrap();
+    sac.insert("fixed_alpha".into(), toml::Value::Float(0.2));
+    assert!(expand(&typo, "ci", &GridOverrides::default(), &r).is_ok());
+    let sac = typo.learners.get_mut("sac").unwrap();
+    sac.insert("batch_sise".into(), toml::Value::Integer(64));
+    let e = expand(&typo, "ci", &GridOverrides::default(), &r)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("batch_sise") && e.contains("not a field"), "{e}");
 }
