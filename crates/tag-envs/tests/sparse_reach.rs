@@ -285,7 +285,7 @@ fn options_change_only_what_they_name() {
             ..SparseReachOptions::default()
         },
         SparseReachOptions {
-            reach_radius: 10.0,
+            reach_radius: 10.5,
             ..SparseReachOptions::default()
         },
     ] {
