@@ -114,13 +114,7 @@ impl DdpgConfig {
                 "batch_size must be >= 1 and <= buffer_capacity",
             ));
         }
-        if self.update_every == Some(0) {
-            return Err(bad(
-                "update_every",
-                0.0,
-                "update_every must be >= 1 (or left out: every transition)",
-            ));
-        }
+        crate::offpolicy::check_update_every(self.update_every)?;
         Ok(())
     }
 }

@@ -34,6 +34,19 @@ pub struct Schedule {
     pub update_every: usize,
 }
 
+/// Checks the `update_every` of an off-policy config (SAC's, DDPG's): at least 1, or left out (every
+/// transition).
+pub(crate) fn check_update_every(update_every: Option<usize>) -> Result<()> {
+    if update_every == Some(0) {
+        return Err(AgentError::InvalidConfig {
+            name: "update_every",
+            value: "0".into(),
+            hint: "update_every must be >= 1 (or left out: every transition)",
+        });
+    }
+    Ok(())
+}
+
 /// What an off-policy learner supplies to [`OffPolicy`]. Actions are in [−1, 1]^m; the shell maps them to the
 /// env's box. Every random draw comes from the shell's RNG, passed in, so one seed fixes the whole run.
 pub trait OffPolicyCore: Send {

@@ -114,13 +114,7 @@ impl SacConfig {
                 "a fixed alpha must be finite and > 0",
             ));
         }
-        if self.update_every == Some(0) {
-            return Err(bad(
-                "update_every",
-                0.0,
-                "update_every must be >= 1 (or left out: every transition)",
-            ));
-        }
+        crate::offpolicy::check_update_every(self.update_every)?;
         if self.batch_size == 0 || self.buffer_capacity < self.batch_size {
             return Err(bad(
                 "batch_size",
