@@ -433,7 +433,13 @@ pub fn expand(
                             t_r: t_r(&spec.tag, &file, &label)?,
                             delta: spec.tag.delta,
                             t_eu: (kind == TeacherKind::Euclidean).then_some(spec.tag.t_eu),
-                            gp: (kind == TeacherKind::Gp).then(|| spec.tag.gp.clone()),
+                            gp: (kind == TeacherKind::Gp).then(|| {
+                                let mut gp = spec.tag.gp.clone();
+                                if let Some(local) = reading.as_ref().and_then(|r| r.local_gp) {
+                                    gp.local = Some(local);
+                                }
+                                gp
+                            }),
                         })
                     }
                     None => None,

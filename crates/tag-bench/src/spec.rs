@@ -506,6 +506,10 @@ pub struct Reading {
     /// sparse-reach row; a table of MuJoCo robots is left as it is.
     #[serde(default)]
     pub env: Option<tag_envs::SparseReachOptions>,
+    /// The local GP teacher (`[local_gp]`: fields of `tag_gp::LocalConfig`, the paper's Section VI future
+    /// work) for every GP-teacher cell in place of the exact one; the other methods are left as they are.
+    #[serde(default)]
+    pub local_gp: Option<tag_gp::LocalConfig>,
 }
 
 impl Reading {
@@ -557,6 +561,10 @@ impl Reading {
         if let Some(e) = &r.env {
             // The paper's smallest arena: an option that breaks L = 10 is refused before any cell runs.
             e.check(10).map_err(|err| invalid(format!("env: {err}")))?;
+        }
+        if let Some(l) = &r.local_gp {
+            l.validate()
+                .map_err(|err| invalid(format!("local_gp: {err}")))?;
         }
         Ok(r)
     }

@@ -465,3 +465,51 @@ fn a_reading_changes_every_method_it_touches_alike_and_bad_readings_are_refused(
         .to_string();
     assert!(e.contains("batch_sise") && e.contains("not a field"), "{e}");
 }
+
+#[test]
+fn the_local_gp_reading_changes_the_gp_teachers_only_and_a_bad_local_config_is_refused() {
+    let r = root();
+    for table in [1, 4] {
+        let spec = ExperimentSpec::load_table(&r, table).unwrap();
+        let today = expand(&spec, "ci", &GridOverrides::default(), &r).unwrap();
+        let over = GridOverrides {
+            reading: Some("local-gp".into()),
+            ..GridOverrides::default()
+        };
+        let read = expand(&spec, "ci", &over, &r).unwrap();
+        assert_eq!(today.len(), read.len());
+        let mut touched = 0;
+        for (a, b) in today.iter().zip(&read) {
+            let gp = |c: &tag_bench::Cell| c.config.teacher.as_ref().and_then(|t| t.gp.clone());
+            match (gp(a), gp(b)) {
+                (Some(ga), Some(gb)) => {
+                    assert!(ga.local.is_none(), "{}", a.config.algorithm);
+                    assert_eq!(gb.local, Some(tag_gp::LocalConfig::default()));
+                    assert_eq!(GpTeacherConfig { local: None, ..gb }, ga);
+                    assert_ne!(a.id, b.id);
+                    touched += 1;
+                }
+                (None, None) => assert_eq!(a.id, b.id, "{}", a.config.algorithm),
+                _ => panic!(
+                    "the reading changed whether {} has a GP teacher",
+                    a.config.algorithm
+                ),
+            }
+        }
+        assert!(touched > 0, "table {table}: no GP-teacher cell");
+    }
+
+    // A local config a fit would refuse is refused when the reading loads.
+    let dir = std::env::temp_dir().join(format!("tag-bench-reading-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("data/readings")).unwrap();
+    std::fs::write(
+        dir.join("data/readings/bad-local.toml"),
+        "description = \"x\"\n[local_gp]\nleaf_size = 16\noverlap = 8\n",
+    )
+    .unwrap();
+    let e = tag_bench::spec::Reading::load(&dir, "bad-local")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("local_gp") && e.contains("overlap"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -57,7 +57,9 @@ impl Default for LocalConfig {
 }
 
 impl LocalConfig {
-    fn validate(&self) -> Result<()> {
+    /// Checks the fields (`leaf_size` ≥ 2, `fit_points` ≥ 2, `overlap` < `leaf_size / 2`): what a fit would
+    /// refuse, for a caller that wants to refuse it before any work starts.
+    pub fn validate(&self) -> Result<()> {
         for (name, v) in [
             ("leaf_size", self.leaf_size),
             ("fit_points", self.fit_points),

@@ -100,9 +100,10 @@ fn local_teacher_decides_as_the_exact_teacher_on_visited_states() {
             100.0 * share,
             sum_da / both.max(1) as f64
         );
+        // Measured: 0.82 %, 11.28 % and 9.96 % at L = 10, 30 and 50 (docs/gp.md).
         assert!(
-            share <= 1.0,
-            "L={size}: the gate differs on {:.1} % of states",
+            share <= 0.15,
+            "L={size}: the gate differs on {:.1} % of states (at most 15 % expected)",
             100.0 * share
         );
     }
