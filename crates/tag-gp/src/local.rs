@@ -284,6 +284,18 @@ impl LocalGp {
         self.leaf_of(s)?.advise_into(s, ws, mean, variances)
     }
 
+    /// [`MultiOutputGp::advise_gated`] on the leaf of `s`.
+    pub fn advise_gated(
+        &self,
+        s: &[f64],
+        t_gp: f64,
+        ws: &mut TeacherWorkspace,
+        mean: &mut [f64],
+        variances: &mut [f64],
+    ) -> Result<f64> {
+        self.leaf_of(s)?.advise_gated(s, t_gp, ws, mean, variances)
+    }
+
     /// The model the shared hyperparameters were fitted with.
     pub fn hyperparameter_model(&self) -> &MultiOutputGp<StationaryKernel> {
         &self.hyper

@@ -152,6 +152,35 @@ impl<K: Kernel> MultiOutputGp<K> {
         mean: &mut [f64],
         variances: &mut [f64],
     ) -> Result<f64> {
+        self.advise_until(s, ws, mean, variances, None)
+    }
+
+    /// [`MultiOutputGp::advise_into`] for eq. 16's gate σ²(s) < `t_gp`, stopped as soon as the gate is
+    /// settled against the teacher: σ²(s) = max_i Var_i(s) (eq. 14), so in the per-output mode (eq. 13) the
+    /// first Var_i(s) ≥ `t_gp`, the outputs taken in order, settles it whatever the others are. Returns σ²(s)
+    /// with `mean` and `variances` exactly as `advise_into` writes them when σ²(s) < `t_gp`; otherwise a
+    /// value ≥ `t_gp` that is a lower bound of σ²(s) (the largest Var_i(s) computed), with the buffers partly
+    /// written. Comparing the value with `t_gp` gives `advise_into`'s decision on every input, NaNs included.
+    pub fn advise_gated(
+        &self,
+        s: &[f64],
+        t_gp: f64,
+        ws: &mut TeacherWorkspace,
+        mean: &mut [f64],
+        variances: &mut [f64],
+    ) -> Result<f64> {
+        self.advise_until(s, ws, mean, variances, Some(t_gp))
+    }
+
+    /// The outputs in order, σ²(s) as the running max of Var_i(s); with `stop`, returned as soon as it is ≥ stop.
+    fn advise_until(
+        &self,
+        s: &[f64],
+        ws: &mut TeacherWorkspace,
+        mean: &mut [f64],
+        variances: &mut [f64],
+        stop: Option<f64>,
+    ) -> Result<f64> {
         if mean.len() != self.n_out || variances.len() != self.n_out {
             return Err(GpError::DimensionMismatch {
                 what: "advice output buffers",
@@ -163,16 +192,23 @@ impl<K: Kernel> MultiOutputGp<K> {
             OutputMode::Shared => {
                 let v = self.gps[0].predict_with(s, &mut ws.gp, mean)?;
                 variances.fill(v);
+                Ok(variances.iter().copied().fold(f64::NEG_INFINITY, f64::max))
             }
             OutputMode::PerOutput => {
                 ws.one.resize(1, 0.0);
+                let mut sigma2 = f64::NEG_INFINITY;
                 for (c, gp) in self.gps.iter().enumerate() {
                     variances[c] = gp.predict_with(s, &mut ws.gp, &mut ws.one)?;
                     mean[c] = ws.one[0];
+                    // Eq. 14: σ²(s) = max_i Var_i(s), folded in output order.
+                    sigma2 = sigma2.max(variances[c]);
+                    if stop.is_some_and(|t| sigma2 >= t) {
+                        return Ok(sigma2);
+                    }
                 }
+                Ok(sigma2)
             }
         }
-        Ok(variances.iter().copied().fold(f64::NEG_INFINITY, f64::max))
     }
 
     /// Advice for one state (eq. 14).

@@ -265,3 +265,47 @@ fn fits_are_bit_identical_across_repeats_with_parallel_threads() {
         assert_eq!(f.predict(&q).unwrap(), fits[0].predict(&q).unwrap());
     }
 }
+
+/// `advise_gated` decides eq. 16's gate σ²(s) < T_gp as `advise_into` does on every state and threshold; where
+/// the teacher is confident it gives `advise_into`'s advice bit for bit, elsewhere a lower bound ≥ T_gp of
+/// σ²(s), and in the per-output mode it stops at the first component that settles the gate.
+#[test]
+fn gated_advice_decides_as_full_advice_and_stops_early() {
+    let (x, y) = data(40, 3);
+    let params = GpParams::new(StationaryKernel::squared_exponential(1.0).unwrap())
+        .noise(Noise::Fixed(1e-3));
+    let mut stopped_early = 0;
+    for mode in [OutputMode::PerOutput, OutputMode::Shared] {
+        let model = MultiOutputGp::fit(&params, mode, &x, &y).unwrap();
+        let mut ws = tag_gp::TeacherWorkspace::default();
+        let (mut mean, mut var) = (vec![0.0; 2], vec![0.0; 2]);
+        let (mut gmean, mut gvar) = (vec![0.0; 2], vec![0.0; 2]);
+        for i in 0..60 {
+            // From on the demonstrations to far away from them.
+            let r = i as f64 * 0.1;
+            let s = [r * (i as f64).sin(), 0.3 - r, (i as f64 * 0.7).cos() * r];
+            let full = model.advise_into(&s, &mut ws, &mut mean, &mut var).unwrap();
+            for t_gp in [1e-4, 1e-3, 3e-3, 1e-2, 0.1, 0.5, 1.0, 2.0] {
+                let v = model
+                    .advise_gated(&s, t_gp, &mut ws, &mut gmean, &mut gvar)
+                    .unwrap();
+                assert_eq!(
+                    v < t_gp,
+                    full < t_gp,
+                    "state {i}, T_gp {t_gp}: {v} vs {full}"
+                );
+                if full < t_gp {
+                    assert_eq!(v.to_bits(), full.to_bits());
+                    assert_eq!((&gmean, &gvar), (&mean, &var));
+                } else {
+                    assert!(v >= t_gp && v <= full, "{v} not in [{t_gp}, {full}]");
+                    stopped_early += usize::from(v < full);
+                }
+            }
+        }
+    }
+    assert!(
+        stopped_early > 0,
+        "no state settled before the last component"
+    );
+}

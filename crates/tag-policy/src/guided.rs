@@ -138,7 +138,8 @@ pub struct Decision {
     pub action: Vec<f64>,
     /// Where it came from.
     pub source: Source,
-    /// σ²(s), when the teacher was consulted (it is not when ξ ≥ β or κ ≥ T_r, which are checked first).
+    /// σ²(s), when the teacher was consulted (it is not when ξ ≥ β or κ ≥ T_r, which are checked first); when
+    /// the agent acts, a lower bound ≥ T_gp from a teacher that stops early ([`Teacher::advise_gated`]).
     pub sigma2: Option<f64>,
 }
 
@@ -307,7 +308,12 @@ impl<T: Teacher> GuidedPolicy<T> {
             Rule::Eq16 => xi < self.beta && kappa < self.t_r,
             Rule::Eq25Literal => true,
         };
-        if consult && let Some(v) = self.teacher.advise_into(s, &mut self.advice)? {
+        let asked = match self.rule {
+            _ if !consult => None,
+            Rule::Eq16 => self.teacher.advise_gated(s, self.t_gp, &mut self.advice)?,
+            Rule::Eq25Literal => self.teacher.advise_into(s, &mut self.advice)?,
+        };
+        if let Some(v) = asked {
             sigma2 = Some(v);
             if self.rule == Rule::Eq25Literal || v < self.t_gp {
                 let mut action: Vec<f64> = match self.rule {
@@ -360,7 +366,8 @@ pub enum Advice {
     },
     /// The agent acts; σ²(s) when the teacher was asked (the ξ and κ gates passed).
     AskAgent {
-        /// σ²(s), when asked.
+        /// σ²(s), when asked: ≥ T_gp, and from a teacher that stops once the gate is settled
+        /// ([`Teacher::advise_gated`], the GP teacher) a lower bound of σ²(s).
         sigma2: Option<f64>,
     },
 }

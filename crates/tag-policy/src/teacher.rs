@@ -22,6 +22,16 @@ pub trait Teacher {
     /// Writes f(s) into `action` and returns `Some(σ²(s))`, or `None` when the teacher has no advice for s.
     fn advise_into(&mut self, s: &[f64], action: &mut [f64]) -> Result<Option<f64>>;
 
+    /// [`Teacher::advise_into`] for eq. 16's gate σ²(s) < `t_gp`, which a teacher may stop computing once it
+    /// is settled against it: `Some(v)` with v = σ²(s) and f(s) in `action` when v < `t_gp`; otherwise v ≥
+    /// `t_gp` is a lower bound of σ²(s) and `action` may be partly written. `v < t_gp` is `advise_into`'s
+    /// decision on every state. The default is `advise_into`; the GP teacher stops at the first action
+    /// component whose variance reaches `t_gp` (eq. 14's σ²(s) is the max over them).
+    fn advise_gated(&mut self, s: &[f64], t_gp: f64, action: &mut [f64]) -> Result<Option<f64>> {
+        let _ = t_gp;
+        self.advise_into(s, action)
+    }
+
     /// Advice for one state: `Some((f(s), σ²(s)))` or `None`.
     fn advise(&mut self, s: &[f64]) -> Result<Advised> {
         let mut a = vec![0.0; self.action_dim()];
@@ -216,6 +226,15 @@ impl Teacher for GpTeacher {
         Ok(Some(match &self.model {
             Model::Exact(g) => g.advise_into(s, ws, action, var)?,
             Model::Local(g) => g.advise_into(s, ws, action, var)?,
+        }))
+    }
+    /// Per action component in order (eq. 13), stopping at the first Var_i(s) ≥ `t_gp`: on the states where the
+    /// teacher is not confident (most of them, early in training) one GP's variance instead of m.
+    fn advise_gated(&mut self, s: &[f64], t_gp: f64, action: &mut [f64]) -> Result<Option<f64>> {
+        let (ws, var) = (&mut self.ws, &mut self.variances);
+        Ok(Some(match &self.model {
+            Model::Exact(g) => g.advise_gated(s, t_gp, ws, action, var)?,
+            Model::Local(g) => g.advise_gated(s, t_gp, ws, action, var)?,
         }))
     }
     fn advise_batch(&mut self, states: &[Vec<f64>]) -> Result<Vec<Advised>> {

@@ -342,3 +342,65 @@ fn reward_shaping_and_lemma_1() {
     assert!(!lemma1_holds_diag(&[0.1, 0.1], &[0.05, 0.05]));
     assert!(lemma1_holds_diag(&[0.06, 0.06], &[0.05, 0.05]));
 }
+
+/// A GP teacher seen through `advise_into` only (the trait's default `advise_gated`): the reference for the
+/// GP teacher's early-stopping gate.
+struct FullAdvice(tag_policy::GpTeacher);
+
+impl Teacher for FullAdvice {
+    fn state_dim(&self) -> usize {
+        self.0.state_dim()
+    }
+    fn action_dim(&self) -> usize {
+        self.0.action_dim()
+    }
+    fn advise_into(&mut self, s: &[f64], action: &mut [f64]) -> Result<Option<f64>> {
+        self.0.advise_into(s, action)
+    }
+}
+
+/// The GP teacher stops computing σ²(s) once one action component's variance reaches T_gp; the guided policy's
+/// decisions (actions, sources, the random stream) are those of the full advice, bit for bit, on states on
+/// both sides of the gate.
+#[test]
+fn the_gp_teachers_early_gate_decides_as_the_full_advice() {
+    use rand::Rng;
+    let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../data/demos/sparse-reach-L10.jsonl");
+    let demos = tag_envs::Demonstrations::load(&p).unwrap();
+    let teacher =
+        tag_policy::GpTeacher::fit(&demos, &tag_policy::GpTeacherConfig::default()).unwrap();
+    let p = params(0.5);
+    let (lo, hi) = (vec![-1.0; 2], vec![1.0; 2]);
+    let mut gated = GuidedPolicy::new(teacher.clone(), &p, lo.clone(), hi.clone(), 7).unwrap();
+    let mut full = GuidedPolicy::new(FullAdvice(teacher), &p, lo, hi, 7).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let states = demos.states();
+    let (mut teacher_steps, mut unsure) = (0, 0);
+    for i in 0..2000 {
+        // Half on a demonstration state (confident), half anywhere in the arena.
+        let s: Vec<f64> = if i % 2 == 0 {
+            states[i % states.len()].clone()
+        } else {
+            (0..4).map(|_| rng.random_range(0.0..1.0)).collect()
+        };
+        let a = gated.decide(&s, 0.0, agent).unwrap();
+        let b = full.decide(&s, 0.0, agent).unwrap();
+        assert_eq!((&a.action, &a.source), (&b.action, &b.source), "state {i}");
+        match (a.sigma2, b.sigma2) {
+            (Some(x), Some(y)) if b.source == Source::Teacher => {
+                assert_eq!(x.to_bits(), y.to_bits());
+                teacher_steps += 1;
+            }
+            (Some(x), Some(y)) => {
+                assert!(x >= p.t_gp && x <= y, "{x} vs {y}");
+                unsure += 1;
+            }
+            (x, y) => assert_eq!(x, y),
+        }
+    }
+    assert!(
+        teacher_steps > 100 && unsure > 100,
+        "{teacher_steps} {unsure}"
+    );
+}
