@@ -281,7 +281,7 @@ fn gated_advice_decides_as_full_advice_and_stops_early() {
         let (mut mean, mut var) = (vec![0.0; 2], vec![0.0; 2]);
         let (mut gmean, mut gvar) = (vec![0.0; 2], vec![0.0; 2]);
         for i in 0..60 {
-            // From on the demonstrations to far away from them.
+            // From near the training inputs to far from them.
             let r = i as f64 * 0.1;
             let s = [r * (i as f64).sin(), 0.3 - r, (i as f64 * 0.7).cos() * r];
             let full = model.advise_into(&s, &mut ws, &mut mean, &mut var).unwrap();
