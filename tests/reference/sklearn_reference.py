@@ -13,7 +13,7 @@ import sys
 import numpy as np
 import sklearn
 from sklearn.gaussian_process import GaussianProcessRegressor
-from sklearn.gaussian_process.kernels import RBF, Matern, WhiteKernel
+from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Matern, WhiteKernel
 
 N, D = 40, 3
 i = np.arange(N, dtype=float)
@@ -95,5 +95,61 @@ out += [
     "/// sklearn's std includes the WhiteKernel noise: std^2 = latent variance + noise.",
     arr("OPT_WHITE_STD", sd),
     arr("OPT_WHITE_MEAN", mu),
+]
+# The sigma^2 readings of the teacher (tag_gp::Sigma2Reading): normalize_y=True, with an amplitude
+# (ConstantKernel * k) and with or without a WhiteKernel whose noise enters the predicted std. Fixed
+# hyperparameters first (exact comparisons), per output column as the per-output teacher fits them.
+AMP, NOISE_W = 0.8, 1e-2
+for name, base in {"NRBF": RBF(length_scale=0.7), "NM32": Matern(length_scale=0.7, nu=1.5)}.items():
+    for white in (False, True):
+        k = ConstantKernel(AMP, constant_value_bounds="fixed") * base
+        if white:
+            k = k + WhiteKernel(NOISE_W, noise_level_bounds="fixed")
+        tag = name + ("_WHITE" if white else "")
+        lmls, means, stds = [], [], []
+        for c in range(2):
+            gp = GaussianProcessRegressor(
+                kernel=k, alpha=1e-10 if white else ALPHA, optimizer=None, normalize_y=True
+            ).fit(X, Y[:, c])
+            mu, sd = gp.predict(XQ, return_std=True)
+            lmls.append(float(gp.log_marginal_likelihood_value_))
+            means.append(mu)
+            stds.append(sd)
+        out += [
+            arr(f"{tag}_LML", lmls),
+            "/// Row-major 2 x 5: output c's five query states.",
+            arr(f"{tag}_MEAN", np.array(means)),
+            arr(f"{tag}_STD", np.array(stds)),
+        ]
+out += [f"pub const AMP: f64 = {AMP!r};", f"pub const NOISE_W: f64 = {NOISE_W!r};"]
+
+# Shared hyperparameters over both outputs with normalize_y: one factorisation, a std per output.
+gp = GaussianProcessRegressor(
+    kernel=ConstantKernel(AMP, constant_value_bounds="fixed") * Matern(0.7, nu=1.5, length_scale_bounds="fixed"),
+    alpha=ALPHA,
+    optimizer=None,
+    normalize_y=True,
+).fit(X, Y)
+mu, sd = gp.predict(XQ, return_std=True)
+out += [
+    f"pub const NSHARED_LML: f64 = {float(gp.log_marginal_likelihood_value_)!r};",
+    "/// Row-major 5 x 2.",
+    arr("NSHARED_MEAN", mu),
+    "/// Row-major 5 x 2: each output's std (the standardised variance times its std^2).",
+    arr("NSHARED_STD", sd),
+]
+
+# Fitted: amplitude, length-scale and WhiteKernel noise by eq. 12 on the standardised output 0, from 1, 1, 1e-2.
+gp = GaussianProcessRegressor(
+    kernel=ConstantKernel(1.0) * Matern(1.0, nu=1.5) + WhiteKernel(1e-2), alpha=1e-10, normalize_y=True
+).fit(X, Y[:, 0])
+mu, sd = gp.predict(XQ, return_std=True)
+out += [
+    f"pub const OPT_N_AMP: f64 = {float(gp.kernel_.k1.k1.constant_value)!r};",
+    f"pub const OPT_N_LENGTH_SCALE: f64 = {float(gp.kernel_.k1.k2.length_scale)!r};",
+    f"pub const OPT_N_NOISE: f64 = {float(gp.kernel_.k2.noise_level)!r};",
+    f"pub const OPT_N_LML: f64 = {float(gp.log_marginal_likelihood_value_)!r};",
+    arr("OPT_N_MEAN", mu),
+    arr("OPT_N_STD", sd),
 ]
 print("\n".join(out))

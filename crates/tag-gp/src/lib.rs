@@ -40,6 +40,6 @@ pub use error::{GpError, Result};
 pub use gp::{ExactGp, FitOptions, GpParams, Noise, Workspace};
 pub use kernel::{DEFAULT_BOUNDS, Family, Kernel, Param, StationaryKernel};
 pub use local::{LocalConfig, LocalGp};
-pub use multi::{Advice, MultiOutputGp, OutputMode, TeacherWorkspace};
+pub use multi::{Advice, MultiOutputGp, OutputMode, Sigma2Reading, TeacherWorkspace};
 pub use optimize::FitReport;
 pub use points::Points;

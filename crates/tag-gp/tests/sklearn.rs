@@ -6,7 +6,10 @@ mod sklearn_reference_data;
 
 use nalgebra::DMatrix;
 use sklearn_reference_data as r;
-use tag_gp::{ExactGp, FitOptions, GpParams, MultiOutputGp, Noise, OutputMode, StationaryKernel};
+use tag_gp::{
+    ExactGp, FitOptions, GpParams, MultiOutputGp, Noise, OutputMode, Sigma2Reading,
+    StationaryKernel,
+};
 
 fn data() -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
     let x = DMatrix::from_row_slice(r::N, r::D, &r::X);
@@ -214,4 +217,224 @@ fn fitted_noise_matches_sklearn_white_kernel() {
         );
         close(m[0], r::OPT_WHITE_MEAN[j], 1e-5, "white mean");
     }
+}
+
+/// The per-output teacher (eq. 13) under a σ² reading, at fixed hyperparameters, against scikit-learn's
+/// `GaussianProcessRegressor(normalize_y=True)` fitted column by column.
+fn reading_model(
+    base: StationaryKernel,
+    white: bool,
+    mode: OutputMode,
+) -> MultiOutputGp<StationaryKernel> {
+    let (x, y, _) = data();
+    let kernel = base.with_amplitude(r::AMP).unwrap();
+    // scikit-learn's K_y: the WhiteKernel's noise plus alpha = 1e-10 (with a WhiteKernel), else alpha.
+    let noise = if white { r::NOISE_W + 1e-10 } else { r::ALPHA };
+    let params = fixed(kernel).noise(Noise::Fixed(noise));
+    let reading = Sigma2Reading {
+        normalize_y: true,
+        noise_in_sigma2: white,
+    };
+    MultiOutputGp::fit_with(&params, mode, reading, &x, &y).unwrap()
+}
+
+#[test]
+fn normalize_y_with_an_amplitude_matches_sklearn_per_output() {
+    let (_, _, q) = data();
+    let cases: [(&str, StationaryKernel, bool, [f64; 2], [f64; 10], [f64; 10]); 4] = [
+        (
+            "C * RBF",
+            StationaryKernel::squared_exponential(0.7).unwrap(),
+            false,
+            r::NRBF_LML,
+            r::NRBF_MEAN,
+            r::NRBF_STD,
+        ),
+        (
+            "C * RBF + White",
+            StationaryKernel::squared_exponential(0.7).unwrap(),
+            true,
+            r::NRBF_WHITE_LML,
+            r::NRBF_WHITE_MEAN,
+            r::NRBF_WHITE_STD,
+        ),
+        (
+            "C * Matern 3/2",
+            StationaryKernel::matern(1.5, 0.7).unwrap(),
+            false,
+            r::NM32_LML,
+            r::NM32_MEAN,
+            r::NM32_STD,
+        ),
+        (
+            "C * Matern 3/2 + White",
+            StationaryKernel::matern(1.5, 0.7).unwrap(),
+            true,
+            r::NM32_WHITE_LML,
+            r::NM32_WHITE_MEAN,
+            r::NM32_WHITE_STD,
+        ),
+    ];
+    for (name, base, white, lml, mean, std) in cases {
+        let model = reading_model(base, white, OutputMode::PerOutput);
+        for c in 0..2 {
+            // The LML is the standardised targets' (scikit-learn's `log_marginal_likelihood_value_`).
+            close(
+                model.gps()[c].log_marginal_likelihood(),
+                lml[c],
+                1e-6,
+                &format!("{name} LML[{c}]"),
+            );
+        }
+        let (bm, bs2) = model.advise_batch(&q).unwrap();
+        for j in 0..5 {
+            let s: Vec<f64> = q.row(j).iter().copied().collect();
+            let advice = model.advise(&s).unwrap();
+            for c in 0..2 {
+                let what = format!("{name} output {c} state {j}");
+                close(
+                    advice.mean[c],
+                    mean[c * 5 + j],
+                    1e-6,
+                    &format!("{what} mean"),
+                );
+                close(
+                    advice.variances[c].sqrt(),
+                    std[c * 5 + j],
+                    1e-6,
+                    &format!("{what} std"),
+                );
+                close(
+                    bm[(j, c)],
+                    mean[c * 5 + j],
+                    1e-6,
+                    &format!("{what} batch mean"),
+                );
+            }
+            // Eq. 14 on the rescaled variances, single and batch alike.
+            let max = advice.variances.iter().copied().fold(f64::MIN, f64::max);
+            assert_eq!(advice.sigma2, max, "{name}: σ² is the max of the Var_i");
+            close(bs2[j], max, 1e-12, &format!("{name} batch σ²[{j}]"));
+        }
+    }
+}
+
+#[test]
+fn normalize_y_shared_hyperparameters_match_sklearn_2d_targets() {
+    let (_, _, q) = data();
+    let model = reading_model(
+        StationaryKernel::matern(1.5, 0.7).unwrap(),
+        false,
+        OutputMode::Shared,
+    );
+    close(
+        model.gps()[0].log_marginal_likelihood(),
+        r::NSHARED_LML,
+        1e-6,
+        "shared LML",
+    );
+    for j in 0..5 {
+        let s: Vec<f64> = q.row(j).iter().copied().collect();
+        let advice = model.advise(&s).unwrap();
+        for c in 0..2 {
+            close(
+                advice.mean[c],
+                r::NSHARED_MEAN[j * 2 + c],
+                1e-6,
+                "shared mean",
+            );
+            // One factorisation, but a variance per output: the standardised one times std_c².
+            close(
+                advice.variances[c].sqrt(),
+                r::NSHARED_STD[j * 2 + c],
+                1e-6,
+                "shared std",
+            );
+        }
+    }
+}
+
+#[test]
+fn fitted_amplitude_length_scale_and_noise_under_normalize_y_match_sklearn() {
+    let (x, y, q) = data();
+    let y0 = y.columns(0, 1).into_owned();
+    let kernel = StationaryKernel::matern(1.5, 1.0)
+        .unwrap()
+        .with_amplitude(1.0)
+        .unwrap();
+    let params = GpParams::new(kernel).noise(Noise::Fitted {
+        init: 1e-2,
+        bounds: (1e-5, 1e5),
+    });
+    let reading = Sigma2Reading {
+        normalize_y: true,
+        noise_in_sigma2: true,
+    };
+    let model = MultiOutputGp::fit_with(&params, OutputMode::PerOutput, reading, &x, &y0).unwrap();
+    let gp = &model.gps()[0];
+    let rel = |a: f64, b: f64, what: &str| {
+        assert!(
+            (a / b - 1.0).abs() < 1e-3,
+            "{what}: ours {a}, scikit-learn {b}"
+        )
+    };
+    rel(gp.kernel().amplitude(), r::OPT_N_AMP, "amplitude");
+    rel(
+        gp.kernel().length_scales()[0],
+        r::OPT_N_LENGTH_SCALE,
+        "length-scale",
+    );
+    rel(gp.noise(), r::OPT_N_NOISE, "noise (on its lower bound)");
+    close(
+        gp.log_marginal_likelihood(),
+        r::OPT_N_LML,
+        1e-6,
+        "fitted LML",
+    );
+    for j in 0..5 {
+        let s: Vec<f64> = q.row(j).iter().copied().collect();
+        let advice = model.advise(&s).unwrap();
+        // Two optimisers stop at slightly different points: the predictions agree to 1e-5, not to round-off.
+        close(advice.mean[0], r::OPT_N_MEAN[j], 1e-5, "fitted mean");
+        close(advice.sigma2.sqrt(), r::OPT_N_STD[j], 1e-5, "fitted std");
+    }
+}
+
+#[test]
+fn a_reading_survives_save_and_load_and_the_default_file_is_unchanged() {
+    let (x, y, q) = data();
+    let model = reading_model(
+        StationaryKernel::matern(1.5, 0.7).unwrap(),
+        true,
+        OutputMode::PerOutput,
+    );
+    let back = MultiOutputGp::<StationaryKernel>::from_json(&model.to_json().unwrap()).unwrap();
+    assert_eq!(back.reading(), model.reading());
+    let s: Vec<f64> = q.row(2).iter().copied().collect();
+    assert_eq!(back.advise(&s).unwrap(), model.advise(&s).unwrap());
+    // The paper's reading writes no reading fields, so files written before readings existed still load.
+    let plain = MultiOutputGp::fit(
+        &fixed(StationaryKernel::matern(1.5, 0.7).unwrap()),
+        OutputMode::PerOutput,
+        &x,
+        &y,
+    )
+    .unwrap();
+    let json = plain.to_json().unwrap();
+    assert!(
+        !json.contains("\"reading\"") && !json.contains("\"scale\""),
+        "{json}"
+    );
+    // A wrong number of (mean, std) pairs is refused, not silently used.
+    let shared = reading_model(
+        StationaryKernel::matern(1.5, 0.7).unwrap(),
+        false,
+        OutputMode::Shared,
+    );
+    let gps = shared.gps().to_vec();
+    let err = MultiOutputGp::from_gps(OutputMode::Shared, gps)
+        .unwrap()
+        .with_reading(shared.reading(), vec![(0.0, 1.0)])
+        .unwrap_err();
+    assert!(err.to_string().contains("standardised actions"), "{err}");
 }

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use tag_envs::Demonstrations;
 use tag_gp::{
     Family, FitOptions, GpParams, LocalConfig, LocalGp, MultiOutputGp, Noise, OutputMode,
-    StationaryKernel, TeacherWorkspace,
+    Sigma2Reading, StationaryKernel, TeacherWorkspace,
 };
 
 use crate::error::{PolicyError, Result, check_finite};
@@ -87,6 +87,11 @@ pub struct GpTeacherConfig {
     /// config (and every cell id that hashes it) is the same as before the option existed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub local: Option<LocalConfig>,
+    /// How σ²(s) is read (eq. 10 on the raw actions by default; scikit-learn's `normalize_y`, the noise in σ²:
+    /// [`Sigma2Reading`]). It sets the scale of T_gp. Omitted from the serialised config when it is the
+    /// default, so the paper's reading keeps every cell id it had; another reading is part of the id.
+    #[serde(skip_serializing_if = "Sigma2Reading::is_default")]
+    pub sigma2: Sigma2Reading,
 }
 
 impl Default for GpTeacherConfig {
@@ -103,6 +108,7 @@ impl Default for GpTeacherConfig {
                 ..FitOptions::default()
             },
             local: None,
+            sigma2: Sigma2Reading::default(),
         }
     }
 }
@@ -152,7 +158,19 @@ impl GpTeacher {
             .noise(config.noise)
             .fit_options(config.fit);
         let model = match config.local {
-            None => Model::Exact(MultiOutputGp::fit(&params, config.mode, &x, &y)?),
+            None => Model::Exact(MultiOutputGp::fit_with(
+                &params,
+                config.mode,
+                config.sigma2,
+                &x,
+                &y,
+            )?),
+            Some(_) if !config.sigma2.is_default() => {
+                return Err(PolicyError::Unsupported(
+                    "the local GP teacher reads σ² as eq. 10 on the raw actions only; drop `local` or the \
+                     `sigma2` options (normalize_y, noise_in_sigma2)",
+                ));
+            }
             Some(local) => Model::Local(LocalGp::fit(&params, config.mode, &x, &y, local)?),
         };
         Ok(Self::with_model(model))

@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use tag_envs::{Demonstrations, Env, Expert, SparseReachExpert, sparse_reach};
+use tag_gp::Sigma2Reading;
 use tag_policy::{EuclideanTeacher, GpTeacher, GpTeacherConfig, Teacher, t_r_from_demos};
 
 fn demos(size: u32) -> Demonstrations {
@@ -135,4 +136,62 @@ fn t_r_resolves_from_an_absolute_value_or_a_fraction_of_the_demonstrations() {
         .unwrap();
     assert!((t - t_r_from_demos(&d, 0.8).unwrap()).abs() < 1e-12);
     assert!(RewardThreshold::FractionOfDemos(0.8).resolve(None).is_err());
+}
+
+#[test]
+fn a_sigma2_reading_rescales_the_teachers_confidence_and_names_itself_in_the_config() {
+    let d = demos(20);
+    let paper = GpTeacherConfig::default();
+    let normalized = GpTeacherConfig {
+        sigma2: Sigma2Reading {
+            normalize_y: true,
+            noise_in_sigma2: false,
+        },
+        ..GpTeacherConfig::default()
+    };
+    // The paper's reading serialises as before (cell ids hash this config); another reading is named.
+    let json = |c: &GpTeacherConfig| serde_json::to_string(c).unwrap();
+    assert!(!json(&paper).contains("sigma2"), "{}", json(&paper));
+    assert!(json(&normalized).contains("\"normalize_y\":true"));
+    let back: GpTeacherConfig = serde_json::from_str(&json(&normalized)).unwrap();
+    assert_eq!(back, normalized);
+
+    let mut a = GpTeacher::fit(&d, &paper).unwrap();
+    let mut b = GpTeacher::fit(&d, &normalized).unwrap();
+    // Far from every demonstration the latent variance tends to the prior's 1 and the standardised one to
+    // max_i std_i² of the demonstrated actions: that is the scale T_gp is read on.
+    let far = vec![0.99, 0.01, 0.01, 0.99];
+    let (_, va) = a.advise(&far).unwrap().unwrap();
+    let (_, vb) = b.advise(&far).unwrap().unwrap();
+    let max_var = (0..d.action_dim)
+        .map(|c| {
+            let xs: Vec<f64> = d.actions().iter().map(|a| a[c]).collect();
+            let m = xs.iter().sum::<f64>() / xs.len() as f64;
+            xs.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / xs.len() as f64
+        })
+        .fold(0.0, f64::max);
+    assert!(va > 0.5 && va <= 1.0, "latent σ² far away: {va}");
+    assert!(
+        vb < max_var * 1.01 && vb > 0.3 * max_var,
+        "standardised σ² far away: {vb} (max var {max_var})"
+    );
+    // The gate decides on the same rescaled variances as the full advice.
+    for t_gp in [0.01, 0.04, 0.2] {
+        for s in d.states().iter().take(10) {
+            let mut act = vec![0.0; 2];
+            let gated = b.advise_gated(s, t_gp, &mut act).unwrap().unwrap();
+            let (f, full) = b.advise(s).unwrap().unwrap();
+            assert_eq!(gated < t_gp, full < t_gp);
+            if full < t_gp {
+                assert_eq!((act, gated), (f, full));
+            }
+        }
+    }
+    // The local teacher keeps the paper's reading only: refused before any fit, with what to change.
+    let local = GpTeacherConfig {
+        local: Some(tag_gp::LocalConfig::default()),
+        ..normalized
+    };
+    let err = GpTeacher::fit(&d, &local).unwrap_err().to_string();
+    assert!(err.contains("normalize_y"), "{err}");
 }
