@@ -9,17 +9,30 @@ use tag_envs::{Demonstrations, SparseReachExpert, SparseReachFamily};
 /// that tests and evaluation use.
 pub const DEFAULT_SEED: u64 = 1_000_000;
 
-/// Records `pairs` pairs per size into `<out>/<family>-L<size>.jsonl` (`sparse-reach` or `sparse-reach-fixed`),
+/// Records `pairs` pairs per size (spread over `episodes` episodes, `Demonstrations::record_spread`) into `<out>/<family>-L<size>.jsonl` (`sparse-reach` or `sparse-reach-fixed`),
 /// or a MuJoCo expert's `pairs` on its delayed env (`delayed-<robot>`).
 pub fn run(
     family: &str,
     sizes: &[u32],
     pairs: Option<usize>,
     seed: u64,
+    episodes: usize,
     out: Option<PathBuf>,
 ) -> Result<()> {
+    // The committed files' commands keep their old spelling: `--episodes` is named only when it is not 1.
+    let episodes_arg = match episodes {
+        1 => String::new(),
+        k => format!(" --episodes {k}"),
+    };
     if let Some(robot) = family.strip_prefix("delayed-") {
-        return mujoco(robot, pairs.unwrap_or(1000), seed, out);
+        return mujoco(
+            robot,
+            pairs.unwrap_or(1000),
+            seed,
+            episodes,
+            &episodes_arg,
+            out,
+        );
     }
     let pairs = pairs.unwrap_or(50);
     let family = SparseReachFamily::parse(family)?;
@@ -37,12 +50,14 @@ pub fn run(
             SparseReachFamily::RandomTarget => String::new(),
             f => format!(" --env {}", f.name()),
         };
-        let command =
-            format!("cargo xtask demos{env_arg} --sizes {l} --pairs {pairs} --seed {seed}");
-        let demos = Demonstrations::record(
+        let command = format!(
+            "cargo xtask demos{env_arg} --sizes {l} --pairs {pairs} --seed {seed}{episodes_arg}"
+        );
+        let demos = Demonstrations::record_spread(
             &mut env,
             &mut SparseReachExpert,
             pairs,
+            episodes,
             seed,
             &date,
             &command,
@@ -62,15 +77,23 @@ pub fn run(
 
 /// `pairs` pairs of the committed expert of `robot` on its delayed env into `<out>/delayed-<robot>-v5.jsonl`.
 #[cfg(feature = "mujoco")]
-fn mujoco(robot: &str, pairs: usize, seed: u64, out: Option<PathBuf>) -> Result<()> {
+fn mujoco(
+    robot: &str,
+    pairs: usize,
+    seed: u64,
+    episodes: usize,
+    episodes_arg: &str,
+    out: Option<PathBuf>,
+) -> Result<()> {
     use tag_bench::expert;
     let kind = expert::parse_env(robot)?;
     let root = crate::workspace_root();
     let weights = expert::expert_path(&root, kind);
     let name = expert::env_name(kind);
-    let command =
-        format!("cargo xtask-mujoco demos --env delayed-{name} --pairs {pairs} --seed {seed}");
-    let demos = expert::record_demos(kind, &weights, pairs, seed, &utc_date(), &command)?;
+    let command = format!(
+        "cargo xtask-mujoco demos --env delayed-{name} --pairs {pairs} --seed {seed}{episodes_arg}"
+    );
+    let demos = expert::record_demos(kind, &weights, pairs, episodes, seed, &utc_date(), &command)?;
     let path = match out {
         Some(dir) => dir.join(format!("delayed-{name}-v5.jsonl")),
         None => expert::demos_path(&root, kind),
@@ -88,7 +111,14 @@ fn mujoco(robot: &str, pairs: usize, seed: u64, out: Option<PathBuf>) -> Result<
 }
 
 #[cfg(not(feature = "mujoco"))]
-fn mujoco(_robot: &str, _pairs: usize, _seed: u64, _out: Option<PathBuf>) -> Result<()> {
+fn mujoco(
+    _robot: &str,
+    _pairs: usize,
+    _seed: u64,
+    _episodes: usize,
+    _episodes_arg: &str,
+    _out: Option<PathBuf>,
+) -> Result<()> {
     bail!(
         "this xtask was built without MuJoCo: run `cargo xtask setup`, then `cargo xtask-mujoco demos --env delayed-...`"
     )

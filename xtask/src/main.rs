@@ -104,6 +104,11 @@ enum Cmd {
         /// Base seed: episode i is reset with seed + i.
         #[arg(long, default_value_t = demos::DEFAULT_SEED)]
         seed: u64,
+        /// Spread the pairs over this many seeded episodes: each gives its first pairs / episodes (rounded up)
+        /// and is run to its end unrecorded; an episode that ends sooner leaves the rest to further episodes.
+        /// Default 1: the pairs of as few whole episodes as they take, the last one cut.
+        #[arg(long, default_value_t = 1)]
+        episodes: usize,
         /// Output directory (default: data/demos/ of the workspace).
         #[arg(long)]
         out: Option<std::path::PathBuf>,
@@ -223,8 +228,9 @@ fn run(cli: Cli) -> Result<()> {
             sizes,
             pairs,
             seed,
+            episodes,
             out,
-        } => demos::run(&env, &sizes, pairs, seed, out),
+        } => demos::run(&env, &sizes, pairs, seed, episodes, out),
         Cmd::TrainExpert {
             env,
             steps,

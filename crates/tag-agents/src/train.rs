@@ -125,6 +125,11 @@ pub struct EpochRecord {
     pub train_returns: Vec<f64>,
     /// Share of this epoch's steps whose action came from the teacher (0 without a guide).
     pub guided_ratio: f64,
+    /// Under a guide: this epoch's steps on which the teacher was asked for σ²(s) (ξ < β and κ < T_r, eq. 16);
+    /// σ²(s) < T_gp held on `guided_ratio × steps` of them. `None` without a guide (and in records written
+    /// before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub teacher_asked: Option<u64>,
     /// Mean of each loss over this epoch's updates (empty when none ran).
     pub losses: Vec<(String, f64)>,
     /// Seconds this epoch took (training and evaluation).
@@ -401,7 +406,8 @@ where
         .map_err(in_epoch)?;
         let (eval_mean, eval_std) = mean_std(&eval_returns);
         kappa = eval_mean;
-        let guided_ratio = guide.as_deref_mut().map_or(0.0, |g| g.take_stats().ratio());
+        let stats = guide.as_deref_mut().map(|g| g.take_stats());
+        let guided_ratio = stats.map_or(0.0, |s| s.ratio());
         let record = EpochRecord {
             epoch,
             env_steps,
@@ -410,6 +416,7 @@ where
             eval_std,
             train_returns,
             guided_ratio,
+            teacher_asked: stats.map(|s| s.asked),
             losses: losses.means(),
             wall_time_s: start.elapsed().as_secs_f64(),
         };

@@ -459,6 +459,7 @@ fn record_files_write_both_files_and_drop_records_past_a_checkpoint_on_resume() 
         eval_std: 1.75,
         train_returns: vec![3.0],
         guided_ratio: 0.5,
+        teacher_asked: Some(7),
         losses: vec![("critic".into(), 0.125)],
         wall_time_s: 0.01,
     };

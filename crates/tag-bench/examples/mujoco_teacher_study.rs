@@ -34,7 +34,7 @@ fn main() -> Res<()> {
     let kind = parse_env(&args.next().unwrap_or_else(|| "hopper".into()))?;
     let pairs: usize = args.next().map(|p| p.parse()).transpose()?.unwrap_or(1000);
     let cmd = "mujoco_teacher_study";
-    let demos = record_demos(kind, &weights, pairs, 1_000_000, "-", cmd)?;
+    let demos = record_demos(kind, &weights, pairs, 1, 1_000_000, "-", cmd)?;
     println!(
         "{}: {} pairs in {} episodes, r_max {:.1}",
         demos.provenance.env,

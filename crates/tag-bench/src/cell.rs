@@ -56,6 +56,11 @@ pub struct RecordsSummary {
     pub final_returns: Vec<f64>,
     /// The guided ratio over the whole run (share of env steps whose action came from the teacher).
     pub guided_ratio: f64,
+    /// Of the steps on which the guided policy asked the teacher (ξ < β and κ < T_r, eq. 16), the share with
+    /// σ²(s) < T_gp: how often the teacher is confident on the states the run visits. `None` for a cell
+    /// without a guide, one whose teacher was never asked, and records that predate the count.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub confident_share: Option<f64>,
     /// SHA-256 of `records.csv`.
     pub records_csv_sha256: String,
     /// SHA-256 of `records.jsonl`.
@@ -75,6 +80,16 @@ impl RecordsSummary {
             message: "the run produced no epoch record".into(),
         })?;
         let steps = records.len() * cfg.train.steps_per_epoch;
+        // Σ guided / Σ asked over the epochs that counted the asked steps (a guided step was asked first).
+        let (guided_asked, asked) = records
+            .iter()
+            .filter_map(|r| r.teacher_asked.map(|a| (r, a)))
+            .fold((0.0, 0u64), |(g, n), (r, a)| {
+                (
+                    g + (r.guided_ratio * cfg.train.steps_per_epoch as f64).round(),
+                    n + a,
+                )
+            });
         let guided_steps: f64 = records
             .iter()
             .map(|r| r.guided_ratio * cfg.train.steps_per_epoch as f64)
@@ -95,6 +110,7 @@ impl RecordsSummary {
             } else {
                 guided_steps / steps as f64
             },
+            confident_share: (asked > 0).then(|| guided_asked / asked as f64),
             records_csv_sha256: sha256_hex(csv),
             records_jsonl_sha256: sha256_hex(jsonl),
         })
@@ -180,8 +196,9 @@ fn summary_mismatch(saved: &RecordsSummary, derived: &RecordsSummary) -> String 
         || saved.epochs != derived.epochs
         || saved.env_steps != derived.env_steps
         || saved.guided_ratio != derived.guided_ratio
+        || saved.confident_share != derived.confident_share
     {
-        what.push("the epochs, env steps, final std or guided ratio".to_string());
+        what.push("the epochs, env steps, final std, guided ratio or confident share".to_string());
     }
     format!(
         "summary.json and the records disagree on {}",

@@ -263,6 +263,8 @@ mod tests {
             iqm: mean,
             mean_ci: None,
             wall_time_s: 0.0,
+            guided_ratio: 0.0,
+            confident_share: None,
         }
     }
 

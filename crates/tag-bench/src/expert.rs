@@ -383,13 +383,14 @@ pub fn demos_path(root: &Path, kind: Locomotion) -> PathBuf {
         .join(format!("delayed-{}-v5.jsonl", env_name(kind)))
 }
 
-/// Records `pairs` state–action pairs of the expert at `weights` on the delayed robot (the paper's h), episode
-/// i reset with `seed + i`; rewards are the undelayed ones, so r_max (the best episode's dense return, for
-/// T_r = 0.8 r_max) is the expert's.
+/// Records `pairs` state–action pairs of the expert at `weights` on the delayed robot (the paper's h), spread
+/// over `episodes` episodes (`Demonstrations::record_spread`), episode i reset with `seed + i`; rewards are the
+/// undelayed ones, so r_max (the best episode's dense return, for T_r = 0.8 r_max) is the expert's.
 pub fn record_demos(
     kind: Locomotion,
     weights: &Path,
     pairs: usize,
+    episodes: usize,
     seed: u64,
     date: &str,
     command: &str,
@@ -400,6 +401,14 @@ pub fn record_demos(
         source: e,
     };
     let mut env = tag_envs::mujoco::delayed(kind).map_err(env_err)?;
-    tag_envs::Demonstrations::record(&mut env, &mut expert, pairs, seed, date, command)
-        .map_err(env_err)
+    tag_envs::Demonstrations::record_spread(
+        &mut env,
+        &mut expert,
+        pairs,
+        episodes,
+        seed,
+        date,
+        command,
+    )
+    .map_err(env_err)
 }

@@ -438,6 +438,9 @@ pub fn expand(
                                 if let Some(local) = reading.as_ref().and_then(|r| r.local_gp) {
                                     gp.local = Some(local);
                                 }
+                                if let Some(sigma2) = reading.as_ref().and_then(|r| r.sigma2) {
+                                    gp.sigma2 = sigma2;
+                                }
                                 gp
                             }),
                         })

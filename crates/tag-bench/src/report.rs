@@ -44,6 +44,13 @@ pub struct Aggregate {
     pub mean_ci: Option<Interval>,
     /// Wall seconds, summed over seeds.
     pub wall_time_s: f64,
+    /// Mean over seeds of the guided ratio: the share of training steps whose action was the teacher's.
+    #[serde(default)]
+    pub guided_ratio: f64,
+    /// Mean over the seeds that counted it of the share of asked states with σ²(s) < T_gp
+    /// ([`crate::cell::RecordsSummary::confident_share`]).
+    #[serde(default)]
+    pub confident_share: Option<f64>,
 }
 
 /// How the intervals of the tables are drawn: 2000 resamples, 95 %, seed 0 (rliable's defaults; the seed fixed
@@ -94,6 +101,15 @@ pub fn aggregate(outcomes: &[CellOutcome]) -> BTreeMap<(String, String), Aggrega
                     mean_ci,
                     finals,
                     wall_time_s: ss.iter().map(|s| s.wall_time_s).sum(),
+                    guided_ratio: ss.iter().map(|s| s.outcome.guided_ratio).sum::<f64>() / n,
+                    confident_share: {
+                        let shares: Vec<f64> = ss
+                            .iter()
+                            .filter_map(|s| s.outcome.confident_share)
+                            .collect();
+                        (!shares.is_empty())
+                            .then(|| shares.iter().sum::<f64>() / shares.len() as f64)
+                    },
                 },
             )
         })
@@ -243,6 +259,7 @@ pub fn table_report(
             );
         }
     }
+    engagement(&mut md, paper, &aggs);
     if aggs.values().any(|a| a.seeds > 1) {
         let _ = writeln!(
             md,
@@ -310,6 +327,56 @@ pub fn table_report(
             .collect(),
         cells_compared,
         cells_inside,
+    }
+}
+
+/// "Did the teacher act?": per teacher-using column (TAG, TAE, the GP alone) and row, the guided ratio and the
+/// share of asked states on which σ²(s) < T_gp, so that a TAG cell whose teacher never acted (and so ran its
+/// learner alone) shows on the page.
+fn engagement(md: &mut String, paper: &PaperTable, aggs: &BTreeMap<(String, String), Aggregate>) {
+    let columns: Vec<_> = paper
+        .columns
+        .iter()
+        .filter(|c| Method::parse(&c.algorithm).is_ok_and(|m| m.teacher().is_some()))
+        .filter(|c| {
+            paper
+                .rows
+                .iter()
+                .any(|r| aggs.contains_key(&(c.algorithm.clone(), r.env.clone())))
+        })
+        .collect();
+    if columns.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "\n## Did the teacher act?\n\nPer cell, mean over seeds: the **guided ratio** (share of training steps \
+         that took the teacher's action; eq. 16 can give at most β of them, and none once κ ≥ T_r) / the share of \
+         the states on which the teacher was asked (ξ < β, κ < T_r) with **σ²(s) < T_gp**. The GP alone takes \
+         every action. –: not counted (records older than the count, or the teacher never asked).\n"
+    );
+    let _ = write!(md, "| {} |", paper.row_header);
+    for c in &columns {
+        let _ = write!(md, " {} |", c.name);
+    }
+    let _ = writeln!(md);
+    let _ = writeln!(md, "|---|{}", "---|".repeat(columns.len()));
+    for r in &paper.rows {
+        let _ = write!(md, "| {} |", r.label);
+        for c in &columns {
+            match aggs.get(&(c.algorithm.clone(), r.env.clone())) {
+                Some(a) => {
+                    let share = a
+                        .confident_share
+                        .map_or("–".to_string(), |s| format!("{:.1} %", 100.0 * s));
+                    let _ = write!(md, " {:.1} % / {share} |", 100.0 * a.guided_ratio);
+                }
+                None => {
+                    let _ = write!(md, " n/a |");
+                }
+            }
+        }
+        let _ = writeln!(md);
     }
 }
 

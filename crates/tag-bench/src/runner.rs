@@ -168,6 +168,7 @@ fn evaluate_teacher<E: Env>(
         eval_std,
         train_returns: Vec::new(),
         guided_ratio: 1.0,
+        teacher_asked: None,
         losses: Vec::new(),
         wall_time_s: start.elapsed().as_secs_f64(),
     })

@@ -510,6 +510,10 @@ pub struct Reading {
     /// work) for every GP-teacher cell in place of the exact one; the other methods are left as they are.
     #[serde(default)]
     pub local_gp: Option<tag_gp::LocalConfig>,
+    /// How every GP teacher reads σ²(s) (`[sigma2]`: fields of `tag_gp::Sigma2Reading`, scikit-learn's
+    /// `normalize_y` and the noise in σ²), in place of the spec's; the other methods are left as they are.
+    #[serde(default)]
+    pub sigma2: Option<tag_gp::Sigma2Reading>,
 }
 
 impl Reading {
@@ -565,6 +569,13 @@ impl Reading {
         if let Some(l) = &r.local_gp {
             l.validate()
                 .map_err(|err| invalid(format!("local_gp: {err}")))?;
+        }
+        if r.local_gp.is_some() && r.sigma2.is_some_and(|s| !s.is_default()) {
+            return Err(invalid(
+                "local_gp and sigma2 together: the local GP teacher reads σ² as eq. 10 on the raw actions only; \
+                 drop one of them"
+                    .into(),
+            ));
         }
         Ok(r)
     }

@@ -69,8 +69,18 @@ fn a_saved_expert_replays_its_evaluation_and_records_demonstrations() {
     }
 
     // Demonstrations on the delayed env: deterministic, 11-D states, the undelayed return as r_max.
-    let record =
-        || record_demos(Locomotion::Hopper, &weights, 300, 7, "2026-01-01", "test").unwrap();
+    let record = || {
+        record_demos(
+            Locomotion::Hopper,
+            &weights,
+            300,
+            1,
+            7,
+            "2026-01-01",
+            "test",
+        )
+        .unwrap()
+    };
     let d = record();
     assert_eq!((d.len(), d.state_dim, d.action_dim), (300, 11, 3));
     assert_eq!(d.provenance.env, "Hopper-v5");

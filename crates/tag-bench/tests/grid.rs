@@ -513,3 +513,57 @@ fn the_local_gp_reading_changes_the_gp_teachers_only_and_a_bad_local_config_is_r
     assert!(e.contains("local_gp") && e.contains("overlap"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_normalize_y_reading_changes_the_gp_teachers_only_and_refuses_a_local_teacher_with_it() {
+    let r = root();
+    for table in [1, 3, 4] {
+        let spec = ExperimentSpec::load_table(&r, table).unwrap();
+        let today = expand(&spec, "ci", &GridOverrides::default(), &r).unwrap();
+        let over = GridOverrides {
+            reading: Some("normalize-y".into()),
+            ..GridOverrides::default()
+        };
+        let read = expand(&spec, "ci", &over, &r).unwrap();
+        assert_eq!(today.len(), read.len());
+        let mut touched = 0;
+        for (a, b) in today.iter().zip(&read) {
+            let gp = |c: &tag_bench::Cell| c.config.teacher.as_ref().and_then(|t| t.gp.clone());
+            match (gp(a), gp(b)) {
+                (Some(ga), Some(gb)) => {
+                    assert!(ga.sigma2.is_default(), "{}", a.config.algorithm);
+                    assert!(gb.sigma2.normalize_y && !gb.sigma2.noise_in_sigma2);
+                    assert_eq!(
+                        GpTeacherConfig {
+                            sigma2: Default::default(),
+                            ..gb
+                        },
+                        ga
+                    );
+                    assert_ne!(a.id, b.id);
+                    touched += 1;
+                }
+                (None, None) => assert_eq!(a.id, b.id, "{}", a.config.algorithm),
+                _ => panic!(
+                    "the reading changed whether {} has a GP teacher",
+                    a.config.algorithm
+                ),
+            }
+        }
+        assert!(touched > 0, "table {table}: no GP-teacher cell");
+    }
+
+    // The local teacher keeps eq. 10's reading only: both in one reading are refused when it loads.
+    let dir = std::env::temp_dir().join(format!("tag-bench-reading-ny-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("data/readings")).unwrap();
+    std::fs::write(
+        dir.join("data/readings/both.toml"),
+        "description = \"x\"\n[local_gp]\nleaf_size = 128\noverlap = 32\n[sigma2]\nnormalize_y = true\n",
+    )
+    .unwrap();
+    let e = tag_bench::spec::Reading::load(&dir, "both")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("local_gp and sigma2"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -29,6 +29,7 @@ fn committed_demonstrations_match_a_fresh_recording() {
             robot,
             &expert_path(&root, robot),
             1000,
+            1,
             d.provenance.seed,
             &d.provenance.date,
             &d.provenance.command,

@@ -96,6 +96,35 @@ fn smoke_end_to_end_writes_tables_figures_and_parseable_records() {
         "{t1}"
     );
     assert!(t1.contains("TAG-SAC > SAC at L = 10 —"));
+    // Whether the teacher acted is on the page: per TAG column, the guided ratio and the confident share of
+    // the asked states, both from the cell's records (a TAG cell asks its teacher on about β of its steps).
+    let acted = t1
+        .split("## Did the teacher act?")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no engagement section: {t1}"));
+    assert!(
+        acted.contains("| TAG-VPG |") || acted.contains(" TAG-VPG |"),
+        "{acted}"
+    );
+    let tag_sac = tag.status.summary().unwrap();
+    let share = tag_sac
+        .outcome
+        .confident_share
+        .expect("TAG-SAC counted its asked steps");
+    assert!((0.0..=1.0).contains(&share));
+    assert!(
+        tag_sac.outcome.guided_ratio <= share + 1e-12,
+        "guided ≤ asked ⇒ ratio ≤ share"
+    );
+    assert!(
+        sacfd
+            .status
+            .summary()
+            .unwrap()
+            .outcome
+            .confident_share
+            .is_none()
+    );
     // Table IV runs on delayed MuJoCo: with the `mujoco` feature its smoke cells run, without it they are
     // reported as not run, saying what to do.
     let t4 = std::fs::read_to_string(out.join("table-4.md")).unwrap();

@@ -193,11 +193,34 @@ impl Demonstrations {
         date: &str,
         command: &str,
     ) -> Result<Self> {
+        Self::record_spread(env, expert, n_pairs, 1, base_seed, date, command)
+    }
+
+    /// Records `n_pairs` pairs spread evenly over `episodes` seeded episodes: episode `i` (seed `base_seed + i`)
+    /// gives its first ⌈`n_pairs` / `episodes`⌉ pairs and is then run to its end unrecorded (its full return
+    /// kept, as for a cut episode). An episode that ends sooner gives what it has, and further episodes make
+    /// up the rest, so there are always `n_pairs` pairs. Each episode's pairs stay consecutive, so its
+    /// transitions (s, a, r, s′) are real ones. `episodes` = 1 is [`Demonstrations::record`].
+    pub fn record_spread<E: Env + ?Sized, X: Expert + ?Sized>(
+        env: &mut E,
+        expert: &mut X,
+        n_pairs: usize,
+        episodes: usize,
+        base_seed: u64,
+        date: &str,
+        command: &str,
+    ) -> Result<Self> {
         if n_pairs == 0 {
             return Err(EnvError::Config(
                 "recording 0 demonstration pairs; ask for at least 1".into(),
             ));
         }
+        if episodes == 0 || episodes > n_pairs {
+            return Err(EnvError::Config(format!(
+                "spreading {n_pairs} demonstration pairs over {episodes} episodes; give 1 <= episodes <= pairs"
+            )));
+        }
+        let cap = n_pairs.div_ceil(episodes);
         let state_dim = env.observation_space().dim();
         let action_dim = env.action_space().dim();
         let mut episodes = Vec::new();
@@ -229,14 +252,14 @@ impl Demonstrations {
                 let r = env.step(&action)?;
                 steps += 1;
                 full += r.dense_reward();
-                if total < n_pairs {
+                if total < n_pairs && ep.states.len() < cap {
                     ep.states.push(std::mem::replace(&mut obs, r.obs.clone()));
                     ep.actions.push(action);
                     ep.rewards.push(r.dense_reward());
                     ep.terminated = r.terminated;
                     ep.truncated = r.truncated;
                     total += 1;
-                    if total == n_pairs && !r.done() {
+                    if (total == n_pairs || ep.states.len() == cap) && !r.done() {
                         ep.cut = true;
                     }
                 } else {

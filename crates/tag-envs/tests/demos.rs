@@ -40,6 +40,52 @@ fn record_makes_exactly_n_pairs_of_whole_episodes_then_a_cut_one() {
 }
 
 #[test]
+fn record_spread_takes_the_first_pairs_of_each_seeded_episode() {
+    // L = 50: the scripted expert needs more than 5 steps from most starts, so each episode is cut at its 5th pair.
+    let mut env = sparse_reach(50).unwrap();
+    let d = Demonstrations::record_spread(&mut env, &mut SparseReachExpert, 40, 8, 7, "d", "t")
+        .unwrap();
+    assert_eq!(d.len(), 40);
+    let mut reference = sparse_reach(50).unwrap();
+    for (i, ep) in d.episodes.iter().enumerate() {
+        assert!(ep.len() <= 5, "episode {i}: {} pairs", ep.len());
+        assert_eq!(ep.seed, Some(7 + i as u64));
+        // Each episode's pairs are its first steps, consecutive: the env replays them from its seed.
+        let mut obs = reference.reset(ep.seed).unwrap();
+        for (s, a) in ep.states.iter().zip(&ep.actions) {
+            assert_eq!(&obs, s);
+            obs = reference.step(a).unwrap().obs;
+        }
+        if ep.cut {
+            assert_eq!(ep.len(), 5);
+            assert!(ep.full_return.unwrap() > ep.recorded_return());
+        }
+    }
+    assert!(d.episodes.len() >= 8);
+    // One episode is `record`; more episodes than pairs, or none, are refused.
+    let mut e = sparse_reach(10).unwrap();
+    let one = Demonstrations::record_spread(
+        &mut e,
+        &mut SparseReachExpert,
+        50,
+        1,
+        1000,
+        "2026-01-01",
+        "test",
+    );
+    assert_eq!(one.unwrap(), sample());
+    for k in [0, 41] {
+        let err =
+            Demonstrations::record_spread(&mut env, &mut SparseReachExpert, 40, k, 7, "d", "t");
+        assert!(
+            err.unwrap_err()
+                .to_string()
+                .contains("1 <= episodes <= pairs")
+        );
+    }
+}
+
+#[test]
 fn jsonl_round_trip_is_exact() {
     let d = sample();
     let text = d.to_jsonl().unwrap();

@@ -157,6 +157,11 @@ pub struct GuidedStats {
     pub steps: u64,
     /// Decisions whose action came from the teacher.
     pub guided: u64,
+    /// Decisions on which the teacher was asked for σ²(s): ξ < β and κ < T_r under eq. 16 (every decision
+    /// under eq. 25's literal rule). Of these, `guided` had σ²(s) < T_gp: asking is independent of the state,
+    /// so `guided / asked` estimates the share of the visited states on which the teacher is confident.
+    #[serde(default)]
+    pub asked: u64,
 }
 
 impl GuidedStats {
@@ -167,6 +172,12 @@ impl GuidedStats {
         } else {
             self.guided as f64 / self.steps as f64
         }
+    }
+
+    /// The share of the asked decisions on which the teacher was confident, σ²(s) < T_gp (`None` when it was
+    /// never asked).
+    pub fn confident_share(&self) -> Option<f64> {
+        (self.asked > 0).then(|| self.guided as f64 / self.asked as f64)
     }
 }
 
@@ -308,6 +319,7 @@ impl<T: Teacher> GuidedPolicy<T> {
             Rule::Eq16 => xi < self.beta && kappa < self.t_r,
             Rule::Eq25Literal => true,
         };
+        self.stats.asked += u64::from(consult);
         let asked = match self.rule {
             _ if !consult => None,
             Rule::Eq16 => self.teacher.advise_gated(s, self.t_gp, &mut self.advice)?,
