@@ -238,10 +238,20 @@ fn reading_model(
     MultiOutputGp::fit_with(&params, mode, reading, &x, &y).unwrap()
 }
 
+/// A scikit-learn reference case: name, kernel, with a WhiteKernel, LML per output, means and stds (2 × 5).
+type ReadingCase = (
+    &'static str,
+    StationaryKernel,
+    bool,
+    [f64; 2],
+    [f64; 10],
+    [f64; 10],
+);
+
 #[test]
 fn normalize_y_with_an_amplitude_matches_sklearn_per_output() {
     let (_, _, q) = data();
-    let cases: [(&str, StationaryKernel, bool, [f64; 2], [f64; 10], [f64; 10]); 4] = [
+    let cases: [ReadingCase; 4] = [
         (
             "C * RBF",
             StationaryKernel::squared_exponential(0.7).unwrap(),
@@ -277,11 +287,11 @@ fn normalize_y_with_an_amplitude_matches_sklearn_per_output() {
     ];
     for (name, base, white, lml, mean, std) in cases {
         let model = reading_model(base, white, OutputMode::PerOutput);
-        for c in 0..2 {
+        for (c, lml_c) in lml.iter().enumerate() {
             // The LML is the standardised targets' (scikit-learn's `log_marginal_likelihood_value_`).
             close(
                 model.gps()[c].log_marginal_likelihood(),
-                lml[c],
+                *lml_c,
                 1e-6,
                 &format!("{name} LML[{c}]"),
             );
