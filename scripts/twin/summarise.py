@@ -93,9 +93,33 @@ def load_runs() -> dict:
     for f in sorted(glob.glob(os.path.join(RUNS, "*.json"))):
         with open(f) as fh:
             r = json.load(fh)
-        if r["family"] == FAMILY:
+        if r["family"] == FAMILY and not r.get("reading"):
             runs[(r["algo"], r["size"], r["seed"])] = r
     return runs
+
+
+def load_reading_runs() -> dict:
+    """(reading, algo, size, seed) -> run, for the runs under an on-policy reading (`train_sb3.py --reading`)."""
+    runs = {}
+    for f in sorted(glob.glob(os.path.join(RUNS, "*.json"))):
+        with open(f) as fh:
+            r = json.load(fh)
+        if r["family"] == FAMILY and r.get("reading"):
+            runs[(r["reading"], r["algo"], r["size"], r["seed"])] = r
+    return runs
+
+
+def load_ours_reading(reading: str) -> dict:
+    """(algorithm, size) -> per-seed finals of our Rust run under `reading` (`docs/results/paper-<reading>/`)."""
+    path = os.path.join(ROOT, "docs", "results", f"paper-{reading}", "results.json")
+    if not os.path.exists(path):
+        return {}
+    with open(path) as fh:
+        res = json.load(fh)
+    t1 = next((t for t in res["tables"] if t["table"] == 1), None)
+    if t1 is None:
+        return {}
+    return {(algo, int(row.rsplit("-", 1)[1])): v["finals"] for (algo, row), v in t1["values"]}
 
 
 def git(*args: str) -> str:
@@ -218,6 +242,38 @@ def main() -> None:
             label = f"{algo.upper()} (ours VPG)" if algo == "a2c" else algo.upper()
             w(f"| {label} | {size} | {', '.join(firsts)} | {', '.join(ofirst)} | {walls} |")
     w("")
+    rruns = load_reading_runs()
+    readings = sorted({k[0] for k in rruns})
+    if readings:
+        w("## PPO and A2C under our on-policy readings")
+        w("")
+        w(
+            "The same runs with one setting changed as `data/readings/<reading>.toml` changes our VPG and PPO"
+            " (`train_sb3.py --reading`; the mapping is `READINGS` there). SB3: mean ± std over its seeds;"
+            " ours: our Rust `paper` preset under the same reading (`docs/results/paper-<reading>/`), mean ± std over"
+            " its seeds; ✓ / ✗ against the paper's mean ± std."
+        )
+        w("")
+        w("| reading | learner | L | SB3 seeds | SB3 mean ± std | SB3 without the reading | ours under it | paper |")
+        w("|---|---|---|---|---|---|---|---|")
+        for reading in readings:
+            ours_r = load_ours_reading(reading)
+            for algo in ("a2c", "ppo"):
+                pname, ours_id = ALGOS[algo]
+                for size in SIZES:
+                    have = [rruns[(reading, algo, size, s)]["final"] for s in SEEDS if (reading, algo, size, s) in rruns]
+                    if not have:
+                        continue
+                    base = [runs[(algo, size, s)]["final"] for s in SEEDS if (algo, size, s) in runs]
+                    pm, ps = paper[(pname, size)]
+                    lo, hi = pm - ps, pm + ps
+                    o = ours_r.get((ours_id, size), [])
+                    label = f"{algo.upper()} (ours VPG)" if algo == "a2c" else algo.upper()
+                    w(
+                        f"| `{reading}` | {label} | {size} | {len(have)} | {fmt_ms(have)}{inside(have, lo, hi)}"
+                        f" | {fmt_ms(base)} | {fmt_ms(o)}{inside(o, lo, hi)} | {pm:.2f} ± {ps:.2f} |"
+                    )
+        w("")
     w("## Which runs exist")
     w("")
     missing = [(a, z, s) for z in SIZES for s in SEEDS for a in ALGOS if (a, z, s) not in runs]

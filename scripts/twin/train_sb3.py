@@ -93,6 +93,17 @@ def settings(algo: str, epoch_steps: int) -> dict:
     raise ValueError(algo)
 
 
+# Our readings of the on-policy learners (data/readings/onpolicy-*.toml) in SB3's terms, for PPO and A2C; the
+# reading's name goes into the run's file name and record. SAC and DDPG take none.
+READINGS = {
+    "onpolicy-raw-advantages": lambda kw, epoch_steps: {**kw, "normalize_advantage": False},
+    "onpolicy-log-std-0": lambda kw, epoch_steps: {
+        **kw, "policy_kwargs": {**kw["policy_kwargs"], "log_std_init": 0.0}
+    },
+    "onpolicy-updates-10": lambda kw, epoch_steps: {**kw, "n_steps": epoch_steps // 10},
+}
+
+
 def _resolve(kwargs: dict) -> dict:
     """Turns the JSON-able settings into SB3 arguments."""
     out = dict(kwargs)
@@ -122,8 +133,9 @@ def evaluate(model, env, seed: int) -> list[float]:
     return returns
 
 
-def run_path(algo: str, family: str, size: int, seed: int) -> str:
-    return os.path.join(RUNS, f"{algo}-{family}-L{size}-s{seed}.json")
+def run_path(algo: str, family: str, size: int, seed: int, reading: str | None = None) -> str:
+    tag = f"-{reading}" if reading else ""
+    return os.path.join(RUNS, f"{algo}-{family}{tag}-L{size}-s{seed}.json")
 
 
 def cpu_model() -> str:
@@ -147,11 +159,13 @@ def versions() -> dict:
     }
 
 
-def train_one(algo: str, family: str, size: int, seed: int, epochs: int, log) -> dict:
+def train_one(algo: str, family: str, size: int, seed: int, epochs: int, log, reading: str | None = None) -> dict:
     env = make(family, size)
     test_env = make(family, size)
     epoch_steps = EPOCH_FACTOR * env.max_steps
     kwargs = settings(algo, epoch_steps)
+    if reading:
+        kwargs = READINGS[reading](kwargs, epoch_steps)
     cls = {"sac": SAC, "ddpg": DDPG, "ppo": PPO, "a2c": A2C}[algo]
     t0 = time.time()
     model = cls("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **_resolve(kwargs))
@@ -177,6 +191,7 @@ def train_one(algo: str, family: str, size: int, seed: int, epochs: int, log) ->
         "size": size,
         "seed": seed,
         "family": family,
+        "reading": reading,
         "epochs": epochs,
         "steps_per_epoch": epoch_steps,
         "env_steps": int(model.num_timesteps),
@@ -217,12 +232,15 @@ def main() -> None:
     p.add_argument("--epochs", type=int, default=100, help="Table I's `paper` preset: 100")
     p.add_argument("--family", default="sparse-reach", choices=("sparse-reach", "sparse-reach-fixed"))
     p.add_argument("--stop-at", default=None, help="HH:MM UTC: start no run after this time")
+    p.add_argument("--reading", default=None, choices=sorted(READINGS), help="an on-policy reading (PPO, A2C)")
     p.add_argument("--probe", action="store_true", help="time the runs, write nothing under runs/")
     a = p.parse_args()
     algos = [x for x in a.algos.split(",") if x]
     for x in algos:
         if x not in ALGOS:
             p.error(f"unknown algo {x}; give some of {ALGOS}")
+        if a.reading and x not in ("ppo", "a2c"):
+            p.error(f"--reading {a.reading} is a reading of the on-policy learners: give --algos ppo,a2c")
     sizes = [int(x) for x in a.sizes.split(",")]
     seeds = [int(x) for x in a.seeds.split(",")]
     first = [int(x) for x in a.first_sizes.split(",") if x]
@@ -245,10 +263,10 @@ def main() -> None:
     signal.signal(signal.SIGINT, on_signal)
     os.makedirs(RUNS, exist_ok=True)
     order = grid(algos, sizes, seeds, first)
-    log(f"grid: {len(order)} runs, {a.epochs} epochs, family {a.family}, versions {versions()}, cpu {cpu_model()}")
+    log(f"grid: {len(order)} runs, {a.epochs} epochs, family {a.family}, reading {a.reading}, versions {versions()}, cpu {cpu_model()}")
     done = skipped = 0
     for algo, size, seed in order:
-        path = run_path(algo, a.family, size, seed)
+        path = run_path(algo, a.family, size, seed, a.reading)
         if not a.probe and os.path.exists(path):
             skipped += 1
             continue
@@ -256,7 +274,7 @@ def main() -> None:
             log(f"stop time {a.stop_at} UTC reached: not starting {algo} L={size} seed={seed}")
             break
         log(f"start {algo} L={size} seed={seed}")
-        rec = train_one(algo, a.family, size, seed, a.epochs, log)
+        rec = train_one(algo, a.family, size, seed, a.epochs, log, a.reading)
         rec["command"] = " ".join(sys.argv)
         log(
             f"done  {algo} L={size} seed={seed}: final {rec['final']:.3f} in {rec['wall_time_s']:.1f} s"

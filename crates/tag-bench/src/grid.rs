@@ -465,11 +465,26 @@ pub fn expand(
                     shaping,
                     ..TrainConfig::default()
                 };
+                // On-policy rollouts: one epoch per update, or a reading's `updates_per_epoch` of them.
+                let updates_per_epoch = reading
+                    .as_ref()
+                    .and_then(|r| r.updates_per_epoch)
+                    .unwrap_or(1);
+                let on_policy = learner.is_some_and(|l| !l.value_based());
+                if on_policy && !steps_per_epoch.is_multiple_of(updates_per_epoch) {
+                    return Err(BenchError::Invalid {
+                        file: format!("--reading {}", over.reading.as_deref().unwrap_or("")),
+                        message: format!(
+                            "{label}: updates_per_epoch = {updates_per_epoch} does not divide the epoch's \
+                             {steps_per_epoch} env steps; choose a divisor of every row's steps per epoch"
+                        ),
+                    });
+                }
                 let learner_config = match learner {
                     Some(l) => Some(l.resolve_config(&crate::learner::LearnerInputs {
                         network: &network,
                         seed,
-                        rollout_steps: steps_per_epoch,
+                        rollout_steps: steps_per_epoch / updates_per_epoch,
                         fields: &fields,
                         label: &label,
                     })?),

@@ -514,6 +514,12 @@ pub struct Reading {
     /// `normalize_y` and the noise in σ²), in place of the spec's; the other methods are left as they are.
     #[serde(default)]
     pub sigma2: Option<tag_gp::Sigma2Reading>,
+    /// Policy iterations per epoch of the on-policy learners (VPG, PPO and their TAG variants): each collects
+    /// `steps_per_epoch / updates_per_epoch` env steps per update instead of one update per epoch (the
+    /// paper's Section V-A-2 gives the epoch, not how many updates it holds). Must divide every row's
+    /// steps per epoch; the off-policy learners are left as they are.
+    #[serde(default)]
+    pub updates_per_epoch: Option<usize>,
 }
 
 impl Reading {
@@ -569,6 +575,12 @@ impl Reading {
         if let Some(l) = &r.local_gp {
             l.validate()
                 .map_err(|err| invalid(format!("local_gp: {err}")))?;
+        }
+        if r.updates_per_epoch == Some(0) {
+            return Err(invalid(
+                "updates_per_epoch = 0: give at least 1 policy iteration per epoch (1 is the specs' cadence)"
+                    .into(),
+            ));
         }
         if r.local_gp.is_some() && r.sigma2.is_some_and(|s| !s.is_default()) {
             return Err(invalid(

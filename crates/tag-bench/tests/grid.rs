@@ -567,3 +567,80 @@ fn the_normalize_y_reading_changes_the_gp_teachers_only_and_refuses_a_local_teac
     assert!(e.contains("local_gp and sigma2"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_updates_per_epoch_reading_splits_the_on_policy_rollouts_only_and_a_bad_count_is_refused() {
+    let r = root();
+    let spec = ExperimentSpec::load_table(&r, 1).unwrap();
+    let today = expand(&spec, "ci", &GridOverrides::default(), &r).unwrap();
+    let over = GridOverrides {
+        reading: Some("onpolicy-updates-10".into()),
+        ..GridOverrides::default()
+    };
+    let read = expand(&spec, "ci", &over, &r).unwrap();
+    assert_eq!(today.len(), read.len());
+    let rollout = |c: &tag_bench::Cell| {
+        c.config
+            .learner
+            .as_ref()
+            .and_then(|l| l.get("rollout_steps"))
+            .and_then(|v| v.as_u64())
+    };
+    let mut on_policy = 0;
+    for (a, b) in today.iter().zip(&read) {
+        match (rollout(a), rollout(b)) {
+            (Some(ra), Some(rb)) => {
+                // One update per epoch today; ten per epoch under the reading.
+                assert_eq!(ra as usize, a.config.train.steps_per_epoch);
+                assert_eq!(ra, 10 * rb, "{}", a.config.algorithm);
+                assert_eq!(a.config.train, b.config.train);
+                assert_ne!(a.id, b.id);
+                on_policy += 1;
+            }
+            (None, None) => assert_eq!(a.id, b.id, "{}", a.config.algorithm),
+            _ => panic!(
+                "the reading changed whether {} is on-policy",
+                a.config.algorithm
+            ),
+        }
+    }
+    // VPG, TAG-VPG, PPO, TAG-PPO at two sizes, three seeds.
+    assert_eq!(on_policy, 4 * 2 * 3);
+
+    // 0 is refused when the reading loads; a count that does not divide an epoch when the grid expands.
+    let dir = std::env::temp_dir().join(format!("tag-bench-reading-upe-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("data/readings")).unwrap();
+    std::fs::write(
+        dir.join("data/readings/zero.toml"),
+        "description = \"x\"\nupdates_per_epoch = 0\n",
+    )
+    .unwrap();
+    let e = tag_bench::spec::Reading::load(&dir, "zero")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("at least 1 policy iteration"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+    // A root whose data/ is the repository's but for one more reading (7 divides no sparse-reach epoch).
+    let dir = std::env::temp_dir().join(format!("tag-bench-reading-upe7-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("data/readings")).unwrap();
+    for e in std::fs::read_dir(r.join("data")).unwrap().flatten() {
+        if e.file_name() != "readings" {
+            std::os::unix::fs::symlink(e.path(), dir.join("data").join(e.file_name())).unwrap();
+        }
+    }
+    std::fs::write(
+        dir.join("data/readings/seven.toml"),
+        "description = \"x\"\nupdates_per_epoch = 7\n",
+    )
+    .unwrap();
+    let over = GridOverrides {
+        reading: Some("seven".into()),
+        ..GridOverrides::default()
+    };
+    let e = expand(&spec, "ci", &over, &dir).unwrap_err().to_string();
+    assert!(
+        e.contains("does not divide the epoch's 200 env steps"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
