@@ -153,12 +153,14 @@ def main() -> None:
     w("")
     w("## Provenance")
     w("")
-    cmds = sorted({r.get("command", "?") for r in runs.values()})
+    cmds = sorted({r.get("command", "?") for r in [*runs.values(), *load_reading_runs().values()]})
     w(f"- Training command(s): {', '.join(f'`{c}`' for c in cmds) or '—'} (run from the repository root with"
-      " `OMP_NUM_THREADS=1 nice -n 10`, one process, `torch.set_num_threads(1)`); log: `train.log`.")
+      " `OMP_NUM_THREADS=1 nice -n 10`, one process each, at most three at once, `torch.set_num_threads(1)`);"
+      " logs: `train*.log`.")
     w(f"- Summary: `/tmp/sb3venv/bin/python scripts/twin/summarise.py` at commit `{git('rev-parse', 'HEAD')}`"
-      f" ({dt.datetime.now(dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}; the twin's own files were not yet"
-      " committed when the runs were made: they ran from the working tree on top of that commit or its parent).")
+      f" ({dt.datetime.now(dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}). The runs ran from working trees"
+      " between commit 8c055de and this one (the twin's files first committed in 714d555, `--reading` after"
+      " 85f8274); each run's file records its command and finish time.")
     if any_run:
         v = any_run["versions"]
         w(f"- Versions: Python {v['python']}, stable-baselines3 {v['stable_baselines3']}, torch {v['torch']} (CPU),"

@@ -466,14 +466,51 @@ fn a_reading_changes_every_method_it_touches_alike_and_bad_readings_are_refused(
     assert!(e.contains("batch_sise") && e.contains("not a field"), "{e}");
 }
 
-#[test]
-fn the_local_gp_reading_changes_the_gp_teachers_only_and_a_bad_local_config_is_refused() {
+/// A root whose `data/` is the repository's (linked) plus `data/readings/<name>.toml` = `text`, for a reading
+/// that must be refused; removed when dropped.
+struct RootWithReading(PathBuf);
+
+impl RootWithReading {
+    fn new(name: &str, text: &str) -> Self {
+        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("reading-{name}"));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(dir.join("data/readings")).unwrap();
+        for e in std::fs::read_dir(root().join("data")).unwrap().flatten() {
+            if e.file_name() != "readings" {
+                std::os::unix::fs::symlink(e.path(), dir.join("data").join(e.file_name())).unwrap();
+            }
+        }
+        std::fs::write(dir.join(format!("data/readings/{name}.toml")), text).unwrap();
+        Self(dir)
+    }
+
+    /// The error of loading the reading.
+    fn load_error(&self, name: &str) -> String {
+        tag_bench::spec::Reading::load(&self.0, name)
+            .unwrap_err()
+            .to_string()
+    }
+}
+
+impl Drop for RootWithReading {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// The `ci` grid of each table today and under `reading`, cell by cell: the reading must change exactly the
+/// GP-teacher cells (their ids too), each as `check(today's teacher, the reading's)` says.
+fn assert_reading_changes_gp_teachers_only(
+    reading: &str,
+    tables: &[u32],
+    check: impl Fn(&GpTeacherConfig, &GpTeacherConfig),
+) {
     let r = root();
-    for table in [1, 4] {
+    for &table in tables {
         let spec = ExperimentSpec::load_table(&r, table).unwrap();
         let today = expand(&spec, "ci", &GridOverrides::default(), &r).unwrap();
         let over = GridOverrides {
-            reading: Some("local-gp".into()),
+            reading: Some(reading.into()),
             ..GridOverrides::default()
         };
         let read = expand(&spec, "ci", &over, &r).unwrap();
@@ -483,9 +520,7 @@ fn the_local_gp_reading_changes_the_gp_teachers_only_and_a_bad_local_config_is_r
             let gp = |c: &tag_bench::Cell| c.config.teacher.as_ref().and_then(|t| t.gp.clone());
             match (gp(a), gp(b)) {
                 (Some(ga), Some(gb)) => {
-                    assert!(ga.local.is_none(), "{}", a.config.algorithm);
-                    assert_eq!(gb.local, Some(tag_gp::LocalConfig::default()));
-                    assert_eq!(GpTeacherConfig { local: None, ..gb }, ga);
+                    check(&ga, &gb);
                     assert_ne!(a.id, b.id);
                     touched += 1;
                 }
@@ -498,74 +533,50 @@ fn the_local_gp_reading_changes_the_gp_teachers_only_and_a_bad_local_config_is_r
         }
         assert!(touched > 0, "table {table}: no GP-teacher cell");
     }
+}
 
+#[test]
+fn the_local_gp_reading_changes_the_gp_teachers_only_and_a_bad_local_config_is_refused() {
+    assert_reading_changes_gp_teachers_only("local-gp", &[1, 4], |ga, gb| {
+        assert!(ga.local.is_none());
+        assert_eq!(gb.local, Some(tag_gp::LocalConfig::default()));
+        assert_eq!(
+            &GpTeacherConfig {
+                local: None,
+                ..gb.clone()
+            },
+            ga
+        );
+    });
     // A local config a fit would refuse is refused when the reading loads.
-    let dir = std::env::temp_dir().join(format!("tag-bench-reading-{}", std::process::id()));
-    std::fs::create_dir_all(dir.join("data/readings")).unwrap();
-    std::fs::write(
-        dir.join("data/readings/bad-local.toml"),
+    let e = RootWithReading::new(
+        "bad-local",
         "description = \"x\"\n[local_gp]\nleaf_size = 16\noverlap = 8\n",
     )
-    .unwrap();
-    let e = tag_bench::spec::Reading::load(&dir, "bad-local")
-        .unwrap_err()
-        .to_string();
+    .load_error("bad-local");
     assert!(e.contains("local_gp") && e.contains("overlap"), "{e}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn the_normalize_y_reading_changes_the_gp_teachers_only_and_refuses_a_local_teacher_with_it() {
-    let r = root();
-    for table in [1, 3, 4] {
-        let spec = ExperimentSpec::load_table(&r, table).unwrap();
-        let today = expand(&spec, "ci", &GridOverrides::default(), &r).unwrap();
-        let over = GridOverrides {
-            reading: Some("normalize-y".into()),
-            ..GridOverrides::default()
-        };
-        let read = expand(&spec, "ci", &over, &r).unwrap();
-        assert_eq!(today.len(), read.len());
-        let mut touched = 0;
-        for (a, b) in today.iter().zip(&read) {
-            let gp = |c: &tag_bench::Cell| c.config.teacher.as_ref().and_then(|t| t.gp.clone());
-            match (gp(a), gp(b)) {
-                (Some(ga), Some(gb)) => {
-                    assert!(ga.sigma2.is_default(), "{}", a.config.algorithm);
-                    assert!(gb.sigma2.normalize_y && !gb.sigma2.noise_in_sigma2);
-                    assert_eq!(
-                        GpTeacherConfig {
-                            sigma2: Default::default(),
-                            ..gb
-                        },
-                        ga
-                    );
-                    assert_ne!(a.id, b.id);
-                    touched += 1;
-                }
-                (None, None) => assert_eq!(a.id, b.id, "{}", a.config.algorithm),
-                _ => panic!(
-                    "the reading changed whether {} has a GP teacher",
-                    a.config.algorithm
-                ),
-            }
-        }
-        assert!(touched > 0, "table {table}: no GP-teacher cell");
-    }
-
+    assert_reading_changes_gp_teachers_only("normalize-y", &[1, 3, 4], |ga, gb| {
+        assert!(ga.sigma2.is_default());
+        assert!(gb.sigma2.normalize_y && !gb.sigma2.noise_in_sigma2);
+        assert_eq!(
+            &GpTeacherConfig {
+                sigma2: Default::default(),
+                ..gb.clone()
+            },
+            ga
+        );
+    });
     // The local teacher keeps eq. 10's reading only: both in one reading are refused when it loads.
-    let dir = std::env::temp_dir().join(format!("tag-bench-reading-ny-{}", std::process::id()));
-    std::fs::create_dir_all(dir.join("data/readings")).unwrap();
-    std::fs::write(
-        dir.join("data/readings/both.toml"),
+    let e = RootWithReading::new(
+        "both",
         "description = \"x\"\n[local_gp]\nleaf_size = 128\noverlap = 32\n[sigma2]\nnormalize_y = true\n",
     )
-    .unwrap();
-    let e = tag_bench::spec::Reading::load(&dir, "both")
-        .unwrap_err()
-        .to_string();
+    .load_error("both");
     assert!(e.contains("local_gp and sigma2"), "{e}");
-    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
@@ -607,40 +618,21 @@ fn the_updates_per_epoch_reading_splits_the_on_policy_rollouts_only_and_a_bad_co
     // VPG, TAG-VPG, PPO, TAG-PPO at two sizes, three seeds.
     assert_eq!(on_policy, 4 * 2 * 3);
 
-    // 0 is refused when the reading loads; a count that does not divide an epoch when the grid expands.
-    let dir = std::env::temp_dir().join(format!("tag-bench-reading-upe-{}", std::process::id()));
-    std::fs::create_dir_all(dir.join("data/readings")).unwrap();
-    std::fs::write(
-        dir.join("data/readings/zero.toml"),
-        "description = \"x\"\nupdates_per_epoch = 0\n",
-    )
-    .unwrap();
-    let e = tag_bench::spec::Reading::load(&dir, "zero")
-        .unwrap_err()
-        .to_string();
+    // 0 is refused when the reading loads; a count that does not divide an epoch (7 divides no sparse-reach
+    // epoch) when the grid expands.
+    let e = RootWithReading::new("zero", "description = \"x\"\nupdates_per_epoch = 0\n")
+        .load_error("zero");
     assert!(e.contains("at least 1 policy iteration"), "{e}");
-    std::fs::remove_dir_all(&dir).unwrap();
-    // A root whose data/ is the repository's but for one more reading (7 divides no sparse-reach epoch).
-    let dir = std::env::temp_dir().join(format!("tag-bench-reading-upe7-{}", std::process::id()));
-    std::fs::create_dir_all(dir.join("data/readings")).unwrap();
-    for e in std::fs::read_dir(r.join("data")).unwrap().flatten() {
-        if e.file_name() != "readings" {
-            std::os::unix::fs::symlink(e.path(), dir.join("data").join(e.file_name())).unwrap();
-        }
-    }
-    std::fs::write(
-        dir.join("data/readings/seven.toml"),
-        "description = \"x\"\nupdates_per_epoch = 7\n",
-    )
-    .unwrap();
+    let seven = RootWithReading::new("seven", "description = \"x\"\nupdates_per_epoch = 7\n");
     let over = GridOverrides {
         reading: Some("seven".into()),
         ..GridOverrides::default()
     };
-    let e = expand(&spec, "ci", &over, &dir).unwrap_err().to_string();
+    let e = expand(&spec, "ci", &over, &seven.0)
+        .unwrap_err()
+        .to_string();
     assert!(
         e.contains("does not divide the epoch's 200 env steps"),
         "{e}"
     );
-    std::fs::remove_dir_all(&dir).unwrap();
 }
