@@ -242,6 +242,12 @@ fn expected_file(a: &Args, root: &std::path::Path) -> Result<Option<PathBuf>> {
             )
         }
     };
+    // Resolved, so that no spelling of a committed bands file (`..`, a link) slips past the rule below.
+    let path = if a.write_expected {
+        tag_bench::check::writable_expected(root, &a.grid.preset, &path, &over)?
+    } else {
+        tag_bench::check::resolve_path(&path)
+    };
     if a.check {
         let e = Expected::load(&path).with_context(|| {
             format!(
@@ -282,6 +288,10 @@ pub fn run(a: Args) -> Result<()> {
     }
     let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let mut opts = a.grid.options(&root, jobs, progress)?;
+    // The grid expanded once before anything is created: a preset, reading, env or count that does not exist
+    // is an error here, not after a results directory, its lock and its log were made (`--preset ../x` would
+    // make them outside results/).
+    tag_bench::report::Plan::load(&opts)?;
     // Absolute from here on: a cluster task's script names the directory, whatever the submitter's cwd.
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("creating {}", opts.out.display()))?;
@@ -442,9 +452,24 @@ fn status(a: &Args, root: &Path) -> Result<()> {
     for (c, s) in cells.iter().zip(&states) {
         let detail = match s {
             CellState::Finished | CellState::NotStarted => continue,
-            CellState::Running { job, host } => {
-                format!("on {host}{}", job.as_ref().map(|j| format!(" ({j})")).unwrap_or_default())
+            CellState::Running {
+                job,
+                host,
+                progress,
+            } => {
+                let at = progress.as_ref().map_or(String::from(", before its first epoch"), |p| {
+                    format!(", epoch {} of {}, ETA {:.0} s", p.epochs, p.of, p.eta_s)
+                });
+                format!(
+                    "on {host}{}{at}",
+                    job.as_ref()
+                        .map_or(String::from(" (local run)"), |j| format!(" ({j})"))
+                )
             }
+            CellState::Checkpointed {
+                epochs_done,
+                epochs,
+            } => format!("checkpoint after epoch {epochs_done} of {epochs}; the next run resumes it there"),
             CellState::Queued { job, state } => format!("{job} {state}"),
             CellState::Stopped { message } => message.clone(),
             CellState::Failed { message, .. } => message.clone(),
@@ -515,15 +540,27 @@ fn finish(
         eprintln!("failed: {f}");
     }
     let results = load_results(out)?;
+    let finished = ran + cached;
     if let Some(path) = expected_path.filter(|_| a.write_expected) {
-        let e = Expected::from_run(&results);
-        if let Some(dir) = path.parent() {
-            std::fs::create_dir_all(dir)?;
+        // Bands from part of a grid would drop the rest from every later check.
+        if finished == 0 || unfinished > 0 || !failed.is_empty() {
+            bail!(
+                "--write-expected needs every cell of the grid finished ({finished} finished, {unfinished} not \
+                 finished, {} failed); {} is unchanged",
+                failed.len(),
+                path.display()
+            );
         }
-        std::fs::write(path, e.to_toml()?)
-            .with_context(|| format!("writing {}", path.display()))?;
+        Expected::from_run(&results).write(path)?;
         println!("wrote {}", path.display());
     } else if let Some(path) = expected_path {
+        if finished == 0 {
+            bail!(
+                "--check: no cell of the grid is finished in {}, so nothing can be checked (run the grid, or \
+                 --collect a directory that holds its cells)",
+                out.display()
+            );
+        }
         let e = Expected::load(path)?;
         let failures = check(&e, &results);
         if !failures.is_empty() {

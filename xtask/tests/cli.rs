@@ -154,3 +154,74 @@ fn write_expected_into_a_named_file_with_overrides_is_allowed() {
     ]);
     assert!(ok && text.contains("0 ran"), "{text}");
 }
+
+/// Both committed bands files, as bytes.
+fn both_bands() -> (Vec<u8>, Vec<u8>) {
+    let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/expected");
+    (
+        std::fs::read(d.join("ci.toml")).unwrap(),
+        std::fs::read(d.join("ci-avx2.toml")).unwrap(),
+    )
+}
+
+/// No spelling of a committed bands file is written by a run with overrides, and a grid with no finished cell
+/// neither writes bands nor passes a check.
+#[test]
+fn no_spelling_of_a_committed_bands_file_and_no_empty_grid_overwrites_it() {
+    let before = both_bands();
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/expected");
+    let own = data.join("ci.toml");
+    let dotted = data.join("../expected/ci-avx2.toml");
+    for (name, file) in [("clobber-own", &own), ("clobber-dotted", &dotted)] {
+        let e = refused(
+            name,
+            &[
+                "--preset",
+                "ci",
+                "--seeds",
+                "1",
+                "--write-expected",
+                "--expected",
+                file.to_str().unwrap(),
+            ],
+        );
+        assert!(
+            e.contains("committed bands") && e.contains("--expected FILE"),
+            "{name}: {e}"
+        );
+    }
+    // `--collect` of a directory that holds no cell: nothing to write bands from, nothing to check.
+    let e = refused(
+        "clobber-empty",
+        &["--preset", "ci", "--collect", "--write-expected"],
+    );
+    assert!(
+        e.contains("needs every cell of the grid finished (0 finished"),
+        "{e}"
+    );
+    let e = refused("check-empty", &["--preset", "ci", "--collect", "--check"]);
+    assert!(e.contains("no cell of the grid is finished"), "{e}");
+    assert_eq!(both_bands(), before, "a committed bands file changed");
+}
+
+/// A preset that does not exist (or names a path) and an epoch count no grid can hold are errors before a
+/// results directory, its lock or its log is created.
+#[test]
+fn unknown_names_and_absurd_counts_fail_before_anything_is_created() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    for (preset, dir) in [
+        ("nope", root.join("results/nope")),
+        ("../tag-preset-probe", root.join("tag-preset-probe")),
+    ] {
+        assert!(!dir.exists(), "{} exists before the test", dir.display());
+        let (ok, text) = xtask(&["reproduce-table", "--preset", preset]);
+        assert!(!ok, "{text}");
+        assert!(text.contains(&format!("preset `{preset}`")), "{text}");
+        assert!(!dir.exists(), "--preset {preset} created {}", dir.display());
+    }
+    let e = refused(
+        "epochs-max",
+        &["--preset", "smoke", "--epochs", "18446744073709551615"],
+    );
+    assert!(e.contains("give between 1 and 100000 epochs"), "{e}");
+}

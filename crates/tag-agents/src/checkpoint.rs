@@ -9,17 +9,19 @@
 //! state-<k+1>.safetensors          optimiser moments, replay buffer
 //! ```
 //!
-//! Every file is written to a temporary name and renamed; the manifest is renamed last, so a reader sees
-//! either the old checkpoint or the new one, never half of one. Files of older checkpoints are deleted after
-//! the manifest switched.
+//! Every file is written atomically ([`crate::write_atomic`]: temporary name, fsync, rename, fsync of the
+//! directory); the manifest goes last, so a reader sees either the old checkpoint or the new one, never half
+//! of one. Files of older checkpoints are deleted after the manifest switched.
 //!
-//! Reading checks what it reads: a tensor file that is not valid safetensors, a float tensor holding NaN or
-//! ±inf and a non-finite observation or episode return in the loop state are errors naming the file (and
-//! tensor), never a resumed run on damaged state.
+//! A checkpoint is trusted by content, not by parse: the manifest records the SHA-256 of each tensor file,
+//! the epochs done, env steps and records emitted when it was written, the owner it was written for (a
+//! bench cell's id) and the SHA-256 of its own fields. Reading checks all of them, then that every tensor
+//! file is valid safetensors and every float tensor is finite, and that the loop state's observation and
+//! episode return are finite. Any mismatch (a bit flipped in a weight, a file swapped with another cell's, a
+//! manifest edited by hand) is an error naming the file, never a resumed run on damaged state.
 
 use std::collections::HashMap;
 use std::fs;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use candle_core::{DType, Device, Tensor, Var};
@@ -175,6 +177,10 @@ pub struct CheckpointConfig {
     /// not part of one), so the signal must come at least one epoch's time before the kill.
     #[serde(skip)]
     pub stop: StopFlag,
+    /// Who the checkpoints are for (a bench cell's id), recorded in the manifest: a checkpoint written for
+    /// another owner (a directory copied or swapped between cells) is refused on resume. `None`: anyone.
+    #[serde(default)]
+    pub owner: Option<String>,
 }
 
 /// A flag another thread (a signal handler) raises to ask a training run to stop at its next checkpoint
@@ -218,19 +224,55 @@ pub(crate) struct LoopState {
 }
 
 /// The manifest `checkpoint.json`.
-#[derive(Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub(crate) struct Manifest {
     pub(crate) format: u32,
     pub(crate) learner: String,
+    /// [`CheckpointConfig::owner`] of the run that wrote it.
+    pub(crate) owner: Option<String>,
     pub(crate) epochs_done: usize,
+    /// Epoch records the run had emitted when it wrote the checkpoint (one per epoch: `epochs_done`).
+    pub(crate) records: usize,
     pub(crate) weights_file: String,
+    pub(crate) weights_sha256: String,
     pub(crate) state_file: String,
+    pub(crate) state_sha256: String,
     pub(crate) train_config: TrainConfig,
     pub(crate) loop_state: LoopState,
     pub(crate) agent_meta: serde_json::Value,
+    /// SHA-256 of the manifest's compact JSON with this field empty: an edit of any field shows.
+    pub(crate) manifest_sha256: String,
 }
 
-const FORMAT: u32 = 1;
+impl Manifest {
+    /// The digest [`Manifest::manifest_sha256`] should hold. JSON numbers round-trip exactly
+    /// (`float_roundtrip`), so a manifest read back re-serialises to the bytes that were hashed.
+    fn digest(&self) -> Result<String> {
+        let body = Manifest {
+            manifest_sha256: String::new(),
+            ..self.clone()
+        };
+        let bytes = serde_json::to_vec(&body).map_err(|e| {
+            AgentError::Checkpoint(format!("could not serialise the manifest: {e}"))
+        })?;
+        Ok(crate::fsio::sha256_hex(&bytes))
+    }
+}
+
+/// What a checkpoint says about where its run stood, read by [`inspect_checkpoint`] after every check.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct CheckpointInfo {
+    /// Epochs done: the run resumes with this epoch.
+    pub epochs_done: usize,
+    /// Env steps taken when it was written.
+    pub env_steps: usize,
+    /// Epoch records emitted when it was written; the records files must hold these.
+    pub records: usize,
+    /// The owner it was written for ([`CheckpointConfig::owner`]).
+    pub owner: Option<String>,
+}
+
+const FORMAT: u32 = 2;
 const MANIFEST: &str = "checkpoint.json";
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> AgentError + '_ {
@@ -240,14 +282,28 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> AgentError + '_ {
     }
 }
 
-pub(crate) fn write_tensors(path: &Path, map: &TensorMap) -> Result<()> {
+/// Writes a tensor file atomically; returns the SHA-256 of what was written (read back from the disk, so
+/// that the digest is of the bytes a reader will find).
+pub(crate) fn write_tensors(path: &Path, map: &TensorMap) -> Result<String> {
     let tmp = path.with_extension("safetensors.tmp");
     let owned: HashMap<&str, Tensor> = map.0.iter().map(|(k, v)| (k.as_str(), v.clone())).collect();
-    candle_core::safetensors::save(&owned, &tmp)?;
-    fs::File::open(&tmp)
-        .and_then(|f| f.sync_all())
-        .map_err(io(&tmp))?;
-    fs::rename(&tmp, path).map_err(io(path))
+    if let Err(e) = candle_core::safetensors::save(&owned, &tmp) {
+        let _ = fs::remove_file(&tmp);
+        return Err(e.into());
+    }
+    let synced = fs::read(&tmp).and_then(|bytes| {
+        fs::File::open(&tmp)?.sync_all()?;
+        Ok(bytes)
+    });
+    let bytes = match synced {
+        Ok(b) => b,
+        Err(e) => {
+            let _ = fs::remove_file(&tmp);
+            return Err(io(&tmp)(e));
+        }
+    };
+    crate::fsio::finish_atomic(&tmp, path).map_err(io(path))?;
+    Ok(crate::fsio::sha256_hex(&bytes))
 }
 
 /// Reads a tensor file of a checkpoint and checks it: a file that is not valid safetensors (truncated by a
@@ -257,7 +313,10 @@ pub(crate) fn write_tensors(path: &Path, map: &TensorMap) -> Result<()> {
 /// written; either way resuming would train on garbage. Every float tensor (weights, optimiser moments,
 /// replay contents) is checked in one pass over its values; integer tensors cannot hold non-finite values
 /// and are skipped.
-pub(crate) fn read_tensors(path: &Path) -> Result<TensorMap> {
+///
+/// With `sha256`, the file's digest must equal it first: a finite change (a flipped exponent bit, a file
+/// swapped with another run's) passes every other check.
+pub(crate) fn read_tensors(path: &Path, sha256: Option<&str>) -> Result<TensorMap> {
     if !path.exists() {
         return Err(AgentError::Checkpoint(format!(
             "{} is missing; the checkpoint directory is incomplete (delete it to start afresh)",
@@ -265,6 +324,17 @@ pub(crate) fn read_tensors(path: &Path) -> Result<TensorMap> {
         )));
     }
     let bytes = fs::read(path).map_err(io(path))?;
+    if let Some(want) = sha256 {
+        let got = crate::fsio::sha256_hex(&bytes);
+        if got != want {
+            return Err(AgentError::Checkpoint(format!(
+                "{} has SHA-256 {got}, its manifest recorded {want}: the file changed after it was written \
+                 (corrupt, or swapped with another checkpoint's); delete the checkpoint directory to start \
+                 afresh",
+                path.display()
+            )));
+        }
+    }
     let map = candle_core::safetensors::load_buffer(&bytes, &Device::Cpu).map_err(|e| {
         AgentError::Checkpoint(format!(
             "{} is not a valid safetensors file ({e}); it is truncated or corrupt, delete the checkpoint \
@@ -332,39 +402,43 @@ fn check_loop_state(path: &Path, l: &LoopState) -> Result<()> {
     Ok(())
 }
 
-/// Writes a checkpoint atomically (see the module docs).
+/// Writes a checkpoint atomically (see the module docs). `records`: the epoch records emitted so far.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn write(
     dir: &Path,
+    owner: Option<&str>,
     learner: &str,
     epochs_done: usize,
+    records: usize,
     state: &AgentState,
     train_config: &TrainConfig,
     loop_state: LoopState,
 ) -> Result<()> {
     fs::create_dir_all(dir).map_err(io(dir))?;
-    let weights_file = format!("weights-{epochs_done:06}.safetensors");
-    let state_file = format!("state-{epochs_done:06}.safetensors");
-    write_tensors(&dir.join(&weights_file), &state.weights)?;
-    write_tensors(&dir.join(&state_file), &state.tensors)?;
-    let manifest = Manifest {
+    let weights_file = tensor_file("weights", epochs_done);
+    let state_file = tensor_file("state", epochs_done);
+    let weights_sha256 = write_tensors(&dir.join(&weights_file), &state.weights)?;
+    let state_sha256 = write_tensors(&dir.join(&state_file), &state.tensors)?;
+    let mut manifest = Manifest {
         format: FORMAT,
         learner: learner.to_string(),
+        owner: owner.map(str::to_string),
         epochs_done,
+        records,
         weights_file: weights_file.clone(),
+        weights_sha256,
         state_file: state_file.clone(),
+        state_sha256,
         train_config: train_config.clone(),
         loop_state,
         agent_meta: state.meta.clone(),
+        manifest_sha256: String::new(),
     };
+    manifest.manifest_sha256 = manifest.digest()?;
     let text = serde_json::to_vec_pretty(&manifest)
         .map_err(|e| AgentError::Checkpoint(format!("could not serialise the manifest: {e}")))?;
-    let tmp = dir.join("checkpoint.json.tmp");
-    let mut f = fs::File::create(&tmp).map_err(io(&tmp))?;
-    f.write_all(&text)
-        .and_then(|()| f.sync_all())
-        .map_err(io(&tmp))?;
     let path = dir.join(MANIFEST);
-    fs::rename(&tmp, &path).map_err(io(&path))?;
+    crate::fsio::write_atomic(&path, &text).map_err(io(&path))?;
     // Older checkpoints' tensor files are no longer referenced.
     for entry in fs::read_dir(dir).map_err(io(dir))? {
         let entry = entry.map_err(io(dir))?;
@@ -380,38 +454,108 @@ pub(crate) fn write(
     Ok(())
 }
 
-/// Reads the checkpoint in `dir`, `None` when there is none.
-pub(crate) fn read(dir: &Path) -> Result<Option<(Manifest, AgentState)>> {
+/// The name of a checkpoint's tensor file: `weights-000007.safetensors` after 7 epochs.
+fn tensor_file(kind: &str, epochs_done: usize) -> String {
+    format!("{kind}-{epochs_done:06}.safetensors")
+}
+
+/// Reads and checks the manifest in `dir` (format, its own digest, its fields against each other, the owner),
+/// `None` when there is none. The tensor files are not read.
+fn read_manifest(dir: &Path, owner: Option<&str>) -> Result<Option<Manifest>> {
     let path = dir.join(MANIFEST);
     if !path.exists() {
         return Ok(None);
     }
     let text = fs::read(&path).map_err(io(&path))?;
-    let m: Manifest = serde_json::from_slice(&text).map_err(|e| {
+    let bad = |what: String| {
         AgentError::Checkpoint(format!(
-            "{} is not a tag-agents checkpoint manifest ({e}); delete the directory to start afresh",
+            "{}: {what}; delete the checkpoint directory to start afresh",
             path.display()
         ))
-    })?;
-    if m.format != FORMAT {
-        return Err(AgentError::Checkpoint(format!(
-            "{}: format {} but this build reads format {FORMAT}",
-            path.display(),
-            m.format
+    };
+    // The format first, so that an older checkpoint is named as such rather than as unparseable.
+    #[derive(Deserialize)]
+    struct Format {
+        format: u32,
+    }
+    let f: Format = serde_json::from_slice(&text)
+        .map_err(|e| bad(format!("not a tag-agents checkpoint manifest ({e})")))?;
+    if f.format != FORMAT {
+        return Err(bad(format!(
+            "format {} but this build reads format {FORMAT}",
+            f.format
+        )));
+    }
+    let m: Manifest = serde_json::from_slice(&text)
+        .map_err(|e| bad(format!("not a tag-agents checkpoint manifest ({e})")))?;
+    let digest = m.digest()?;
+    if digest != m.manifest_sha256 {
+        return Err(bad(format!(
+            "its fields hash to {digest}, not the {} it recorded: the manifest was edited or damaged",
+            m.manifest_sha256
+        )));
+    }
+    if m.weights_file != tensor_file("weights", m.epochs_done)
+        || m.state_file != tensor_file("state", m.epochs_done)
+        || m.records != m.epochs_done
+    {
+        return Err(bad(format!(
+            "epochs_done {} disagrees with its files {} and {} or its {} records",
+            m.epochs_done, m.weights_file, m.state_file, m.records
+        )));
+    }
+    if let Some(want) = owner
+        && m.owner.as_deref() != Some(want)
+    {
+        return Err(bad(format!(
+            "it was written for {}, this run is {want} (copied or swapped between runs)",
+            m.owner.as_deref().unwrap_or("no owner")
         )));
     }
     check_loop_state(&path, &m.loop_state)?;
+    Ok(Some(m))
+}
+
+/// Reads the checkpoint in `dir` for `owner` (`None`: any owner), `None` when there is none.
+pub(crate) fn read(dir: &Path, owner: Option<&str>) -> Result<Option<(Manifest, AgentState)>> {
+    let Some(m) = read_manifest(dir, owner)? else {
+        return Ok(None);
+    };
     let state = AgentState {
-        weights: read_tensors(&dir.join(&m.weights_file))?,
-        tensors: read_tensors(&dir.join(&m.state_file))?,
+        weights: read_tensors(&dir.join(&m.weights_file), Some(&m.weights_sha256))?,
+        tensors: read_tensors(&dir.join(&m.state_file), Some(&m.state_sha256))?,
         meta: m.agent_meta.clone(),
     };
     Ok(Some((m, state)))
 }
 
-/// How many epochs the checkpoint in `dir` has done, `None` when there is none.
+/// How many epochs the checkpoint in `dir` has done, `None` when there is none; every check of a resume is
+/// made (any owner).
 pub fn checkpoint_epochs(dir: &Path) -> Result<Option<usize>> {
-    Ok(read(dir)?.map(|(m, _)| m.epochs_done))
+    Ok(inspect_checkpoint(dir, None)?.map(|i| i.epochs_done))
+}
+
+/// The checkpoint in `dir` as a resume for `owner` would find it (`None`: any owner), after every check a
+/// resume makes (manifest digest and fields, owner, tensor files' digests, safetensors, finite values);
+/// `None` when there is none.
+pub fn inspect_checkpoint(dir: &Path, owner: Option<&str>) -> Result<Option<CheckpointInfo>> {
+    Ok(read(dir, owner)?.map(|(m, _)| CheckpointInfo {
+        epochs_done: m.epochs_done,
+        env_steps: m.loop_state.env_steps,
+        records: m.records,
+        owner: m.owner,
+    }))
+}
+
+/// The checkpoint in `dir` as its manifest says, without reading the tensor files (a status display: cheap,
+/// and what a resume would find unless a tensor file is damaged); `None` when there is none.
+pub fn peek_checkpoint(dir: &Path) -> Result<Option<CheckpointInfo>> {
+    Ok(read_manifest(dir, None)?.map(|m| CheckpointInfo {
+        epochs_done: m.epochs_done,
+        env_steps: m.loop_state.env_steps,
+        records: m.records,
+        owner: m.owner,
+    }))
 }
 
 #[cfg(test)]
@@ -444,6 +588,31 @@ mod tests {
             assert!(msg.contains("/ckpt/checkpoint.json"), "{msg}");
             assert!(msg.contains("delete the checkpoint directory"), "{msg}");
         }
+    }
+
+    /// A tensor file written with a NaN (a run that diverged just before its checkpoint) passes its digest and
+    /// is refused by the finiteness check, naming the file, the tensor and the count.
+    #[test]
+    fn a_non_finite_tensor_is_an_error_naming_the_file_and_tensor() {
+        let dir = std::env::temp_dir().join(format!("tag-ckpt-nan-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("weights-000001.safetensors");
+        let dev = Device::Cpu;
+        let t = Tensor::from_vec(vec![1.0f32, f32::NAN, 2.0], 3, &dev).unwrap();
+        let ok = Tensor::from_vec(vec![1.0f32], 1, &dev).unwrap();
+        let map = TensorMap(
+            [("a.w".to_string(), t), ("b".to_string(), ok)]
+                .into_iter()
+                .collect(),
+        );
+        let sha = write_tensors(&path, &map).unwrap();
+        let msg = read_tensors(&path, Some(&sha)).unwrap_err().to_string();
+        assert!(msg.contains(&path.display().to_string()), "{msg}");
+        assert!(msg.contains("tensor a.w (1 of 3 values)"), "{msg}");
+        assert!(msg.contains("delete the checkpoint directory"), "{msg}");
+        let msg = read_tensors(&path, Some("00")).unwrap_err().to_string();
+        assert!(msg.contains("its manifest recorded 00"), "{msg}");
+        fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -163,7 +163,12 @@ pub(crate) fn check_spaces(
     Ok(act_dim)
 }
 
-/// The hyperparameters every learner shares: Adam's learning rate (finite, > 0), γ ∈ [0, 1], at least one
+/// The largest learning rate a learner takes. Adam's step is about `lr` per parameter whatever the gradient's
+/// scale, so above 1 the weights leave the range any loss here stays finite in within a few updates (the paper
+/// uses 1e-3); refusing it at construction beats a non-finite loss mid-run.
+pub const MAX_LR: f64 = 1.0;
+
+/// The hyperparameters every learner shares: Adam's learning rate (in (0, [`MAX_LR`]]), γ ∈ [0, 1], at least one
 /// hidden width, each ≥ 1, and an optional gradient-norm clip (finite, > 0).
 pub(crate) fn check_network(
     lr: f64,
@@ -176,8 +181,13 @@ pub(crate) fn check_network(
         value: value.to_string(),
         hint,
     };
-    if !(lr.is_finite() && lr > 0.0) {
-        return Err(bad("lr", lr, "the learning rate must be finite and > 0"));
+    if !(lr > 0.0 && lr <= MAX_LR) {
+        return Err(bad(
+            "lr",
+            lr,
+            "the learning rate must lie in (0, 1]; above 1 Adam's steps make the losses overflow (the paper uses \
+             1e-3)",
+        ));
     }
     if !(0.0..=1.0).contains(&gamma) {
         return Err(bad("gamma", gamma, "gamma must lie in [0, 1]"));

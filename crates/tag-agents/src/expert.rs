@@ -12,7 +12,6 @@ use candle_core::{Device, Tensor};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 use tag_envs::ActionBox;
 
 use crate::checkpoint::{read_tensors, write_tensors};
@@ -48,13 +47,6 @@ pub struct SacPolicy {
 
 fn bad_file(path: &Path, what: String) -> AgentError {
     AgentError::Checkpoint(format!("{}: {what}", path.display()))
-}
-
-fn sha256_hex(bytes: &[u8]) -> String {
-    Sha256::digest(bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
 }
 
 impl Sac {
@@ -99,24 +91,18 @@ impl SacPolicy {
     pub fn save(&self, weights: &Path) -> Result<()> {
         let mut named = Vec::new();
         self.actor.named_tensors("actor", &mut named);
-        write_tensors(weights, &TensorMap(named.into_iter().collect()))?;
-        let bytes = std::fs::read(weights).map_err(|source| AgentError::Io {
-            path: weights.to_path_buf(),
-            source,
-        })?;
+        let weights_sha256 = write_tensors(weights, &TensorMap(named.into_iter().collect()))?;
         let meta = PolicyMeta {
             kind: KIND.into(),
             sizes: self.sizes.clone(),
             low: self.action_box.low().to_vec(),
             high: self.action_box.high().to_vec(),
-            weights_sha256: sha256_hex(&bytes),
+            weights_sha256,
         };
         let json = weights.with_extension("json");
-        let tmp = json.with_extension("json.tmp");
         let text = serde_json::to_string_pretty(&meta)
             .map_err(|e| bad_file(&json, format!("could not serialise: {e}")))?;
-        std::fs::write(&tmp, text + "\n")
-            .and_then(|()| std::fs::rename(&tmp, &json))
+        crate::fsio::write_atomic(&json, (text + "\n").as_bytes())
             .map_err(|source| AgentError::Io { path: json, source })
     }
 
@@ -149,22 +135,7 @@ impl SacPolicy {
                 ),
             ));
         }
-        let bytes = std::fs::read(weights).map_err(|source| AgentError::Io {
-            path: weights.to_path_buf(),
-            source,
-        })?;
-        let digest = sha256_hex(&bytes);
-        if digest != meta.weights_sha256 {
-            return Err(bad_file(
-                weights,
-                format!(
-                    "SHA-256 {digest} is not the {} that {} names; the two files are from different saves",
-                    meta.weights_sha256,
-                    json.display()
-                ),
-            ));
-        }
-        let map = read_tensors(weights)?;
+        let map = read_tensors(weights, Some(&meta.weights_sha256))?;
         // The initialisation is overwritten by the file's tensors (shapes checked).
         let actor = Mlp::new(&meta.sizes, &mut ChaCha8Rng::seed_from_u64(0), &Device::Cpu)?;
         actor.load_named("actor", &map)?;
@@ -212,7 +183,7 @@ mod tests {
         std::fs::copy(&other_path, &path).unwrap();
         let e = SacPolicy::load(&path).unwrap_err().to_string();
         assert!(
-            e.contains("SHA-256") && e.contains("different saves"),
+            e.contains("SHA-256") && e.contains("swapped with another"),
             "{e}"
         );
         std::fs::remove_dir_all(&dir).unwrap();

@@ -31,6 +31,7 @@ mod checkpoint;
 mod ddpg;
 mod error;
 mod expert;
+mod fsio;
 mod host;
 mod lfd;
 pub mod nn;
@@ -45,10 +46,14 @@ mod vpg;
 
 pub use agent::{Agent, LearnerKind, Losses, Transition};
 pub use buffer::{Batch, ReplayBuffer};
-pub use checkpoint::{AgentState, CheckpointConfig, Parts, StopFlag, checkpoint_epochs};
+pub use checkpoint::{
+    AgentState, CheckpointConfig, CheckpointInfo, Parts, StopFlag, checkpoint_epochs,
+    inspect_checkpoint, peek_checkpoint,
+};
 pub use ddpg::{Ddpg, DdpgConfig, DdpgCore};
-pub use error::{AgentError, Result};
+pub use error::{AgentError, MAX_LR, Result};
 pub use expert::{PolicyMeta, SacPolicy};
+pub use fsio::{finish_atomic, sha256_hex, write_atomic};
 pub use lfd::{
     AdversarialConfig, AdversarialCore, Bottleneck, DemoBuffer, Discriminator, DiscriminatorConfig,
     DiscriminatorStep, GailSac, SacFd, SacFdConfig, SacFdCore, VailSac, dual_step,

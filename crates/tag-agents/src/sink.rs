@@ -7,6 +7,7 @@ use std::fs;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+use crate::checkpoint::CheckpointInfo;
 use crate::error::{AgentError, Result};
 use crate::train::{EpochRecord, RecordSink};
 
@@ -56,60 +57,20 @@ impl RecordFiles {
         Ok(s)
     }
 
-    /// Continues the files in `dir` after a resume from a checkpoint with `epochs_done` epochs: records of
-    /// epochs ≥ `epochs_done` (written after that checkpoint, before the run stopped) are dropped from both,
-    /// so that the resumed run's records follow without duplicates. Missing files start afresh.
-    pub fn resume(dir: impl AsRef<Path>, epochs_done: usize) -> Result<Self> {
+    /// Continues the files in `dir` after a resume from the checkpoint `ckpt`: records of epochs ≥
+    /// `ckpt.epochs_done` (written after that checkpoint, before the run stopped) are dropped from both, so
+    /// that the resumed run's records follow without duplicates.
+    ///
+    /// The records kept must be the checkpoint's: epochs `0..epochs_done` in order in both files, the last
+    /// one at the checkpoint's env steps. Anything else (a file missing or cut short, rows out of order,
+    /// records of another run) is an error and nothing is changed, so that a caller can start afresh rather
+    /// than resume into a run with a hole in it.
+    pub fn resume(dir: impl AsRef<Path>, ckpt: &CheckpointInfo) -> Result<Self> {
         let dir = dir.as_ref();
         let (csv_path, jsonl_path) = (dir.join(RECORDS_CSV), dir.join(RECORDS_JSONL));
-        if !csv_path.exists() || !jsonl_path.exists() {
-            return Self::create(dir);
-        }
-        // records.csv: the header, then the rows of the epochs kept.
-        let text = fs::read_to_string(&csv_path).map_err(io(&csv_path))?;
-        let mut lines = text.lines();
-        if lines.next() != Some(CSV_HEADER) {
-            return Err(AgentError::Sink(format!(
-                "{} does not start with the records CSV header; write to a fresh directory",
-                csv_path.display()
-            )));
-        }
-        let mut csv = format!("{CSV_HEADER}\n");
-        for line in lines {
-            let epoch: usize = line
-                .split(',')
-                .next()
-                .and_then(|e| e.parse().ok())
-                .ok_or_else(|| {
-                    AgentError::Sink(format!(
-                        "{}: row {line:?} has no epoch number",
-                        csv_path.display()
-                    ))
-                })?;
-            if epoch < epochs_done {
-                csv.push_str(line);
-                csv.push('\n');
-            }
-        }
-        // records.jsonl: the records of the epochs kept.
-        let text = fs::read_to_string(&jsonl_path).map_err(io(&jsonl_path))?;
-        let mut jsonl = String::new();
-        for line in text.lines().filter(|l| !l.trim().is_empty()) {
-            let r: EpochRecord = serde_json::from_str(line).map_err(|e| {
-                AgentError::Sink(format!(
-                    "{}: a line is not an epoch record ({e}); write to a fresh directory",
-                    jsonl_path.display()
-                ))
-            })?;
-            if r.epoch < epochs_done {
-                jsonl.push_str(line);
-                jsonl.push('\n');
-            }
-        }
+        let (csv, jsonl) = Self::kept(dir, ckpt)?;
         for (path, kept) in [(&csv_path, csv), (&jsonl_path, jsonl)] {
-            let tmp = path.with_extension("tmp");
-            fs::write(&tmp, kept).map_err(io(&tmp))?;
-            fs::rename(&tmp, path).map_err(io(path))?;
+            crate::fsio::write_atomic(path, kept.as_bytes()).map_err(io(path))?;
         }
         let append = |p: &Path| {
             fs::OpenOptions::new()
@@ -123,6 +84,94 @@ impl RecordFiles {
             jsonl: append(&jsonl_path)?,
             dir: dir.to_path_buf(),
         })
+    }
+
+    /// Errors unless the files in `dir` can be resumed from `ckpt` ([`RecordFiles::resume`]'s check, made
+    /// without changing anything).
+    pub fn check_resume(dir: impl AsRef<Path>, ckpt: &CheckpointInfo) -> Result<()> {
+        Self::kept(dir.as_ref(), ckpt).map(|_| ())
+    }
+
+    /// The contents of `records.csv` and `records.jsonl` a resume from `ckpt` keeps, after checking them.
+    fn kept(dir: &Path, ckpt: &CheckpointInfo) -> Result<(String, String)> {
+        let (csv_path, jsonl_path) = (dir.join(RECORDS_CSV), dir.join(RECORDS_JSONL));
+        let done = ckpt.epochs_done;
+        let mismatch = |path: &Path, what: String| {
+            AgentError::Sink(format!(
+                "{}: {what}, but the checkpoint was written after {done} epochs at {} env steps; the records \
+                 and the checkpoint are not of one run, start the run afresh",
+                path.display(),
+                ckpt.env_steps
+            ))
+        };
+        // records.csv: the header, then the rows of the epochs kept (epoch, env steps).
+        let text = fs::read_to_string(&csv_path).map_err(io(&csv_path))?;
+        let mut lines = complete_lines(&text).lines();
+        if lines.next() != Some(CSV_HEADER) {
+            return Err(AgentError::Sink(format!(
+                "{} does not start with the records CSV header; write to a fresh directory",
+                csv_path.display()
+            )));
+        }
+        let mut csv = format!("{CSV_HEADER}\n");
+        let mut csv_kept = Vec::new();
+        for line in lines {
+            let mut cols = line.split(',');
+            let mut num = || cols.next().and_then(|e| e.parse::<usize>().ok());
+            let (Some(epoch), Some(steps)) = (num(), num()) else {
+                return Err(AgentError::Sink(format!(
+                    "{}: row {line:?} has no epoch number and env steps",
+                    csv_path.display()
+                )));
+            };
+            if epoch < done {
+                csv.push_str(line);
+                csv.push('\n');
+                csv_kept.push((epoch, steps));
+            }
+        }
+        // records.jsonl: the records of the epochs kept.
+        let text = fs::read_to_string(&jsonl_path).map_err(io(&jsonl_path))?;
+        let mut jsonl = String::new();
+        let mut jsonl_kept = Vec::new();
+        for line in complete_lines(&text)
+            .lines()
+            .filter(|l| !l.trim().is_empty())
+        {
+            let r: EpochRecord = serde_json::from_str(line).map_err(|e| {
+                AgentError::Sink(format!(
+                    "{}: a line is not an epoch record ({e}); write to a fresh directory",
+                    jsonl_path.display()
+                ))
+            })?;
+            if r.epoch < done {
+                jsonl.push_str(line);
+                jsonl.push('\n');
+                jsonl_kept.push((r.epoch, r.env_steps));
+            }
+        }
+        for (path, kept) in [(&csv_path, &csv_kept), (&jsonl_path, &jsonl_kept)] {
+            let epochs: Vec<usize> = kept.iter().map(|&(e, _)| e).collect();
+            if !epochs.iter().copied().eq(0..done) {
+                return Err(mismatch(
+                    path,
+                    format!(
+                        "it holds {} of epochs 0..{done} ({})",
+                        epochs.len(),
+                        span(&epochs)
+                    ),
+                ));
+            }
+            if let Some(&(_, steps)) = kept.last()
+                && steps != ckpt.env_steps
+            {
+                return Err(mismatch(
+                    path,
+                    format!("its record of epoch {} ends at {steps} env steps", done - 1),
+                ));
+            }
+        }
+        Ok((csv, jsonl))
     }
 
     /// The directory.
@@ -159,5 +208,49 @@ impl RecordSink for RecordFiles {
         writeln!(self.jsonl, "{line}")
             .and_then(|()| self.jsonl.flush())
             .map_err(io(&p))
+    }
+}
+
+/// `text` up to its last newline: a line a kill cut mid-write (always the newest record, of an epoch after any
+/// checkpoint, since a checkpoint is written after its epoch's record is flushed) is not a record.
+fn complete_lines(text: &str) -> &str {
+    text.rfind('\n').map_or("", |i| &text[..=i])
+}
+
+/// The epochs of a records file, short: `0, 1, 123–249`.
+fn span(epochs: &[usize]) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < epochs.len() {
+        let mut j = i;
+        while j + 1 < epochs.len() && epochs[j + 1] == epochs[j] + 1 {
+            j += 1;
+        }
+        parts.push(if j > i + 1 {
+            format!("{}–{}", epochs[i], epochs[j])
+        } else if j == i + 1 {
+            format!("{}, {}", epochs[i], epochs[j])
+        } else {
+            epochs[i].to_string()
+        });
+        i = j + 1;
+    }
+    if parts.is_empty() {
+        "none".into()
+    } else {
+        parts.join(", ")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn span_names_runs_of_epochs() {
+        assert_eq!(super::span(&[]), "none");
+        assert_eq!(
+            super::span(&[0, 1, 123, 124, 125, 249]),
+            "0, 1, 123–125, 249"
+        );
+        assert_eq!(super::span(&[3]), "3");
     }
 }

@@ -487,7 +487,7 @@ where
     E: Env + ?Sized,
 {
     let resumed = match ckpt {
-        Some(c) => checkpoint::read(&c.dir)?,
+        Some(c) => checkpoint::read(&c.dir, c.owner.as_deref())?,
         None => None,
     };
     Ok(match resumed {
@@ -567,9 +567,12 @@ where
         env: env.snapshot()?,
         guide_rng: guide.map(|g| g.rng_state()),
     };
+    // One record per epoch: the records emitted so far are the epochs done.
     checkpoint::write(
         &c.dir,
+        c.owner.as_deref(),
         agent.name(),
+        position.epoch,
         position.epoch,
         &state,
         cfg,

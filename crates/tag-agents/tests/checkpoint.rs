@@ -6,9 +6,9 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use tag_agents::{
-    Agent, AgentError, CSV_HEADER, CheckpointConfig, Ddpg, DdpgConfig, EpochRecord, Guide, Ppo,
-    PpoConfig, RECORDS_CSV, RECORDS_JSONL, RecordFiles, RecordSink, Sac, SacConfig, TrainConfig,
-    Vpg, VpgConfig, checkpoint_epochs, train, train_with_checkpoints,
+    Agent, AgentError, CSV_HEADER, CheckpointConfig, CheckpointInfo, Ddpg, DdpgConfig, EpochRecord,
+    Guide, Ppo, PpoConfig, RECORDS_CSV, RECORDS_JSONL, RecordFiles, RecordSink, Sac, SacConfig,
+    TrainConfig, Vpg, VpgConfig, checkpoint_epochs, train, train_with_checkpoints,
 };
 use tag_policy::{GpTeacher, GuidedPolicy, RewardShaping};
 
@@ -110,6 +110,7 @@ fn straight_and_resumed<A: Agent>(
         every_epochs: every,
         every_seconds: None,
         stop: Default::default(),
+        owner: None,
     };
     let mut parts = Vec::new();
     assert_eq!(go(stop, Some(&c), &mut parts), 0);
@@ -173,6 +174,7 @@ fn a_raised_stop_flag_checkpoints_at_the_epoch_end_and_the_rerun_resumes_from_th
         every_epochs: usize::MAX,
         every_seconds: None,
         stop: Default::default(),
+        owner: None,
     };
     assert_eq!(run(&plain, &mut straight).unwrap(), 0);
     // Raised before the run (a SIGTERM during its first epoch): it stops after epoch 0, checkpointed, though
@@ -306,6 +308,7 @@ fn sacfd_gail_sac_and_vail_sac_resumed_runs_equal_uninterrupted_runs() {
         every_epochs: 1,
         every_seconds: None,
         stop: Default::default(),
+        owner: None,
     };
     let (mut env, mut test_env) = (
         tag_envs::sparse_reach(10).unwrap(),
@@ -352,6 +355,7 @@ fn resuming_with_another_config_or_guide_is_an_error() {
         every_epochs: 1,
         every_seconds: None,
         stop: Default::default(),
+        owner: None,
     };
     let mut env = tag_envs::sparse_reach(10).unwrap();
     let mut test_env = tag_envs::sparse_reach(10).unwrap();
@@ -476,7 +480,31 @@ fn record_files_write_both_files_and_drop_records_past_a_checkpoint_on_resume() 
     let first: EpochRecord = serde_json::from_str(jsonl().lines().next().unwrap()).unwrap();
     assert_eq!(first.losses, rec(0).losses);
     assert_eq!(first.eval_returns, rec(0).eval_returns);
-    let mut s = RecordFiles::resume(&dir, 2).unwrap();
+    let at = |epochs_done: usize, env_steps: usize| CheckpointInfo {
+        epochs_done,
+        env_steps,
+        records: epochs_done,
+        owner: None,
+    };
+    // Records that are not the checkpoint's: a checkpoint later than the records (the files cut short), or
+    // one at other env steps. Nothing is changed by the refusal.
+    let before = std::fs::read_to_string(dir.join(RECORDS_CSV)).unwrap();
+    let msg = RecordFiles::resume(&dir, &at(6, 60))
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("it holds 4 of epochs 0..6 (0–3)"), "{msg}");
+    let msg = RecordFiles::resume(&dir, &at(2, 25))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("its record of epoch 1 ends at 20 env steps"),
+        "{msg}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(dir.join(RECORDS_CSV)).unwrap(),
+        before
+    );
+    let mut s = RecordFiles::resume(&dir, &at(2, 20)).unwrap();
     s.record(&rec(2)).unwrap();
     drop(s);
     let epochs: Vec<String> = std::fs::read_to_string(dir.join(RECORDS_CSV))
@@ -492,7 +520,7 @@ fn record_files_write_both_files_and_drop_records_past_a_checkpoint_on_resume() 
         .collect();
     assert_eq!(epochs, [0, 1, 2]);
     std::fs::write(dir.join(RECORDS_CSV), "not,a,header\n").unwrap();
-    assert!(RecordFiles::resume(&dir, 1).is_err());
+    assert!(RecordFiles::resume(&dir, &at(1, 10)).is_err());
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -503,6 +531,7 @@ fn sac_checkpoint(name: &str) -> CheckpointConfig {
         every_epochs: 1,
         every_seconds: None,
         stop: Default::default(),
+        owner: None,
     };
     let mut env = tag_envs::sparse_reach(10).unwrap();
     let mut test_env = tag_envs::sparse_reach(10).unwrap();
@@ -571,7 +600,7 @@ fn a_truncated_weights_file_is_an_error_naming_it() {
     let msg = err.to_string();
     assert!(matches!(err, AgentError::Checkpoint(_)), "{msg}");
     assert!(msg.contains(&path.display().to_string()), "{msg}");
-    assert!(msg.contains("truncated or corrupt"), "{msg}");
+    assert!(msg.contains("SHA-256"), "{msg}");
     assert!(msg.contains("delete the checkpoint directory"), "{msg}");
     std::fs::remove_dir_all(&c.dir).unwrap();
 }
@@ -597,35 +626,69 @@ fn a_garbage_state_file_is_an_error_naming_it() {
     std::fs::remove_dir_all(&c.dir).unwrap();
 }
 
+/// A change to a tensor file that keeps it valid safetensors, finite or not, is caught by its digest: a NaN
+/// written in, and one exponent bit flipped in a weight (finite, so no other check would see it).
 #[test]
-fn a_nan_in_a_weight_tensor_is_an_error_naming_the_file_and_tensor() {
+fn a_changed_tensor_file_is_an_error_naming_the_file() {
     let c = sac_checkpoint("nan-weights");
     let path = c.dir.join("weights-000001.safetensors");
-    let tensor = poison(&path, "actor.0.weight", false, &[f32::NAN]);
+    poison(&path, "actor.0.weight", false, &[f32::NAN]);
     let err = resume_err(&c);
     let msg = err.to_string();
     assert!(matches!(err, AgentError::Checkpoint(_)), "{msg}");
     assert!(msg.contains(&path.display().to_string()), "{msg}");
-    assert!(msg.contains(&format!("tensor {tensor} (1 of ")), "{msg}");
+    assert!(msg.contains("SHA-256"), "{msg}");
     assert!(msg.contains("delete the checkpoint directory"), "{msg}");
+    std::fs::remove_dir_all(&c.dir).unwrap();
+
+    let c = sac_checkpoint("flipped-state");
+    let path = c.dir.join("state-000001.safetensors");
+    let mut bytes = std::fs::read(&path).unwrap();
+    // One bit of the last byte (the high byte of the last tensor's last value): the file stays valid
+    // safetensors and, for a float, the value stays finite unless it was near the top of its range.
+    let last = bytes.len() - 1;
+    bytes[last] ^= 0x01;
+    std::fs::write(&path, &bytes).unwrap();
+    let msg = resume_err(&c).to_string();
+    assert!(
+        msg.contains(&path.display().to_string()) && msg.contains("SHA-256"),
+        "{msg}"
+    );
     std::fs::remove_dir_all(&c.dir).unwrap();
 }
 
+/// A manifest edited by hand (its epochs made to disagree with its files, or the digest of a swapped weights
+/// file copied in) is refused by the manifest's own digest.
 #[test]
-fn an_inf_in_a_replay_or_optimiser_tensor_is_an_error_naming_the_file_and_tensors() {
-    let c = sac_checkpoint("inf-state");
-    let path = c.dir.join("state-000001.safetensors");
-    let replay = poison(&path, ".reward", true, &[f32::INFINITY, f32::NAN]);
-    let moment = poison(&path, "adam_critic.v.0", false, &[f32::NEG_INFINITY]);
-    let err = resume_err(&c);
-    let msg = err.to_string();
-    assert!(matches!(err, AgentError::Checkpoint(_)), "{msg}");
-    assert!(msg.contains(&path.display().to_string()), "{msg}");
+fn an_edited_manifest_is_an_error_naming_it() {
+    let c = sac_checkpoint("manifest-edit");
+    let path = c.dir.join("checkpoint.json");
+    let original = std::fs::read_to_string(&path).unwrap();
+    for (from, to) in [
+        ("\"epochs_done\": 1", "\"epochs_done\": 2"),
+        ("\"env_steps\": ", "\"env_steps\": 1"),
+    ] {
+        assert!(original.contains(from), "{original}");
+        std::fs::write(&path, original.replacen(from, to, 1)).unwrap();
+        let err = resume_err(&c);
+        let msg = err.to_string();
+        assert!(matches!(err, AgentError::Checkpoint(_)), "{msg}");
+        assert!(msg.contains(&path.display().to_string()), "{msg}");
+        assert!(msg.contains("edited or damaged"), "{msg}");
+    }
+    std::fs::remove_dir_all(&c.dir).unwrap();
+}
+
+/// A checkpoint written for one owner is refused by another (a checkpoint directory copied between cells).
+#[test]
+fn another_owners_checkpoint_is_refused() {
+    let mut c = sac_checkpoint("owner");
+    c.owner = Some("cell-b".into());
+    let msg = resume_err(&c).to_string();
     assert!(
-        msg.contains(&format!("tensor {replay} (2 of 150 values)")),
+        msg.contains("written for no owner, this run is cell-b"),
         "{msg}"
     );
-    assert!(msg.contains(&format!("tensor {moment} (1 of ")), "{msg}");
     std::fs::remove_dir_all(&c.dir).unwrap();
 }
 

@@ -216,12 +216,12 @@ pub(crate) struct CellSink<'a> {
 }
 
 impl<'a> CellSink<'a> {
-    /// Fresh records files in `dir`, or, with `resume_from` = the epochs a checkpoint holds, the files there
-    /// continued after that epoch ([`RecordFiles::resume`]). A `summary.json` left there goes first: it must
+    /// Fresh records files in `dir`, or, with `resume_from` = the checkpoint resumed, the files there
+    /// continued after its epoch ([`RecordFiles::resume`], which checks that they are its records). A `summary.json` left there goes first: it must
     /// not outlive the records it described.
     pub(crate) fn open(
         dir: &Path,
-        resume_from: Option<usize>,
+        resume_from: Option<&tag_agents::CheckpointInfo>,
         on_epoch: &'a (dyn Fn(&EpochRecord) + Sync),
     ) -> Result<Self> {
         std::fs::create_dir_all(dir).map_err(io_err(dir))?;
@@ -230,7 +230,7 @@ impl<'a> CellSink<'a> {
             std::fs::remove_file(&summary).map_err(io_err(&summary))?;
         }
         let files = match resume_from {
-            Some(done) => RecordFiles::resume(dir, done),
+            Some(ckpt) => RecordFiles::resume(dir, ckpt),
             None => RecordFiles::create(dir),
         }
         .map_err(|source| BenchError::Agent {

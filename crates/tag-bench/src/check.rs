@@ -84,6 +84,66 @@ pub fn default_expected(root: &std::path::Path, preset: &str) -> std::path::Path
         .join(format!("{preset}{suffix}.toml"))
 }
 
+/// `path` made absolute and resolved through symbolic links and `..` as far as it exists (a file not written
+/// yet: its directory resolved, its name kept), so that two spellings of one file compare equal.
+pub fn resolve_path(path: &Path) -> std::path::PathBuf {
+    let abs = if path.is_absolute() {
+        path.to_path_buf()
+    } else {
+        std::env::current_dir()
+            .map(|d| d.join(path))
+            .unwrap_or_else(|_| path.to_path_buf())
+    };
+    if let Ok(c) = std::fs::canonicalize(&abs) {
+        return c;
+    }
+    match (abs.parent(), abs.file_name()) {
+        (Some(dir), Some(name)) => resolve_path(dir).join(name),
+        _ => abs,
+    }
+}
+
+/// Where `--write-expected` may write, checked before any cell runs: `path` resolved ([`resolve_path`]). A
+/// file in the committed bands directory `data/expected/` may be written only as the preset's own default
+/// file of this CPU ([`default_expected`]) by a run with no `overrides` (another table set, seeds, epochs,
+/// env or reading makes another grid, whose bands would replace the committed ones). Any other spelling of
+/// a committed file (`data/expected/../expected/ci-avx2.toml`, a symbolic link) resolves to the same path
+/// and is refused the same way.
+pub fn writable_expected(
+    root: &Path,
+    preset: &str,
+    path: &Path,
+    overrides: &[String],
+) -> Result<std::path::PathBuf> {
+    let target = resolve_path(path);
+    let committed = resolve_path(&root.join("data/expected"));
+    if !target.starts_with(&committed) {
+        return Ok(target);
+    }
+    let own = resolve_path(&default_expected(root, preset));
+    let refuse = |why: String| BenchError::Invalid {
+        file: target.display().to_string(),
+        message: format!(
+            "{why}; the committed bands are rewritten only by `reproduce-table --preset {preset} \
+             --write-expected` with no other option (it writes {}). Name a file outside data/expected/ with \
+             --expected FILE",
+            own.display()
+        ),
+    };
+    if target != own {
+        return Err(refuse(format!(
+            "is a committed bands file of data/expected/, not preset `{preset}`'s own on this CPU"
+        )));
+    }
+    if !overrides.is_empty() {
+        return Err(refuse(format!(
+            "holds the bands of preset `{preset}` as committed, and {} makes this run another grid",
+            overrides.join(" ")
+        )));
+    }
+    Ok(target)
+}
+
 /// Band half-width: 2 sample stds of the seeds' finals, at least [`MIN_HALF_WIDTH`] return units.
 pub const SEED_STDS: f64 = 2.0;
 /// The least half-width: 2 return units (a seed spread of 0 would otherwise make any change a failure).
@@ -93,6 +153,11 @@ impl Expected {
     /// Loads `path`.
     pub fn load(path: &Path) -> Result<Self> {
         read_toml(path)
+    }
+
+    /// Writes the file atomically (a full disk leaves the old file whole).
+    pub fn write(&self, path: &Path) -> Result<()> {
+        crate::error::write_atomic(path, self.to_toml()?.as_bytes())
     }
 
     /// The expected file of a run: bands mean ± max(2 · seed std, 2).
@@ -249,6 +314,62 @@ pub fn check(expected: &Expected, run: &RunResults) -> Vec<String> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn committed_bands_are_written_only_by_their_own_plain_preset() {
+        use super::{default_expected, writable_expected};
+        let root = std::env::temp_dir().join(format!("tag-bands-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&root);
+        std::fs::create_dir_all(root.join("data/expected")).unwrap();
+        let own = default_expected(&root, "ci");
+        let other = root.join(if own.ends_with("ci.toml") {
+            "data/expected/ci-avx2.toml"
+        } else {
+            "data/expected/ci.toml"
+        });
+        for p in [&own, &other] {
+            std::fs::write(p, "committed").unwrap();
+        }
+        let none: &[String] = &[];
+        let seeds = ["--seeds 1".to_string()];
+        // Allowed: the preset's own file with no overrides; any file outside data/expected/.
+        assert_eq!(
+            writable_expected(&root, "ci", &own, none).unwrap(),
+            std::fs::canonicalize(&own).unwrap()
+        );
+        let outside = root.join("mine/bands.toml");
+        assert!(writable_expected(&root, "ci", &outside, &seeds).is_ok());
+        // Refused: overrides, another preset's or CPU's file, and other spellings of the same files.
+        let dotted = root
+            .join("data/expected/../expected")
+            .join(own.file_name().unwrap());
+        let link = root.join("link.toml");
+        std::os::unix::fs::symlink(&own, &link).unwrap();
+        for (preset, p, over, needle) in [
+            (
+                "ci",
+                &own,
+                &seeds[..],
+                "--seeds 1 makes this run another grid",
+            ),
+            ("ci", &dotted, &seeds[..], "another grid"),
+            ("ci", &link, &seeds[..], "another grid"),
+            ("ci", &other, none, "not preset `ci`'s own"),
+            ("quick", &own, none, "not preset `quick`'s own"),
+        ] {
+            let msg = writable_expected(&root, preset, p, over)
+                .unwrap_err()
+                .to_string();
+            assert!(
+                msg.contains(needle) && msg.contains("--write-expected"),
+                "{msg}"
+            );
+        }
+        for p in [&own, &other] {
+            assert_eq!(std::fs::read_to_string(p).unwrap(), "committed");
+        }
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+
     use super::*;
     use crate::paper::{Claim, ClaimKind};
     use crate::report::Aggregate;

@@ -200,13 +200,9 @@ pub(crate) fn check_finite<T: serde::Serialize>(what: &str, x: &T) -> Result<()>
     }
 }
 
-/// Writes `contents` to `path` through a temporary file and a rename, so that a killed run never leaves a
-/// half-written file under the final name.
+/// Writes `contents` to `path` atomically ([`tag_agents::write_atomic`]: temporary file, fsync, rename, fsync
+/// of the directory), so that a killed run or a full disk never leaves a half-written file under the final
+/// name.
 pub(crate) fn write_atomic(path: &std::path::Path, contents: &[u8]) -> Result<()> {
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir).map_err(io_err(dir))?;
-    }
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, contents).map_err(io_err(&tmp))?;
-    std::fs::rename(&tmp, path).map_err(io_err(path))
+    tag_agents::write_atomic(path, contents).map_err(io_err(path))
 }

@@ -18,8 +18,8 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 use tag_agents::{
-    CheckpointConfig, EpochRecord, RecordFiles, Sac, SacConfig, SacPolicy, TrainConfig,
-    checkpoint_epochs, evaluate, mean_std, train_with_checkpoints_and_hook,
+    CheckpointConfig, EpochRecord, RecordFiles, Sac, SacConfig, SacPolicy, TrainConfig, evaluate,
+    inspect_checkpoint, mean_std, train_with_checkpoints_and_hook,
 };
 use tag_envs::Env;
 use tag_envs::mujoco::{Locomotion, MAX_EPISODE_STEPS, locomotion};
@@ -179,12 +179,18 @@ pub fn train_expert(o: &ExpertOptions) -> Result<ExpertReport> {
         every_epochs: usize::MAX,
         every_seconds: Some(o.checkpoint_every_s),
         stop: Default::default(),
+        owner: None,
     };
-    let done = checkpoint_epochs(&ckpt.dir).map_err(agent_err)?;
-    let mut sink = match done {
-        Some(d) => {
-            tracing::info!("resuming the {} expert after epoch {d}", env_name(o.env));
-            RecordFiles::resume(&o.work, d)
+    let info = inspect_checkpoint(&ckpt.dir, None).map_err(agent_err)?;
+    let done = info.as_ref().map(|i| i.epochs_done);
+    let mut sink = match &info {
+        Some(i) => {
+            tracing::info!(
+                "resuming the {} expert after epoch {}",
+                env_name(o.env),
+                i.epochs_done
+            );
+            RecordFiles::resume(&o.work, i)
         }
         None => RecordFiles::create(&o.work),
     }

@@ -12,7 +12,7 @@ use tag_envs::{Demonstrations, Env, SparseReachOptions};
 use tag_policy::{GpTeacherConfig, RewardShaping};
 
 use crate::error::{BenchError, Result, check_finite, io_err};
-use crate::spec::{ExperimentSpec, MAX_SEEDS, Method, TeacherKind};
+use crate::spec::{ExperimentSpec, MAX_EPOCHS, MAX_SEEDS, Method, TeacherKind};
 
 /// The teacher part of a cell's config.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -370,10 +370,10 @@ pub fn expand(
         });
     }
     let epochs = over.epochs.unwrap_or(p.epochs);
-    if epochs == 0 {
+    if epochs == 0 || epochs > MAX_EPOCHS {
         return Err(BenchError::Invalid {
             file: "--epochs".into(),
-            message: "give at least 1 epoch".into(),
+            message: format!("{epochs}: give between 1 and {MAX_EPOCHS} epochs"),
         });
     }
     let network = p.network.clone().unwrap_or_else(|| spec.network.clone());

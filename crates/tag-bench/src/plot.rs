@@ -304,6 +304,23 @@ const FIG6_METHODS: [&str; 5] = ["sac", "sacfd", "gail-sac", "vail-sac", "tag-sa
 /// Fig. 5: rows VPG, PPO, DDPG, SAC; columns the sizes of the run; in each panel the learner with and without
 /// TAG (mean over seeds, window 3).
 pub fn fig5(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
+    atomic_png(path, |tmp| fig5_into(tmp, path, cells, out))
+}
+
+/// Draws into `<name>.tmp.png` beside `path` (plotters picks the format by the extension) and renames it over
+/// `path` once whole, so that a full disk or a kill leaves the old figure, never part of a new one; the
+/// temporary file goes on an error.
+fn atomic_png(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let tmp = path.with_extension("tmp.png");
+    let drawn = draw(&tmp)
+        .and_then(|()| tag_agents::finish_atomic(&tmp, path).map_err(crate::error::io_err(path)));
+    if drawn.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    drawn
+}
+
+fn fig5_into(path: &Path, named: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
     register_font()?;
     let panels = rows(cells);
     let cols = panels.len().max(1);
@@ -311,7 +328,7 @@ pub fn fig5(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
     let (pw, ph) = (380u32, 270u32);
     let root = BitMapBackend::new(path, ((pw * cols as u32).max(900), ph * rows as u32 + 40))
         .into_drawing_area();
-    let err = plot_err(path);
+    let err = plot_err(named);
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let (top, body) = root.split_vertically(40);
     top.draw_text(
@@ -381,12 +398,24 @@ pub fn fig7(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
 /// One panel per row of the cells, each with the curves of SAC, the learning-from-demonstration baselines and
 /// TAG-SAC (Figs. 6 and 7 share this layout).
 fn methods_figure(path: &Path, cells: &[CellOutcome], out: &Path, heading: &str) -> Result<()> {
+    atomic_png(path, |tmp| {
+        methods_figure_into(tmp, path, cells, out, heading)
+    })
+}
+
+fn methods_figure_into(
+    path: &Path,
+    named: &Path,
+    cells: &[CellOutcome],
+    out: &Path,
+    heading: &str,
+) -> Result<()> {
     register_font()?;
     let panels = rows(cells);
     let cols = panels.len().max(1);
     let (pw, ph) = (380u32, 300u32);
     let root = BitMapBackend::new(path, ((pw * cols as u32).max(900), ph + 40)).into_drawing_area();
-    let err = plot_err(path);
+    let err = plot_err(named);
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let (top, body) = root.split_vertically(40);
     top.draw_text(

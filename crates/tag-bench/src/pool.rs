@@ -207,9 +207,31 @@ pub fn run_grid(
                         };
                         tracing::info!(cell = %cell.id, "{}: started", cell.label());
                         let t0 = Instant::now();
-                        let res = pool.install(|| {
-                            run_cell(cell, opts, &on_epoch)
-                        });
+                        // Held while the cell runs, with a record of who runs it: what `--status` reads, for
+                        // a local run as for a cluster task. Neither can fail for want of the directory's
+                        // lock (this run holds it alone); a record that cannot be written costs the status
+                        // display only.
+                        let held = crate::lock::CellLock::acquire(&opts.out, &cell.id);
+                        let mut record = crate::task::TaskRecord::local(&cell.id, &cell.label());
+                        let save = |r: &crate::task::TaskRecord| {
+                            if let Err(e) = r.save(&opts.out) {
+                                tracing::warn!(cell = %cell.id, "its task record could not be written: {e}");
+                            }
+                        };
+                        save(&record);
+                        let res = match held {
+                            Ok(_held) => pool.install(|| run_cell(cell, opts, &on_epoch)),
+                            Err(e) => Err(e),
+                        };
+                        record.ended_unix_s = Some(crate::lock::unix_now());
+                        match &res {
+                            Ok(_) => record.state = crate::task::TaskState::Finished,
+                            Err(e) => {
+                                record.state = crate::task::TaskState::Failed;
+                                record.message = e.to_string();
+                            }
+                        }
+                        save(&record);
                         let status = match res {
                             Ok(s) => {
                                 tracing::info!(

@@ -569,7 +569,26 @@ pub fn reproduce_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<R
         },
         lock,
     )?;
-    render(opts, &plan, outcomes, &git_commit)
+    // When the tables cannot be written (a full disk), the error still names every cell that failed: their
+    // records did not land either, and the next run reruns them.
+    let failed: Vec<String> = outcomes
+        .iter()
+        .filter_map(|o| match &o.status {
+            CellStatus::Failed(e) => Some(format!("{} ({}): {e}", o.cell.label(), o.cell.id)),
+            _ => None,
+        })
+        .collect();
+    render(opts, &plan, outcomes, &git_commit).map_err(|e| {
+        if failed.is_empty() {
+            e
+        } else {
+            BenchError::Runner(format!(
+                "{e}; before it, {} cell(s) failed: {}",
+                failed.len(),
+                failed.join("; ")
+            ))
+        }
+    })
 }
 
 /// The tables, figures, `results.json` and README of the cells on disk, running none: what a cluster run's

@@ -220,6 +220,21 @@ pub(crate) fn discard_checkpoint(cell_dir: &Path) -> Result<()> {
     }
 }
 
+/// The checkpoint a cell resumes from: every check of [`tag_agents::inspect_checkpoint`] for this cell's id,
+/// and its records files holding exactly the checkpoint's epochs ([`tag_agents::RecordFiles::check_resume`]).
+/// `Ok(None)`: there is no checkpoint; `Err(why)`: there is one that must not be resumed.
+fn resumable(
+    ckpt: &tag_agents::CheckpointConfig,
+    cell_dir: &Path,
+) -> std::result::Result<Option<tag_agents::CheckpointInfo>, String> {
+    let info = tag_agents::inspect_checkpoint(&ckpt.dir, ckpt.owner.as_deref())
+        .map_err(|e| format!("its checkpoint cannot be trusted ({e})"))?;
+    let Some(info) = info else { return Ok(None) };
+    tag_agents::RecordFiles::check_resume(cell_dir, &info)
+        .map_err(|e| format!("its records are not its checkpoint's ({e})"))?;
+    Ok(Some(info))
+}
+
 /// Runs one cell and writes `records.csv`, `records.jsonl` and (last) `summary.json` under
 /// `cell_dir(out, id)`. `on_epoch` is called after every epoch. Runs on the calling thread; the caller
 /// decides the rayon pool (the runner uses a one-thread pool per worker, so that a seed fixes the GP fit).
@@ -265,22 +280,23 @@ pub fn run_cell(
         every_epochs: usize::MAX,
         every_seconds: Some(opts.checkpoint_every_s),
         stop: opts.stop.clone(),
+        owner: Some(cell.id.clone()),
     };
     let resume_from = match method {
         Method::TeacherOnly => None,
-        _ => match tag_agents::checkpoint_epochs(&ckpt.dir) {
-            Ok(done) => done,
-            Err(e) => {
-                tracing::warn!(cell = %cell.id, "{label}: its checkpoint cannot be read ({e}); starting afresh");
-                discard_checkpoint(&dir)?;
-                None
-            }
-        },
+        _ => resumable(&ckpt, &dir).unwrap_or_else(|why| {
+            // Never a partial resume: a checkpoint that cannot be trusted, or records that are not its own,
+            // and the cell starts again from epoch 0 (its records files are replaced).
+            tracing::warn!(cell = %cell.id, "{label}: starting afresh, not resuming: {why}");
+            None
+        }),
     };
-    if let Some(done) = resume_from {
-        tracing::info!(cell = %cell.id, "{label}: resuming from its checkpoint after epoch {done}");
+    if let Some(c) = &resume_from {
+        tracing::info!(cell = %cell.id, "{label}: resuming from its checkpoint after epoch {}", c.epochs_done);
+    } else {
+        discard_checkpoint(&dir)?;
     }
-    let mut sink = CellSink::open(&dir, resume_from, on_epoch)?;
+    let mut sink = CellSink::open(&dir, resume_from.as_ref(), on_epoch)?;
     let mut teacher_info = None;
     match method {
         Method::TeacherOnly => {

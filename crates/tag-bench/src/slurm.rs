@@ -15,7 +15,7 @@ use std::process::Command;
 
 use serde::{Deserialize, Serialize};
 
-use crate::cell::{Cached, cached};
+use crate::cell::{Cached, cached, cell_dir};
 use crate::error::{BenchError, Result, io_err, write_atomic};
 use crate::grid::Cell;
 use crate::lock::{CellLock, ResultsLock, unix_now};
@@ -294,12 +294,22 @@ pub fn submissions(out: &Path) -> Result<Vec<Submission>> {
 pub enum CellState {
     /// Finished on disk (its files check out).
     Finished,
-    /// A task holds it now.
+    /// A task (a cluster task or a local run's worker) holds it now.
     Running {
-        /// The task, as the scheduler names it.
+        /// The task, as the scheduler names it (`None`: a local run).
         job: Option<String>,
         /// Where.
         host: String,
+        /// Epochs recorded so far, of the cell's epochs, and the time the rest would take at the mean pace
+        /// of those recorded (from `records.jsonl`; `None` before its first epoch).
+        progress: Option<Progress>,
+    },
+    /// Not running, not finished, and a checkpoint is on disk: the next run resumes it from there.
+    Checkpointed {
+        /// Epochs the checkpoint holds.
+        epochs_done: usize,
+        /// The cell's epochs.
+        epochs: usize,
     },
     /// Waiting in the queue (or starting).
     Queued {
@@ -338,6 +348,7 @@ impl CellState {
         match self {
             CellState::Finished => "finished",
             CellState::Running { .. } => "running",
+            CellState::Checkpointed { .. } => "checkpointed",
             CellState::Queued { .. } => "pending",
             CellState::Stopped { .. } => "stopped",
             CellState::Failed { .. } => "failed",
@@ -354,6 +365,40 @@ impl CellState {
             CellState::Finished | CellState::Running { .. } | CellState::Queued { .. }
         )
     }
+}
+
+/// How far a running cell is.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Progress {
+    /// Epochs recorded.
+    pub epochs: usize,
+    /// Of the cell's epochs.
+    pub of: usize,
+    /// Seconds the remaining epochs would take at the mean wall time of those recorded.
+    pub eta_s: f64,
+}
+
+/// A cell's progress from its `records.jsonl` (lines and their `wall_time_s`); `None` when it has none. A line
+/// being written (no newline yet) or unreadable is not counted.
+fn progress(out: &Path, cell: &Cell) -> Option<Progress> {
+    let text =
+        std::fs::read_to_string(cell_dir(out, &cell.id).join(tag_agents::RECORDS_JSONL)).ok()?;
+    let walls: Vec<f64> = text
+        .split_inclusive('\n')
+        .filter(|l| l.ends_with('\n'))
+        .filter_map(|l| serde_json::from_str::<tag_agents::EpochRecord>(l).ok())
+        .map(|r| r.wall_time_s)
+        .collect();
+    if walls.is_empty() {
+        return None;
+    }
+    let of = cell.config.expected_records();
+    let mean = walls.iter().sum::<f64>() / walls.len() as f64;
+    Some(Progress {
+        epochs: walls.len(),
+        of,
+        eta_s: mean * of.saturating_sub(walls.len()) as f64,
+    })
 }
 
 /// The last `n` lines of a file (none when it cannot be read).
@@ -402,16 +447,29 @@ pub fn status(out: &Path, cells: &[Cell], queue: Option<&[Queued]>) -> Result<Ve
             if let Err(BenchError::NotAvailable { reason, .. }) = crate::grid::runnable(&c.config) {
                 return Ok(CellState::Unavailable(reason));
             }
-            let record = TaskRecord::load(out, &c.id)?;
             if CellLock::is_held(out, &c.id)? {
+                // Read after the lock was seen held: the record of the task that holds it (a holder writes
+                // its record just after taking the lock).
+                let record = TaskRecord::load(out, &c.id)?;
                 return Ok(CellState::Running {
                     job: record.as_ref().and_then(|r| r.job.clone()),
                     host: record.map(|r| r.host).unwrap_or_default(),
+                    progress: progress(out, c),
                 });
             }
+            // What a rerun would resume from (the manifest's word; its tensor files are checked on resume).
+            let checkpointed =
+                tag_agents::peek_checkpoint(&cell_dir(out, &c.id).join("checkpoint"))
+                    .ok()
+                    .flatten()
+                    .map(|i| CellState::Checkpointed {
+                        epochs_done: i.epochs_done,
+                        epochs: c.config.expected_records(),
+                    });
             if let Some(q) = queued(&c.id) {
                 return Ok(q);
             }
+            let record = TaskRecord::load(out, &c.id)?;
             let log_of = |r: &TaskRecord| {
                 r.log
                     .clone()
@@ -426,18 +484,22 @@ pub fn status(out: &Path, cells: &[Cell], queue: Option<&[Queued]>) -> Result<Ve
                             .unwrap_or_default(),
                         message: r.message,
                     },
-                    // Its record says running or finished, yet the cell is neither held nor finished on disk.
-                    TaskState::Running | TaskState::Finished => CellState::Lost {
-                        log_tail: log_of(&r)
-                            .map(|p| tail(&p, LOG_TAIL_LINES))
-                            .unwrap_or_default(),
+                    // Its record says running or finished, yet the cell is neither held nor finished on disk: a
+                    // local run killed with a checkpoint to resume from, or a task lost.
+                    TaskState::Running | TaskState::Finished => match checkpointed {
+                        Some(c) if r.job.is_none() => c,
+                        _ => CellState::Lost {
+                            log_tail: log_of(&r)
+                                .map(|p| tail(&p, LOG_TAIL_LINES))
+                                .unwrap_or_default(),
+                        },
                     },
                 },
                 None => match latest.get(c.id.as_str()) {
                     Some((s, i)) if s.job_id.is_some() => CellState::Lost {
                         log_tail: tail(&s.log(out, *i), LOG_TAIL_LINES),
                     },
-                    _ => CellState::NotStarted,
+                    _ => checkpointed.unwrap_or(CellState::NotStarted),
                 },
             })
         })

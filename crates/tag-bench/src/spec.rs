@@ -282,6 +282,12 @@ pub const PRESETS: [&str; 4] = ["smoke", "ci", "quick", "paper"];
 /// The most seeds a preset or `--seeds` may ask for: the paper runs 5, and 1000 seeds of the `paper` preset
 /// would already take months on one machine. A larger number is almost surely a typo.
 pub const MAX_SEEDS: u32 = 1000;
+/// The largest eq. 24 bonus c: with γ = 0.99 the critic's targets reach 1e8 and their squared errors 1e16,
+/// far inside f32 (3.4e38); the paper's c is 0.1–1. Beyond it a critic loss overflows mid-run.
+pub const MAX_SHAPING_C: f64 = 1e6;
+/// The most epochs a preset or `--epochs` may ask for: the paper preset runs a few hundred, and a count the
+/// records' JSON and the TOML of the bands cannot hold would otherwise fail only when the first cell ends.
+pub const MAX_EPOCHS: usize = 100_000;
 
 impl ExperimentSpec {
     /// Loads and validates `path`.
@@ -377,9 +383,10 @@ impl ExperimentSpec {
                 ));
             }
         }
-        if !(t.shaping_c >= 0.0 && t.shaping_c.is_finite()) {
+        if !(t.shaping_c >= 0.0 && t.shaping_c <= MAX_SHAPING_C) {
             return Err(bad(format!(
-                "tag.shaping_c = {}: the eq. 24 bonus c must be finite and >= 0 (0: no shaping)",
+                "tag.shaping_c = {}: the eq. 24 bonus c must lie in [0, {MAX_SHAPING_C:e}] (0: no shaping); a \
+                 critic's targets grow to c / (1 − γ) and their squared errors must stay inside f32",
                 t.shaping_c
             )));
         }
@@ -408,6 +415,9 @@ impl ExperimentSpec {
             let bad = |m: String| bad(format!("presets.{name}: {m}"));
             if p.seeds > MAX_SEEDS {
                 return Err(bad(format!("seeds = {}: at most {MAX_SEEDS}", p.seeds)));
+            }
+            if p.epochs > MAX_EPOCHS {
+                return Err(bad(format!("epochs = {}: at most {MAX_EPOCHS}", p.epochs)));
             }
             if p.seeds == 0
                 || p.epochs == 0
@@ -481,8 +491,12 @@ fn check_network(n: &NetworkSpec) -> std::result::Result<(), String> {
             n.hidden
         ));
     }
-    if !(n.lr > 0.0 && n.lr.is_finite()) {
-        return Err(format!("lr = {}: must be > 0", n.lr));
+    if !(n.lr > 0.0 && n.lr <= tag_agents::MAX_LR) {
+        return Err(format!(
+            "lr = {}: must lie in (0, {}]; above it Adam's steps make the losses overflow (the paper uses 1e-3)",
+            n.lr,
+            tag_agents::MAX_LR
+        ));
     }
     if !(0.0..=1.0).contains(&n.gamma) {
         return Err(format!("gamma = {}: must lie in [0, 1]", n.gamma));

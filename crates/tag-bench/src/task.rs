@@ -84,7 +84,23 @@ impl TaskRecord {
         }
     }
 
-    fn save(&self, out: &Path) -> Result<()> {
+    /// The record of a local run's worker starting cell `id` (no scheduler, no log of its own: `run.log`).
+    pub(crate) fn local(id: &str, label: &str) -> Self {
+        Self {
+            cell: id.to_string(),
+            label: label.to_string(),
+            state: TaskState::Running,
+            message: String::new(),
+            job: None,
+            log: None,
+            host: host_name(),
+            pid: std::process::id(),
+            started_unix_s: unix_now(),
+            ended_unix_s: None,
+        }
+    }
+
+    pub(crate) fn save(&self, out: &Path) -> Result<()> {
         let text = serde_json::to_string_pretty(self).map_err(|source| BenchError::Json {
             what: "task record".into(),
             source,

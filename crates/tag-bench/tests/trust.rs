@@ -242,6 +242,14 @@ fn bad_tag_parameters_are_errors_naming_the_field() {
             "tag.shaping_c",
         ),
         ("lr", "lr = 1e-3", "lr = inf", "network.lr"),
+        // Finite, yet no loss stays finite: refused at load, not after a cell's first update.
+        (
+            "shaping-huge",
+            "shaping_c = 1.0",
+            "shaping_c = 1e308",
+            "tag.shaping_c",
+        ),
+        ("lr-huge", "lr = 1e-3", "lr = 1e6", "network: lr = 1000000"),
         (
             "learner",
             "warmup_steps = 200\n\n[learners.ddpg]",
@@ -259,6 +267,28 @@ fn bad_tag_parameters_are_errors_naming_the_field() {
             "{name}: {e}"
         );
     }
+}
+
+/// A learner's own learning rate out of range, and a demonstration value no GP fit can span, fail when the grid
+/// expands, naming the field or the line.
+#[test]
+fn out_of_range_learner_fields_and_demonstrations_fail_before_any_cell() {
+    let (root, out) = sandbox("learner-lr");
+    edit(&root.join("data/experiments/table-1.toml"), |t| {
+        t.replacen("[learners.ddpg]", "[learners.ddpg]\nlr = 1e6", 1)
+    });
+    let e = fails_before_any_cell(&root, &out, &[1]);
+    assert!(e.contains("learner field `lr` = 1000000"), "{e}");
+
+    let (root, out) = sandbox("demo-huge");
+    edit(&root.join("data/demos/sparse-reach-L10.jsonl"), |t| {
+        t.replacen("\"state\":[0.5085401734127671,", "\"state\":[1e308,", 1)
+    });
+    let e = fails_before_any_cell(&root, &out, &[1]);
+    assert!(
+        e.contains("sparse-reach-L10.jsonl") && e.contains("state component 0 is 1e308"),
+        "{e}"
+    );
 }
 
 #[test]

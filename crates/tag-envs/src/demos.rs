@@ -95,6 +95,20 @@ impl DemoEpisode {
     }
 }
 
+/// The largest magnitude a demonstration's state, action or reward may have ([`DEMO_RANGE_WHY`]). Every env
+/// here stays orders of magnitude inside it.
+pub const DEMO_MAX_ABS: f64 = 1e6;
+/// Why [`DEMO_MAX_ABS`]: the teacher's GP fits length scales within scikit-learn's bounds (1e-5, 1e5), so a
+/// spread of states far beyond them makes the fit end at a bound or on a non-finite likelihood, long after
+/// the file was read.
+pub const DEMO_RANGE_WHY: &str =
+    "the GP teacher's length scales are fitted within (1e-5, 1e5) and cannot span more";
+
+/// Whether a demonstration value is finite and within ±[`DEMO_MAX_ABS`].
+fn in_range(v: f64) -> bool {
+    v.is_finite() && v.abs() <= DEMO_MAX_ABS
+}
+
 /// A set of demonstrations (the paper's `D_d = {s_i, a_i}`), grouped into episodes.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Demonstrations {
@@ -508,22 +522,24 @@ impl Demonstrations {
                             ),
                         ));
                     }
-                    if let Some((i, v)) = state.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-                        return Err(err(
-                            line,
-                            format!("state component {i} is {v}; values must be finite"),
-                        ));
+                    for (what, xs) in [("state", &state), ("action", &action)] {
+                        if let Some((i, v)) = xs.iter().enumerate().find(|(_, v)| !in_range(**v)) {
+                            return Err(err(
+                                line,
+                                format!(
+                                    "{what} component {i} is {v:e}; values must be finite and within \
+                                     ±{DEMO_MAX_ABS:e} ({DEMO_RANGE_WHY})"
+                                ),
+                            ));
+                        }
                     }
-                    if let Some((i, v)) = action.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                    if !in_range(reward) {
                         return Err(err(
                             line,
-                            format!("action component {i} is {v}; values must be finite"),
-                        ));
-                    }
-                    if !reward.is_finite() {
-                        return Err(err(
-                            line,
-                            format!("reward is {reward}; values must be finite"),
+                            format!(
+                                "reward is {reward:e}; values must be finite and within ±{DEMO_MAX_ABS:e} \
+                                 ({DEMO_RANGE_WHY})"
+                            ),
                         ));
                     }
                     ep.states.push(state);
