@@ -152,8 +152,9 @@ pub struct Args {
     /// --seeds, --epochs, --table or --env the run is another grid: name its bands with --expected.
     #[arg(long)]
     pub check: bool,
-    /// Write data/expected/<preset>.toml from this run (bands from the seed spread). With overrides,
-    /// --expected FILE must name another file.
+    /// Write data/expected/<preset>.toml from this run (bands from the seed spread), once every cell of the
+    /// grid finished. A file of data/expected/ is written only as the preset's own, with no override; with
+    /// overrides, --expected FILE must name a file outside data/expected/.
     #[arg(long)]
     pub write_expected: bool,
     /// The expected file of --check or --write-expected (default: data/expected/<preset>.toml, refused

@@ -271,3 +271,104 @@ fn the_status_sees_a_local_run_at_work() {
         "{states:?}"
     );
 }
+
+/// Every file under `dir`, recursively.
+fn files(dir: &Path) -> Vec<PathBuf> {
+    let mut v = Vec::new();
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            v.extend(files(&p));
+        } else {
+            v.push(p);
+        }
+    }
+    v
+}
+
+/// A 100 KiB tmpfs as the results directory: the run fails with an error that names what could not be written
+/// (the cells among it), leaves no temporary or partial file (every PNG whole, every summary one the reuse
+/// check accepts), and the same directory, moved to a disk with room, finishes into records equal to an
+/// uninterrupted run's. Needs root (it mounts the tmpfs): `.ci/run` runs it with `--ignored`.
+#[test]
+#[ignore = "needs root to mount a tmpfs; run by .ci/run"]
+fn a_full_disk_fails_clearly_leaves_no_partial_file_and_loses_nothing() {
+    // Tables I–III's smoke grid: its records, tables and Figs. 5 and 6 need more than 100 KiB.
+    let opts = |out: &Path| ReproduceOptions {
+        tables: vec![1, 2, 3],
+        ..opts(out)
+    };
+    let straight = fresh("faults-disk-straight");
+    reproduce(&opts(&straight)).unwrap();
+    let cells = Plan::load(&opts(&straight)).unwrap().cells();
+
+    let small = fresh("faults-disk-small");
+    let mounted = std::process::Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=100k", "tmpfs"])
+        .arg(&small)
+        .status()
+        .unwrap();
+    assert!(mounted.success(), "mount failed (not root?)");
+    let result = std::panic::catch_unwind(|| {
+        let e = match reproduce(&opts(&small)) {
+            Ok(_) => panic!("a grid of {} cells fit in 100 KiB", cells.len()),
+            Err(e) => e.to_string(),
+        };
+        eprintln!("the full disk's error: {e}");
+        assert!(
+            e.contains("No space left on device") || e.contains("os error 28"),
+            "{e}"
+        );
+        let all = files(&small);
+        for p in &all {
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            assert!(
+                !name.contains(".tmp"),
+                "a temporary file was left: {}",
+                p.display()
+            );
+            if name.ends_with(".png") {
+                let b = std::fs::read(p).unwrap();
+                assert!(
+                    b.starts_with(b"\x89PNG") && b.ends_with(&[0xae, 0x42, 0x60, 0x82]),
+                    "{} is not a whole PNG",
+                    p.display()
+                );
+            }
+        }
+        // A failed cell is named in the error.
+        for c in &cells {
+            let dir = cell_dir(&small, &c.id);
+            let finished = matches!(
+                tag_bench::cell::cached(&small, c),
+                tag_bench::cell::Cached::Finished(_)
+            );
+            assert!(
+                finished || !dir.join("summary.json").exists(),
+                "{}: a summary the reuse check rejects",
+                c.label()
+            );
+            if dir.exists() && !finished {
+                assert!(e.contains(&c.id), "{} is not named in: {e}", c.label());
+            }
+        }
+        let moved = fresh("faults-disk-moved");
+        copy_dir(&small, &moved);
+        moved
+    });
+    let unmounted = std::process::Command::new("umount")
+        .arg(&small)
+        .status()
+        .unwrap();
+    let moved = result.unwrap_or_else(|p| std::panic::resume_unwind(p));
+    assert!(unmounted.success());
+    reproduce(&opts(&moved)).unwrap();
+    for c in &cells {
+        assert_eq!(
+            records(&moved, &c.id),
+            records(&straight, &c.id),
+            "{}: differs from the uninterrupted run after the disk had room",
+            c.label()
+        );
+    }
+}
