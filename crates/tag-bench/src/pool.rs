@@ -208,9 +208,9 @@ pub fn run_grid(
                         tracing::info!(cell = %cell.id, "{}: started", cell.label());
                         let t0 = Instant::now();
                         // Held while the cell runs, with a record of who runs it: what `--status` reads, for
-                        // a local run as for a cluster task. Neither can fail for want of the directory's
-                        // lock (this run holds it alone); a record that cannot be written costs the status
-                        // display only.
+                        // a local run as for a cluster task. No one else holds the cell's lock (this run holds
+                        // the directory alone; a `--status` probe holds it for moments, which `acquire` waits
+                        // out); a record that cannot be written costs the status display only.
                         let held = crate::lock::CellLock::acquire(&opts.out, &cell.id);
                         let mut record = crate::task::TaskRecord::local(&cell.id, &cell.label());
                         let save = |r: &crate::task::TaskRecord| {
