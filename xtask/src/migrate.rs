@@ -118,7 +118,7 @@ fn migrate_cell(
         .iter()
         .find(|n| {
             let k = &n.config;
-            c["algorithm"] == k.algorithm.as_str()
+            c["algorithm"] == k.algorithm.id().as_str()
                 && c["env"] == k.env.as_str()
                 && c["size"] == k.size
                 && c["seed"] == k.seed

@@ -255,7 +255,7 @@ impl Manifest {
         let bytes = serde_json::to_vec(&body).map_err(|e| {
             AgentError::Checkpoint(format!("could not serialise the manifest: {e}"))
         })?;
-        Ok(crate::fsio::sha256_hex(&bytes))
+        Ok(tag_io::sha256_hex(&bytes))
     }
 }
 
@@ -302,8 +302,8 @@ pub(crate) fn write_tensors(path: &Path, map: &TensorMap) -> Result<String> {
             return Err(io(&tmp)(e));
         }
     };
-    crate::fsio::finish_atomic(&tmp, path).map_err(io(path))?;
-    Ok(crate::fsio::sha256_hex(&bytes))
+    tag_io::finish_atomic(&tmp, path).map_err(io(path))?;
+    Ok(tag_io::sha256_hex(&bytes))
 }
 
 /// Reads a tensor file of a checkpoint and checks it: a file that is not valid safetensors (truncated by a
@@ -325,7 +325,7 @@ pub(crate) fn read_tensors(path: &Path, sha256: Option<&str>) -> Result<TensorMa
     }
     let bytes = fs::read(path).map_err(io(path))?;
     if let Some(want) = sha256 {
-        let got = crate::fsio::sha256_hex(&bytes);
+        let got = tag_io::sha256_hex(&bytes);
         if got != want {
             return Err(AgentError::Checkpoint(format!(
                 "{} has SHA-256 {got}, its manifest recorded {want}: the file changed after it was written \
@@ -438,7 +438,7 @@ pub(crate) fn write(
     let text = serde_json::to_vec_pretty(&manifest)
         .map_err(|e| AgentError::Checkpoint(format!("could not serialise the manifest: {e}")))?;
     let path = dir.join(MANIFEST);
-    crate::fsio::write_atomic(&path, &text).map_err(io(&path))?;
+    tag_io::write_atomic(&path, &text).map_err(io(&path))?;
     // Older checkpoints' tensor files are no longer referenced.
     for entry in fs::read_dir(dir).map_err(io(dir))? {
         let entry = entry.map_err(io(dir))?;

@@ -102,7 +102,7 @@ impl SacPolicy {
         let json = weights.with_extension("json");
         let text = serde_json::to_string_pretty(&meta)
             .map_err(|e| bad_file(&json, format!("could not serialise: {e}")))?;
-        crate::fsio::write_atomic(&json, (text + "\n").as_bytes())
+        tag_io::write_atomic(&json, (text + "\n").as_bytes())
             .map_err(|source| AgentError::Io { path: json, source })
     }
 

@@ -7,23 +7,26 @@
 //! buffers reused from one step to the next, the backward of a layer is its ReLU mask, two products and a
 //! column sum, and every product runs on the `gemm` kernels candle itself uses (AVX-512 where the CPU has
 //! it). Parameters stay in candle [`Var`](candle_core::Var)s (checkpoints, Adam's moments and Polyak are
-//! unchanged); a step copies them in with [`Mlp::copy_to_host`](crate::nn::Mlp::copy_to_host) and hands
-//! its gradients to [`Adam::step_host`](crate::nn::Adam::step_host).
+//! unchanged); a step reads them in place through [`Mlp::host`](crate::nn::Mlp::host) and hands its gradients
+//! to [`Adam::step_clipped`](crate::nn::Adam::step_clipped), which writes them in place.
 //!
-//! The gradients equal candle's autograd on the same losses to round-off: tests here (one network) and in
-//! `sac/host.rs`, `ddpg/host.rs` and `policy_gradient/host.rs` (whole updates, against the candle graphs those
-//! learners keep as the reference).
+//! The gradients equal candle's autograd over candle's own ops (matmul, bias, ReLU: code we did not write) on
+//! the same losses, to round-off: tests here (one network) and in `sac/host.rs`, `ddpg/host.rs`,
+//! `policy_gradient/host.rs` and `lfd.rs` (whole updates, against reference losses on candle that exist only
+//! under `#[cfg(test)]`).
 
+use candle_core::{CpuStorage, Storage, StorageRef};
 use gemm::{Parallelism, gemm};
 
-/// One MLP's parameters on the host: layer `l` maps `sizes[l]` inputs to `sizes[l + 1]` outputs, with `w[l]`
-/// of shape `[out, in]` (row-major, as in [`Linear`](crate::nn::Linear)) and `b[l]` of length `out`. ReLU
-/// follows every layer but the last.
-#[derive(Debug, Default)]
-pub(crate) struct HostNet {
+/// One MLP's parameters read in place from the storage of its candle `Var`s (no copy): layer `l` maps
+/// `sizes[l]` inputs to `sizes[l + 1]` outputs, with W_l of shape `[out, in]` (row-major, as in
+/// [`Linear`](crate::nn::Linear)) and b_l of length `out`. ReLU follows every layer but the last. It holds a
+/// read lock on each parameter: drop it before the optimiser writes them ([`Mlp::host`](crate::nn::Mlp::host)
+/// makes one).
+pub(crate) struct HostNet<'a> {
     pub(crate) sizes: Vec<usize>,
-    pub(crate) w: Vec<Vec<f32>>,
-    pub(crate) b: Vec<Vec<f32>>,
+    /// W_0, b_0, W_1, b_1, …: each parameter's storage and the range of its elements there.
+    pub(crate) params: Vec<(StorageRef<'a>, std::ops::Range<usize>)>,
 }
 
 /// Gradients shaped like a [`HostNet`]'s parameters.
@@ -35,6 +38,7 @@ pub(crate) struct NetGrads {
 
 impl NetGrads {
     /// W, b, W, b, … in layer order: the order of [`Mlp::vars`](crate::nn::Mlp::vars).
+    #[cfg(test)]
     pub(crate) fn slices(&self) -> impl Iterator<Item = &[f32]> {
         self.w
             .iter()
@@ -135,10 +139,28 @@ fn matmul(
     }
 }
 
-impl HostNet {
+impl HostNet<'_> {
     /// Number of layers.
     pub(crate) fn depth(&self) -> usize {
-        self.w.len()
+        self.params.len() / 2
+    }
+
+    /// Parameter `i` (W_0, b_0, W_1, …). `Mlp::host` checked that each is contiguous `f32` on the CPU.
+    fn param(&self, i: usize) -> &[f32] {
+        match &*self.params[i].0 {
+            Storage::Cpu(CpuStorage::F32(v)) => &v[self.params[i].1.clone()],
+            _ => &[],
+        }
+    }
+
+    /// W_l, `[out, in]` row-major.
+    fn w(&self, l: usize) -> &[f32] {
+        self.param(2 * l)
+    }
+
+    /// b_l.
+    fn b(&self, l: usize) -> &[f32] {
+        self.param(2 * l + 1)
     }
 
     /// The forward pass on the `acts.rows` inputs already in `acts.h[0]` ([`Acts::input_mut`]): layer by
@@ -159,10 +181,10 @@ impl HostNet {
                 z,
                 x,
                 (fan_in, 1),
-                &self.w[l],
+                self.w(l),
                 (1, fan_in),
             );
-            let (relu, bias) = (l + 1 < depth, &self.b[l]);
+            let (relu, bias) = (l + 1 < depth, self.b(l));
             simd(
                 #[inline(always)]
                 || {
@@ -244,7 +266,7 @@ impl HostNet {
                     tmp,
                     g,
                     (fan_out, 1),
-                    &self.w[l],
+                    self.w(l),
                     (fan_in, 1),
                 );
                 std::mem::swap(g, tmp);
@@ -303,7 +325,7 @@ pub(crate) mod tests {
     use rand_chacha::ChaCha8Rng;
 
     /// One network's parameter and input gradients for L = Σ c ⊙ f(x), against candle's autograd through
-    /// the fused candle layers, on random sizes and batches.
+    /// candle's own ops, on random sizes and batches.
     #[test]
     fn mlp_gradients_equal_candle_autograd() {
         let dev = Device::Cpu;
@@ -328,8 +350,7 @@ pub(crate) mod tests {
             let loss = (out.clone() * &ct).unwrap().sum_all().unwrap();
             let store = loss.backward().unwrap();
 
-            let mut host = HostNet::default();
-            net.copy_to_host(&mut host).unwrap();
+            let host = net.host().unwrap();
             let mut acts = Acts::default();
             acts.input_mut(rows, fin).copy_from_slice(&x);
             host.forward(&mut acts);

@@ -273,8 +273,10 @@ impl SacFdCore {
 
     /// The behaviour-cloning term on the demonstration rows `obs`, `act` (the last rows of a minibatch):
     /// λ_BC · mean_i m_i ‖π(s_i) − a_i‖², m_i = 1{Q(s_i, a_i) > Q(s_i, π(s_i))} under the Q-filter, else 1;
-    /// π(s) = tanh(μ(s)), the actor's deterministic action.
-    pub fn bc_term(&self, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
+    /// π(s) = tanh(μ(s)), the actor's deterministic action. On candle's autograd: the reference of the host
+    /// form `SacCore::bc_term` (tests only).
+    #[cfg(test)]
+    pub(crate) fn bc_term(&self, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
         let pi = self.sac.mean_action(obs)?;
         let sq = (&pi - act)?.sqr()?.sum_keepdim(D::Minus1)?;
         let masked = if self.cfg.q_filter {
@@ -512,11 +514,7 @@ impl Discriminator {
 
     /// (μ, log σ) of VAIL's latent.
     fn encode(&self, x: &Tensor, frozen: bool) -> Result<(Tensor, Tensor)> {
-        let out = if frozen {
-            self.net.forward_frozen(x)?
-        } else {
-            self.net.forward(x)?
-        };
+        let out = self.net.forward_fused(x, frozen)?;
         let k = self.cfg.latent_dim;
         Ok((
             out.narrow(1, 0, k)?,
@@ -550,19 +548,11 @@ impl Discriminator {
                     - log_std.affine(2.0, 1.0)?)?
                 .sum_keepdim(D::Minus1)?
                 .affine(0.5, 0.0)?;
-                let l = if frozen {
-                    head.forward_frozen(&z)?
-                } else {
-                    head.forward(&z)?
-                };
+                let l = head.forward_fused(&z, frozen)?;
                 Ok((l, Some(kl)))
             }
             _ => {
-                let l = if frozen {
-                    self.net.forward_frozen(x)?
-                } else {
-                    self.net.forward(x)?
-                };
+                let l = self.net.forward_fused(x, frozen)?;
                 Ok((l, None))
             }
         }
@@ -731,7 +721,7 @@ impl OffPolicyCore for AdversarialCore {
     /// A discriminator step on demonstration pairs against the replay minibatch's first rows, then SAC's
     /// step on the minibatch with its rewards replaced by the discriminator's (the env's reward is not used).
     fn gradient_step(&mut self, replay: &Batch, rng: &mut ChaCha8Rng) -> Result<Losses> {
-        let [obs, act, _env_reward, next, term] = batch_tensors(replay, self.sac.device())?;
+        let [obs, act, ..] = batch_tensors(replay, self.sac.device())?;
         let k = self.cfg.disc.batch_size.min(replay.len);
         let expert = self.demos.sample(k, rng)?;
         let [e_obs, e_act, ..] = batch_tensors(&expert, self.sac.device())?;
@@ -739,9 +729,11 @@ impl OffPolicyCore for AdversarialCore {
         let p = Tensor::cat(&[obs.narrow(0, 0, k)?, act.narrow(0, 0, k)?], 1)?;
         let d = self.disc.step(&e, &p, rng)?;
         let reward = self.disc.reward(&Tensor::cat(&[&obs, &act], 1)?)?;
-        let mut losses = self
-            .sac
-            .step_on(self.name, [obs, act, reward, next, term], rng, None)?;
+        let batch = Batch {
+            reward: reward.flatten_all()?.to_vec1::<f32>()?,
+            ..replay.clone()
+        };
+        let mut losses = self.sac.step_host(self.name, &batch, rng)?;
         losses.extend([
             ("disc_bce", d.bce),
             ("disc_accuracy", d.accuracy),
@@ -883,7 +875,7 @@ mod tests {
         }
     }
 
-    /// SACfD's host step (behaviour cloning on the host) against the candle path it replaced (the BC term as
+    /// SACfD's host step (behaviour cloning on the host) against the reference on candle's autograd (the BC term as
     /// a candle tensor added to SAC's actor loss on candle's autograd): the same losses, step after step, with
     /// and without the Q-filter.
     #[test]
@@ -926,7 +918,7 @@ mod tests {
                     .unwrap();
                 let c = core
                     .sac
-                    .step_candle("SACfD", t, &mut rng_c, Some(("bc", bc)))
+                    .step_reference("SACfD", t, &mut rng_c, Some(("bc", bc)))
                     .unwrap();
                 assert_eq!(h.len(), c.len());
                 for ((name, a), (name_c, b)) in h.iter().zip(&c) {

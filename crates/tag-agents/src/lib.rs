@@ -31,7 +31,6 @@ mod checkpoint;
 mod ddpg;
 mod error;
 mod expert;
-mod fsio;
 mod host;
 mod lfd;
 pub mod nn;
@@ -39,6 +38,7 @@ mod offpolicy;
 mod onpolicy;
 mod policy_gradient;
 mod ppo;
+mod rollout;
 mod sac;
 mod sink;
 mod train;
@@ -53,15 +53,15 @@ pub use checkpoint::{
 pub use ddpg::{Ddpg, DdpgConfig, DdpgCore};
 pub use error::{AgentError, MAX_LR, Result};
 pub use expert::{PolicyMeta, SacPolicy};
-pub use fsio::{finish_atomic, sha256_hex, write_atomic};
 pub use lfd::{
     AdversarialConfig, AdversarialCore, Bottleneck, DemoBuffer, Discriminator, DiscriminatorConfig,
     DiscriminatorStep, GailSac, SacFd, SacFdConfig, SacFdCore, VailSac, dual_step,
 };
 pub use offpolicy::{OffPolicy, OffPolicyCore, Schedule};
-pub use onpolicy::{OnPolicy, OnPolicyCore, Rollout, RolloutTensors};
+pub use onpolicy::{OnPolicy, OnPolicyCore, PolicyGradient, PolicyLoss};
 pub use policy_gradient::{GaussianActorCritic, gae};
 pub use ppo::{Ppo, PpoConfig, PpoCore};
+pub use rollout::{Rollout, RolloutTensors};
 pub use sac::{Sac, SacConfig, SacCore};
 pub use sink::{CSV_HEADER, RECORDS_CSV, RECORDS_JSONL, RecordFiles};
 pub use train::{

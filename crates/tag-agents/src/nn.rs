@@ -3,10 +3,11 @@
 //! candle's CPU RNG cannot be seeded, so every weight here is drawn from a [`ChaCha8Rng`] on the host and
 //! copied into a [`Var`].
 //!
-//! For speed (`docs/performance.md`, "tag-agents: SAC update") a layer is one candle custom op (matmul, bias
-//! and ReLU fused, backward by two matmuls and a column sum, no transposed copies), and Adam and Polyak
-//! averaging are single host-side loops over the `f32` storage, in place, instead of a dozen tensor ops per
-//! parameter. The arithmetic is the same, element by element, and as deterministic.
+//! A layer's forward on candle is candle's own ops (matmul, bias, ReLU): inference runs on it, and so do the
+//! candle reference losses that the host steps of `host.rs` are tested against. The discriminators' losses
+//! (whose gradient penalty needs autograd) run on [`LinearOp`], a fused layer kept for their committed runs. Every learner's gradient step runs on the host kernels of
+//! `host.rs`. Adam and Polyak averaging are single host-side loops over the `f32` storage, in place
+//! (`docs/performance.md`, "tag-agents: SAC update").
 
 use std::cell::RefCell;
 
@@ -50,35 +51,46 @@ impl Linear {
 
     /// x Wᵀ + b for `x` of shape `[batch, in]`.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        self.apply(x, false, false)
+        self.apply(x, false, false, false)
     }
 
     /// x Wᵀ + b, then ReLU when `relu`; with `frozen` the parameters enter detached (gradients flow to `x`
-    /// only).
-    fn apply(&self, x: &Tensor, relu: bool, frozen: bool) -> Result<Tensor> {
+    /// only). On candle's own ops (the matmul reads W transposed as a view, no copy), or with `fused` on
+    /// [`LinearOp`] (the discriminators).
+    fn apply(&self, x: &Tensor, relu: bool, frozen: bool, fused: bool) -> Result<Tensor> {
         let (w, b) = (self.weight.as_tensor(), self.bias.as_tensor());
         let (w, b) = if frozen {
             (w.detach(), b.detach())
         } else {
             (w.clone(), b.clone())
         };
-        Ok(x.apply_op3(&w, &b, LinearOp { relu })?)
+        if fused {
+            return Ok(x.apply_op3(&w, &b, LinearOp { relu })?);
+        }
+        let y = x.matmul(&w.t()?)?.broadcast_add(&b)?;
+        Ok(if relu { y.relu()? } else { y })
     }
 }
 
-/// The fused layer y = x Wᵀ + b (then ReLU when `relu`) as one candle op. Forward: candle's own CPU matmul
+/// The contiguous `f32` data of a CPU storage under `l`.
+fn cpu_f32<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]> {
+    match l.contiguous_offsets() {
+        Some((a, b)) => Ok(&s.as_slice::<f32>()?[a..b]),
+        None => candle_core::bail!("expected a contiguous f32 tensor"),
+    }
+}
+
+/// The fused layer y = x Wᵀ + b (then ReLU when `relu`) as one candle op, on the discriminators' path only
+/// (GAIL's and VAIL's losses, on candle's autograd for their gradient penalty). Candle's own ops compute the
+/// same values, but their backward sums in another order: with them, the GAIL-SAC and VAIL-SAC cells of the ci
+/// preset differ from their committed records from the first epochs on (6 of 83 cells; every other learner's
+/// cells are bit-identical), so the op stays for the committed runs to reproduce. Its gradients are tested
+/// against candle's own ops (`fused_layers_equal_candle_ops`). Forward: candle's own CPU matmul
 /// on W's storage read transposed, then bias and ReLU in one pass. Backward with g the output gradient
 /// (masked by y > 0 under ReLU): ∂x = g W, ∂W = gᵀ x, ∂b = column sums of g, each only when that input
 /// takes part in the gradient.
 struct LinearOp {
     relu: bool,
-}
-
-fn cpu_f32<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]> {
-    match l.contiguous_offsets() {
-        Some((a, b)) => Ok(&s.as_slice::<f32>()?[a..b]),
-        None => candle_core::bail!("linear: expected a contiguous f32 tensor"),
-    }
 }
 
 /// `f` on the contiguous `f32` data of `t` (a CPU tensor).
@@ -222,21 +234,27 @@ impl Mlp {
 
     /// The output for `x` of shape `[batch, in]`.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        self.run(x, false)
+        self.run(x, false, false)
     }
 
     /// The same output with the parameters detached: a gradient reaches `x` but none of the parameters
     /// (target networks, inference, and the critics inside the actor's loss, whose parameter gradients
     /// would be thrown away).
     pub fn forward_frozen(&self, x: &Tensor) -> Result<Tensor> {
-        self.run(x, true)
+        self.run(x, true, false)
     }
 
-    fn run(&self, x: &Tensor, frozen: bool) -> Result<Tensor> {
+    /// The output on [`LinearOp`], the discriminators' layers (see there why); `frozen` as in
+    /// [`Mlp::forward_frozen`].
+    pub(crate) fn forward_fused(&self, x: &Tensor, frozen: bool) -> Result<Tensor> {
+        self.run(x, frozen, true)
+    }
+
+    fn run(&self, x: &Tensor, frozen: bool, fused: bool) -> Result<Tensor> {
         let mut h = x.clone();
         let last = self.layers.len() - 1;
         for (i, l) in self.layers.iter().enumerate() {
-            h = l.apply(&h, i < last, frozen)?;
+            h = l.apply(&h, i < last, frozen, fused)?;
         }
         Ok(h)
     }
@@ -273,26 +291,28 @@ impl Mlp {
         Ok(g)
     }
 
-    /// Copies the parameters into `host` (its buffers reused), for the host path of `host.rs`.
-    pub(crate) fn copy_to_host(&self, host: &mut crate::host::HostNet) -> Result<()> {
-        let depth = self.layers.len();
-        host.sizes.clear();
-        host.w.resize_with(depth, Vec::new);
-        host.b.resize_with(depth, Vec::new);
-        for (i, l) in self.layers.iter().enumerate() {
-            let (out, inp) = l.weight.as_tensor().dims2()?;
-            if i == 0 {
-                host.sizes.push(inp);
-            }
-            host.sizes.push(out);
-            for (dst, var) in [(&mut host.w[i], &l.weight), (&mut host.b[i], &l.bias)] {
-                with_f32(var.as_tensor(), |s| {
-                    dst.clear();
-                    dst.extend_from_slice(s);
-                })?;
-            }
+    /// The parameters read in place for the host kernels of `host.rs` (no copy): a read lock on each, held
+    /// until the view is dropped. `Err` unless every parameter is contiguous `f32` on the CPU.
+    pub(crate) fn host(&self) -> Result<crate::host::HostNet<'_>> {
+        let mut params = Vec::with_capacity(2 * self.layers.len());
+        for var in self.layers.iter().flat_map(|l| [&l.weight, &l.bias]) {
+            let (st, layout) = var.as_tensor().storage_and_layout();
+            let range = match (&*st, layout.contiguous_offsets()) {
+                (Storage::Cpu(CpuStorage::F32(_)), Some((a, b))) => a..b,
+                _ => {
+                    return Err(AgentError::InvalidConfig {
+                        name: "network parameters",
+                        value: format!("{:?} {:?}", var.dtype(), var.device()),
+                        hint: "the host kernels need contiguous f32 parameters on the CPU",
+                    });
+                }
+            };
+            params.push((st, range));
         }
-        Ok(())
+        Ok(crate::host::HostNet {
+            sizes: self.sizes(),
+            params,
+        })
     }
 
     /// The layer widths `[in, hidden…, out]`.
@@ -601,10 +621,7 @@ impl Adam {
 
     /// One step from host gradients, one per parameter in this optimiser's order (the host path of
     /// `host.rs`); the same arithmetic as [`Adam::step`].
-    pub(crate) fn step_host<'g>(
-        &mut self,
-        grads: impl IntoIterator<Item = &'g [f32]>,
-    ) -> Result<()> {
+    fn step_host<'g>(&mut self, grads: impl IntoIterator<Item = &'g [f32]>) -> Result<()> {
         let k = self.next_step();
         let mut used = 0;
         for (((var, m), v), g) in self
@@ -631,6 +648,19 @@ impl Adam {
             });
         }
         Ok(())
+    }
+
+    /// One step from host gradients (one per parameter, in this optimiser's order), their global L2 norm
+    /// clipped to `clip` first when set (`host::clip_host`): the one clip-then-step of every host step.
+    pub(crate) fn step_clipped(
+        &mut self,
+        mut grads: Vec<&mut [f32]>,
+        clip: Option<f64>,
+    ) -> Result<()> {
+        if let Some(c) = clip {
+            crate::host::clip_host(&mut grads, c);
+        }
+        self.step_host(grads.into_iter().map(|g| &*g))
     }
 
     /// One step on `loss`: its gradients, their global norm over this optimiser's parameters clipped to
@@ -735,5 +765,75 @@ impl Mlp {
             l.bias.set(&b)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::host::tests::assert_close;
+    use rand::SeedableRng;
+
+    /// [`LinearOp`]'s values and gradients (to the parameters and the input) equal candle's own ops on the same
+    /// network, frozen and not, on random sizes and batches.
+    #[test]
+    fn fused_layers_equal_candle_ops() {
+        let dev = Device::Cpu;
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        for (sizes, rows) in [
+            (vec![6, 64, 64, 1], 64),
+            (vec![8, 32, 8], 5),
+            (vec![3, 1], 1),
+        ] {
+            let net = Mlp::new(&sizes, &mut rng, &dev).unwrap();
+            let mut draw =
+                |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-2.0f32..2.0)).collect() };
+            let x = Var::from_vec(draw(rows * sizes[0]), (rows, sizes[0]), &dev).unwrap();
+            let c = Tensor::from_vec(
+                draw(rows * sizes[sizes.len() - 1]),
+                (rows, sizes[sizes.len() - 1]),
+                &dev,
+            )
+            .unwrap();
+            for frozen in [false, true] {
+                let grads = |out: Tensor| {
+                    let v = out.flatten_all().unwrap().to_vec1::<f32>().unwrap();
+                    (
+                        v,
+                        (out * &c).unwrap().sum_all().unwrap().backward().unwrap(),
+                    )
+                };
+                let native = if frozen {
+                    net.forward_frozen(x.as_tensor())
+                } else {
+                    net.forward(x.as_tensor())
+                };
+                let (want, want_g) = grads(native.unwrap());
+                let (got, got_g) = grads(net.forward_fused(x.as_tensor(), frozen).unwrap());
+                assert_close(&got, &want, "output");
+                let mut vars = vec![x.clone()];
+                if !frozen {
+                    vars.extend(net.vars());
+                }
+                for v in &vars {
+                    let flat = |g: &GradStore| {
+                        g.get(v.as_tensor())
+                            .unwrap()
+                            .flatten_all()
+                            .unwrap()
+                            .to_vec1::<f32>()
+                            .unwrap()
+                    };
+                    assert_close(&flat(&got_g), &flat(&want_g), "gradient");
+                }
+                if frozen {
+                    assert!(
+                        net.vars()
+                            .iter()
+                            .all(|v| got_g.get(v.as_tensor()).is_none())
+                    );
+                }
+            }
+        }
     }
 }

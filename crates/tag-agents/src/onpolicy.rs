@@ -14,7 +14,9 @@ use serde::{Serialize, de::DeserializeOwned};
 
 use crate::agent::{Agent, LearnerKind, Losses, Transition};
 use crate::checkpoint::{AgentState, Parts};
-use crate::error::{AgentError, Result, check_finite, check_len, check_spaces};
+use crate::error::{Result, check_finite, check_len, check_spaces};
+use crate::policy_gradient::{Common, GaussianActorCritic};
+use crate::rollout::Rollout;
 use tag_envs::ActionBox;
 
 /// What an on-policy learner supplies to [`OnPolicy`]. Actions are in [−1, 1]^m; the shell maps them to the
@@ -28,19 +30,84 @@ pub trait OnPolicyCore: Send {
     fn config(&self) -> &Self::Config;
     /// Transitions per update (Algorithm 1: one epoch's env steps).
     fn rollout_steps(&self) -> usize;
+    /// The policy-gradient core: the Gaussian policy and the value baseline, which act and are saved alike for
+    /// every on-policy learner; a learner differs in its `learn` only.
+    fn actor_critic(&self) -> &GaussianActorCritic;
     /// A training action for a 1 × obs_dim observation, unclipped, in [−1, 1]^m units.
-    fn sample(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>>;
-    /// The deterministic action for a 1 × obs_dim observation (evaluation), in [−1, 1]^m units.
-    fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>>;
-    /// The policy's σ in [−1, 1]^m units when it is a state-independent diagonal Gaussian (Lemma 1's check);
-    /// `None` otherwise.
+    fn sample(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
+        self.actor_critic().sample(obs, rng)
+    }
+    /// The deterministic action μ(s) for a 1 × obs_dim observation (evaluation), in [−1, 1]^m units.
+    fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>> {
+        self.actor_critic().mean_action(obs)
+    }
+    /// The policy's σ in [−1, 1]^m units (state-independent diagonal Gaussian: Lemma 1's check).
     fn unit_std(&self) -> Result<Option<Vec<f64>>> {
-        Ok(None)
+        let log_std = self.actor_critic().log_std_values()?;
+        Ok(Some(log_std.into_iter().map(f64::exp).collect()))
     }
     /// One update on a non-empty rollout; the shell clears the rollout afterwards.
     fn learn(&mut self, rollout: &Rollout, rng: &mut ChaCha8Rng) -> Result<Losses>;
     /// Every network, parameter and optimiser, listed once: checkpoints save and load by walking it.
     fn parts(&mut self) -> Parts<'_>;
+}
+
+/// The loss side of a policy-gradient learner: its config, which names it and runs its update on the shared
+/// [`GaussianActorCritic`] (VPG's −mean(log π Â), PPO's clipped surrogate). Everything else (acting, saving,
+/// the shell's rollout) is [`PolicyGradient`]'s, the same for both.
+pub trait PolicyLoss: Serialize + DeserializeOwned + Clone + PartialEq + Send {
+    /// The learner's name in records and errors (`VPG`, `PPO`).
+    const NAME: &'static str;
+    /// Transitions per update (Algorithm 1: one epoch's env steps).
+    fn rollout_steps(&self) -> usize;
+    /// One update of `ac` on a non-empty rollout (eq. 22: the guided policy's data, no importance weights).
+    fn learn(
+        &self,
+        ac: &mut GaussianActorCritic,
+        rollout: &Rollout,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Losses>;
+}
+
+/// The policy-gradient core of VPG and PPO: a [`GaussianActorCritic`] and the learner's config `L`, whose
+/// [`PolicyLoss::learn`] is the only part that differs between them.
+pub struct PolicyGradient<L> {
+    cfg: L,
+    ac: GaussianActorCritic,
+}
+
+impl<L: PolicyLoss> PolicyGradient<L> {
+    pub(crate) fn new(ac: GaussianActorCritic, cfg: L) -> Self {
+        Self { cfg, ac }
+    }
+}
+
+impl<L: PolicyLoss> OnPolicyCore for PolicyGradient<L> {
+    type Config = L;
+
+    fn name(&self) -> &'static str {
+        L::NAME
+    }
+
+    fn config(&self) -> &L {
+        &self.cfg
+    }
+
+    fn rollout_steps(&self) -> usize {
+        self.cfg.rollout_steps()
+    }
+
+    fn actor_critic(&self) -> &GaussianActorCritic {
+        &self.ac
+    }
+
+    fn learn(&mut self, rollout: &Rollout, rng: &mut ChaCha8Rng) -> Result<Losses> {
+        self.cfg.learn(&mut self.ac, rollout, rng)
+    }
+
+    fn parts(&mut self) -> Parts<'_> {
+        self.ac.parts()
+    }
 }
 
 /// An on-policy learner: a core ([`OnPolicyCore`]) inside the shell that collects and saves.
@@ -78,6 +145,43 @@ impl<C: OnPolicyCore> OnPolicy<C> {
             last: None,
             rng,
         })
+    }
+
+    /// A shell around a VPG or PPO core: the Gaussian actor-critic built from `common` and the learner's seeded
+    /// RNG, then wrapped by `core`.
+    pub(crate) fn with_actor_critic(
+        learner: &'static str,
+        obs_dim: usize,
+        low: &[f64],
+        high: &[f64],
+        common: &Common<'_>,
+        core: impl FnOnce(GaussianActorCritic) -> C,
+    ) -> Result<Self> {
+        Self::build(
+            learner,
+            obs_dim,
+            low,
+            high,
+            common.seed,
+            |act_dim, rng, dev| {
+                let ac = GaussianActorCritic::new(
+                    learner,
+                    obs_dim,
+                    act_dim,
+                    common.hidden,
+                    common.log_std_init,
+                    common.lr,
+                    rng,
+                    dev,
+                )?;
+                Ok(core(ac))
+            },
+        )
+    }
+
+    /// The current log σ of the policy, per action component (in [−1, 1] units).
+    pub fn log_std(&self) -> Result<Vec<f64>> {
+        self.core.actor_critic().log_std_values()
     }
 
     /// The learner's part inside the shell.
@@ -196,141 +300,6 @@ impl<C: OnPolicyCore> Agent for OnPolicy<C> {
             .load(self.core.name(), s.meta_field("rollout")?)?;
         self.last = s.meta_field("last")?;
         self.rng = s.meta_field("rng")?;
-        Ok(())
-    }
-}
-
-/// The transitions of one update, in time order; observations and [−1, 1]^m actions flat in `f32`.
-#[derive(Debug)]
-pub struct Rollout {
-    obs_dim: usize,
-    act_dim: usize,
-    steps: Steps,
-}
-
-/// A rollout's arrays (also its form in a checkpoint's manifest).
-#[derive(Debug, Default, Serialize, serde::Deserialize)]
-struct Steps {
-    obs: Vec<f32>,
-    act: Vec<f32>,
-    rewards: Vec<f64>,
-    next_obs: Vec<f32>,
-    terminated: Vec<bool>,
-    truncated: Vec<bool>,
-}
-
-/// A rollout's observations, actions and next observations as n × dim tensors.
-pub struct RolloutTensors {
-    /// Transitions.
-    pub n: usize,
-    /// n × obs_dim.
-    pub obs: Tensor,
-    /// n × m, in [−1, 1]^m units (unclipped samples or mapped teacher actions).
-    pub act: Tensor,
-    /// n × obs_dim.
-    pub next_obs: Tensor,
-}
-
-impl Rollout {
-    fn new(obs_dim: usize, act_dim: usize) -> Self {
-        Self {
-            obs_dim,
-            act_dim,
-            steps: Steps::default(),
-        }
-    }
-
-    /// Transitions held.
-    pub fn len(&self) -> usize {
-        self.steps.rewards.len()
-    }
-
-    /// Whether it holds none.
-    pub fn is_empty(&self) -> bool {
-        self.steps.rewards.is_empty()
-    }
-
-    /// Rewards r_t.
-    pub fn rewards(&self) -> &[f64] {
-        &self.steps.rewards
-    }
-
-    /// Whether the episode terminated at t (no bootstrap).
-    pub fn terminated(&self) -> &[bool] {
-        &self.steps.terminated
-    }
-
-    /// Whether the episode was truncated at t (bootstrap from V(s′_t)).
-    pub fn truncated(&self) -> &[bool] {
-        &self.steps.truncated
-    }
-
-    /// The observations, actions and next observations as tensors.
-    pub fn tensors(&self, dev: &Device) -> Result<RolloutTensors> {
-        let (n, s) = (self.len(), &self.steps);
-        Ok(RolloutTensors {
-            n,
-            obs: Tensor::from_slice(&s.obs, (n, self.obs_dim), dev)?,
-            act: Tensor::from_slice(&s.act, (n, self.act_dim), dev)?,
-            next_obs: Tensor::from_slice(&s.next_obs, (n, self.obs_dim), dev)?,
-        })
-    }
-
-    /// The [−1, 1]^m actions, flat, `len() × m` row-major.
-    pub fn actions(&self) -> &[f32] {
-        &self.steps.act
-    }
-
-    /// The observations s_t, flat, `len() × obs_dim` row-major.
-    pub fn obs(&self) -> &[f32] {
-        &self.steps.obs
-    }
-
-    /// The next observations s′_t, flat, `len() × obs_dim` row-major.
-    pub fn next_obs(&self) -> &[f32] {
-        &self.steps.next_obs
-    }
-
-    fn push(&mut self, t: &Transition, unit_action: &[f64]) {
-        let s = &mut self.steps;
-        s.obs.extend(t.obs.iter().map(|&x| x as f32));
-        s.act.extend(unit_action.iter().map(|&x| x as f32));
-        s.rewards.push(t.reward);
-        s.next_obs.extend(t.next_obs.iter().map(|&x| x as f32));
-        s.terminated.push(t.terminated);
-        s.truncated.push(t.truncated);
-    }
-
-    /// Empties it, keeping the arrays' capacity for the next update.
-    fn clear(&mut self) {
-        let s = &mut self.steps;
-        s.obs.clear();
-        s.act.clear();
-        s.rewards.clear();
-        s.next_obs.clear();
-        s.terminated.clear();
-        s.truncated.clear();
-    }
-
-    fn to_json(&self) -> Result<serde_json::Value> {
-        serde_json::to_value(&self.steps)
-            .map_err(|e| AgentError::Checkpoint(format!("could not serialise the rollout: {e}")))
-    }
-
-    fn load(&mut self, learner: &str, r: Steps) -> Result<()> {
-        let n = r.rewards.len();
-        if r.obs.len() != n * self.obs_dim
-            || r.next_obs.len() != n * self.obs_dim
-            || r.act.len() != n * self.act_dim
-            || r.terminated.len() != n
-            || r.truncated.len() != n
-        {
-            return Err(AgentError::Checkpoint(format!(
-                "{learner}: the saved rollout's arrays do not fit {n} transitions of obs_dim {} and act_dim {}",
-                self.obs_dim, self.act_dim
-            )));
-        }
-        self.steps = r;
         Ok(())
     }
 }

@@ -10,7 +10,7 @@ use rand_distr::StandardNormal;
 use crate::checkpoint::Parts;
 use crate::error::{AgentError, Result, check_finite, check_len, check_network};
 use crate::nn::{Adam, Mlp};
-use crate::onpolicy::Rollout;
+use crate::rollout::Rollout;
 
 mod host;
 
@@ -61,7 +61,7 @@ pub fn gae(
     Ok((adv, ret))
 }
 
-/// Checks shared by the VPG and PPO configurations.
+/// The settings VPG and PPO share: checked once here, and the actor-critic built from them.
 pub(crate) struct Common<'a> {
     pub hidden: &'a [usize],
     pub lr: f64,
@@ -70,6 +70,7 @@ pub(crate) struct Common<'a> {
     pub rollout_steps: usize,
     pub max_grad_norm: Option<f64>,
     pub log_std_init: f64,
+    pub seed: u64,
 }
 
 pub(crate) fn bad(name: &'static str, value: impl ToString, hint: &'static str) -> AgentError {
@@ -169,16 +170,6 @@ impl GaussianActorCritic {
             .net("value", &self.value)
             .adam("adam_policy", &mut self.opt_policy)
             .adam("adam_value", &mut self.opt_value)
-    }
-
-    /// One Adam step of the policy (mean and log σ) on `loss`, its gradient norm clipped to `max_grad_norm`.
-    pub fn step_policy(&mut self, loss: &Tensor, max_grad_norm: Option<f64>) -> Result<()> {
-        self.opt_policy.minimize(loss, max_grad_norm)
-    }
-
-    /// One Adam step of V on `loss`, its gradient norm clipped to `max_grad_norm`.
-    pub fn step_value(&mut self, loss: &Tensor, max_grad_norm: Option<f64>) -> Result<()> {
-        self.opt_value.minimize(loss, max_grad_norm)
     }
 
     /// μ(s) of a 1 × obs_dim observation.

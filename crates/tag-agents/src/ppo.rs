@@ -1,17 +1,16 @@
 //! Proximal policy optimisation with the clipped surrogate (Schulman et al. 2017), the second policy-based
 //! learner of Algorithm 1 (TAG-PPO).
 
-use candle_core::Tensor;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::Losses;
-use crate::checkpoint::Parts;
 use crate::error::Result;
 use crate::offpolicy::finite_value;
-use crate::onpolicy::{OnPolicy, OnPolicyCore, Rollout};
+use crate::onpolicy::{OnPolicy, PolicyGradient, PolicyLoss};
 use crate::policy_gradient::{Common, GaussianActorCritic, bad};
+use crate::rollout::Rollout;
 
 /// PPO hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; ε = 0.2 and λ = 0.95 are PPO's published defaults; the rest
 /// are our choices (`docs/agents.md`).
@@ -77,7 +76,8 @@ impl Default for PpoConfig {
 }
 
 impl PpoConfig {
-    fn validate(&self) -> Result<()> {
+    /// The settings shared with the other policy-gradient learner.
+    fn common(&self) -> Common<'_> {
         Common {
             hidden: &self.hidden,
             lr: self.lr,
@@ -86,8 +86,12 @@ impl PpoConfig {
             rollout_steps: self.rollout_steps,
             max_grad_norm: self.max_grad_norm,
             log_std_init: self.log_std_init,
+            seed: self.seed,
         }
-        .validate()?;
+    }
+
+    fn validate(&self) -> Result<()> {
+        self.common().validate()?;
         if !(self.clip_ratio.is_finite() && self.clip_ratio > 0.0 && self.clip_ratio < 1.0) {
             return Err(bad(
                 "clip_ratio",
@@ -142,10 +146,7 @@ impl PpoConfig {
 /// action has ρ = 1 in the first minibatch, and no importance weight relative to the guided policy: eq. 22);
 /// value loss mean (V(s) − R)², one Adam step each per minibatch, each with its gradient norm clipped by
 /// `nn::clip_grad_norm` when `max_grad_norm` is set.
-pub struct PpoCore {
-    cfg: PpoConfig,
-    ac: GaussianActorCritic,
-}
+pub type PpoCore = PolicyGradient<PpoConfig>;
 
 /// PPO (the second policy-based learner of Algorithm 1): [`PpoCore`] inside the on-policy shell.
 pub type Ppo = OnPolicy<PpoCore>;
@@ -154,90 +155,54 @@ impl Ppo {
     /// A fresh PPO learner for `obs_dim`-D observations and the action box [`low`, `high`].
     pub fn new(obs_dim: usize, low: &[f64], high: &[f64], cfg: PpoConfig) -> Result<Self> {
         cfg.validate()?;
-        OnPolicy::build("PPO", obs_dim, low, high, cfg.seed, |act_dim, rng, dev| {
-            let ac = GaussianActorCritic::new(
-                "PPO",
-                obs_dim,
-                act_dim,
-                &cfg.hidden,
-                cfg.log_std_init,
-                cfg.lr,
-                rng,
-                dev,
-            )?;
-            Ok(PpoCore { ac, cfg })
+        let common = cfg.common();
+        OnPolicy::with_actor_critic("PPO", obs_dim, low, high, &common, |ac| {
+            PolicyGradient::new(ac, cfg.clone())
         })
-    }
-
-    /// The current log σ of the policy, per action component (in [−1, 1] units).
-    pub fn log_std(&self) -> Result<Vec<f64>> {
-        self.core.ac.log_std_values()
     }
 }
 
-impl OnPolicyCore for PpoCore {
-    type Config = PpoConfig;
-
-    fn name(&self) -> &'static str {
-        "PPO"
-    }
-
-    fn config(&self) -> &PpoConfig {
-        &self.cfg
-    }
+impl PolicyLoss for PpoConfig {
+    const NAME: &'static str = "PPO";
 
     fn rollout_steps(&self) -> usize {
-        self.cfg.rollout_steps
-    }
-
-    fn sample(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
-        self.ac.sample(obs, rng)
-    }
-
-    fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>> {
-        self.ac.mean_action(obs)
-    }
-
-    fn unit_std(&self) -> Result<Option<Vec<f64>>> {
-        Ok(Some(
-            self.ac
-                .log_std_values()?
-                .into_iter()
-                .map(f64::exp)
-                .collect(),
-        ))
+        self.rollout_steps
     }
 
     /// All passes over the rollout. Losses are means over the minibatches; `clip_frac` is the share of
     /// samples whose ratio was outside [1 − ε, 1 + ε].
-    fn learn(&mut self, rollout: &Rollout, rng: &mut ChaCha8Rng) -> Result<Losses> {
+    fn learn(
+        &self,
+        ac: &mut GaussianActorCritic,
+        rollout: &Rollout,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Losses> {
         let n = rollout.len();
         let (o, m) = (rollout.obs().len() / n, rollout.actions().len() / n);
-        let (adv, ret) = self.ac.advantages(
+        let (adv, ret) = ac.advantages(
             rollout,
-            self.cfg.gamma,
-            self.cfg.gae_lambda,
-            self.cfg.normalize_advantages,
+            self.gamma,
+            self.gae_lambda,
+            self.normalize_advantages,
         )?;
-        let old_logp = self
-            .ac
+        let old_logp = ac
             .log_prob_host(rollout.obs(), rollout.actions(), n)?
             .to_vec();
-        let eps = self.cfg.clip_ratio as f32;
+        let eps = self.clip_ratio as f32;
         let (lo, hi) = (
-            (1.0 - self.cfg.clip_ratio) as f32,
-            (1.0 + self.cfg.clip_ratio) as f32,
+            (1.0 - self.clip_ratio) as f32,
+            (1.0 + self.clip_ratio) as f32,
         );
         let mut idx: Vec<u32> = (0..n as u32).collect();
         let (mut obs, mut act, mut a, mut r, mut old) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut dlogp = Vec::new();
         let (mut sp, mut sv, mut sc, mut count) = (0.0, 0.0, 0.0, 0usize);
-        let kl_stop = self.cfg.target_kl.map(|k| 1.5 * k as f32);
+        let kl_stop = self.target_kl.map(|k| 1.5 * k as f32);
         let mut stopped = false;
-        'passes: for _ in 0..self.cfg.update_epochs {
+        'passes: for _ in 0..self.update_epochs {
             idx.shuffle(rng);
-            for chunk in idx.chunks(self.cfg.minibatch_size) {
+            for chunk in idx.chunks(self.minibatch_size) {
                 let k = chunk.len();
                 let inv_k = 1.0 / k as f32;
                 gather(&mut obs, rollout.obs(), o, chunk);
@@ -245,7 +210,7 @@ impl OnPolicyCore for PpoCore {
                 gather(&mut a, &adv, 1, chunk);
                 gather(&mut r, &ret, 1, chunk);
                 gather(&mut old, &old_logp, 1, chunk);
-                let logp = self.ac.log_prob_host(&obs, &act, k)?;
+                let logp = ac.log_prob_host(&obs, &act, k)?;
                 // Spinning Up's early stop: the policy has moved far enough from the rollout's.
                 if let Some(limit) = kl_stop {
                     let kl = old.iter().zip(logp.iter()).map(|(o, l)| o - l).sum::<f32>() * inv_k;
@@ -265,26 +230,23 @@ impl OnPolicyCore for PpoCore {
                     dlogp.push(-d_surr * inv_k);
                 }
                 let mut policy_loss = f64::from(-surr_sum * inv_k);
-                if self.cfg.entropy_coef > 0.0 {
-                    policy_loss -= self.cfg.entropy_coef * self.ac.entropy_value()?;
+                if self.entropy_coef > 0.0 {
+                    policy_loss -= self.entropy_coef * ac.entropy_value()?;
                 }
                 sp += finite_value("PPO", "policy", policy_loss)?;
                 sc += outside as f64 / k as f64;
-                self.ac
-                    .step_policy_host(&dlogp, self.cfg.entropy_coef, self.cfg.max_grad_norm)?;
-                if self.cfg.value_steps.is_none() {
-                    sv += self.ac.step_value_host(&obs, &r, self.cfg.max_grad_norm)?;
+                ac.step_policy_host(&dlogp, self.entropy_coef, self.max_grad_norm)?;
+                if self.value_steps.is_none() {
+                    sv += ac.step_value_host(&obs, &r, self.max_grad_norm)?;
                 }
                 count += 1;
             }
         }
         // V apart: full-batch steps on the whole rollout's returns.
         let mut value_count = count;
-        if let Some(k) = self.cfg.value_steps {
+        if let Some(k) = self.value_steps {
             for _ in 0..k {
-                sv += self
-                    .ac
-                    .step_value_host(rollout.obs(), &ret, self.cfg.max_grad_norm)?;
+                sv += ac.step_value_host(rollout.obs(), &ret, self.max_grad_norm)?;
             }
             value_count = k;
         }
@@ -293,17 +255,13 @@ impl OnPolicyCore for PpoCore {
             ("policy", sp / c),
             ("value", sv / value_count.max(1) as f64),
             ("clip_frac", sc / c),
-            ("log_std", self.ac.mean_log_std()?),
+            ("log_std", ac.mean_log_std()?),
         ];
         if kl_stop.is_some() {
             losses.push(("policy_steps", count as f64));
             losses.push(("kl_stopped", f64::from(u8::from(stopped))));
         }
         Ok(losses)
-    }
-
-    fn parts(&mut self) -> Parts<'_> {
-        self.ac.parts()
     }
 }
 
@@ -342,7 +300,7 @@ fn clip_slope(rho: f32, lo: f32, hi: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use candle_core::{Device, Var};
+    use candle_core::{Device, Tensor, Var};
     use rand::{Rng, SeedableRng};
 
     /// The clipped surrogate's value and ∂/∂log π against candle's autograd of the loss as written with

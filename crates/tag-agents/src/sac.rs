@@ -12,9 +12,11 @@ use crate::buffer::Batch;
 use crate::checkpoint::Parts;
 use crate::error::{AgentError, Result, check_finite, check_len, check_network, check_spaces};
 use crate::nn::{Adam, Mlp};
-use crate::offpolicy::{OffPolicy, OffPolicyCore, Schedule, finite_loss};
+use crate::offpolicy::{OffPolicy, OffPolicyCore, Schedule};
 
 mod host;
+#[cfg(test)]
+mod reference;
 
 /// SAC hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; the rest are our choices
 /// (`docs/agents.md`).
@@ -252,12 +254,6 @@ impl SacCore {
         Ok((mu, log_std))
     }
 
-    /// The deterministic action tanh(μ(s)) for a batch of states, with the gradient to the actor's
-    /// parameters (SACfD's behaviour-cloning term).
-    pub(crate) fn mean_action(&self, obs: &Tensor) -> Result<Tensor> {
-        Ok(self.actor_heads(obs, false)?.0.tanh()?)
-    }
-
     /// a = tanh(μ + σ ε), ε ~ N(0, I) from `rng`, and log π(a|s) with the tanh correction
     /// log π(a|s) = Σ_i [log N(u_i; μ_i, σ_i) − log(1 − tanh²(u_i))].
     pub(crate) fn sample_squashed(
@@ -281,10 +277,6 @@ impl SacCore {
         Ok((a, logp))
     }
 
-    fn q(net: &Mlp, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
-        net.forward(&Tensor::cat(&[obs, act], 1)?)
-    }
-
     /// Q(s, a) with the critic's parameters detached (targets, diagnostics, and the actor's loss, whose
     /// critic-parameter gradients would be discarded): the gradient still flows to `act`.
     fn q_frozen(net: &Mlp, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
@@ -294,111 +286,6 @@ impl SacCore {
     /// min_j Q_j(s, a), parameters detached.
     pub(crate) fn q_min_frozen(&self, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
         Ok(Self::q_frozen(&self.q1, obs, act)?.minimum(&Self::q_frozen(&self.q2, obs, act)?)?)
-    }
-
-    /// One gradient step on critics, actor and temperature from a minibatch; `actor_extra`, when given, is a
-    /// term added to the actor's loss (SACfD's behaviour cloning, a function of the actor's parameters),
-    /// returned as a named loss. Without one the step runs on the host ([`SacCore::step_host`], the same
-    /// losses with hand-written gradients); with one, on candle's autograd ([`SacCore::step_candle`]).
-    pub(crate) fn step_on(
-        &mut self,
-        name: &'static str,
-        t: [Tensor; 5],
-        rng: &mut ChaCha8Rng,
-        actor_extra: Option<(&'static str, Tensor)>,
-    ) -> Result<Losses> {
-        if actor_extra.is_some() {
-            return self.step_candle(name, t, rng, actor_extra);
-        }
-        let host = |t: &Tensor| -> Result<Vec<f32>> { Ok(t.flatten_all()?.to_vec1::<f32>()?) };
-        let [obs, act, rew, next_obs, term] = &t;
-        let batch = Batch {
-            len: obs.dims()[0],
-            obs: host(obs)?,
-            action: host(act)?,
-            reward: host(rew)?,
-            next_obs: host(next_obs)?,
-            terminated: host(term)?,
-        };
-        self.step_host(name, &batch, rng)
-    }
-
-    /// The critics' loss L_Q = ½ Σ_j mean (Q_j(s, a) − y)² on candle's graph, with
-    /// y = r + γ (1 − terminated) (min_j Q̄_j(s', a') − α log π(a'|s')), a' ~ π(·|s') (no gradient to y).
-    fn critic_loss(
-        &self,
-        [obs, act, rew, next_obs, term]: &[Tensor; 5],
-        rng: &mut ChaCha8Rng,
-    ) -> Result<Tensor> {
-        let alpha = self.log_alpha.as_tensor().exp()?.detach();
-        let (a_next, logp_next) = self.sample_squashed(next_obs, true, rng)?;
-        let q_next = Self::q_frozen(&self.q1_target, next_obs, &a_next)?
-            .minimum(&Self::q_frozen(&self.q2_target, next_obs, &a_next)?)?;
-        let soft = (q_next - logp_next.broadcast_mul(&alpha)?)?;
-        let not_done = term.affine(-1.0, 1.0)?;
-        let y = (rew + (soft * not_done)?.affine(self.cfg.gamma, 0.0)?)?.detach();
-        let l1 = (Self::q(&self.q1, obs, act)? - &y)?.sqr()?.mean_all()?;
-        let l2 = (Self::q(&self.q2, obs, act)? - &y)?.sqr()?.mean_all()?;
-        Ok(((l1 + l2)? * 0.5)?)
-    }
-
-    /// The actor's loss L_π = mean(α log π(ã|s) − min_j Q_j(s, ã)) on candle's graph (the critics enter
-    /// frozen: only ∂Q/∂a is needed), and log π(ã|s).
-    fn actor_loss(
-        &self,
-        obs: &Tensor,
-        alpha: &Tensor,
-        rng: &mut ChaCha8Rng,
-    ) -> Result<(Tensor, Tensor)> {
-        let (a_new, logp) = self.sample_squashed(obs, false, rng)?;
-        let q_new = self.q_min_frozen(obs, &a_new)?;
-        Ok(((logp.broadcast_mul(alpha)? - q_new)?.mean_all()?, logp))
-    }
-
-    /// The gradient step on candle's autograd: critics (`critic_loss`), then the actor against the updated
-    /// critics (`actor_loss` plus `actor_extra`), then the temperature L_α = −mean(log α · (log π(ã|s) + H̄)),
-    /// then Polyak: Q̄_j ← (1 − τ) Q̄_j + τ Q_j.
-    pub(crate) fn step_candle(
-        &mut self,
-        name: &'static str,
-        t: [Tensor; 5],
-        rng: &mut ChaCha8Rng,
-        actor_extra: Option<(&'static str, Tensor)>,
-    ) -> Result<Losses> {
-        let alpha = self.log_alpha.as_tensor().exp()?.detach();
-        let critic_loss = self.critic_loss(&t, rng)?;
-        let critic = finite_loss(name, "critic", &critic_loss)?;
-        self.opt_critic
-            .minimize(&critic_loss, self.cfg.max_grad_norm)?;
-
-        let (mut actor_loss, logp) = self.actor_loss(&t[0], &alpha, rng)?;
-        let mut extra = None;
-        if let Some((extra_name, t)) = actor_extra {
-            extra = Some((extra_name, finite_loss(name, extra_name, &t)?));
-            actor_loss = (actor_loss + t)?;
-        }
-        let actor = finite_loss(name, "actor", &actor_loss)?;
-        self.opt_actor
-            .minimize(&actor_loss, self.cfg.max_grad_norm)?;
-
-        let gap = logp.detach().affine(1.0, self.target_entropy)?;
-        let alpha_loss = (gap.broadcast_mul(self.log_alpha.as_tensor())?.mean_all()? * -1.0)?;
-        let alpha_l = finite_loss(name, "alpha", &alpha_loss)?;
-        if self.cfg.fixed_alpha.is_none() {
-            self.opt_alpha
-                .minimize(&alpha_loss, self.cfg.max_grad_norm)?;
-        }
-
-        self.q1_target.polyak_from(&self.q1, self.cfg.tau)?;
-        self.q2_target.polyak_from(&self.q2, self.cfg.tau)?;
-        let mut losses = vec![
-            ("critic", critic),
-            ("actor", actor),
-            ("alpha_loss", alpha_l),
-            ("alpha", self.alpha()?),
-        ];
-        losses.extend(extra);
-        Ok(losses)
     }
 
     /// SAC's parts, with a name prefix for learners that hold more than one SAC (none do) left out.

@@ -70,7 +70,7 @@ impl RecordFiles {
         let (csv_path, jsonl_path) = (dir.join(RECORDS_CSV), dir.join(RECORDS_JSONL));
         let (csv, jsonl) = Self::kept(dir, ckpt)?;
         for (path, kept) in [(&csv_path, csv), (&jsonl_path, jsonl)] {
-            crate::fsio::write_atomic(path, kept.as_bytes()).map_err(io(path))?;
+            tag_io::write_atomic(path, kept.as_bytes()).map_err(io(path))?;
         }
         let append = |p: &Path| {
             fs::OpenOptions::new()

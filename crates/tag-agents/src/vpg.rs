@@ -2,15 +2,14 @@
 
 use serde::{Deserialize, Serialize};
 
-use candle_core::Tensor;
 use rand_chacha::ChaCha8Rng;
 
 use crate::agent::Losses;
-use crate::checkpoint::Parts;
 use crate::error::Result;
 use crate::offpolicy::finite_value;
-use crate::onpolicy::{OnPolicy, OnPolicyCore, Rollout};
+use crate::onpolicy::{OnPolicy, PolicyGradient, PolicyLoss};
 use crate::policy_gradient::{Common, GaussianActorCritic, bad};
+use crate::rollout::Rollout;
 
 /// VPG hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; the rest are our choices
 /// (`docs/agents.md`).
@@ -57,7 +56,8 @@ impl Default for VpgConfig {
 }
 
 impl VpgConfig {
-    fn validate(&self) -> Result<()> {
+    /// The settings shared with the other policy-gradient learner.
+    fn common(&self) -> Common<'_> {
         Common {
             hidden: &self.hidden,
             lr: self.lr,
@@ -66,8 +66,12 @@ impl VpgConfig {
             rollout_steps: self.rollout_steps,
             max_grad_norm: self.max_grad_norm,
             log_std_init: self.log_std_init,
+            seed: self.seed,
         }
-        .validate()?;
+    }
+
+    fn validate(&self) -> Result<()> {
+        self.common().validate()?;
         if self.critic_steps == 0 {
             return Err(bad(
                 "critic_steps",
@@ -83,10 +87,7 @@ impl VpgConfig {
 /// [−1, 1]^m and a state-value baseline V. Each full rollout gives one policy-gradient step on
 /// −mean(log π_θ(a|s) Â) (eq. 22: the data the guided policy collected, teacher actions included, no
 /// importance weights), then `critic_steps` MSE steps on V.
-pub struct VpgCore {
-    cfg: VpgConfig,
-    ac: GaussianActorCritic,
-}
+pub type VpgCore = PolicyGradient<VpgConfig>;
 
 /// VPG (the policy-based learner of Algorithm 1): [`VpgCore`] inside the on-policy shell.
 pub type Vpg = OnPolicy<VpgCore>;
@@ -95,82 +96,44 @@ impl Vpg {
     /// A fresh VPG learner for `obs_dim`-D observations and the action box [`low`, `high`].
     pub fn new(obs_dim: usize, low: &[f64], high: &[f64], cfg: VpgConfig) -> Result<Self> {
         cfg.validate()?;
-        OnPolicy::build("VPG", obs_dim, low, high, cfg.seed, |act_dim, rng, dev| {
-            let ac = GaussianActorCritic::new(
-                "VPG",
-                obs_dim,
-                act_dim,
-                &cfg.hidden,
-                cfg.log_std_init,
-                cfg.lr,
-                rng,
-                dev,
-            )?;
-            Ok(VpgCore { ac, cfg })
+        let common = cfg.common();
+        OnPolicy::with_actor_critic("VPG", obs_dim, low, high, &common, |ac| {
+            PolicyGradient::new(ac, cfg.clone())
         })
-    }
-
-    /// The current log σ of the policy, per action component (in [−1, 1] units).
-    pub fn log_std(&self) -> Result<Vec<f64>> {
-        self.core.ac.log_std_values()
     }
 }
 
-impl OnPolicyCore for VpgCore {
-    type Config = VpgConfig;
-
-    fn name(&self) -> &'static str {
-        "VPG"
-    }
-
-    fn config(&self) -> &VpgConfig {
-        &self.cfg
-    }
+impl PolicyLoss for VpgConfig {
+    const NAME: &'static str = "VPG";
 
     fn rollout_steps(&self) -> usize {
-        self.cfg.rollout_steps
+        self.rollout_steps
     }
 
-    fn sample(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
-        self.ac.sample(obs, rng)
-    }
-
-    fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>> {
-        self.ac.mean_action(obs)
-    }
-
-    fn unit_std(&self) -> Result<Option<Vec<f64>>> {
-        Ok(Some(
-            self.ac
-                .log_std_values()?
-                .into_iter()
-                .map(f64::exp)
-                .collect(),
-        ))
-    }
-
-    fn learn(&mut self, rollout: &Rollout, _rng: &mut ChaCha8Rng) -> Result<Losses> {
+    fn learn(
+        &self,
+        ac: &mut GaussianActorCritic,
+        rollout: &Rollout,
+        _rng: &mut ChaCha8Rng,
+    ) -> Result<Losses> {
         let n = rollout.len();
-        let (adv, ret) = self.ac.advantages(
+        let (adv, ret) = ac.advantages(
             rollout,
-            self.cfg.gamma,
-            self.cfg.gae_lambda,
-            self.cfg.normalize_advantages,
+            self.gamma,
+            self.gae_lambda,
+            self.normalize_advantages,
         )?;
         // L_π = −mean(log π(a|s) · A): ∂L/∂log π_i = −A_i / n.
-        let logp = self.ac.log_prob_host(rollout.obs(), rollout.actions(), n)?;
+        let logp = ac.log_prob_host(rollout.obs(), rollout.actions(), n)?;
         let inv_n = 1.0 / n as f32;
         let policy_loss = -logp.iter().zip(&adv).map(|(l, a)| l * a).sum::<f32>() * inv_n;
         let policy = finite_value("VPG", "policy", f64::from(policy_loss))?;
         let dlogp: Vec<f32> = adv.iter().map(|a| -a * inv_n).collect();
-        self.ac
-            .step_policy_host(&dlogp, 0.0, self.cfg.max_grad_norm)?;
+        ac.step_policy_host(&dlogp, 0.0, self.max_grad_norm)?;
         let mut first = f64::NAN;
         let mut last = f64::NAN;
-        for i in 0..self.cfg.critic_steps {
-            last = self
-                .ac
-                .step_value_host(rollout.obs(), &ret, self.cfg.max_grad_norm)?;
+        for i in 0..self.critic_steps {
+            last = ac.step_value_host(rollout.obs(), &ret, self.max_grad_norm)?;
             if i == 0 {
                 first = last;
             }
@@ -179,11 +142,7 @@ impl OnPolicyCore for VpgCore {
             ("policy", policy),
             ("value", first),
             ("value_last", last),
-            ("log_std", self.ac.mean_log_std()?),
+            ("log_std", ac.mean_log_std()?),
         ])
-    }
-
-    fn parts(&mut self) -> Parts<'_> {
-        self.ac.parts()
     }
 }

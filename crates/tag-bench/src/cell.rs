@@ -102,7 +102,7 @@ impl RecordsSummary {
             final_returns: last.eval_returns.clone(),
             guided_ratio: if steps == 0 {
                 // The teacher alone takes every action; a learner with no steps had no guidance.
-                if cfg.method().ok() == Some(Method::TeacherOnly) {
+                if cfg.method() == Method::TeacherOnly {
                     1.0
                 } else {
                     0.0

@@ -12,7 +12,7 @@ use crate::report::RunResults;
 #[serde(deny_unknown_fields)]
 pub struct ExpectedCell {
     /// Algorithm id.
-    pub algorithm: String,
+    pub algorithm: crate::spec::Method,
     /// The row ([`crate::grid::CellConfig::row`]: `sparse-reach-10`, `delayed-hopper`).
     pub row: String,
     /// Seeds of the committed run.
@@ -171,7 +171,7 @@ impl Expected {
                 }
                 let h = (SEED_STDS * a.seed_std).max(MIN_HALF_WIDTH);
                 cells.push(ExpectedCell {
-                    algorithm: alg.clone(),
+                    algorithm: *alg,
                     row: row.clone(),
                     seeds: a.seeds,
                     mean: a.mean,
@@ -218,14 +218,14 @@ impl Expected {
 /// of `values` (`sparse-reach-10`).
 fn holds_beyond_bands(
     claim: &crate::paper::Claim,
-    values: &[((String, String), crate::report::Aggregate)],
+    values: &[((crate::spec::Method, String), crate::report::Aggregate)],
     rows: &std::collections::BTreeMap<String, String>,
 ) -> bool {
     use crate::paper::ClaimKind;
     let band = |alg: &str, row: &str| {
         values
             .iter()
-            .find(|((a, r), _)| a == alg && r == row)
+            .find(|((a, r), _)| *a == alg && r == row)
             .map(|(_, v)| {
                 let h = (SEED_STDS * v.seed_std).max(MIN_HALF_WIDTH);
                 (v.mean - h, v.mean + h)
@@ -250,8 +250,8 @@ fn holds_beyond_bands(
                 .is_some_and(|(_, b_hi)| a_lo > b_hi),
             ClaimKind::Best => values
                 .iter()
-                .filter(|((alg, r), _)| r == row && alg != &claim.a)
-                .all(|((alg, _), _)| band(alg, row).is_some_and(|(_, hi)| a_lo > hi)),
+                .filter(|((alg, r), _)| r == row && *alg != claim.a)
+                .all(|((alg, _), _)| band(&alg.id(), row).is_some_and(|(_, hi)| a_lo > hi)),
             ClaimKind::Decreasing => false,
         }
     })
@@ -389,6 +389,10 @@ mod tests {
         }
     }
 
+    fn m(id: &str) -> crate::spec::Method {
+        crate::spec::Method::parse(id).unwrap()
+    }
+
     fn greater(a: &str, b: &str) -> Claim {
         Claim {
             text: format!("{a} > {b} at L = 10"),
@@ -405,9 +409,9 @@ mod tests {
         let row = || "sparse-reach-10".to_string();
         let rows = [("SR-S10".to_string(), row())].into_iter().collect();
         let values = vec![
-            (("tag-sac".to_string(), row()), agg(90.0, 3.0)), // band [84, 96]
-            (("sac".to_string(), row()), agg(70.0, 5.0)),     // band [60, 80]
-            (("ddpg".to_string(), row()), agg(85.0, 1.0)),    // band [83, 87]
+            ((m("tag-sac"), row()), agg(90.0, 3.0)), // band [84, 96]
+            ((m("sac"), row()), agg(70.0, 5.0)),     // band [60, 80]
+            ((m("ddpg"), row()), agg(85.0, 1.0)),    // band [83, 87]
         ];
         assert!(holds_beyond_bands(
             &greater("tag-sac", "sac"),

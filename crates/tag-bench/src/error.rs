@@ -200,9 +200,9 @@ pub(crate) fn check_finite<T: serde::Serialize>(what: &str, x: &T) -> Result<()>
     }
 }
 
-/// Writes `contents` to `path` atomically ([`tag_agents::write_atomic`]: temporary file, fsync, rename, fsync
+/// Writes `contents` to `path` atomically ([`tag_io::write_atomic`]: temporary file, fsync, rename, fsync
 /// of the directory), so that a killed run or a full disk never leaves a half-written file under the final
 /// name.
 pub(crate) fn write_atomic(path: &std::path::Path, contents: &[u8]) -> Result<()> {
-    tag_agents::write_atomic(path, contents).map_err(io_err(path))
+    tag_io::write_atomic(path, contents).map_err(io_err(path))
 }

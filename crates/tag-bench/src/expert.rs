@@ -222,9 +222,11 @@ pub fn train_expert(o: &ExpertOptions) -> Result<ExpertReport> {
             sac.policy()?.save(&best_actor)?;
             let note = serde_json::to_string(&(r.epoch, r.eval_mean))
                 .map_err(|e| tag_agents::AgentError::Checkpoint(e.to_string()))?;
-            std::fs::write(&best_note, note).map_err(|source| tag_agents::AgentError::Io {
-                path: best_note.clone(),
-                source,
+            tag_io::write_atomic(&best_note, note.as_bytes()).map_err(|source| {
+                tag_agents::AgentError::Io {
+                    path: best_note.clone(),
+                    source,
+                }
             })?;
             best = Some((r.epoch, r.eval_mean));
         }

@@ -5,7 +5,6 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 use tag_agents::TrainConfig;
 use tag_envs::locomotion::Locomotion;
 use tag_envs::{Demonstrations, Env, SparseReachOptions};
@@ -44,8 +43,8 @@ pub struct TeacherConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CellConfig {
-    /// Algorithm id, e.g. `tag-sac`.
-    pub algorithm: String,
+    /// The method, serialised as its algorithm id (e.g. `tag-sac`).
+    pub algorithm: Method,
     /// Env: a sparse-reach family (`sparse-reach`, `sparse-reach-fixed`) at `size`, or a named env
     /// (`delayed-hopper`, …).
     pub env: String,
@@ -98,13 +97,14 @@ impl CellConfig {
 
     /// The stable id: the first 16 hex digits of SHA-256 over the canonical JSON.
     pub fn id(&self) -> Result<String> {
-        let digest = Sha256::digest(self.canonical_json()?.as_bytes());
-        Ok(digest[..8].iter().map(|b| format!("{b:02x}")).collect())
+        let mut digest = sha256_hex(self.canonical_json()?.as_bytes());
+        digest.truncate(16);
+        Ok(digest)
     }
 
     /// The method.
-    pub fn method(&self) -> Result<Method> {
-        Method::parse(&self.algorithm)
+    pub fn method(&self) -> Method {
+        self.algorithm
     }
 
     /// Env steps of the whole run.
@@ -208,9 +208,7 @@ impl Cell {
 
     /// A short label, e.g. `TAG-SAC L=10 seed 0` or `SAC delayed-hopper seed 1`.
     pub fn label(&self) -> String {
-        let name = Method::parse(&self.config.algorithm)
-            .map(|m| m.name())
-            .unwrap_or_else(|_| self.config.algorithm.clone());
+        let name = self.config.algorithm.name();
         format!(
             "{name} {} seed {}",
             self.config.row_label(),
@@ -498,7 +496,7 @@ pub fn expand(
                     None => None,
                 };
                 cells.push(Cell::new(CellConfig {
-                    algorithm: method.id(),
+                    algorithm: method,
                     env: env.to_string(),
                     size,
                     seed,
@@ -621,10 +619,4 @@ impl DemoDigests {
     }
 }
 
-/// SHA-256 of `bytes`, lower-case hex.
-pub fn sha256_hex(bytes: &[u8]) -> String {
-    Sha256::digest(bytes)
-        .iter()
-        .map(|b| format!("{b:02x}"))
-        .collect()
-}
+pub use tag_io::sha256_hex;

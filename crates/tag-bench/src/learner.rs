@@ -5,7 +5,7 @@
 
 use std::collections::BTreeMap;
 
-use serde::{Serialize, de::DeserializeOwned};
+use serde::{Deserialize, Serialize, de::DeserializeOwned};
 use tag_agents::{
     AdversarialConfig, AdversarialCore, Agent, Bottleneck, Ddpg, DdpgConfig, LearnerKind, Ppo,
     PpoConfig, Sac, SacConfig, SacFd, SacFdConfig, Vpg, VpgConfig,
@@ -13,7 +13,18 @@ use tag_agents::{
 use tag_envs::Demonstrations;
 
 use crate::error::{BenchError, Result};
-use crate::spec::NetworkSpec;
+
+/// Network sizes shared by every learner of a table (Section V-A-3: the same hidden layers).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetworkSpec {
+    /// Hidden widths.
+    pub hidden: Vec<usize>,
+    /// Adam learning rate (paper: 1e-3).
+    pub lr: f64,
+    /// Discount γ (paper: 0.99).
+    pub gamma: f64,
+}
 
 /// What a spec says about one learner of one cell, before defaults.
 pub struct LearnerInputs<'a> {

@@ -35,6 +35,7 @@ pub mod slurm;
 pub mod spec;
 pub mod stats;
 pub mod task;
+mod task_record;
 
 pub use cell::{Cached, CellSummary};
 pub use error::{BenchError, Result};

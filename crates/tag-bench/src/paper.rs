@@ -6,6 +6,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{BenchError, Result, read_toml};
+use crate::spec::Method;
 use crate::stats::{self, Bootstrap, Interval, Verdict};
 
 /// One column of a paper table: the name the paper prints and our algorithm id.
@@ -14,8 +15,8 @@ use crate::stats::{self, Bootstrap, Interval, Verdict};
 pub struct PaperColumn {
     /// As printed, e.g. `TAG-SAC`, `SAC from Demonstration`.
     pub name: String,
-    /// Our algorithm id, e.g. `tag-sac`, `sacfd`.
-    pub algorithm: String,
+    /// Our method, written as its algorithm id, e.g. `tag-sac`, `sacfd`.
+    pub algorithm: Method,
 }
 
 /// One row: an environment with the paper's mean and std per column.
@@ -387,7 +388,7 @@ pub fn check_claim(table: &PaperTable, claim: &Claim, evidence: &Evidence) -> Cl
                     .iter()
                     .filter(|c| c.algorithm != claim.a)
                     .filter_map(|c| {
-                        Comparison::of(evidence, &claim.a, &c.algorithm, &l)
+                        Comparison::of(evidence, &claim.a, &c.algorithm.id(), &l)
                             .map(|x| (c.name.as_str(), x))
                     })
                     .collect();
@@ -462,7 +463,7 @@ mod tests {
     fn table() -> PaperTable {
         let col = |n: &str| PaperColumn {
             name: n.to_uppercase(),
-            algorithm: n.into(),
+            algorithm: Method::parse(n).unwrap(),
         };
         let row = |l: &str| PaperRow {
             label: l.into(),
@@ -474,7 +475,7 @@ mod tests {
             table: 1,
             title: "t".into(),
             row_header: "env".into(),
-            columns: vec![col("x"), col("y"), col("z")],
+            columns: vec![col("sac"), col("ddpg"), col("vpg")],
             rows: vec![row("A"), row("B")],
             claims: vec![],
         }
@@ -484,7 +485,7 @@ mod tests {
         Claim {
             text: "c".into(),
             kind,
-            a: "x".into(),
+            a: "sac".into(),
             b: b.map(str::to_string),
             row: None,
             rows: rows.iter().map(|r| r.to_string()).collect(),
@@ -510,17 +511,17 @@ mod tests {
 
     #[test]
     fn greater_is_held_did_not_hold_or_inconclusive_by_the_interval_of_the_difference() {
-        let c = claim(ClaimKind::Greater, Some("y"), &["A", "B"]);
+        let c = claim(ClaimKind::Greater, Some("ddpg"), &["A", "B"]);
         let high: &[f64] = &[90.0, 92.0, 95.0, 91.0, 93.0];
         let low: &[f64] = &[10.0, 12.0, 8.0, 11.0, 9.0];
         let noisy: &[f64] = &[0.0, 100.0, 5.0, 95.0, 50.0];
         let o = on_seeds(
             &c,
             &[
-                ("x", "A", high),
-                ("y", "A", low),
-                ("x", "B", high),
-                ("y", "B", low),
+                ("sac", "A", high),
+                ("ddpg", "A", low),
+                ("sac", "B", high),
+                ("ddpg", "B", low),
             ],
         );
         assert!(o.held(), "{o:?}");
@@ -532,10 +533,10 @@ mod tests {
         let o = on_seeds(
             &c,
             &[
-                ("x", "A", high),
-                ("y", "A", low),
-                ("x", "B", low),
-                ("y", "B", high),
+                ("sac", "A", high),
+                ("ddpg", "A", low),
+                ("sac", "B", low),
+                ("ddpg", "B", high),
             ],
         );
         assert!(matches!(o, ClaimOutcome::Failed(_)), "{o:?}");
@@ -543,10 +544,10 @@ mod tests {
         let o = on_seeds(
             &c,
             &[
-                ("x", "A", high),
-                ("y", "A", low),
-                ("x", "B", noisy),
-                ("y", "B", noisy),
+                ("sac", "A", high),
+                ("ddpg", "A", low),
+                ("sac", "B", noisy),
+                ("ddpg", "B", noisy),
             ],
         );
         assert!(matches!(o, ClaimOutcome::Inconclusive(_)), "{o:?}");
@@ -554,16 +555,19 @@ mod tests {
         let o = on_seeds(
             &c,
             &[
-                ("x", "A", &[99.0]),
-                ("y", "A", &[0.0]),
-                ("x", "B", high),
-                ("y", "B", low),
+                ("sac", "A", &[99.0]),
+                ("ddpg", "A", &[0.0]),
+                ("sac", "B", high),
+                ("ddpg", "B", low),
             ],
         );
         assert!(matches!(o, ClaimOutcome::Inconclusive(_)), "{o:?}");
         assert!(o.detail().contains("1 vs 1 seed(s): no interval"), "{o:?}");
         // A missing cell.
-        let o = on_seeds(&c, &[("x", "A", high), ("y", "A", low), ("x", "B", high)]);
+        let o = on_seeds(
+            &c,
+            &[("sac", "A", high), ("ddpg", "A", low), ("sac", "B", high)],
+        );
         assert!(matches!(o, ClaimOutcome::NotAvailable(_)), "{o:?}");
     }
 
@@ -572,19 +576,28 @@ mod tests {
         let high: &[f64] = &[90.0, 92.0, 95.0];
         let mid: &[f64] = &[50.0, 52.0, 48.0];
         let c = claim(ClaimKind::Best, None, &["A"]);
-        assert!(on_seeds(&c, &[("x", "A", high), ("y", "A", mid), ("z", "A", mid)]).held());
-        let o = on_seeds(&c, &[("x", "A", mid), ("y", "A", mid), ("z", "A", high)]);
+        assert!(
+            on_seeds(
+                &c,
+                &[("sac", "A", high), ("ddpg", "A", mid), ("vpg", "A", mid)]
+            )
+            .held()
+        );
+        let o = on_seeds(
+            &c,
+            &[("sac", "A", mid), ("ddpg", "A", mid), ("vpg", "A", high)],
+        );
         assert!(matches!(o, ClaimOutcome::Failed(_)), "{o:?}");
-        assert!(o.detail().contains("best other Z"), "{o:?}");
+        assert!(o.detail().contains("best other VPG"), "{o:?}");
         let d = claim(ClaimKind::Decreasing, None, &[]);
-        assert!(on_seeds(&d, &[("x", "A", high), ("x", "B", mid)]).held());
+        assert!(on_seeds(&d, &[("sac", "A", high), ("sac", "B", mid)]).held());
         // Equal constants: the interval is [0, 0], which "x ≥ next" allows.
-        assert!(on_seeds(&d, &[("x", "A", &[0.0, 0.0]), ("x", "B", &[0.0, 0.0])]).held());
-        let o = on_seeds(&d, &[("x", "A", mid), ("x", "B", high)]);
+        assert!(on_seeds(&d, &[("sac", "A", &[0.0, 0.0]), ("sac", "B", &[0.0, 0.0])]).held());
+        let o = on_seeds(&d, &[("sac", "A", mid), ("sac", "B", high)]);
         assert!(matches!(o, ClaimOutcome::Failed(_)), "{o:?}");
         // On means, as the paper's own numbers are checked: a tie of "X > Y" decides nothing.
         let means = |_: &str, _: &str| Some(1.0);
-        let g = claim(ClaimKind::Greater, Some("y"), &["A"]);
+        let g = claim(ClaimKind::Greater, Some("ddpg"), &["A"]);
         let o = check_claim(&table(), &g, &Evidence::Means(&means));
         assert!(matches!(o, ClaimOutcome::Inconclusive(_)), "{o:?}");
     }

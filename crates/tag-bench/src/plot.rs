@@ -50,7 +50,7 @@ pub struct CurvePoint {
     pub env_steps: f64,
     /// Mean over seeds of the epoch's mean test return.
     pub mean: f64,
-    /// The 95 % bootstrap interval of that mean over seeds ([`crate::report::CELL_BOOTSTRAP`]); `None` with one
+    /// The 95 % bootstrap interval of that mean over seeds ([`stats::CELL_BOOTSTRAP`]); `None` with one
     /// seed.
     pub band: Option<Interval>,
 }
@@ -88,7 +88,7 @@ pub fn curve(
         .then(|| {
             per_epoch
                 .iter()
-                .map(|v| stats::mean_ci(v, &crate::report::CELL_BOOTSTRAP))
+                .map(|v| stats::mean_ci(v, &stats::CELL_BOOTSTRAP))
                 .collect()
         })
         .flatten();
@@ -313,7 +313,7 @@ pub fn fig5(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
 fn atomic_png(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     let tmp = path.with_extension("tmp.png");
     let drawn = draw(&tmp)
-        .and_then(|()| tag_agents::finish_atomic(&tmp, path).map_err(crate::error::io_err(path)));
+        .and_then(|()| tag_io::finish_atomic(&tmp, path).map_err(crate::error::io_err(path)));
     if drawn.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }

@@ -2,7 +2,6 @@
 //! reusing finished cells, with progress bars.
 
 use std::collections::HashSet;
-use std::path::PathBuf;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
@@ -10,10 +9,11 @@ use std::time::{Duration, Instant};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use tag_agents::EpochRecord;
 
-use crate::cell::{Cached, CellSummary, cached};
+use crate::cell::CellSummary;
 use crate::error::{BenchError, Result};
 use crate::grid::Cell;
-use crate::runner::run_cell;
+pub use crate::runner::RunOptions;
+use crate::runner::{Prepared, prepare, run_cell};
 
 /// How a cell of a run ended.
 #[derive(Clone, Debug, PartialEq)]
@@ -52,59 +52,7 @@ pub struct CellOutcome {
     pub rerun_because: Option<String>,
 }
 
-/// Runner settings.
-#[derive(Clone, Debug)]
-pub struct RunOptions {
-    /// The workspace root (demonstration paths are relative to it).
-    pub root: PathBuf,
-    /// The output directory (`results/<preset>/`); cells go to `cells/<id>/`.
-    pub out: PathBuf,
-    /// Worker threads (cells in parallel).
-    pub jobs: usize,
-    /// Draw progress bars on stderr.
-    pub progress: bool,
-    /// The commit recorded in each summary.
-    pub git_commit: String,
-    /// A learner cell writes a checkpoint under `cells/<id>/checkpoint/` at the end of an epoch once this
-    /// many seconds have passed since its last one, and a cell killed mid-run resumes from it
-    /// ([`crate::runner::run_cell`]).
-    pub checkpoint_every_s: f64,
-    /// Raised to ask running cells to checkpoint at their next epoch's end and stop
-    /// ([`tag_agents::CheckpointConfig::stop`]; a cluster task's SIGTERM). Never raised in a local run.
-    pub stop: tag_agents::StopFlag,
-}
-
-/// What a cell's files on disk leave to do ([`prepare`]).
-pub(crate) enum Prepared {
-    /// Finished earlier and its files check out: reuse it.
-    Finished(Box<CellSummary>),
-    /// To run: from its checkpoint when it has one, afresh when its files could not be trusted (why).
-    ToRun { rerun_because: Option<String> },
-}
-
-/// Whether a cell is finished on disk and, when it is not, readies it to run: files that cannot be trusted
-/// ([`Cached::Stale`]) lose their checkpoint, so that the cell starts afresh rather than from one among them.
-/// The one rule of reuse for a local run and a cluster task alike.
-pub(crate) fn prepare(out: &std::path::Path, c: &Cell) -> Result<Prepared> {
-    Ok(match cached(out, c) {
-        Cached::Finished(s) => {
-            tracing::info!(cell = %c.id, "{}: finished earlier, skipped", c.label());
-            Prepared::Finished(s)
-        }
-        Cached::Absent => Prepared::ToRun {
-            rerun_because: None,
-        },
-        Cached::Stale(why) => {
-            tracing::warn!(cell = %c.id, "{}: found on disk but rerun: {why}", c.label());
-            crate::runner::discard_checkpoint(&crate::cell::cell_dir(out, &c.id))?;
-            Prepared::ToRun {
-                rerun_because: Some(why),
-            }
-        }
-    })
-}
-
-/// Runs `cells` (duplicates by id once) on `opts.jobs` worker threads, reusing finished ones ([`cached`]).
+/// Runs `cells` (duplicates by id once) on `opts.jobs` worker threads, reusing finished ones ([`crate::cell::cached`]).
 /// `lock` must be the lock of `opts.out`: one writer per results directory. Returns one outcome per distinct
 /// cell, in the order given. Cells that fail or are unavailable do not stop the others.
 pub fn run_grid(
@@ -119,8 +67,6 @@ pub fn run_grid(
     let mut rerun_because: Vec<Option<String>> = vec![None; cells.len()];
     let mut pending = Vec::new();
     for (i, c) in cells.iter().enumerate() {
-        // An algorithm id that names no method is an error before any cell runs.
-        c.config.method()?;
         match prepare(&opts.out, c)? {
             Prepared::Finished(s) => outcomes[i] = Some(CellStatus::Cached(*s)),
             Prepared::ToRun { rerun_because: why } => {
@@ -212,8 +158,8 @@ pub fn run_grid(
                         // the directory alone; a `--status` probe holds it for moments, which `acquire` waits
                         // out); a record that cannot be written costs the status display only.
                         let held = crate::lock::CellLock::acquire(&opts.out, &cell.id);
-                        let mut record = crate::task::TaskRecord::local(&cell.id, &cell.label());
-                        let save = |r: &crate::task::TaskRecord| {
+                        let mut record = crate::task_record::TaskRecord::local(&cell.id, &cell.label());
+                        let save = |r: &crate::task_record::TaskRecord| {
                             if let Err(e) = r.save(&opts.out) {
                                 tracing::warn!(cell = %cell.id, "its task record could not be written: {e}");
                             }
@@ -225,9 +171,9 @@ pub fn run_grid(
                         };
                         record.ended_unix_s = Some(crate::lock::unix_now());
                         match &res {
-                            Ok(_) => record.state = crate::task::TaskState::Finished,
+                            Ok(_) => record.state = crate::task_record::TaskState::Finished,
                             Err(e) => {
-                                record.state = crate::task::TaskState::Failed;
+                                record.state = crate::task_record::TaskState::Failed;
                                 record.message = e.to_string();
                             }
                         }

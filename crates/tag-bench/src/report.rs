@@ -13,7 +13,7 @@ use crate::lock::ResultsLock;
 use crate::paper::{Claim, ClaimOutcome, Evidence, PaperTable, check_claim};
 use crate::pool::{CellOutcome, CellStatus, RunOptions, run_grid};
 use crate::spec::{ExperimentSpec, Method};
-use crate::stats::{self, Bootstrap, Interval};
+use crate::stats::{self, Interval};
 
 /// The tables this build knows.
 pub const TABLES: [u32; 4] = [1, 2, 3, 4];
@@ -53,21 +53,15 @@ pub struct Aggregate {
     pub confident_share: Option<f64>,
 }
 
-/// How the intervals of the tables are drawn: 2000 resamples, 95 %, seed 0 (rliable's defaults; the seed fixed
-/// so that a table renders the same intervals every time).
-pub const CELL_BOOTSTRAP: Bootstrap = Bootstrap {
-    reps: 2000,
-    level: 0.95,
-    seed: 0,
-};
+pub use crate::stats::CELL_BOOTSTRAP;
 
 /// Averages the finished cells' finals per (algorithm id, row): the row as the paper's table files key theirs
 /// ([`crate::grid::CellConfig::row`]: `sparse-reach-10`, `delayed-hopper`).
-pub fn aggregate(outcomes: &[CellOutcome]) -> BTreeMap<(String, String), Aggregate> {
-    let mut by: BTreeMap<(String, String), Vec<&crate::cell::CellSummary>> = BTreeMap::new();
+pub fn aggregate(outcomes: &[CellOutcome]) -> BTreeMap<(Method, String), Aggregate> {
+    let mut by: BTreeMap<(Method, String), Vec<&crate::cell::CellSummary>> = BTreeMap::new();
     for o in outcomes {
         if let Some(s) = o.status.summary() {
-            by.entry((o.cell.config.algorithm.clone(), o.cell.config.row()))
+            by.entry((o.cell.config.algorithm, o.cell.config.row()))
                 .or_default()
                 .push(s);
         }
@@ -139,7 +133,7 @@ pub struct TableReport {
     /// The claims.
     pub claims: Vec<ClaimResult>,
     /// Per (algorithm, row): our aggregate.
-    pub values: Vec<((String, String), Aggregate)>,
+    pub values: Vec<((Method, String), Aggregate)>,
     /// The paper's row labels (`SR-S10`, `Delayed-Hopper`, what claims name) and their rows (`sparse-reach-10`,
     /// `delayed-hopper`, the keys of `values`).
     pub rows: BTreeMap<String, String>,
@@ -188,7 +182,7 @@ pub fn table_report(
     };
     let finals = |alg: &str, label: &str| -> Option<Vec<f64>> {
         let r = paper.rows.iter().find(|r| r.label == label)?;
-        aggs.get(&(alg.to_string(), r.env.clone()))
+        aggs.get(&(Method::parse(alg).ok()?, r.env.clone()))
             .map(|a| a.finals.clone())
     };
     let ours_evidence = Evidence::Seeds {
@@ -222,7 +216,7 @@ pub fn table_report(
         let _ = write!(md, "| {} |", r.label);
         for (ci, c) in paper.columns.iter().enumerate() {
             let (pm, ps) = (r.mean[ci], r.std[ci]);
-            let ours = aggs.get(&(c.algorithm.clone(), r.env.clone()));
+            let ours = aggs.get(&(c.algorithm, r.env.clone()));
             match ours {
                 Some(a) => {
                     let inside = (a.mean - pm).abs() <= ps;
@@ -236,7 +230,7 @@ pub fn table_report(
                     );
                 }
                 None => {
-                    let why = status_of(&c.algorithm, &r.env)
+                    let why = status_of(&c.algorithm.id(), &r.env)
                         .or_else(|| no_spec_reason.map(str::to_string))
                         .unwrap_or_else(|| "not run".into());
                     reasons.entry((ci, why)).or_default().push(r.label.clone());
@@ -275,7 +269,7 @@ pub fn table_report(
         for r in &paper.rows {
             let _ = write!(md, "| {} |", r.label);
             for c in &paper.columns {
-                match aggs.get(&(c.algorithm.clone(), r.env.clone())) {
+                match aggs.get(&(c.algorithm, r.env.clone())) {
                     Some(a) => {
                         let ci = a
                             .mean_ci
@@ -333,16 +327,16 @@ pub fn table_report(
 /// "Did the teacher act?": per teacher-using column (TAG, TAE, the GP alone) and row, the guided ratio and the
 /// share of asked states on which σ²(s) < T_gp, so that a TAG cell whose teacher never acted (and so ran its
 /// learner alone) shows on the page.
-fn engagement(md: &mut String, paper: &PaperTable, aggs: &BTreeMap<(String, String), Aggregate>) {
+fn engagement(md: &mut String, paper: &PaperTable, aggs: &BTreeMap<(Method, String), Aggregate>) {
     let columns: Vec<_> = paper
         .columns
         .iter()
-        .filter(|c| Method::parse(&c.algorithm).is_ok_and(|m| m.teacher().is_some()))
+        .filter(|c| c.algorithm.teacher().is_some())
         .filter(|c| {
             paper
                 .rows
                 .iter()
-                .any(|r| aggs.contains_key(&(c.algorithm.clone(), r.env.clone())))
+                .any(|r| aggs.contains_key(&(c.algorithm, r.env.clone())))
         })
         .collect();
     if columns.is_empty() {
@@ -364,7 +358,7 @@ fn engagement(md: &mut String, paper: &PaperTable, aggs: &BTreeMap<(String, Stri
     for r in &paper.rows {
         let _ = write!(md, "| {} |", r.label);
         for c in &columns {
-            match aggs.get(&(c.algorithm.clone(), r.env.clone())) {
+            match aggs.get(&(c.algorithm, r.env.clone())) {
                 Some(a) => {
                     let share = a
                         .confident_share
@@ -862,9 +856,7 @@ pub fn unavailable_summary(outcomes: &[CellOutcome]) -> Vec<String> {
         if let CellStatus::Unavailable(r) = &o.status {
             let (rows, methods) = m.entry(r.as_str()).or_default();
             let c = &o.cell.config;
-            let name = Method::parse(&c.algorithm)
-                .map(|m| m.name())
-                .unwrap_or_else(|_| c.algorithm.clone());
+            let name = c.algorithm.name();
             for (list, v) in [(&mut *rows, c.row_label()), (&mut *methods, name)] {
                 if !list.contains(&v) {
                     list.push(v);

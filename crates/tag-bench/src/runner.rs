@@ -1,17 +1,71 @@
 //! One cell's run: a training run (or the teacher's evaluation) from its resolved config, written to its
 //! files ([`crate::cell`]).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use tag_agents::{EpochRecord, Guide, RecordSink};
 use tag_envs::{Demonstrations, Env};
 use tag_policy::{EuclideanTeacher, GpTeacher, GuidedParams, GuidedPolicy, Teacher};
 
-use crate::cell::{CellSink, CellSummary, RecordsSummary, cell_dir, parse_records, write_summary};
+use crate::cell::{
+    Cached, CellSink, CellSummary, RecordsSummary, cached, cell_dir, parse_records, write_summary,
+};
 use crate::error::{BenchError, Result, io_err};
 use crate::grid::{Cell, CellConfig, TeacherConfig, sha256_hex};
 use crate::spec::Method;
+
+/// What a cell's files on disk leave to do ([`prepare`]).
+pub(crate) enum Prepared {
+    /// Finished earlier and its files check out: reuse it.
+    Finished(Box<CellSummary>),
+    /// To run: from its checkpoint when it has one, afresh when its files could not be trusted (why).
+    ToRun { rerun_because: Option<String> },
+}
+
+/// Whether a cell is finished on disk and, when it is not, readies it to run: files that cannot be trusted
+/// ([`Cached::Stale`]) lose their checkpoint, so that the cell starts afresh rather than from one among them.
+/// The one rule of reuse for a local run and a cluster task alike.
+pub(crate) fn prepare(out: &std::path::Path, c: &Cell) -> Result<Prepared> {
+    Ok(match cached(out, c) {
+        Cached::Finished(s) => {
+            tracing::info!(cell = %c.id, "{}: finished earlier, skipped", c.label());
+            Prepared::Finished(s)
+        }
+        Cached::Absent => Prepared::ToRun {
+            rerun_because: None,
+        },
+        Cached::Stale(why) => {
+            tracing::warn!(cell = %c.id, "{}: found on disk but rerun: {why}", c.label());
+            discard_checkpoint(&crate::cell::cell_dir(out, &c.id))?;
+            Prepared::ToRun {
+                rerun_because: Some(why),
+            }
+        }
+    })
+}
+
+/// Runner settings.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    /// The workspace root (demonstration paths are relative to it).
+    pub root: PathBuf,
+    /// The output directory (`results/<preset>/`); cells go to `cells/<id>/`.
+    pub out: PathBuf,
+    /// Worker threads (cells in parallel).
+    pub jobs: usize,
+    /// Draw progress bars on stderr.
+    pub progress: bool,
+    /// The commit recorded in each summary.
+    pub git_commit: String,
+    /// A learner cell writes a checkpoint under `cells/<id>/checkpoint/` at the end of an epoch once this
+    /// many seconds have passed since its last one, and a cell killed mid-run resumes from it
+    /// ([`crate::runner::run_cell`]).
+    pub checkpoint_every_s: f64,
+    /// Raised to ask running cells to checkpoint at their next epoch's end and stop
+    /// ([`tag_agents::CheckpointConfig::stop`]; a cluster task's SIGTERM). Never raised in a local run.
+    pub stop: tag_agents::StopFlag,
+}
 
 /// The fitted hyperparameters of a GP teacher, per output, as JSON.
 fn teacher_json(t: &GpTeacher) -> serde_json::Value {
@@ -246,7 +300,7 @@ fn resumable(
 /// counts the resumed part only). The checkpoint is removed when the cell finishes.
 pub fn run_cell(
     cell: &Cell,
-    opts: &crate::pool::RunOptions,
+    opts: &RunOptions,
     on_epoch: &(dyn Fn(&EpochRecord) + Sync),
 ) -> Result<CellSummary> {
     let (root, out, git_commit) = (
@@ -256,7 +310,7 @@ pub fn run_cell(
     );
     let cfg = &cell.config;
     let label = format!("{} ({})", cell.label(), cell.id);
-    let method = cfg.method()?;
+    let method = cfg.method();
     let started_unix_s = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())

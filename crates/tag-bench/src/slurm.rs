@@ -563,7 +563,7 @@ pub fn submit(
             s if s.taken() => in_flight += 1,
             _ => {
                 // Files that cannot be trusted lose their checkpoint now, as a local run's would.
-                crate::pool::prepare(req.out, c)?;
+                crate::runner::prepare(req.out, c)?;
                 todo.push(c.id.clone());
             }
         }

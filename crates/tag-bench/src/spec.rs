@@ -9,6 +9,7 @@ use tag_policy::GpTeacherConfig;
 
 use crate::error::{BenchError, Result, read_toml};
 use crate::learner::LearnerEntry;
+pub use crate::learner::NetworkSpec;
 
 /// A learner of the registry ([`crate::learner::LEARNERS`]), by its entry: a spec names it by id (`sac`,
 /// `sacfd`, …). Compared and ordered by id.
@@ -146,6 +147,48 @@ impl Method {
     }
 }
 
+/// A method is stored and serialised as its algorithm id (`tag-sac`), so that a cell's canonical JSON, and
+/// with it every cell id, is what it was when the field was a string; reading an unknown id is an error
+/// that lists the learners.
+impl Serialize for Method {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.serialize_str(&self.id())
+    }
+}
+
+impl<'de> Deserialize<'de> for Method {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let id = String::deserialize(d)?;
+        Method::parse(&id).map_err(serde::de::Error::custom)
+    }
+}
+
+impl std::fmt::Display for Method {
+    /// The algorithm id.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.id())
+    }
+}
+
+/// A method equals the algorithm id that names it (`Method::parse("sac") == "sac"`).
+impl PartialEq<str> for Method {
+    fn eq(&self, id: &str) -> bool {
+        Method::parse(id).is_ok_and(|m| m == *self)
+    }
+}
+
+impl PartialEq<&str> for Method {
+    fn eq(&self, id: &&str) -> bool {
+        *self == **id
+    }
+}
+
+impl PartialEq<String> for Method {
+    fn eq(&self, id: &String) -> bool {
+        *self == **id
+    }
+}
+
 /// Which teacher a method uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -184,18 +227,6 @@ pub struct TagSpec {
     /// fields take its defaults).
     #[serde(default)]
     pub gp: GpTeacherConfig,
-}
-
-/// Network sizes shared by every learner of a table (Section V-A-3: the same hidden layers).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct NetworkSpec {
-    /// Hidden widths.
-    pub hidden: Vec<usize>,
-    /// Adam learning rate (paper: 1e-3).
-    pub lr: f64,
-    /// Discount γ (paper: 0.99).
-    pub gamma: f64,
 }
 
 /// One preset: seeds and budgets.

@@ -46,6 +46,14 @@ pub struct Bootstrap {
     pub seed: u64,
 }
 
+/// How the intervals of the tables are drawn: 2000 resamples, 95 %, seed 0 (rliable's defaults; the seed fixed
+/// so that a table renders the same intervals every time).
+pub const CELL_BOOTSTRAP: Bootstrap = Bootstrap {
+    reps: 2000,
+    level: 0.95,
+    seed: 0,
+};
+
 impl Default for Bootstrap {
     fn default() -> Self {
         Self {

@@ -56,7 +56,7 @@ fn all_ids() -> String {
                         for c in &cells {
                             writeln!(list, "{} {}", c.id, c.label()).unwrap();
                         }
-                        let digest = tag_agents::sha256_hex(list.as_bytes());
+                        let digest = tag_io::sha256_hex(list.as_bytes());
                         writeln!(
                             out,
                             "table-{table} {preset} {name}: {} cells {}",

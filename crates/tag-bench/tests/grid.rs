@@ -24,7 +24,7 @@ fn spec_error(dir: &str, name: &str, t: String) -> String {
 
 fn config() -> CellConfig {
     CellConfig {
-        algorithm: "tag-sac".into(),
+        algorithm: tag_bench::Method::parse("tag-sac").unwrap(),
         env: "sparse-reach".into(),
         size: 10,
         seed: 0,
@@ -80,7 +80,7 @@ fn cell_id_changes_with_every_field() {
         f(&mut c);
         variants.push(c);
     };
-    v(&|c| c.algorithm = "sac".into());
+    v(&|c| c.algorithm = tag_bench::Method::parse("sac").unwrap());
     v(&|c| c.env = "other".into());
     v(&|c| c.size = 20);
     v(&|c| {
@@ -409,7 +409,7 @@ fn a_reading_changes_every_method_it_touches_alike_and_bad_readings_are_refused(
     for (a, b) in today.iter().zip(&read) {
         assert_eq!(a.config.algorithm, b.config.algorithm);
         let touched = ["sac", "tag-sac", "ddpg", "tag-ddpg", "ppo", "tag-ppo"];
-        if touched.contains(&a.config.algorithm.as_str()) {
+        if touched.contains(&a.config.algorithm.id().as_str()) {
             // A TAG variant and its baseline get the same learner config.
             assert_ne!(a.id, b.id, "{}", a.config.algorithm);
         } else {

@@ -58,17 +58,17 @@ fn smoke_end_to_end_writes_tables_figures_and_parseable_records() {
         .collect();
     assert!(failed.is_empty(), "{failed:?}");
     // Every available method of the smoke grids ran: the four learners, their TAG forms, TAE-SAC, GP.
-    let ran: Vec<&str> = rep
+    let ran: Vec<tag_bench::Method> = rep
         .outcomes
         .iter()
         .filter(|o| matches!(o.status, CellStatus::Ran(_)))
-        .map(|o| o.cell.config.algorithm.as_str())
+        .map(|o| o.cell.config.algorithm)
         .collect();
     for a in [
         "vpg", "tag-vpg", "ppo", "tag-ppo", "sac", "tag-sac", "ddpg", "tag-ddpg", "tae-sac", "gp",
         "sacfd", "gail-sac", "vail-sac",
     ] {
-        assert!(ran.contains(&a), "{a} did not run: {ran:?}");
+        assert!(ran.iter().any(|m| *m == a), "{a} did not run: {ran:?}");
     }
     // The learning-from-demonstration baselines learn from the same demonstrations as TAG, by content.
     let sacfd = rep
@@ -262,7 +262,7 @@ fn check_passes_on_its_own_run_and_fails_on_a_doctored_expected_file() {
     let f = check(&bad, &results);
     assert_eq!(f.len(), 1, "{f:?}");
     assert!(
-        f[0].contains(&bad.cells[0].algorithm) && f[0].contains("left its band"),
+        f[0].contains(&bad.cells[0].algorithm.id()) && f[0].contains("left its band"),
         "{f:?}"
     );
     // Doctor a claim: say that one that did not hold had held (by more than the noise, so it is enforced).
@@ -331,7 +331,7 @@ fn a_learner_field_the_config_lacks_is_an_error_naming_it_before_any_cell_runs()
     let cells = tag_bench::expand(&spec, "smoke", &Default::default(), &root).unwrap();
     let sac = cells.iter().find(|c| c.config.algorithm == "sac").unwrap();
     let mut cfg = sac.config.clone();
-    cfg.algorithm = "gail-sac".into();
+    cfg.algorithm = tag_bench::Method::parse("gail-sac").unwrap();
     let opts = tag_bench::pool::RunOptions {
         root: root.clone(),
         out: dir.clone(),

@@ -63,7 +63,7 @@ fn ran(rep: &tag_bench::report::ReproduceReport) -> Vec<String> {
     rep.outcomes
         .iter()
         .filter(|o| matches!(o.status, CellStatus::Ran(_)))
-        .map(|o| o.cell.config.algorithm.clone())
+        .map(|o| o.cell.config.algorithm.id())
         .collect()
 }
 

@@ -380,16 +380,10 @@ impl Demonstrations {
         Ok(out)
     }
 
-    /// Writes the JSON Lines file, creating parent directories.
+    /// Writes the JSON Lines file atomically ([`tag_io::write_atomic`]), creating parent directories.
     pub fn save(&self, path: &Path) -> Result<()> {
         let text = self.to_jsonl()?;
-        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent).map_err(|source| EnvError::Io {
-                path: parent.to_path_buf(),
-                source,
-            })?;
-        }
-        std::fs::write(path, text).map_err(|source| EnvError::Io {
+        tag_io::write_atomic(path, text.as_bytes()).map_err(|source| EnvError::Io {
             path: path.to_path_buf(),
             source,
         })

@@ -4,16 +4,14 @@ use std::path::Path;
 
 use crate::error::{GpError, Result};
 
-/// Writes `contents` to `path` via a temporary file in the same directory and a rename.
+/// Writes `contents` to `path` atomically ([`tag_io::write_atomic`]: temporary file, fsync, rename, fsync of
+/// the directory).
 pub(crate) fn write_atomic(path: &Path, contents: &str) -> Result<()> {
-    let err = |source| GpError::Io {
+    tag_io::write_atomic(path, contents.as_bytes()).map_err(|source| GpError::Io {
         action: "write",
         path: path.display().to_string(),
         source,
-    };
-    let tmp = path.with_extension(format!("tmp.{}", std::process::id()));
-    std::fs::write(&tmp, contents).map_err(err)?;
-    std::fs::rename(&tmp, path).map_err(err)
+    })
 }
 
 /// Reads `path` to a string.

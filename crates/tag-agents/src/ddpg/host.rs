@@ -5,16 +5,12 @@ use super::DdpgCore;
 use crate::agent::Losses;
 use crate::buffer::Batch;
 use crate::error::Result;
-use crate::host::{Acts, HostNet, NetGrads, clip_host, concat_rows};
+use crate::host::{Acts, NetGrads, concat_rows};
 use crate::offpolicy::finite_value;
 
 /// The host step's buffers, reused from one step to the next.
 #[derive(Debug, Default)]
 pub(crate) struct Scratch {
-    actor: HostNet,
-    critic: HostNet,
-    actor_target: HostNet,
-    critic_target: HostNet,
     actor_acts: Acts,
     critic_acts: Acts,
     actor_grads: NetGrads,
@@ -38,16 +34,12 @@ impl DdpgCore {
     fn step_host_in(&mut self, s: &mut Scratch, b: &Batch) -> Result<Losses> {
         let clip = self.cfg.max_grad_norm;
         let critic = finite_value("DDPG", "critic", self.critic_grads(s, b)? as f64)?;
-        if let Some(c) = clip {
-            clip_host(&mut s.critic_grads.slices_mut().collect::<Vec<_>>(), c);
-        }
-        self.opt_critic.step_host(s.critic_grads.slices())?;
+        self.opt_critic
+            .step_clipped(s.critic_grads.slices_mut().collect(), clip)?;
 
         let actor = finite_value("DDPG", "actor", self.actor_grads(s, b)? as f64)?;
-        if let Some(c) = clip {
-            clip_host(&mut s.actor_grads.slices_mut().collect::<Vec<_>>(), c);
-        }
-        self.opt_actor.step_host(s.actor_grads.slices())?;
+        self.opt_actor
+            .step_clipped(s.actor_grads.slices_mut().collect(), clip)?;
 
         self.actor_target.polyak_from(&self.actor, self.cfg.tau)?;
         self.critic_target.polyak_from(&self.critic, self.cfg.tau)?;
@@ -59,17 +51,16 @@ impl DdpgCore {
         let n = b.len;
         let o = b.obs.len() / n;
         let m = b.action.len() / n;
-        self.actor_target.copy_to_host(&mut s.actor_target)?;
-        self.critic_target.copy_to_host(&mut s.critic_target)?;
-        self.critic.copy_to_host(&mut s.critic)?;
+        let (actor_target, critic_target) = (self.actor_target.host()?, self.critic_target.host()?);
+        let critic = self.critic.host()?;
 
         // The target (no gradient): μ̄(s′) = tanh of the target actor's output.
         s.actor_acts.input_mut(n, o).copy_from_slice(&b.next_obs);
-        s.actor_target.forward(&mut s.actor_acts);
+        actor_target.forward(&mut s.actor_acts);
         s.a.clear();
         s.a.extend(s.actor_acts.output().iter().map(|z| z.tanh()));
         concat_rows(s.critic_acts.input_mut(n, o + m), &b.next_obs, o, &s.a, m);
-        s.critic_target.forward(&mut s.critic_acts);
+        critic_target.forward(&mut s.critic_acts);
         let gamma = self.cfg.gamma as f32;
         s.y.clear();
         s.y.extend(
@@ -82,7 +73,7 @@ impl DdpgCore {
 
         // ∂L_Q/∂Q(s_i, a_i) = 2 (Q − y_i) / n.
         concat_rows(s.critic_acts.input_mut(n, o + m), &b.obs, o, &b.action, m);
-        s.critic.forward(&mut s.critic_acts);
+        critic.forward(&mut s.critic_acts);
         let inv_n = 1.0 / n as f32;
         let mut sq = 0.0f32;
         s.g.clear();
@@ -91,7 +82,7 @@ impl DdpgCore {
             sq += d * d;
             s.g.push(2.0 * d * inv_n);
         }
-        s.critic.backward(
+        critic.backward(
             &s.critic_acts,
             &mut s.g,
             &mut s.tmp,
@@ -107,27 +98,25 @@ impl DdpgCore {
         let n = b.len;
         let o = b.obs.len() / n;
         let m = b.action.len() / n;
-        self.actor.copy_to_host(&mut s.actor)?;
-        self.critic.copy_to_host(&mut s.critic)?;
+        let (actor, critic) = (self.actor.host()?, self.critic.host()?);
         s.actor_acts.input_mut(n, o).copy_from_slice(&b.obs);
-        s.actor.forward(&mut s.actor_acts);
+        actor.forward(&mut s.actor_acts);
         s.a.clear();
         s.a.extend(s.actor_acts.output().iter().map(|z| z.tanh()));
         concat_rows(s.critic_acts.input_mut(n, o + m), &b.obs, o, &s.a, m);
-        s.critic.forward(&mut s.critic_acts);
+        critic.forward(&mut s.critic_acts);
         let inv_n = 1.0 / n as f32;
         let loss = -s.critic_acts.output().iter().sum::<f32>() * inv_n;
 
         s.g.clear();
         s.g.resize(n, -inv_n);
-        s.critic
-            .backward(&s.critic_acts, &mut s.g, &mut s.tmp, None, true);
+        critic.backward(&s.critic_acts, &mut s.g, &mut s.tmp, None, true);
         let mut g_z = std::mem::take(&mut s.y);
         g_z.clear();
         for (row, a) in s.g.chunks_exact(o + m).zip(s.a.chunks_exact(m)) {
             g_z.extend(row[o..].iter().zip(a).map(|(&d, &a)| d * (1.0 - a * a)));
         }
-        s.actor.backward(
+        actor.backward(
             &s.actor_acts,
             &mut g_z,
             &mut s.tmp,

@@ -8,14 +8,12 @@
 
 use super::GaussianActorCritic;
 use crate::error::Result;
-use crate::host::{Acts, HostNet, NetGrads, clip_host};
+use crate::host::{Acts, NetGrads};
 use crate::offpolicy::finite_value;
 
 /// The host path's buffers, reused from one update to the next.
 #[derive(Debug, Default)]
 pub(crate) struct Scratch {
-    mean: HostNet,
-    value: HostNet,
     mean_acts: Acts,
     value_acts: Acts,
     mean_grads: NetGrads,
@@ -32,14 +30,13 @@ pub(crate) struct Scratch {
 
 impl GaussianActorCritic {
     /// V's forward on `n` observations (`n × obs_dim`, row-major) into `scratch.value_acts`, V's parameters
-    /// copied in first.
+    /// read in place.
     fn value_forward(&mut self, obs: &[f32], n: usize) -> Result<()> {
         let s = &mut self.scratch;
-        self.value.copy_to_host(&mut s.value)?;
         s.value_acts
             .input_mut(n, obs.len() / n.max(1))
             .copy_from_slice(obs);
-        s.value.forward(&mut s.value_acts);
+        self.value.host()?.forward(&mut s.value_acts);
         Ok(())
     }
 
@@ -60,14 +57,13 @@ impl GaussianActorCritic {
     pub(crate) fn log_prob_host(&mut self, obs: &[f32], act: &[f32], n: usize) -> Result<&[f32]> {
         let m = self.act_dim;
         let s = &mut self.scratch;
-        self.mean.copy_to_host(&mut s.mean)?;
         let log_std = self.log_std.as_tensor().to_vec1::<f32>()?;
         s.std.clear();
         s.std.extend(log_std.iter().map(|l| l.exp()));
         s.mean_acts
             .input_mut(n, obs.len() / n.max(1))
             .copy_from_slice(obs);
-        s.mean.forward(&mut s.mean_acts);
+        self.mean.host()?.forward(&mut s.mean_acts);
         let half_log_2pi = (0.5 * (2.0 * std::f64::consts::PI).ln()) as f32;
         s.z.clear();
         s.logp.clear();
@@ -113,7 +109,8 @@ impl GaussianActorCritic {
             let c = entropy_coef as f32;
             s.log_std_grad.iter_mut().for_each(|g| *g -= c);
         }
-        s.mean.backward(
+        // The parameters are those of the last `log_prob_host`: nothing has stepped them since.
+        self.mean.host()?.backward(
             &s.mean_acts,
             &mut s.g,
             &mut s.tmp,
@@ -122,10 +119,7 @@ impl GaussianActorCritic {
         );
         let mut grads: Vec<&mut [f32]> = s.mean_grads.slices_mut().collect();
         grads.push(&mut s.log_std_grad);
-        if let Some(c) = max_grad_norm {
-            clip_host(&mut grads, c);
-        }
-        self.opt_policy.step_host(grads.into_iter().map(|g| &*g))
+        self.opt_policy.step_clipped(grads, max_grad_norm)
     }
 
     /// L_V = mean (V(s) − R)² over `n` rows, then one Adam step of V on it, its gradients' global norm
@@ -150,17 +144,15 @@ impl GaussianActorCritic {
             s.g.push(2.0 * d * inv_n);
         }
         let loss = finite_value(self.learner, "value", f64::from(sq * inv_n))?;
-        s.value.backward(
+        self.value.host()?.backward(
             &s.value_acts,
             &mut s.g,
             &mut s.tmp,
             Some(&mut s.value_grads),
             false,
         );
-        if let Some(c) = max_grad_norm {
-            clip_host(&mut s.value_grads.slices_mut().collect::<Vec<_>>(), c);
-        }
-        self.opt_value.step_host(s.value_grads.slices())?;
+        self.opt_value
+            .step_clipped(s.value_grads.slices_mut().collect(), max_grad_norm)?;
         Ok(loss)
     }
 }

@@ -1,6 +1,6 @@
-//! SAC's gradient step on the host (`crate::host`): the losses of [`SacCore::step_candle`], in its order,
+//! SAC's gradient step on the host (`crate::host`): the losses of `reference.rs` (candle's autograd, tests only), in its order,
 //! with their gradients written out. The actor's loss reaches its parameters through three pieces:
-//! ∂Q_j/∂a from each critic's backward (input gradient only, as the candle path's frozen critics), the tanh
+//! ∂Q_j/∂a from each critic's backward (input gradient only, as the reference's frozen critics), the tanh
 //! squash, and log π's direct dependence on log σ and on a (its tanh correction).
 
 use rand::Rng;
@@ -11,15 +11,12 @@ use super::SacCore;
 use crate::agent::Losses;
 use crate::buffer::Batch;
 use crate::error::Result;
-use crate::host::{Acts, HostNet, NetGrads, clip_host, concat_rows, min_split};
+use crate::host::{Acts, HostNet, NetGrads, concat_rows, min_split};
 use crate::offpolicy::finite_value;
 
 /// The host step's buffers, reused from one step to the next.
 #[derive(Debug, Default)]
 pub(crate) struct Scratch {
-    actor: HostNet,
-    q: [HostNet; 2],
-    q_target: [HostNet; 2],
     actor_acts: Acts,
     q_acts: [Acts; 2],
     actor_grads: NetGrads,
@@ -119,7 +116,7 @@ impl Squashed {
 }
 
 impl SacCore {
-    /// One gradient step on the host: [`SacCore::step_candle`] without an actor term, same order (critics,
+    /// One gradient step on the host: the reference step of `reference.rs` without an actor term, same order (critics,
     /// then the actor against the updated critics, then α, then Polyak), same random draws.
     pub(crate) fn step_host(
         &mut self,
@@ -131,7 +128,7 @@ impl SacCore {
     }
 
     /// [`SacCore::step_host`] with `extra` added to the actor's loss (reported under its name, and inside
-    /// the actor's loss, as [`SacCore::step_candle`] reports its `actor_extra`).
+    /// the actor's loss, as the reference step reports its `actor_extra`).
     pub(crate) fn step_host_with(
         &mut self,
         name: &'static str,
@@ -162,32 +159,22 @@ impl SacCore {
     ) -> Result<Losses> {
         let clip = self.cfg.max_grad_norm;
         let critic = finite_value(name, "critic", self.critic_grads(s, b, rng)? as f64)?;
-        {
-            let [g1, g2] = &mut s.q_grads;
-            if let Some(c) = clip {
-                let mut all: Vec<&mut [f32]> = g1.slices_mut().chain(g2.slices_mut()).collect();
-                clip_host(&mut all, c);
-            }
-            self.opt_critic.step_host(g1.slices().chain(g2.slices()))?;
-        }
+        let [g1, g2] = &mut s.q_grads;
+        self.opt_critic
+            .step_clipped(g1.slices_mut().chain(g2.slices_mut()).collect(), clip)?;
 
         let actor = finite_value(name, "actor", self.actor_grads(s, b, rng, extra)? as f64)?;
-        if let Some(c) = clip {
-            clip_host(&mut s.actor_grads.slices_mut().collect::<Vec<_>>(), c);
-        }
-        self.opt_actor.step_host(s.actor_grads.slices())?;
+        self.opt_actor
+            .step_clipped(s.actor_grads.slices_mut().collect(), clip)?;
 
         // Temperature: L_α = −mean(log α · (log π + H̄)), so ∂L_α/∂log α = −mean(log π + H̄).
         let log_alpha = self.log_alpha.as_tensor().to_vec1::<f32>()?[0];
         let h = self.target_entropy as f32;
         let mean_gap = s.sample.logp.iter().map(|&lp| lp + h).sum::<f32>() / b.len as f32;
         let alpha_l = finite_value(name, "alpha", -(mean_gap * log_alpha) as f64)?;
-        let mut g_alpha = [-mean_gap];
-        if let Some(c) = clip {
-            clip_host(&mut [&mut g_alpha[..]], c);
-        }
         if self.cfg.fixed_alpha.is_none() {
-            self.opt_alpha.step_host([&g_alpha[..]])?;
+            self.opt_alpha
+                .step_clipped(vec![&mut [-mean_gap][..]], clip)?;
         }
 
         self.q1_target.polyak_from(&self.q1, self.cfg.tau)?;
@@ -206,32 +193,24 @@ impl SacCore {
     }
 
     /// The actor on the `rows` states `obs`, ã ~ π(·|s) drawn from `rng` into `s.sample`, then the critic pair
-    /// (the targets Q̄_j, which the caller has copied in, or the online Q_j, copied here) on [s, ã] into
-    /// `s.q_acts`.
+    /// `q` (the targets Q̄_j or the online Q_j) on [s, ã] into `s.q_acts`.
     fn sample_and_score(
         &self,
         s: &mut Scratch,
         obs: &[f32],
         rows: usize,
-        targets: bool,
+        (actor, q): (&HostNet, &[HostNet; 2]),
         rng: &mut ChaCha8Rng,
-    ) -> Result<()> {
+    ) {
         let (o, m) = (obs.len() / rows, self.act_dim);
         let bounds = (self.cfg.log_std_min as f32, self.cfg.log_std_max as f32);
-        self.actor.copy_to_host(&mut s.actor)?;
-        if !targets {
-            self.q1.copy_to_host(&mut s.q[0])?;
-            self.q2.copy_to_host(&mut s.q[1])?;
-        }
         s.actor_acts.input_mut(rows, o).copy_from_slice(obs);
-        s.actor.forward(&mut s.actor_acts);
+        actor.forward(&mut s.actor_acts);
         s.sample.draw(s.actor_acts.output(), (rows, m), bounds, rng);
-        let nets = if targets { &s.q_target } else { &s.q };
-        for (net, acts) in nets.iter().zip(&mut s.q_acts) {
+        for (net, acts) in q.iter().zip(&mut s.q_acts) {
             concat_rows(acts.input_mut(rows, o + m), obs, o, &s.sample.a, m);
             net.forward(acts);
         }
-        Ok(())
     }
 
     /// The critics' loss L_Q = ½ Σ_j mean (Q_j(s, a) − y)² with
@@ -246,11 +225,11 @@ impl SacCore {
         let (n, m) = (b.len, self.act_dim);
         let o = b.obs.len() / n;
         let alpha = self.alpha_f32()?;
-        self.q1_target.copy_to_host(&mut s.q_target[0])?;
-        self.q2_target.copy_to_host(&mut s.q_target[1])?;
+        let actor = self.actor.host()?;
+        let targets = [self.q1_target.host()?, self.q2_target.host()?];
 
         // The target (no gradient).
-        self.sample_and_score(s, &b.next_obs, n, true, rng)?;
+        self.sample_and_score(s, &b.next_obs, n, (&actor, &targets), rng);
         let (q1, q2) = (s.q_acts[0].output(), s.q_acts[1].output());
         let gamma = self.cfg.gamma as f32;
         s.y.clear();
@@ -260,11 +239,10 @@ impl SacCore {
         }));
 
         // ∂L_Q/∂Q_j(s_i, a_i) = (Q_j − y_i) / n.
-        self.q1.copy_to_host(&mut s.q[0])?;
-        self.q2.copy_to_host(&mut s.q[1])?;
+        let q = [self.q1.host()?, self.q2.host()?];
         let inv_n = 1.0 / n as f32;
         let mut loss = 0.0f32;
-        for ((net, acts), grads) in s.q.iter().zip(&mut s.q_acts).zip(&mut s.q_grads) {
+        for ((net, acts), grads) in q.iter().zip(&mut s.q_acts).zip(&mut s.q_grads) {
             concat_rows(acts.input_mut(n, o + m), &b.obs, o, &b.action, m);
             net.forward(acts);
             s.g.clear();
@@ -293,7 +271,9 @@ impl SacCore {
         let (n, m) = (b.len, self.act_dim);
         let o = b.obs.len() / n;
         let alpha = self.alpha_f32()?;
-        self.sample_and_score(s, &b.obs, n, false, rng)?;
+        let actor = self.actor.host()?;
+        let q = [self.q1.host()?, self.q2.host()?];
+        self.sample_and_score(s, &b.obs, n, (&actor, &q), rng);
         let inv_n = 1.0 / n as f32;
         let (q1, q2) = (s.q_acts[0].output(), s.q_acts[1].output());
         let mut loss = 0.0f32;
@@ -305,7 +285,7 @@ impl SacCore {
         // ∂L_π/∂ã through each critic: ∂L/∂Q_j = −w_j / n, then the action columns of ∂Q_j/∂[s, a].
         s.g_a.clear();
         s.g_a.resize(n * m, 0.0);
-        for (j, (net, acts)) in s.q.iter().zip(&s.q_acts).enumerate() {
+        for (j, (net, acts)) in q.iter().zip(&s.q_acts).enumerate() {
             s.g.clear();
             s.g.extend(weights.iter().map(|w| -[w.0, w.1][j] * inv_n));
             net.backward(acts, &mut s.g, &mut s.tmp, None, true);
@@ -326,7 +306,7 @@ impl SacCore {
             }
             loss += t.value;
         }
-        s.actor.backward(
+        actor.backward(
             &s.actor_acts,
             &mut s.g,
             &mut s.tmp,
@@ -352,9 +332,8 @@ impl SacCore {
         let k = n - from;
         let s = &mut self.scratch;
         let (obs, act) = (&b.obs[from * o..], &b.action[from * m..]);
-        self.actor.copy_to_host(&mut s.actor)?;
         s.actor_acts.input_mut(k, o).copy_from_slice(obs);
-        s.actor.forward(&mut s.actor_acts);
+        self.actor.host()?.forward(&mut s.actor_acts);
         let pi: Vec<f32> = s
             .actor_acts
             .output()
@@ -362,10 +341,9 @@ impl SacCore {
             .flat_map(|row| row[..m].iter().map(|u| u.tanh()))
             .collect();
         let mask: Vec<f32> = if q_filter {
-            self.q1.copy_to_host(&mut s.q[0])?;
-            self.q2.copy_to_host(&mut s.q[1])?;
+            let q = [self.q1.host()?, self.q2.host()?];
             let mut q_min = |a: &[f32]| -> Vec<f32> {
-                for (net, acts) in s.q.iter().zip(s.q_acts.iter_mut()) {
+                for (net, acts) in q.iter().zip(s.q_acts.iter_mut()) {
                     concat_rows(acts.input_mut(k, o + m), obs, o, a, m);
                     net.forward(acts);
                 }
@@ -427,7 +405,7 @@ mod tests {
         }
     }
 
-    /// The host step's critic and actor gradients equal candle's autograd on the candle path's own losses,
+    /// The host step's critic and actor gradients equal candle's autograd on the reference losses (`reference.rs`),
     /// at the sparse-reach and the paper's sizes, from the same parameters and the same random draws.
     #[test]
     fn host_gradients_equal_candle_autograd() {
@@ -472,8 +450,8 @@ mod tests {
         }
     }
 
-    /// A whole host step and a whole candle step from the same state agree on their losses (the candle
-    /// step here has a zero actor term, which forces the candle path).
+    /// A whole host step and a whole reference step (candle's autograd) from the same state agree on their
+    /// losses, step after step.
     #[test]
     fn host_step_matches_the_candle_step() {
         let dev = Device::Cpu;
@@ -494,10 +472,7 @@ mod tests {
         for _ in 0..3 {
             let host = a.step_host("SAC", &b, &mut rng_a).unwrap();
             let t = batch_tensors(&b, &dev).unwrap();
-            let zero = Tensor::zeros((), candle_core::DType::F32, &dev).unwrap();
-            let cand = c
-                .step_candle("SAC", t, &mut rng_c, Some(("zero", zero)))
-                .unwrap();
+            let cand = c.step_reference("SAC", t, &mut rng_c, None).unwrap();
             for ((name, h), (name_c, v)) in host.iter().zip(&cand) {
                 assert_eq!(name, name_c);
                 assert!(

@@ -1,4 +1,6 @@
-//! The one way files of a run are written, and the one digest they are checked by.
+//! # tag-io
+//!
+//! The one way the workspace writes a file, and the one digest its manifests record.
 //!
 //! [`write_atomic`] writes to a temporary name beside the target, fsyncs it, renames it over the target and
 //! fsyncs the directory, so that after a crash or a power cut a reader finds either the old file or the new
@@ -72,7 +74,7 @@ mod tests {
 
     #[test]
     fn write_atomic_replaces_the_file_and_leaves_no_temporary() {
-        let dir = std::env::temp_dir().join(format!("tag-fsio-{}", std::process::id()));
+        let dir = std::env::temp_dir().join(format!("tag-io-{}", std::process::id()));
         let _ = fs::remove_dir_all(&dir);
         let p = dir.join("sub/a.json");
         write_atomic(&p, b"one").unwrap();
