@@ -140,12 +140,12 @@ impl PpoConfig {
     }
 }
 
-/// PPO's part inside the on-policy shell: the policy and V of [`crate::VpgCore`], updated by `update_epochs`
+/// PPO's part inside the on-policy shell: the policy-gradient core of VPG (the same policy and V), updated by `update_epochs`
 /// passes of shuffled minibatches over each full rollout. Policy loss −mean min(ρ Â, clip(ρ, 1 − ε, 1 + ε) Â)
 /// − c_H H(π_θ), with ρ = π_θ(a|s) / π_old(a|s) and π_old the policy at the start of the update (so a teacher
 /// action has ρ = 1 in the first minibatch, and no importance weight relative to the guided policy: eq. 22);
-/// value loss mean (V(s) − R)², one Adam step each per minibatch, each with its gradient norm clipped by
-/// `nn::clip_grad_norm` when `max_grad_norm` is set.
+/// value loss mean (V(s) − R)², one Adam step each per minibatch, each with its gradient norm clipped to
+/// `max_grad_norm` when set (`Adam::step_clipped`).
 pub type PpoCore = PolicyGradient<PpoConfig>;
 
 /// PPO (the second policy-based learner of Algorithm 1): [`PpoCore`] inside the on-policy shell.
