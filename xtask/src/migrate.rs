@@ -20,7 +20,7 @@ use anyhow::{Context, Result, bail};
 use serde_json::Value;
 use tag_bench::cell::{CellSummary, RecordsSummary, cell_dir, write_summary};
 use tag_bench::grid::{Cell, sha256_hex};
-use tag_bench::report::{Plan, ReproduceOptions};
+use tag_bench::reproduce::{Plan, ReproduceOptions};
 use tag_bench::{Cached, ResultsLock};
 
 /// The options of the subcommand.

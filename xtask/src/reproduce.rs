@@ -5,9 +5,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use tag_bench::ResultsLock;
 use tag_bench::check::{Expected, check};
-use tag_bench::report::{
-    ReproduceOptions, ReproduceReport, collect_locked, load_results, reproduce_locked,
-    unavailable_summary,
+use tag_bench::report::load_results;
+use tag_bench::reproduce::{
+    ReproduceOptions, ReproduceReport, collect_locked, reproduce_locked, unavailable_summary,
 };
 
 /// The grid of a run: which tables, at which preset, with which overrides, into which directory. The same for
@@ -292,7 +292,7 @@ pub fn run(a: Args) -> Result<()> {
     // The grid expanded once before anything is created: a preset, reading, env or count that does not exist
     // is an error here, not after a results directory, its lock and its log were made (`--preset ../x` would
     // make them outside results/).
-    tag_bench::report::Plan::load(&opts)?;
+    tag_bench::reproduce::Plan::load(&opts)?;
     // Absolute from here on: a cluster task's script names the directory, whatever the submitter's cwd.
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("creating {}", opts.out.display()))?;
@@ -358,7 +358,7 @@ fn submit(
 ) -> Result<Option<ResultsLock>> {
     use tag_bench::slurm;
     let slurm = slurm::Slurm::find()?;
-    let plan = tag_bench::report::Plan::load(opts)?;
+    let plan = tag_bench::reproduce::Plan::load(opts)?;
     let cells = plan.cells();
     let out = opts.out.clone();
     let git_commit = tag_bench::runner::git_commit(root);
@@ -421,7 +421,7 @@ fn submit(
 fn status(a: &Args, root: &Path) -> Result<()> {
     use tag_bench::slurm::{self, CellState};
     let opts = a.grid.options(root, 1, false)?;
-    let cells = tag_bench::report::Plan::load(&opts)?.cells();
+    let cells = tag_bench::reproduce::Plan::load(&opts)?.cells();
     // Without Slurm here (or with its controller down) the status is the results directory's alone.
     let queue = match slurm::Slurm::find() {
         Ok(s) => match s.queue() {

@@ -30,6 +30,7 @@ pub mod paper;
 pub mod plot;
 pub mod pool;
 pub mod report;
+pub mod reproduce;
 pub mod runner;
 pub mod slurm;
 pub mod spec;

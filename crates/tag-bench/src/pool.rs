@@ -26,7 +26,7 @@ pub enum CellStatus {
     Unavailable(String),
     /// It failed; the message says why.
     Failed(String),
-    /// Not finished on disk when the results were collected without running ([`crate::report::collect_locked`]):
+    /// Not finished on disk when the results were collected without running ([`crate::reproduce::collect_locked`]):
     /// queued, running or stopped on a cluster, or never run. Why.
     Unfinished(String),
 }

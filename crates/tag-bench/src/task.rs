@@ -16,7 +16,7 @@ use tag_agents::{AgentError, StopFlag};
 use crate::cell::CellSummary;
 use crate::error::{BenchError, Result};
 use crate::lock::{CellLock, ResultsLock, TASKS_DIR, host_name, unix_now};
-use crate::report::{Plan, ReproduceOptions};
+use crate::reproduce::{Plan, ReproduceOptions};
 use crate::runner::{Prepared, RunOptions, prepare};
 pub use crate::task_record::{TaskRecord, TaskState};
 

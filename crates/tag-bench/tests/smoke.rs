@@ -9,7 +9,8 @@ use std::sync::OnceLock;
 use tag_agents::CSV_HEADER;
 use tag_bench::cell::{CellSummary, cell_dir, load_records};
 use tag_bench::check::{Expected, check};
-use tag_bench::report::{ReproduceOptions, ReproduceReport, load_results, reproduce};
+use tag_bench::report::load_results;
+use tag_bench::reproduce::{ReproduceOptions, ReproduceReport, reproduce};
 use tag_bench::{CellStatus, ClaimOutcome};
 
 fn opts(out: &Path) -> ReproduceOptions {

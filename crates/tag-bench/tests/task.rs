@@ -1,12 +1,12 @@
 //! Cells run one by one by id, as a cluster's array tasks run them ([`tag_bench::task::run_task`]), collected
-//! into tables ([`tag_bench::report::collect_locked`]): the same numbers as a local run, bit for bit; a stopped
+//! into tables ([`tag_bench::reproduce::collect_locked`]): the same numbers as a local run, bit for bit; a stopped
 //! task resumes; the locks keep a local run and tasks apart; the status says where each cell stands.
 //! (`xtask/tests/slurm.rs` does the same through a real Slurm.)
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use tag_bench::report::{Plan, ReproduceOptions, collect_locked, reproduce};
+use tag_bench::reproduce::{Plan, ReproduceOptions, collect_locked, reproduce};
 use tag_bench::slurm::{CellState, status};
 use tag_bench::task::{TaskOptions, TaskOutcome, TaskRecord, TaskState, run_task};
 use tag_bench::{CellStatus, ResultsLock};

@@ -9,7 +9,7 @@ use common::copy_dir;
 use std::path::{Path, PathBuf};
 
 use tag_bench::cell::cell_dir;
-use tag_bench::report::{ReproduceOptions, reproduce};
+use tag_bench::reproduce::{ReproduceOptions, reproduce};
 use tag_bench::{BenchError, CellStatus, ResultsLock};
 
 fn workspace() -> PathBuf {
@@ -59,7 +59,7 @@ fn fails_before_any_cell(root: &Path, out: &Path, tables: &[u32]) -> String {
     e
 }
 
-fn ran(rep: &tag_bench::report::ReproduceReport) -> Vec<String> {
+fn ran(rep: &tag_bench::reproduce::ReproduceReport) -> Vec<String> {
     rep.outcomes
         .iter()
         .filter(|o| matches!(o.status, CellStatus::Ran(_)))
@@ -92,7 +92,7 @@ fn changed_demonstrations_rerun_the_teacher_cells_and_only_them() {
     want.sort();
     assert_eq!(again, want, "exactly the cells with a teacher rerun");
     // New content, new ids: the old cells stay on disk under their ids, the tables use the new ones.
-    let ids = |r: &tag_bench::report::ReproduceReport, a: &str| {
+    let ids = |r: &tag_bench::reproduce::ReproduceReport, a: &str| {
         r.outcomes
             .iter()
             .find(|o| o.cell.config.algorithm == a)
@@ -294,7 +294,7 @@ fn out_of_range_learner_fields_and_demonstrations_fail_before_any_cell() {
 #[test]
 fn a_gp_config_in_the_spec_reaches_the_cells_and_their_ids() {
     let (root, out) = sandbox("gp-config");
-    let plain = tag_bench::report::Plan::load(&opts(&root, &out, &[3])).unwrap();
+    let plain = tag_bench::reproduce::Plan::load(&opts(&root, &out, &[3])).unwrap();
     edit(&root.join("data/experiments/table-3.toml"), |t| {
         t.replacen(
             "[network]",
@@ -302,8 +302,8 @@ fn a_gp_config_in_the_spec_reaches_the_cells_and_their_ids() {
             1,
         )
     });
-    let tuned = tag_bench::report::Plan::load(&opts(&root, &out, &[3])).unwrap();
-    let cells = |p: &tag_bench::report::Plan| p.tables[0].cells.clone();
+    let tuned = tag_bench::reproduce::Plan::load(&opts(&root, &out, &[3])).unwrap();
+    let cells = |p: &tag_bench::reproduce::Plan| p.tables[0].cells.clone();
     for (a, b) in cells(&plain).iter().zip(cells(&tuned).iter()) {
         let gp = |c: &tag_bench::grid::Cell| {
             c.config
@@ -364,7 +364,7 @@ fn every_committed_run_is_reusable_under_todays_grid() {
         ("paper", "paper", Some(5), None),
     ] {
         let out = root.join("docs/results").join(dir);
-        let plan = tag_bench::report::Plan::load(&ReproduceOptions {
+        let plan = tag_bench::reproduce::Plan::load(&ReproduceOptions {
             seeds,
             env: env.map(str::to_string),
             preset: preset.into(),

@@ -1,0 +1,482 @@
+//! [`reproduce`]: spec → grid → runner → tables (`crate::report`), figures (`crate::plot`), `results.json` and
+//! the combined README, under one lock of the results directory; [`collect_locked`] renders the same from the
+//! cells on disk without running any.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use crate::error::{BenchError, Result, write_atomic};
+use crate::grid::{GridOverrides, expand};
+use crate::lock::ResultsLock;
+use crate::paper::PaperTable;
+use crate::pool::{CellOutcome, CellStatus, RunOptions, run_grid};
+use crate::report::{
+    RunResults, SPEC_TABLES, TABLES, TableReport, agreement_line, roman, table_report,
+};
+use crate::spec::ExperimentSpec;
+
+/// What [`reproduce`] should do.
+#[derive(Clone, Debug)]
+pub struct ReproduceOptions {
+    /// The workspace root (`data/` lives here).
+    pub root: PathBuf,
+    /// The output directory (default `results/<preset>/`).
+    pub out: PathBuf,
+    /// The tables, from 1 … 4.
+    pub tables: Vec<u32>,
+    /// The preset name.
+    pub preset: String,
+    /// Worker threads.
+    pub jobs: usize,
+    /// Replaces the preset's number of seeds.
+    pub seeds: Option<u32>,
+    /// Replaces the preset's epochs (timing probes).
+    pub epochs: Option<usize>,
+    /// Replaces every spec's env family ([`GridOverrides::env`]).
+    pub env: Option<String>,
+    /// A reading of the paper's setup ([`GridOverrides::reading`]).
+    pub reading: Option<String>,
+    /// Draw progress bars.
+    pub progress: bool,
+}
+
+/// Everything a run produced.
+#[derive(Clone, Debug)]
+pub struct ReproduceReport {
+    /// Every distinct cell and how it ended.
+    pub outcomes: Vec<CellOutcome>,
+    /// One per table asked for.
+    pub tables: Vec<TableReport>,
+    /// The PNGs written.
+    pub figures: Vec<PathBuf>,
+    /// The combined README.
+    pub readme: PathBuf,
+}
+
+impl ReproduceOptions {
+    /// The env family replacing the specs' own, when it is not the default `sparse-reach`.
+    pub fn env_override(&self) -> Option<&str> {
+        self.env.as_deref().filter(|e| *e != "sparse-reach")
+    }
+}
+
+/// Runs the tables' grids at a preset and writes tables, figures, `results.json` and `README.md` under
+/// `opts.out`, holding the results directory's lock for the whole run ([`reproduce_locked`]).
+pub fn reproduce(opts: &ReproduceOptions) -> Result<ReproduceReport> {
+    let lock = ResultsLock::acquire(&opts.out)?;
+    reproduce_locked(opts, &lock)
+}
+
+/// One table of a run: the paper's table and, for a table with a spec, the spec and its cells.
+pub struct PlannedTable {
+    /// 1 … 4.
+    pub table: u32,
+    /// The paper's numbers and claims.
+    pub paper: PaperTable,
+    /// The spec (`None` for a table without one).
+    pub spec: Option<ExperimentSpec>,
+    /// The spec's grid at the run's preset (empty without a spec).
+    pub cells: Vec<crate::grid::Cell>,
+}
+
+/// The tables of a run, loaded and checked before any cell runs: each asked-for table's paper file and, for
+/// the tables that have one, its spec, expanded into cells.
+pub struct Plan {
+    /// In the order asked for.
+    pub tables: Vec<PlannedTable>,
+}
+
+impl Plan {
+    /// Loads every input of a run: bad paper files, specs and demonstrations are errors here, before work.
+    pub fn load(opts: &ReproduceOptions) -> Result<Self> {
+        let over = GridOverrides {
+            seeds: opts.seeds,
+            epochs: opts.epochs,
+            env: opts.env.clone(),
+            reading: opts.reading.clone(),
+        };
+        let mut tables = Vec::new();
+        let mut n_cells = 0;
+        for &t in &opts.tables {
+            if !TABLES.contains(&t) {
+                return Err(BenchError::Invalid {
+                    file: "--table".into(),
+                    message: format!("table {t}: the paper has tables 1, 2, 3, 4"),
+                });
+            }
+            let paper = PaperTable::load_table(&opts.root, t)?;
+            let (spec, cells) = if SPEC_TABLES.contains(&t) {
+                let spec = ExperimentSpec::load_table(&opts.root, t)?;
+                if spec.table != t {
+                    return Err(BenchError::Invalid {
+                        file: format!("data/experiments/table-{t}.toml"),
+                        message: format!(
+                            "`table = {}` in the spec of table {t}; the field must match the file name",
+                            spec.table
+                        ),
+                    });
+                }
+                let cells = expand(&spec, &opts.preset, &over, &opts.root)?;
+                n_cells += cells.len();
+                if n_cells > crate::grid::MAX_CELLS {
+                    return Err(BenchError::Invalid {
+                        file: "--seeds".into(),
+                        message: format!(
+                            "the tables' grids have more than {} cells; ask for fewer seeds or tables",
+                            crate::grid::MAX_CELLS
+                        ),
+                    });
+                }
+                (Some(spec), cells)
+            } else {
+                (None, Vec::new())
+            };
+            tables.push(PlannedTable {
+                table: t,
+                paper,
+                spec,
+                cells,
+            });
+        }
+        Ok(Self { tables })
+    }
+
+    /// Every distinct cell of the run (a cell shared by two tables once), in table order.
+    pub fn cells(&self) -> Vec<crate::grid::Cell> {
+        let mut seen = std::collections::HashSet::new();
+        self.tables
+            .iter()
+            .flat_map(|t| t.cells.iter())
+            .filter(|c| seen.insert(c.id.clone()))
+            .cloned()
+            .collect()
+    }
+}
+
+/// [`reproduce`] under a lock the caller already holds on `opts.out`.
+pub fn reproduce_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<ReproduceReport> {
+    let git_commit = crate::runner::git_commit(&opts.root);
+    let checkpoint_every_s = crate::runner::checkpoint_every_s()?;
+    let plan = Plan::load(opts)?;
+    std::fs::create_dir_all(&opts.out).map_err(crate::error::io_err(&opts.out))?;
+    let outcomes = run_grid(
+        &plan.cells(),
+        &RunOptions {
+            root: opts.root.clone(),
+            out: opts.out.clone(),
+            jobs: opts.jobs,
+            progress: opts.progress,
+            git_commit: git_commit.clone(),
+            checkpoint_every_s,
+            stop: Default::default(),
+        },
+        lock,
+    )?;
+    // When the tables cannot be written (a full disk), the error still names every cell that failed: their
+    // records did not land either, and the next run reruns them.
+    let failed: Vec<String> = outcomes
+        .iter()
+        .filter_map(|o| match &o.status {
+            CellStatus::Failed(e) => Some(format!("{} ({}): {e}", o.cell.label(), o.cell.id)),
+            _ => None,
+        })
+        .collect();
+    render(opts, &plan, outcomes, &git_commit).map_err(|e| {
+        if failed.is_empty() {
+            e
+        } else {
+            BenchError::Runner(format!(
+                "{e}; before it, {} cell(s) failed: {}",
+                failed.len(),
+                failed.join("; ")
+            ))
+        }
+    })
+}
+
+/// The tables, figures, `results.json` and README of the cells on disk, running none: what a cluster run's
+/// array tasks wrote, once they are done. A cell not finished there is [`CellStatus::Unfinished`] (or
+/// [`CellStatus::Unavailable`] when this build could not run it either), and its table entries say so.
+pub fn collect_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<ReproduceReport> {
+    lock.guards(&opts.out)?;
+    let git_commit = crate::runner::git_commit(&opts.root);
+    let plan = Plan::load(opts)?;
+    let outcomes = plan
+        .cells()
+        .into_iter()
+        .map(|cell| {
+            let status = match (
+                crate::cell::cached(&opts.out, &cell),
+                crate::grid::runnable(&cell.config),
+            ) {
+                (crate::cell::Cached::Finished(s), _) => CellStatus::Cached(*s),
+                (_, Err(BenchError::NotAvailable { reason, .. })) => {
+                    CellStatus::Unavailable(reason)
+                }
+                (_, Err(e)) => CellStatus::Failed(e.to_string()),
+                (crate::cell::Cached::Absent, Ok(())) => CellStatus::Unfinished(
+                    "no finished run on disk (`reproduce-table --status` says where it stands)"
+                        .into(),
+                ),
+                (crate::cell::Cached::Stale(why), Ok(())) => {
+                    CellStatus::Unfinished(format!("its files on disk do not check out: {why}"))
+                }
+            };
+            CellOutcome {
+                cell,
+                status,
+                rerun_because: None,
+            }
+        })
+        .collect();
+    render(opts, &plan, outcomes, &git_commit)
+}
+
+/// Writes the tables, figures, `results.json` and README of a run's outcomes.
+fn render(
+    opts: &ReproduceOptions,
+    plan: &Plan,
+    outcomes: Vec<CellOutcome>,
+    git_commit: &str,
+) -> Result<ReproduceReport> {
+    let git_commit = git_commit.to_string();
+    let by_id: BTreeMap<&str, &CellOutcome> =
+        outcomes.iter().map(|o| (o.cell.id.as_str(), o)).collect();
+    let mut tables = Vec::new();
+    let mut per_table: BTreeMap<u32, Vec<CellOutcome>> = BTreeMap::new();
+    for PlannedTable {
+        table: t,
+        paper,
+        spec,
+        cells,
+    } in &plan.tables
+    {
+        let mine: Vec<CellOutcome> = cells
+            .iter()
+            .filter_map(|c| by_id.get(c.id.as_str()).map(|o| (*o).clone()))
+            .collect();
+        let reason = spec
+            .is_none()
+            .then_some("no experiment spec for this table yet");
+        let mut label = match opts.env_override() {
+            Some(env) => format!("{}` on `{env}", opts.preset),
+            None => opts.preset.clone(),
+        };
+        if let Some(r) = &opts.reading {
+            label.push_str(&format!("`, reading `{r}"));
+        }
+        let rep = table_report(paper, &mine, &label, &git_commit, reason);
+        write_atomic(
+            &opts.out.join(format!("table-{t}.md")),
+            rep.markdown.as_bytes(),
+        )?;
+        per_table.insert(*t, mine);
+        tables.push(rep);
+    }
+    let mut figures = Vec::new();
+    if let Some(cells) = per_table.get(&1) {
+        let p = opts.out.join("fig-5.png");
+        crate::plot::fig5(&p, cells, &opts.out)?;
+        figures.push(p);
+    }
+    if let Some(cells) = per_table.get(&2) {
+        let p = opts.out.join("fig-6.png");
+        crate::plot::fig6(&p, cells, &opts.out)?;
+        figures.push(p);
+    }
+    if let Some(cells) = per_table.get(&4) {
+        let p = opts.out.join("fig-7.png");
+        crate::plot::fig7(&p, cells, &opts.out)?;
+        figures.push(p);
+    }
+    let results = RunResults {
+        preset: opts.preset.clone(),
+        git_commit: git_commit.clone(),
+        tables: tables.clone(),
+    };
+    let json = serde_json::to_string_pretty(&results).map_err(|source| BenchError::Json {
+        what: "results.json".into(),
+        source,
+    })?;
+    write_atomic(&opts.out.join("results.json"), json.as_bytes())?;
+    let readme = opts.out.join("README.md");
+    write_atomic(
+        &readme,
+        render_readme(opts, &git_commit, &outcomes, &tables, &figures).as_bytes(),
+    )?;
+    Ok(ReproduceReport {
+        outcomes,
+        tables,
+        figures,
+        readme,
+    })
+}
+
+fn render_readme(
+    opts: &ReproduceOptions,
+    git_commit: &str,
+    outcomes: &[CellOutcome],
+    tables: &[TableReport],
+    figures: &[PathBuf],
+) -> String {
+    let mut md = String::new();
+    let (on_env, mut args) = match opts.env_override() {
+        Some(env) => (format!(" on `{env}`"), format!(" --env {env}")),
+        None => (String::new(), String::new()),
+    };
+    let mut asked = opts.tables.clone();
+    asked.sort_unstable();
+    asked.dedup();
+    if asked != TABLES {
+        let list: Vec<String> = opts.tables.iter().map(u32::to_string).collect();
+        args.push_str(&format!(" --table {}", list.join(",")));
+    }
+    if let Some(n) = opts.seeds {
+        args.push_str(&format!(" --seeds {n}"));
+    }
+    if let Some(n) = opts.epochs {
+        args.push_str(&format!(" --epochs {n}"));
+    }
+    if let Some(r) = &opts.reading {
+        args.push_str(&format!(" --reading {r}"));
+    }
+    let on_reading = opts
+        .reading
+        .as_ref()
+        .map(|r| format!(", reading `{r}`"))
+        .unwrap_or_default();
+    let _ = writeln!(
+        md,
+        "# TAG reproduction: preset `{}`{on_env}{on_reading}\n",
+        opts.preset
+    );
+    let _ = writeln!(md, "{}\n", agreement_line(tables));
+    let _ = writeln!(
+        md,
+        "Made by `cargo xtask reproduce-table --preset {}{args}` at commit `{git_commit}`. Tables: ours \
+         beside the paper's; figures: learning curves (mean over seeds, smoothed with a window of 3). Per-cell \
+         records: `cells/<id>/records.csv` (one row per epoch), `records.jsonl`, `summary.json`. Log: \
+         `run.log`. Budgets and findings: `docs/reproduction.md`.\n",
+        opts.preset
+    );
+    for t in tables {
+        let _ = writeln!(md, "- [Table {}](table-{}.md)", roman(t.table), t.table);
+    }
+    for f in figures {
+        if let Some(name) = f.file_name().and_then(|n| n.to_str()) {
+            let _ = writeln!(md, "- [{name}]({name})");
+        }
+    }
+    let _ = writeln!(md);
+    for f in figures {
+        if let Some(name) = f.file_name().and_then(|n| n.to_str()) {
+            let _ = writeln!(md, "![{name}]({name})\n");
+        }
+    }
+    for t in tables {
+        // Demote the table's headings by one level.
+        for line in t.markdown.lines() {
+            if line.starts_with('#') {
+                let _ = writeln!(md, "#{line}");
+            } else {
+                let _ = writeln!(md, "{line}");
+            }
+        }
+        let _ = writeln!(md);
+    }
+    let _ = writeln!(md, "## Cells\n");
+    let mut commits: BTreeMap<&str, usize> = BTreeMap::new();
+    for s in outcomes.iter().filter_map(|o| o.status.summary()) {
+        *commits.entry(s.git_commit.as_str()).or_default() += 1;
+    }
+    if !commits.is_empty() {
+        let list: Vec<String> = commits
+            .iter()
+            .map(|(c, n)| format!("`{c}` ({n})"))
+            .collect();
+        let _ = writeln!(
+            md,
+            "The cells ran at commit(s) {} (each cell's `summary.json` records its own).\n",
+            list.join(", ")
+        );
+    }
+    let migrated = outcomes
+        .iter()
+        .filter_map(|o| o.status.summary())
+        .filter(|s| s.migrated.is_some())
+        .count();
+    if migrated > 0 {
+        let _ = writeln!(
+            md,
+            "{migrated} cell(s) were carried over from an older id scheme after checking that they ran the same \
+             config on the same input files (`migrated` in their `summary.json`).\n"
+        );
+    }
+    let _ = writeln!(
+        md,
+        "| cell | id | status | final return | guided ratio | wall s | records |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|");
+    for o in outcomes {
+        let (status, fin, guided, wall) = match &o.status {
+            CellStatus::Ran(s) => (
+                "ran",
+                format!("{:.2}", s.outcome.final_return),
+                format!("{:.3}", s.outcome.guided_ratio),
+                format!("{:.1}", s.wall_time_s),
+            ),
+            CellStatus::Cached(s) => (
+                "earlier run",
+                format!("{:.2}", s.outcome.final_return),
+                format!("{:.3}", s.outcome.guided_ratio),
+                format!("{:.1}", s.wall_time_s),
+            ),
+            CellStatus::Unavailable(_) => ("not available", "".into(), "".into(), "".into()),
+            CellStatus::Failed(_) => ("failed", "".into(), "".into(), "".into()),
+            CellStatus::Unfinished(_) => ("not finished", "".into(), "".into(), "".into()),
+        };
+        let link = if o.status.summary().is_some() {
+            format!(
+                "[csv](cells/{0}/records.csv), [summary](cells/{0}/summary.json)",
+                o.cell.id
+            )
+        } else {
+            match &o.status {
+                CellStatus::Unavailable(r) | CellStatus::Failed(r) | CellStatus::Unfinished(r) => {
+                    r.replace('|', "/")
+                }
+                _ => String::new(),
+            }
+        };
+        let _ = writeln!(
+            md,
+            "| {} | `{}` | {status} | {fin} | {guided} | {wall} | {link} |",
+            o.cell.label(),
+            o.cell.id
+        );
+    }
+    md
+}
+
+/// The cells that could not run in this build, one line per reason: the rows and methods it kept out.
+pub fn unavailable_summary(outcomes: &[CellOutcome]) -> Vec<String> {
+    let mut m: BTreeMap<&str, (Vec<String>, Vec<String>)> = BTreeMap::new();
+    for o in outcomes {
+        if let CellStatus::Unavailable(r) = &o.status {
+            let (rows, methods) = m.entry(r.as_str()).or_default();
+            let c = &o.cell.config;
+            let name = c.algorithm.name();
+            for (list, v) in [(&mut *rows, c.row_label()), (&mut *methods, name)] {
+                if !list.contains(&v) {
+                    list.push(v);
+                }
+            }
+        }
+    }
+    m.into_iter()
+        .map(|(why, (rows, methods))| {
+            format!("{} ({}): {why}", rows.join(", "), methods.join(", "))
+        })
+        .collect()
+}
