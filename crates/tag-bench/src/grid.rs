@@ -1,221 +1,23 @@
-//! The grid: a spec and a preset expand into cells (algorithm × env × seed), each with a stable id.
+//! The grid: a spec and a preset expand into cells (algorithm × env × seed), each with a stable id
+//! (`crate::cell_config`) and an env this build can make or say why not (`crate::cell_env`).
 
 use std::collections::BTreeMap;
 
 use std::path::Path;
 
-use serde::{Deserialize, Serialize};
 use tag_agents::TrainConfig;
-use tag_envs::locomotion::Locomotion;
-use tag_envs::{Demonstrations, Env, SparseReachOptions};
-use tag_policy::{GpTeacherConfig, RewardShaping};
+use tag_envs::Demonstrations;
+use tag_policy::RewardShaping;
 
-use crate::error::{BenchError, Result, check_finite, io_err};
+use crate::error::{BenchError, Result, io_err};
 use crate::spec::{ExperimentSpec, MAX_EPOCHS, MAX_SEEDS, Method, TeacherKind};
 
-/// The teacher part of a cell's config.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TeacherConfig {
-    /// GP or Euclidean.
-    pub kind: TeacherKind,
-    /// Demonstrations, relative to the workspace root.
-    pub demos: String,
-    /// SHA-256 (hex) of the demonstrations file's bytes: a cell id follows the file's content, not its name,
-    /// and a cell refuses to run when the file changed after the grid was expanded.
-    pub demos_sha256: String,
-    /// β of eq. 16.
-    pub beta: f64,
-    /// T_gp of eq. 16.
-    pub t_gp: f64,
-    /// T_r of eq. 16.
-    pub t_r: f64,
-    /// δ of eq. 15.
-    pub delta: f64,
-    /// T_eu of eq. 25 (Euclidean teacher only).
-    pub t_eu: Option<f64>,
-    /// How the GP teacher is built and fitted (GP teacher only).
-    pub gp: Option<GpTeacherConfig>,
-}
-
-/// Everything that determines a cell's result, resolved: defaults filled in, input files by content. Its
-/// canonical JSON is hashed into the cell id, so a cell on disk is reused only when all of it is unchanged.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CellConfig {
-    /// The method, serialised as its algorithm id (e.g. `tag-sac`).
-    pub algorithm: Method,
-    /// Env: a sparse-reach family (`sparse-reach`, `sparse-reach-fixed`) at `size`, or a named env
-    /// (`delayed-hopper`, …).
-    pub env: String,
-    /// Arena size L of a sparse-reach cell; 0, and then outside the hash, for a named env.
-    #[serde(default, skip_serializing_if = "is_zero")]
-    pub size: u32,
-    /// Seed of the learner, the guided policy and the training env (`train.train_seed`).
-    pub seed: u64,
-    /// The training loop's config as run, every field (`epochs = 0` for the teacher alone, which only
-    /// evaluates: it uses `eval_episodes` and `eval_seed`). Eq. 24's c is `train.shaping`.
-    pub train: TrainConfig,
-    /// The learner's config as built, defaults included ([`crate::learner::resolve_config`]); none for the
-    /// teacher alone.
-    pub learner: Option<serde_json::Value>,
-    /// The teacher, when the method has one.
-    pub teacher: Option<TeacherConfig>,
-    /// The demonstrations a learning-from-demonstration learner learns from (absent, and so outside the
-    /// hash, for every other method).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub demos: Option<DemoFile>,
-    /// Sparse-reach options of a reading (observation, time limit, reach radius); absent, and so outside the
-    /// hash, for the tables' env.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub env_options: Option<SparseReachOptions>,
-}
-
-/// A demonstrations file, by path and content.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DemoFile {
-    /// Relative to the workspace root.
-    pub path: String,
-    /// SHA-256 (hex) of its bytes.
-    pub sha256: String,
-}
-
-impl CellConfig {
-    /// The canonical JSON: object keys sorted, no whitespace. `Err` when a float is not finite (JSON would
-    /// hold it as `null`, and two different configs would hash alike).
-    pub fn canonical_json(&self) -> Result<String> {
-        self.check()?;
-        let v = serde_json::to_value(self).map_err(|source| BenchError::Json {
-            what: "cell config".into(),
-            source,
-        })?;
-        let mut out = String::new();
-        write_canonical(&v, &mut out);
-        Ok(out)
-    }
-
-    /// The stable id: the first 16 hex digits of SHA-256 over the canonical JSON.
-    pub fn id(&self) -> Result<String> {
-        let mut digest = sha256_hex(self.canonical_json()?.as_bytes());
-        digest.truncate(16);
-        Ok(digest)
-    }
-
-    /// The method.
-    pub fn method(&self) -> Method {
-        self.algorithm
-    }
-
-    /// Env steps of the whole run.
-    pub fn total_steps(&self) -> usize {
-        self.train.epochs * self.train.steps_per_epoch
-    }
-
-    /// Epoch records a finished cell has: one per epoch, one for the teacher alone's evaluation.
-    pub fn expected_records(&self) -> usize {
-        self.train.epochs.max(1)
-    }
-
-    /// The table row the cell belongs to, as the paper's table files name it (`data/paper/table-N.toml`):
-    /// `sparse-reach-L` for a sparse-reach cell of either family, the env id for a named env.
-    pub fn row(&self) -> String {
-        row_of(&self.env, self.size)
-    }
-
-    /// The row in a label: `L=10`, or the named env.
-    pub fn row_label(&self) -> String {
-        row_label(&self.env, self.size)
-    }
-
-    /// Checks what the id cannot see: non-finite floats in the typed parts, a learner config that is not a JSON
-    /// object of finite numbers, and `seed` equal to the loop's `train_seed`.
-    fn check(&self) -> Result<()> {
-        let what = format!(
-            "cell {} {} seed {}",
-            self.algorithm,
-            self.row_label(),
-            self.seed
-        );
-        check_finite(&format!("{what}: train"), &self.train)?;
-        if let Some(t) = &self.teacher {
-            check_finite(&format!("{what}: teacher"), t)?;
-        }
-        if self.train.train_seed != self.seed {
-            return Err(BenchError::Invalid {
-                file: what,
-                message: format!(
-                    "train.train_seed {} differs from the cell's seed {}",
-                    self.train.train_seed, self.seed
-                ),
-            });
-        }
-        Ok(())
-    }
-}
-
-fn is_zero(n: &u32) -> bool {
-    *n == 0
-}
-
-fn write_canonical(v: &serde_json::Value, out: &mut String) {
-    match v {
-        serde_json::Value::Object(m) => {
-            let mut keys: Vec<&String> = m.keys().collect();
-            keys.sort();
-            out.push('{');
-            for (i, k) in keys.iter().enumerate() {
-                if i > 0 {
-                    out.push(',');
-                }
-                out.push_str(&serde_json::Value::String((*k).clone()).to_string());
-                out.push(':');
-                write_canonical(&m[*k], out);
-            }
-            out.push('}');
-        }
-        serde_json::Value::Array(a) => {
-            out.push('[');
-            for (i, x) in a.iter().enumerate() {
-                if i > 0 {
-                    out.push(',');
-                }
-                write_canonical(x, out);
-            }
-            out.push(']');
-        }
-        other => out.push_str(&other.to_string()),
-    }
-}
-
-/// One cell of a grid.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Cell {
-    /// The stable id ([`CellConfig::id`]).
-    pub id: String,
-    /// The config.
-    pub config: CellConfig,
-}
-
-impl Cell {
-    /// Wraps a config; `Err` when it cannot be hashed ([`CellConfig::id`]).
-    pub fn new(config: CellConfig) -> Result<Self> {
-        Ok(Self {
-            id: config.id()?,
-            config,
-        })
-    }
-
-    /// A short label, e.g. `TAG-SAC L=10 seed 0` or `SAC delayed-hopper seed 1`.
-    pub fn label(&self) -> String {
-        let name = self.config.algorithm.name();
-        format!(
-            "{name} {} seed {}",
-            self.config.row_label(),
-            self.config.seed
-        )
-    }
-}
+use crate::cell_config::row_label;
+pub use crate::cell_config::{Cell, CellConfig, DemoFile, TeacherConfig, row_of};
+#[cfg(not(feature = "mujoco"))]
+pub use crate::cell_env::NO_MUJOCO;
+use crate::cell_env::env_dims;
+pub use crate::cell_env::{make_env, max_episode_steps, runnable};
 
 /// Options that change a grid without a spec edit.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -231,106 +33,6 @@ pub struct GridOverrides {
     /// fields go over the spec's and the preset's, for every method (changes the cell ids of the learners it
     /// touches).
     pub reading: Option<String>,
-}
-
-/// The row of a table an (env, size) belongs to: `sparse-reach-L` for either sparse-reach family, the env id
-/// for a named env (size 0). The paper's table files key their rows so.
-pub fn row_of(env: &str, size: u32) -> String {
-    if size == 0 {
-        env.to_string()
-    } else {
-        format!("sparse-reach-{size}")
-    }
-}
-
-/// The env of a cell: a sparse-reach family at size L (with its time limit of 2L steps), or a named env
-/// (size 0): the paper's delayed MuJoCo robot, Gymnasium's v5 env with its 1000-step limit inside the paper's
-/// `DelayedReward` h (Fig. 8), which needs the `mujoco` feature ([`BenchError::NotAvailable`] without it).
-/// `options`: a reading's sparse-reach options (`None`: the tables' env); an error for a named env.
-pub fn make_env(
-    env: &str,
-    size: u32,
-    options: Option<&SparseReachOptions>,
-) -> Result<Box<dyn Env>> {
-    let env_err = |source| BenchError::Env {
-        cell: row_of(env, size),
-        source,
-    };
-    if let Some(robot) = Locomotion::parse_delayed(env) {
-        if options.is_some() {
-            return Err(BenchError::Invalid {
-                file: row_of(env, size),
-                message: "a reading's [env] options are sparse-reach's; a MuJoCo robot takes none"
-                    .into(),
-            });
-        }
-        return make_delayed(robot);
-    }
-    let family = tag_envs::SparseReachFamily::parse(env).map_err(env_err)?;
-    let options = options.copied().unwrap_or_default();
-    Ok(Box::new(family.make_with(size, &options).map_err(env_err)?))
-}
-
-#[cfg(feature = "mujoco")]
-fn make_delayed(robot: Locomotion) -> Result<Box<dyn Env>> {
-    let env = tag_envs::mujoco::delayed(robot).map_err(|source| BenchError::Env {
-        cell: robot.delayed_id(),
-        source,
-    })?;
-    Ok(Box::new(env))
-}
-
-#[cfg(not(feature = "mujoco"))]
-fn make_delayed(robot: Locomotion) -> Result<Box<dyn Env>> {
-    Err(BenchError::NotAvailable {
-        what: robot.delayed_id(),
-        reason: NO_MUJOCO.into(),
-    })
-}
-
-/// Whether this build can run a cell's env: `Err(BenchError::NotAvailable)` for a MuJoCo cell in a build without
-/// the `mujoco` feature. Cheap (builds no env): a cluster submission leaves such cells out.
-pub fn runnable(cfg: &CellConfig) -> Result<()> {
-    match Locomotion::parse_delayed(&cfg.env) {
-        #[cfg(not(feature = "mujoco"))]
-        Some(robot) => Err(BenchError::NotAvailable {
-            what: robot.delayed_id(),
-            reason: NO_MUJOCO.into(),
-        }),
-        _ => Ok(()),
-    }
-}
-
-/// Why a build without the `mujoco` feature cannot run a MuJoCo cell, and what to do.
-#[cfg(not(feature = "mujoco"))]
-pub const NO_MUJOCO: &str = "this build has no MuJoCo; run `cargo xtask setup`, then the same command as \
-                             `cargo xtask-mujoco reproduce-table ...`";
-
-/// The max episode length of a cell's env: sparse-reach's `TimeLimit` of 2L steps (the same in both families),
-/// Gymnasium's 1000 steps for a MuJoCo robot. Needs no MuJoCo.
-pub fn max_episode_steps(
-    env: &str,
-    size: u32,
-    options: Option<&SparseReachOptions>,
-) -> Result<usize> {
-    if Locomotion::parse_delayed(env).is_some() && options.is_none() {
-        return Ok(tag_envs::locomotion::MAX_EPISODE_STEPS);
-    }
-    let e = make_env(env, size, options)?;
-    e.max_episode_steps().ok_or_else(|| BenchError::Invalid {
-        file: row_of(env, size),
-        message: "the env has no time limit".into(),
-    })
-}
-
-/// The observation and action dimensions of a cell's env. Needs no MuJoCo.
-fn env_dims(env: &str, size: u32) -> Result<(usize, usize)> {
-    if let Some(robot) = Locomotion::parse_delayed(env) {
-        let spec = robot.spec();
-        return Ok((spec.obs_dim, spec.action_dim));
-    }
-    let e = make_env(env, size, None)?;
-    Ok((e.observation_space().dim(), e.action_space().dim()))
 }
 
 /// The most cells one grid may have: the `paper` preset of all tables is a few hundred; far more is almost surely
@@ -531,15 +233,6 @@ fn rows(
     })?;
     let sizes = p.sizes.as_ref().unwrap_or(&spec.sizes);
     Ok(sizes.iter().map(|&l| (env.to_string(), l)).collect())
-}
-
-/// The row in a label ([`CellConfig::row_label`]).
-fn row_label(env: &str, size: u32) -> String {
-    if size == 0 {
-        env.to_string()
-    } else {
-        format!("L={size}")
-    }
 }
 
 /// T_r of eq. 16 for a cell: the spec's return, or its share of the demonstrations' r_max.

@@ -19,6 +19,8 @@
 //! `cargo xtask reproduce-table` is the command line; `docs/reproduction.md` the budgets and findings.
 
 pub mod cell;
+mod cell_config;
+mod cell_env;
 pub mod check;
 mod error;
 #[cfg(feature = "mujoco")]
