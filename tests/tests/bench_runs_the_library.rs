@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use tag_agents::{EpochRecord, SacFd, SacFdConfig, train};
+use tag_agents::{EpochRecord, SacFd, SacFdConfig, TrainOptions, train};
 use tag_bench::cell::load_records;
 use tag_bench::runner::run_cell;
 use tag_envs::{Demonstrations, Env};
@@ -65,10 +65,7 @@ fn a_bench_cell_equals_the_library_run_of_its_config() {
     train(
         &mut agent,
         &mut env,
-        &mut test_env,
-        None,
-        &c.train,
-        &mut by_hand,
+        TrainOptions::new(&mut test_env, &c.train, &mut by_hand),
     )
     .unwrap();
 

@@ -55,7 +55,7 @@ pub trait Agent {
     /// gradient steps taken, `None` when none was taken. A non-finite loss is an error.
     fn update(&mut self) -> Result<Option<Losses>>;
     /// Everything needed to continue exactly from here (weights, optimiser moments, buffers, RNG, counters,
-    /// config), for [`crate::train_with_checkpoints`]. The default says the learner cannot be checkpointed.
+    /// config), for [`crate::train`]'s checkpoints. The default says the learner cannot be checkpointed.
     /// (`&mut`: a learner lists its parts once, mutably, for both saving and loading.)
     fn save_state(&mut self) -> Result<AgentState> {
         Err(AgentError::CheckpointUnsupported {

@@ -1,7 +1,42 @@
 //! # tag-agents
 //!
 //! Learners on [candle](https://github.com/huggingface/candle) (CPU) and one training loop that wraps any of
-//! them in TAG (Section IV-D/E, Algorithms 1 and 2):
+//! them in TAG (Section IV-D/E, Algorithms 1 and 2). TAG-SAC on sparse-reach, from demonstrations to records:
+//!
+//! ```
+//! use tag_agents::{Sac, SacConfig, TrainConfig, TrainOptions, train};
+//! use tag_envs::{Demonstrations, Env, SparseReachExpert, sparse_reach};
+//! use tag_policy::{GpTeacher, GpTeacherConfig, GuidedParams, GuidedPolicy, RewardShaping};
+//!
+//! // 50 expert state-action pairs, the GP teacher fitted on them (eqs. 9-14).
+//! let mut env = sparse_reach(10)?;
+//! let demos = Demonstrations::record(&mut env, &mut SparseReachExpert, 50, 0, "today", "doctest")?;
+//! let teacher = GpTeacher::fit(&demos, &GpTeacherConfig::default())?;
+//! // The guided policy of eq. 16 with the paper's β, T_gp, T_r, and δ = 0.1 (eq. 15).
+//! let (low, high) = (env.action_space().low().to_vec(), env.action_space().high().to_vec());
+//! let mut guided = GuidedPolicy::new(teacher, &GuidedParams::paper_sparse_reach(0.1), low, high, 0)?;
+//!
+//! let config = SacConfig { hidden: vec![64, 64], batch_size: 64, warmup_steps: 200, ..SacConfig::default() };
+//! let space = env.action_space().clone();
+//! let mut sac = Sac::new(env.observation_space().dim(), space.low(), space.high(), config)?;
+//! let train_config = TrainConfig {
+//!     epochs: 2,
+//!     steps_per_epoch: 500,
+//!     shaping: Some(RewardShaping { c: 1.0 }), // eq. 24, for value-based learners
+//!     ..TrainConfig::default()
+//! };
+//! let (mut test_env, mut records) = (sparse_reach(10)?, Vec::new());
+//! train(
+//!     &mut sac,
+//!     &mut env,
+//!     TrainOptions::new(&mut test_env, &train_config, &mut records).guide(Some(&mut guided)),
+//! )?;
+//! assert_eq!(records.len(), 2);
+//! assert!(records[0].guided_ratio > 0.0, "the teacher acted on some steps of the first epoch");
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! What is here:
 //!
 //! * [`Agent`]: `select_action` (stochastic, training), `act_deterministic` (evaluation), `observe` a
 //!   [`Transition`] (terminated and truncated kept apart), `update`;
@@ -16,8 +51,8 @@
 //!   ([`OffPolicyCore`]: DDPG, SAC and the learning-from-demonstration baselines);
 //! * [`train`]: epochs of N env steps, an optional [`Guide`] (`tag_policy::GuidedPolicy`, eq. 16), reward
 //!   shaping (eq. 24) for value-based learners, deterministic evaluation after every epoch (κ for the T_r gate),
-//!   one [`EpochRecord`] per epoch to a [`RecordSink`];
-//! * [`train_with_checkpoints`]: the same loop, resumable: weights as safetensors, optimiser moments, replay
+//!   one [`EpochRecord`] per epoch to a [`RecordSink`], all set in one [`TrainOptions`];
+//! * with [`TrainOptions::checkpoint`] the same loop is resumable: weights as safetensors, optimiser moments, replay
 //!   buffer, RNG states, loop position and the training env's snapshot beside them, written atomically
 //!   ([`CheckpointConfig`]); [`RecordFiles`] writes the records (`records.csv`, `records.jsonl`) and drops those past a checkpoint on resume;
 //! * [`nn`]: MLPs initialised from a seeded `ChaCha8Rng` (candle's CPU RNG cannot be seeded), Polyak averaging,
@@ -65,7 +100,6 @@ pub use rollout::{Rollout, RolloutTensors};
 pub use sac::{Sac, SacConfig, SacCore};
 pub use sink::{CSV_HEADER, RECORDS_CSV, RECORDS_JSONL, RecordFiles};
 pub use train::{
-    EpochHook, EpochRecord, Guide, RecordSink, TrainConfig, evaluate, mean_std, train,
-    train_with_checkpoints, train_with_checkpoints_and_hook,
+    EpochHook, EpochRecord, Guide, RecordSink, TrainConfig, TrainOptions, evaluate, mean_std, train,
 };
 pub use vpg::{Vpg, VpgConfig, VpgCore};

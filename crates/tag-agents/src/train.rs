@@ -194,129 +194,120 @@ pub fn evaluate<A: Agent + ?Sized, E: Env + ?Sized>(
     Ok(out)
 }
 
-/// Trains `agent` on `env` for `cfg.epochs` epochs of `cfg.steps_per_epoch` steps, evaluating on `test_env`
-/// after each epoch and handing one [`EpochRecord`] per epoch to `sink`.
+/// What [`TrainOptions::on_epoch`] calls at the end of every epoch.
+pub type EpochHook<'a, A> = dyn FnMut(&A, &EpochRecord) -> Result<()> + 'a;
+
+/// Everything [`train`] takes besides the agent and its training env: the test env, the loop settings, where
+/// the records go, and optionally a guide (TAG), checkpoints and a per-epoch callback.
 ///
-/// With a `guide` (TAG), each step's action is the guided policy's (eq. 16; the agent is asked only when the
-/// teacher is not followed), with κ = the last evaluation's mean (−∞ before the first evaluation, so the
-/// T_r gate is open). For value-based learners the reward the agent sees is r⁺ of eq. 24 when
-/// `cfg.shaping` is set; policy-based learners see r (eq. 22 needs no shaping). An error stops the run and
-/// names the epoch.
-pub fn train<A, E, F>(
-    agent: &mut A,
-    env: &mut E,
-    test_env: &mut F,
-    guide: Option<&mut dyn Guide>,
-    cfg: &TrainConfig,
-    sink: &mut dyn RecordSink,
-) -> Result<()>
-where
-    A: Agent + ?Sized,
-    E: Env + ?Sized,
-    F: Env + ?Sized,
-{
-    run(agent, env, test_env, guide, cfg, sink, None, None).map(|_| ())
+/// Built as `TrainOptions::new(test_env, &config, sink).guide(Some(guide)).checkpoint(&ckpt)`; the crate's
+/// opening example trains TAG-SAC this way.
+pub struct TrainOptions<'a, A: ?Sized> {
+    /// Where the deterministic evaluation after each epoch runs (undelayed returns; κ for the T_r gate).
+    pub test_env: &'a mut dyn Env,
+    /// Epochs, steps per epoch, evaluation and seeds, eq. 24's bonus.
+    pub config: &'a TrainConfig,
+    /// Takes one [`EpochRecord`] per epoch.
+    pub sink: &'a mut dyn RecordSink,
+    /// The guided policy π_θ^h of eq. 16; `None`: the agent acts alone (the baseline).
+    pub guide: Option<&'a mut dyn Guide>,
+    /// Resume from and write checkpoints to `dir`; `None`: no checkpoints.
+    pub checkpoint: Option<&'a CheckpointConfig>,
+    /// Called as `on_epoch(agent, record)` at the end of every epoch, after the record is written and before
+    /// that epoch's checkpoint, if any (so an epoch redone after a resume calls it again with the same agent
+    /// and record). It sees the agent read-only, so it cannot change the run; an error it returns stops the
+    /// run, naming the epoch. Keeping the best policy so far is its use (`tag_bench::expert`).
+    pub on_epoch: Option<&'a mut EpochHook<'a, A>>,
 }
 
-/// [`train`] with checkpoints in `ckpt.dir`: when the directory holds a checkpoint, the learner, the training
-/// env, the guide's RNG and the loop's position are restored from it and training continues with the next
-/// epoch; a checkpoint is written atomically after every `ckpt.every_epochs` epochs, after an epoch that ends
-/// `ckpt.every_seconds` or more after the last write, and after the last epoch.
-/// Returns the epoch the run started from (0 for a fresh run). Records of epochs before it are not re-emitted
-/// (see [`RecordFiles::resume`]). When `ckpt.stop` is raised, the run writes a checkpoint at the end of the
-/// epoch under way and returns [`AgentError::Stopped`] (unless that epoch was the last).
+impl<'a, A: ?Sized> TrainOptions<'a, A> {
+    /// Unguided, without checkpoints or callback.
+    pub fn new(
+        test_env: &'a mut dyn Env,
+        config: &'a TrainConfig,
+        sink: &'a mut dyn RecordSink,
+    ) -> Self {
+        Self {
+            test_env,
+            config,
+            sink,
+            guide: None,
+            checkpoint: None,
+            on_epoch: None,
+        }
+    }
+
+    /// With the guided policy of eq. 16 (`None`: without).
+    pub fn guide(mut self, guide: Option<&'a mut dyn Guide>) -> Self {
+        self.guide = guide;
+        self
+    }
+
+    /// Resumable, with checkpoints as `checkpoint` says.
+    pub fn checkpoint(mut self, checkpoint: &'a CheckpointConfig) -> Self {
+        self.checkpoint = Some(checkpoint);
+        self
+    }
+
+    /// With a callback at the end of every epoch ([`TrainOptions::on_epoch`]).
+    pub fn on_epoch(mut self, on_epoch: &'a mut EpochHook<'a, A>) -> Self {
+        self.on_epoch = Some(on_epoch);
+        self
+    }
+}
+
+/// Trains `agent` on `env` for `config.epochs` epochs of `config.steps_per_epoch` steps, evaluating on the
+/// test env after each epoch and handing one [`EpochRecord`] per epoch to the sink (Algorithms 1 and 2).
 ///
+/// With a guide (TAG), each step's action is the guided policy's (eq. 16; the agent is asked only when the
+/// teacher is not followed), with κ = the last evaluation's mean (−∞ before the first evaluation, so the
+/// T_r gate is open). For value-based learners the reward the agent sees is r⁺ of eq. 24 when
+/// `config.shaping` is set; policy-based learners see r (eq. 22 needs no shaping). An error stops the run and
+/// names the epoch.
+///
+/// With a checkpoint config: when its directory holds a checkpoint, the learner, the training env, the guide's
+/// RNG and the loop's position are restored from it and training continues with the next epoch; a checkpoint
+/// is written atomically after every `every_epochs` epochs, after an epoch that ends `every_seconds` or more
+/// after the last write, and after the last epoch. Records of epochs before the resume are not re-emitted (see
+/// [`RecordFiles::resume`](crate::RecordFiles::resume)). When `stop` is raised, the run writes a checkpoint at
+/// the end of the epoch under way and returns [`AgentError::Stopped`] (unless that epoch was the last).
 /// A resumed run produces exactly the records an uninterrupted run with the same seeds would have, provided
 /// the test env's episodes are fixed by `reset(Some(seed))` (true of every env in `tag-envs`). The checkpoint
 /// must come from the same learner config and the same [`TrainConfig`] except `epochs`, which may grow.
 /// When a loss turns non-finite, the run stops with the error and the last checkpoint stays.
-pub fn train_with_checkpoints<A, E, F>(
-    agent: &mut A,
-    env: &mut E,
-    test_env: &mut F,
-    guide: Option<&mut dyn Guide>,
-    cfg: &TrainConfig,
-    sink: &mut dyn RecordSink,
-    ckpt: &CheckpointConfig,
-) -> Result<usize>
+///
+/// Returns the epoch the run started from (0 for a fresh run).
+pub fn train<A, E>(agent: &mut A, env: &mut E, options: TrainOptions<'_, A>) -> Result<usize>
 where
     A: Agent + ?Sized,
     E: Env + ?Sized,
-    F: Env + ?Sized,
 {
-    train_with_checkpoints_and_hook(agent, env, test_env, guide, cfg, sink, ckpt, &mut |_, _| {
-        Ok(())
-    })
-}
-
-/// What [`train_with_checkpoints_and_hook`] calls at the end of every epoch.
-pub type EpochHook<'a, A> = dyn FnMut(&A, &EpochRecord) -> Result<()> + 'a;
-
-/// [`train_with_checkpoints`], calling `on_epoch(agent, record)` at the end of every epoch, after the record
-/// is written and before that epoch's checkpoint, if any (so an epoch redone after a resume calls it again
-/// with the same agent and record). What it does cannot change the run: it sees the agent read-only. An error
-/// it returns stops the run, naming the epoch. Keeping the best policy so far is its use
-/// (`tag_bench::expert`).
-#[allow(clippy::too_many_arguments)]
-pub fn train_with_checkpoints_and_hook<A, E, F>(
-    agent: &mut A,
-    env: &mut E,
-    test_env: &mut F,
-    guide: Option<&mut dyn Guide>,
-    cfg: &TrainConfig,
-    sink: &mut dyn RecordSink,
-    ckpt: &CheckpointConfig,
-    on_epoch: &mut EpochHook<'_, A>,
-) -> Result<usize>
-where
-    A: Agent + ?Sized,
-    E: Env + ?Sized,
-    F: Env + ?Sized,
-{
-    if ckpt.every_epochs == 0 {
-        return Err(AgentError::InvalidConfig {
-            name: "checkpoint every_epochs",
-            value: "0".into(),
-            hint: "write a checkpoint every >= 1 epochs",
-        });
-    }
-    if let Some(s) = ckpt.every_seconds
-        && !(s.is_finite() && s >= 0.0)
-    {
-        return Err(AgentError::InvalidConfig {
-            name: "checkpoint every_seconds",
-            value: s.to_string(),
-            hint: "a finite number of seconds >= 0, or none",
-        });
-    }
-    run(
-        agent,
-        env,
+    let TrainOptions {
         test_env,
-        guide,
-        cfg,
+        config: cfg,
         sink,
-        Some(ckpt),
-        Some(on_epoch),
-    )
-}
-
-#[allow(clippy::too_many_arguments)]
-fn run<A, E, F>(
-    agent: &mut A,
-    env: &mut E,
-    test_env: &mut F,
-    mut guide: Option<&mut dyn Guide>,
-    cfg: &TrainConfig,
-    sink: &mut dyn RecordSink,
-    ckpt: Option<&CheckpointConfig>,
-    mut on_epoch: Option<&mut EpochHook<'_, A>>,
-) -> Result<usize>
-where
-    A: Agent + ?Sized,
-    E: Env + ?Sized,
-    F: Env + ?Sized,
-{
+        mut guide,
+        checkpoint: ckpt,
+        mut on_epoch,
+    } = options;
+    if let Some(c) = ckpt {
+        if c.every_epochs == 0 {
+            return Err(AgentError::InvalidConfig {
+                name: "checkpoint every_epochs",
+                value: "0".into(),
+                hint: "write a checkpoint every >= 1 epochs",
+            });
+        }
+        if let Some(s) = c.every_seconds
+            && !(s.is_finite() && s >= 0.0)
+        {
+            return Err(AgentError::InvalidConfig {
+                name: "checkpoint every_seconds",
+                value: s.to_string(),
+                hint: "a finite number of seconds >= 0, or none",
+            });
+        }
+    }
     if cfg.steps_per_epoch == 0 || cfg.eval_episodes == 0 || cfg.max_eval_episode_steps == 0 {
         return Err(AgentError::InvalidConfig {
             name: "train config",

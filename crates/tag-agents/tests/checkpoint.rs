@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use tag_agents::{
     Agent, AgentError, CSV_HEADER, CheckpointConfig, CheckpointInfo, Ddpg, DdpgConfig, EpochRecord,
     Guide, Ppo, PpoConfig, RECORDS_CSV, RECORDS_JSONL, RecordFiles, RecordSink, Sac, SacConfig,
-    TrainConfig, Vpg, VpgConfig, checkpoint_epochs, train, train_with_checkpoints,
+    TrainConfig, TrainOptions, Vpg, VpgConfig, checkpoint_epochs, train,
 };
 use tag_policy::{GpTeacher, GuidedPolicy, RewardShaping};
 
@@ -87,18 +87,21 @@ fn straight_and_resumed<A: Agent>(
         let mut g = guide(5);
         let gd: Option<&mut dyn Guide> = if guided { Some(&mut g) } else { None };
         match ckpt {
-            Some(c) => train_with_checkpoints(
+            Some(c) => train(
                 &mut agent,
                 &mut env,
-                &mut test_env,
-                gd,
-                &cfg(epochs),
-                out,
-                c,
+                TrainOptions::new(&mut test_env, &cfg(epochs), out)
+                    .guide(gd)
+                    .checkpoint(c),
             )
             .unwrap(),
             None => {
-                train(&mut agent, &mut env, &mut test_env, gd, &cfg(epochs), out).unwrap();
+                train(
+                    &mut agent,
+                    &mut env,
+                    TrainOptions::new(&mut test_env, &cfg(epochs), out).guide(gd),
+                )
+                .unwrap();
                 0
             }
         }
@@ -158,14 +161,12 @@ fn a_raised_stop_flag_checkpoints_at_the_epoch_end_and_the_rerun_resumes_from_th
             tag_envs::sparse_reach(10).unwrap(),
             guide(5),
         );
-        train_with_checkpoints(
+        train(
             &mut agent,
             &mut env,
-            &mut test_env,
-            Some(&mut g),
-            &cfg(total),
-            out,
-            c,
+            TrainOptions::new(&mut test_env, &cfg(total), out)
+                .guide(Some(&mut g))
+                .checkpoint(c),
         )
     };
     let mut straight = Vec::new();
@@ -315,14 +316,10 @@ fn sacfd_gail_sac_and_vail_sac_resumed_runs_equal_uninterrupted_runs() {
         tag_envs::sparse_reach(10).unwrap(),
     );
     let mut recs = Vec::new();
-    train_with_checkpoints(
+    train(
         &mut sacfd(),
         &mut env,
-        &mut test_env,
-        None,
-        &cfg(1),
-        &mut recs,
-        &c,
+        TrainOptions::new(&mut test_env, &cfg(1), &mut recs).checkpoint(&c),
     )
     .unwrap();
     let mut other = demos.clone();
@@ -332,14 +329,10 @@ fn sacfd_gail_sac_and_vail_sac_resumed_runs_equal_uninterrupted_runs() {
         ..SacFdConfig::default()
     };
     let mut moved = SacFd::new(4, &[-1.0; 2], &[1.0; 2], cfg_fd, &other).unwrap();
-    let e = train_with_checkpoints(
+    let e = train(
         &mut moved,
         &mut env,
-        &mut test_env,
-        None,
-        &cfg(2),
-        &mut recs,
-        &c,
+        TrainOptions::new(&mut test_env, &cfg(2), &mut recs).checkpoint(&c),
     )
     .unwrap_err()
     .to_string();
@@ -360,14 +353,10 @@ fn resuming_with_another_config_or_guide_is_an_error() {
     let mut env = tag_envs::sparse_reach(10).unwrap();
     let mut test_env = tag_envs::sparse_reach(10).unwrap();
     let mut recs = Vec::new();
-    train_with_checkpoints(
+    train(
         &mut sac(),
         &mut env,
-        &mut test_env,
-        None,
-        &cfg(1),
-        &mut recs,
-        &c,
+        TrainOptions::new(&mut test_env, &cfg(1), &mut recs).checkpoint(&c),
     )
     .unwrap();
     // Another learner config.
@@ -384,67 +373,54 @@ fn resuming_with_another_config_or_guide_is_an_error() {
         },
     )
     .unwrap();
-    let err = train_with_checkpoints(
+    let err = train(
         &mut { other },
         &mut env,
-        &mut test_env,
-        None,
-        &cfg(2),
-        &mut recs,
-        &c,
+        TrainOptions::new(&mut test_env, &cfg(2), &mut recs).checkpoint(&c),
     )
     .unwrap_err();
     assert!(matches!(err, AgentError::Checkpoint(_)), "{err}");
     // Another learner.
-    let err = train_with_checkpoints(
+    let err = train(
         &mut ddpg(),
         &mut env,
-        &mut test_env,
-        None,
-        &cfg(2),
-        &mut recs,
-        &c,
+        TrainOptions::new(&mut test_env, &cfg(2), &mut recs).checkpoint(&c),
     )
     .unwrap_err();
     assert!(err.to_string().contains("SAC checkpoint"), "{err}");
     // With a guide where there was none.
     let mut g = guide(0);
-    let err = train_with_checkpoints(
+    let err = train(
         &mut sac(),
         &mut env,
-        &mut test_env,
-        Some(&mut g),
-        &cfg(2),
-        &mut recs,
-        &c,
+        TrainOptions::new(&mut test_env, &cfg(2), &mut recs)
+            .guide(Some(&mut g))
+            .checkpoint(&c),
     )
     .unwrap_err();
     assert!(err.to_string().contains("guide"), "{err}");
     // Another train config (not only epochs).
-    let err = train_with_checkpoints(
+    let err = train(
         &mut sac(),
         &mut env,
-        &mut test_env,
-        None,
-        &TrainConfig {
-            steps_per_epoch: 10,
-            ..cfg(2)
-        },
-        &mut recs,
-        &c,
+        TrainOptions::new(
+            &mut test_env,
+            &TrainConfig {
+                steps_per_epoch: 10,
+                ..cfg(2)
+            },
+            &mut recs,
+        )
+        .checkpoint(&c),
     )
     .unwrap_err();
     assert!(err.to_string().contains("train config"), "{err}");
     // A corrupt manifest.
     std::fs::write(dir.join("checkpoint.json"), b"{ not json").unwrap();
-    let err = train_with_checkpoints(
+    let err = train(
         &mut sac(),
         &mut env,
-        &mut test_env,
-        None,
-        &cfg(2),
-        &mut recs,
-        &c,
+        TrainOptions::new(&mut test_env, &cfg(2), &mut recs).checkpoint(&c),
     )
     .unwrap_err();
     assert!(matches!(err, AgentError::Checkpoint(_)), "{err}");
@@ -535,14 +511,10 @@ fn sac_checkpoint(name: &str) -> CheckpointConfig {
     };
     let mut env = tag_envs::sparse_reach(10).unwrap();
     let mut test_env = tag_envs::sparse_reach(10).unwrap();
-    train_with_checkpoints(
+    train(
         &mut sac(),
         &mut env,
-        &mut test_env,
-        None,
-        &cfg(1),
-        &mut Vec::new(),
-        &c,
+        TrainOptions::new(&mut test_env, &cfg(1), &mut Vec::new()).checkpoint(&c),
     )
     .unwrap();
     c
@@ -552,14 +524,10 @@ fn sac_checkpoint(name: &str) -> CheckpointConfig {
 fn resume_err(c: &CheckpointConfig) -> AgentError {
     let mut env = tag_envs::sparse_reach(10).unwrap();
     let mut test_env = tag_envs::sparse_reach(10).unwrap();
-    train_with_checkpoints(
+    train(
         &mut sac(),
         &mut env,
-        &mut test_env,
-        None,
-        &cfg(2),
-        &mut Vec::new(),
-        c,
+        TrainOptions::new(&mut test_env, &cfg(2), &mut Vec::new()).checkpoint(c),
     )
     .unwrap_err()
 }

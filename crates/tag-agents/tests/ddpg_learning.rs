@@ -1,6 +1,6 @@
 //! DDPG learns Pendulum-v1 (Gymnasium dynamics).
 
-use tag_agents::{Ddpg, DdpgConfig, TrainConfig, train};
+use tag_agents::{Ddpg, DdpgConfig, TrainConfig, TrainOptions, train};
 use tag_envs::Env;
 
 fn run(seed: u64) -> Vec<tag_agents::EpochRecord> {
@@ -23,7 +23,12 @@ fn run(seed: u64) -> Vec<tag_agents::EpochRecord> {
         ..TrainConfig::default()
     };
     let mut rs = Vec::new();
-    train(&mut ddpg, &mut env, &mut test_env, None, &tc, &mut rs).unwrap();
+    train(
+        &mut ddpg,
+        &mut env,
+        TrainOptions::new(&mut test_env, &tc, &mut rs),
+    )
+    .unwrap();
     rs
 }
 

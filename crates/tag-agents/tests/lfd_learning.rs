@@ -8,7 +8,7 @@ use std::path::Path;
 
 use tag_agents::{
     AdversarialConfig, AdversarialCore, Agent, Bottleneck, DiscriminatorConfig, EpochRecord,
-    SacConfig, SacFd, SacFdConfig, TrainConfig, train,
+    SacConfig, SacFd, SacFdConfig, TrainConfig, TrainOptions, train,
 };
 use tag_envs::{Demonstrations, SparseReachFamily};
 
@@ -42,7 +42,12 @@ fn run(agent: &mut dyn Agent, epochs: usize) -> Vec<EpochRecord> {
         ..TrainConfig::default()
     };
     let mut recs = Vec::new();
-    train(agent, &mut env, &mut test_env, None, &cfg, &mut recs).unwrap();
+    train(
+        agent,
+        &mut env,
+        TrainOptions::new(&mut test_env, &cfg, &mut recs),
+    )
+    .unwrap();
     let curve: Vec<String> = recs.iter().map(|r| format!("{:.0}", r.eval_mean)).collect();
     println!("{}: {}", agent.name(), curve.join(" "));
     recs

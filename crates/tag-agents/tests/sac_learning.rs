@@ -1,6 +1,6 @@
 //! SAC: bit-identical runs for one seed, and learning on Pendulum-v1 (Gymnasium dynamics).
 
-use tag_agents::{EpochRecord, Sac, SacConfig, TrainConfig, train};
+use tag_agents::{EpochRecord, Sac, SacConfig, TrainConfig, TrainOptions, train};
 use tag_envs::Env;
 
 fn run(seed: u64, sac_cfg: SacConfig, cfg: &TrainConfig) -> Vec<EpochRecord> {
@@ -16,7 +16,12 @@ fn run(seed: u64, sac_cfg: SacConfig, cfg: &TrainConfig) -> Vec<EpochRecord> {
     )
     .unwrap();
     let mut records = Vec::new();
-    train(&mut sac, &mut env, &mut test_env, None, cfg, &mut records).unwrap();
+    train(
+        &mut sac,
+        &mut env,
+        TrainOptions::new(&mut test_env, cfg, &mut records),
+    )
+    .unwrap();
     records
 }
 

@@ -2,7 +2,7 @@
 
 mod common;
 
-use tag_agents::{EpochRecord, Guide, Sac, SacConfig, TrainConfig, train};
+use tag_agents::{EpochRecord, Guide, Sac, SacConfig, TrainConfig, TrainOptions, train};
 use tag_envs::Env;
 use tag_policy::RewardShaping;
 
@@ -30,7 +30,12 @@ fn run(seed: u64, guided: bool, epochs: usize) -> Vec<EpochRecord> {
     let mut policy = common::sparse_reach_guide(10, seed);
     let guide: Option<&mut dyn Guide> = if guided { Some(&mut policy) } else { None };
     let mut records = Vec::new();
-    train(&mut sac, &mut env, &mut test_env, guide, &cfg, &mut records).unwrap();
+    train(
+        &mut sac,
+        &mut env,
+        TrainOptions::new(&mut test_env, &cfg, &mut records).guide(guide),
+    )
+    .unwrap();
     records
 }
 

@@ -3,7 +3,9 @@
 
 mod common;
 
-use tag_agents::{Agent, EpochRecord, Guide, Ppo, PpoConfig, TrainConfig, Vpg, VpgConfig, train};
+use tag_agents::{
+    Agent, EpochRecord, Guide, Ppo, PpoConfig, TrainConfig, TrainOptions, Vpg, VpgConfig, train,
+};
 use tag_envs::Env;
 
 #[derive(Clone, Copy, Debug)]
@@ -61,10 +63,7 @@ fn run(learner: Learner, seed: u64, guided: bool, epochs: usize) -> Vec<EpochRec
     train(
         agent.as_mut(),
         &mut env,
-        &mut test_env,
-        guide,
-        &cfg,
-        &mut records,
+        TrainOptions::new(&mut test_env, &cfg, &mut records).guide(guide),
     )
     .unwrap();
     records

@@ -1,7 +1,8 @@
 //! The training loop with a scripted agent and teacher: guided decisions, κ gate, eq. 24 shaping, records.
 
 use tag_agents::{
-    Agent, AgentError, EpochRecord, LearnerKind, Losses, Result, TrainConfig, Transition, train,
+    Agent, AgentError, EpochRecord, LearnerKind, Losses, Result, TrainConfig, TrainOptions,
+    Transition, train,
 };
 use tag_envs::Env;
 use tag_policy::{GuidedParams, GuidedPolicy, RewardShaping, Teacher};
@@ -97,10 +98,7 @@ fn guided_loop_shapes_value_based_rewards_and_gates_on_kappa() {
     train(
         &mut agent,
         &mut env,
-        &mut test_env,
-        Some(&mut g),
-        &cfg(2),
-        &mut records,
+        TrainOptions::new(&mut test_env, &cfg(2), &mut records).guide(Some(&mut g)),
     )
     .unwrap();
     assert_eq!(records.len(), 2);
@@ -140,10 +138,7 @@ fn policy_based_learners_see_unshaped_rewards() {
     train(
         &mut agent,
         &mut env,
-        &mut test_env,
-        Some(&mut g),
-        &cfg(1),
-        &mut records,
+        TrainOptions::new(&mut test_env, &cfg(1), &mut records).guide(Some(&mut g)),
     )
     .unwrap();
     assert!(records[0].guided_ratio > 0.4);
@@ -159,10 +154,7 @@ fn unguided_loop_and_errors_name_the_epoch() {
     let err = train(
         &mut agent,
         &mut env,
-        &mut test_env,
-        None,
-        &cfg(3),
-        &mut records,
+        TrainOptions::new(&mut test_env, &cfg(3), &mut records),
     )
     .err()
     .unwrap();
@@ -181,9 +173,13 @@ fn unguided_loop_and_errors_name_the_epoch() {
         max_eval_episode_steps: 1000,
         ..cfg(1)
     };
-    let err = train(&mut agent, &mut env, &mut bare, None, &c, &mut records)
-        .err()
-        .unwrap();
+    let err = train(
+        &mut agent,
+        &mut env,
+        TrainOptions::new(&mut bare, &c, &mut records),
+    )
+    .err()
+    .unwrap();
     assert!(err.to_string().contains("TimeLimit"), "{err}");
     assert!(env.observation_space().dim() == 3);
 }

@@ -2,7 +2,9 @@
 
 mod common;
 
-use tag_agents::{Agent, Ddpg, DdpgConfig, EpochRecord, Guide, Sac, SacConfig, TrainConfig, train};
+use tag_agents::{
+    Agent, Ddpg, DdpgConfig, EpochRecord, Guide, Sac, SacConfig, TrainConfig, TrainOptions, train,
+};
 use tag_envs::Env;
 use tag_policy::RewardShaping;
 
@@ -68,10 +70,7 @@ fn run(algo: Algo, size: u32, seed: u64, guided: bool, epochs: usize) -> Vec<Epo
     train(
         &mut *agent,
         &mut env,
-        &mut test_env,
-        guide,
-        &cfg,
-        &mut records,
+        TrainOptions::new(&mut test_env, &cfg, &mut records).guide(guide),
     )
     .unwrap();
     records

@@ -18,8 +18,8 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 use tag_agents::{
-    CheckpointConfig, EpochRecord, RecordFiles, Sac, SacConfig, SacPolicy, TrainConfig, evaluate,
-    inspect_checkpoint, mean_std, train_with_checkpoints_and_hook,
+    CheckpointConfig, EpochRecord, RecordFiles, Sac, SacConfig, SacPolicy, TrainConfig,
+    TrainOptions, evaluate, inspect_checkpoint, mean_std, train,
 };
 use tag_envs::Env;
 use tag_envs::mujoco::{Locomotion, MAX_EPISODE_STEPS, locomotion};
@@ -165,7 +165,7 @@ pub fn train_expert(o: &ExpertOptions) -> Result<ExpertReport> {
         sac_cfg.clone(),
     )
     .map_err(agent_err)?;
-    let train = TrainConfig {
+    let train_cfg = TrainConfig {
         epochs: o.steps / STEPS_PER_EPOCH,
         steps_per_epoch: STEPS_PER_EPOCH,
         eval_episodes: 10,
@@ -232,15 +232,12 @@ pub fn train_expert(o: &ExpertOptions) -> Result<ExpertReport> {
         }
         Ok(())
     };
-    train_with_checkpoints_and_hook(
+    train(
         &mut sac,
         &mut env,
-        &mut test_env,
-        None,
-        &train,
-        &mut sink,
-        &ckpt,
-        &mut keep_best,
+        TrainOptions::new(&mut test_env, &train_cfg, &mut sink)
+            .checkpoint(&ckpt)
+            .on_epoch(&mut keep_best),
     )
     .map_err(agent_err)?;
     drop(sink);
@@ -290,7 +287,7 @@ pub fn train_expert(o: &ExpertOptions) -> Result<ExpertReport> {
         command: o.command.clone(),
         git_commit: o.git_commit.clone(),
         sac: sac_cfg,
-        train,
+        train: train_cfg,
         env_steps: last.env_steps,
         training_wall_time_s: records.iter().map(|r| r.wall_time_s).sum(),
         last_epoch_return: last.eval_mean,

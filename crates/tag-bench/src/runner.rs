@@ -435,14 +435,12 @@ pub fn run_cell(
                 }
                 _ => None,
             };
-            tag_agents::train_with_checkpoints(
+            tag_agents::train(
                 &mut *agent,
                 &mut env,
-                &mut test_env,
-                guide,
-                &cfg.train,
-                &mut sink,
-                &ckpt,
+                tag_agents::TrainOptions::new(&mut test_env, &cfg.train, &mut sink)
+                    .guide(guide)
+                    .checkpoint(&ckpt),
             )
             .map_err(agent_err)?;
         }
