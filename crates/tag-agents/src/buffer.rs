@@ -22,6 +22,31 @@ pub struct Batch {
     pub terminated: Vec<f32>,
 }
 
+#[cfg(test)]
+impl Batch {
+    /// A batch of uniform draws in [−1, 1) (every `terminal_every`-th row terminal), for the host steps' tests.
+    pub(crate) fn random(
+        rows: usize,
+        o: usize,
+        m: usize,
+        terminal_every: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> Self {
+        let mut v =
+            |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect() };
+        Batch {
+            len: rows,
+            obs: v(rows * o),
+            action: v(rows * m),
+            reward: v(rows),
+            next_obs: v(rows * o),
+            terminated: (0..rows)
+                .map(|i| (i % terminal_every == 0) as u8 as f32)
+                .collect(),
+        }
+    }
+}
+
 /// A fixed-capacity ring buffer of transitions; the oldest is overwritten when full.
 #[derive(Clone, Debug)]
 pub struct ReplayBuffer {

@@ -12,7 +12,7 @@ use crate::buffer::Batch;
 use crate::checkpoint::Parts;
 use crate::error::{AgentError, Result, check_network, check_spaces};
 use crate::nn::{Adam, Mlp};
-use crate::offpolicy::{OffPolicy, OffPolicyCore, Schedule};
+use crate::offpolicy::{Acting, OffPolicy, OffPolicyCore, Schedule};
 
 mod host;
 
@@ -149,6 +149,30 @@ impl DdpgCore {
     }
 }
 
+impl Acting for DdpgCore {
+    fn random_action(&self, act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
+        (0..act_dim).map(|_| rng.random_range(-1.0..1.0)).collect()
+    }
+
+    /// μ(s) plus N(0, σ²) noise per component, clipped to [−1, 1].
+    fn explore(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
+        let mu = Self::mu_frozen(&self.actor, obs)?
+            .flatten_all()?
+            .to_vec1::<f32>()?;
+        Ok(mu
+            .iter()
+            .map(|&m| {
+                let e: f64 = rng.sample(StandardNormal);
+                (m as f64 + self.cfg.exploration_std * e).clamp(-1.0, 1.0)
+            })
+            .collect())
+    }
+
+    fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>> {
+        crate::sac::to_f64(&Self::mu_frozen(&self.actor, obs)?)
+    }
+}
+
 impl OffPolicyCore for DdpgCore {
     type Config = DdpgConfig;
 
@@ -171,26 +195,8 @@ impl OffPolicyCore for DdpgCore {
         }
     }
 
-    fn random_action(&self, act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
-        (0..act_dim).map(|_| rng.random_range(-1.0..1.0)).collect()
-    }
-
-    /// μ(s) plus N(0, σ²) noise per component, clipped to [−1, 1].
-    fn explore(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
-        let mu = Self::mu_frozen(&self.actor, obs)?
-            .flatten_all()?
-            .to_vec1::<f32>()?;
-        Ok(mu
-            .iter()
-            .map(|&m| {
-                let e: f64 = rng.sample(StandardNormal);
-                (m as f64 + self.cfg.exploration_std * e).clamp(-1.0, 1.0)
-            })
-            .collect())
-    }
-
-    fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>> {
-        crate::sac::to_f64(&Self::mu_frozen(&self.actor, obs)?)
+    fn acting(&self) -> &dyn Acting {
+        self
     }
 
     /// One gradient step on the host (`ddpg/host.rs`): critic on y = r + γ (1 − terminated) Q̄(s′, μ̄(s′))

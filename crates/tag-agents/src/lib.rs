@@ -92,9 +92,9 @@ pub use lfd::{
     AdversarialConfig, AdversarialCore, Bottleneck, DemoBuffer, Discriminator, DiscriminatorConfig,
     DiscriminatorStep, GailSac, SacFd, SacFdConfig, SacFdCore, VailSac, dual_step,
 };
-pub use offpolicy::{OffPolicy, OffPolicyCore, Schedule};
+pub use offpolicy::{Acting, OffPolicy, OffPolicyCore, Schedule};
 pub use onpolicy::{OnPolicy, OnPolicyCore, PolicyGradient, PolicyLoss};
-pub use policy_gradient::{GaussianActorCritic, gae};
+pub use policy_gradient::{Common, GaussianActorCritic, gae};
 pub use ppo::{Ppo, PpoConfig, PpoCore};
 pub use rollout::{Rollout, RolloutTensors};
 pub use sac::{Sac, SacConfig, SacCore};

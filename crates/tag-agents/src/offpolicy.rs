@@ -47,6 +47,18 @@ pub(crate) fn check_update_every(update_every: Option<usize>) -> Result<()> {
     Ok(())
 }
 
+/// How an off-policy learner acts, in [−1, 1]^m units: written once per actor (SAC's squashed Gaussian,
+/// DDPG's deterministic actor with noise) and lent by the learners that act through one
+/// ([`OffPolicyCore::acting`]).
+pub trait Acting {
+    /// A uniform action during the warm-up.
+    fn random_action(&self, act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<f64>;
+    /// An exploration action for a 1 × obs_dim observation.
+    fn explore(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>>;
+    /// The deterministic action for a 1 × obs_dim observation (evaluation).
+    fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>>;
+}
+
 /// What an off-policy learner supplies to [`OffPolicy`]. Actions are in [−1, 1]^m; the shell maps them to the
 /// env's box. Every random draw comes from the shell's RNG, passed in, so one seed fixes the whole run.
 pub trait OffPolicyCore: Send {
@@ -58,12 +70,8 @@ pub trait OffPolicyCore: Send {
     fn config(&self) -> &Self::Config;
     /// Warm-up, batch and update ratio.
     fn schedule(&self) -> Schedule;
-    /// A uniform action during the warm-up.
-    fn random_action(&self, act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<f64>;
-    /// An exploration action for a 1 × obs_dim observation.
-    fn explore(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>>;
-    /// The deterministic action for a 1 × obs_dim observation (evaluation).
-    fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>>;
+    /// How it acts; SACfD, GAIL-SAC and VAIL-SAC lend their SAC's.
+    fn acting(&self) -> &dyn Acting;
     /// One gradient step on a minibatch of `schedule().replay_batch` replay transitions.
     fn gradient_step(&mut self, batch: &Batch, rng: &mut ChaCha8Rng) -> Result<Losses>;
     /// Every network, parameter and optimiser, listed once: checkpoints save and load by walking it.
@@ -160,16 +168,21 @@ impl<C: OffPolicyCore> Agent for OffPolicy<C> {
     fn select_action(&mut self, obs: &[f64]) -> Result<Vec<f64>> {
         let x = self.obs_tensor(obs)?;
         let a = if self.mem.warming_up(self.core.schedule().warmup_steps) {
-            self.core.random_action(self.mem.act_dim(), &mut self.rng)
+            self.core
+                .acting()
+                .random_action(self.mem.act_dim(), &mut self.rng)
         } else {
-            self.core.explore(&x, &mut self.rng)?
+            self.core.acting().explore(&x, &mut self.rng)?
         };
         Ok(self.mem.action_box().to_env(&a))
     }
 
     fn act_deterministic(&self, obs: &[f64]) -> Result<Vec<f64>> {
         let x = self.obs_tensor(obs)?;
-        Ok(self.mem.action_box().to_env(&self.core.deterministic(&x)?))
+        Ok(self
+            .mem
+            .action_box()
+            .to_env(&self.core.acting().deterministic(&x)?))
     }
 
     fn observe(&mut self, t: &Transition) -> Result<()> {

@@ -58,8 +58,10 @@ pub trait OnPolicyCore: Send {
 pub trait PolicyLoss: Serialize + DeserializeOwned + Clone + PartialEq + Send {
     /// The learner's name in records and errors (`VPG`, `PPO`).
     const NAME: &'static str;
-    /// Transitions per update (Algorithm 1: one epoch's env steps).
-    fn rollout_steps(&self) -> usize;
+    /// The settings both learners have (networks, learning rate, γ, λ, rollout length, clip, seed).
+    fn common(&self) -> Common<'_>;
+    /// Every setting checked (the common ones included), before anything is built.
+    fn validate(&self) -> Result<()>;
     /// One update of `ac` on a non-empty rollout (eq. 22: the guided policy's data, no importance weights).
     fn learn(
         &self,
@@ -94,7 +96,7 @@ impl<L: PolicyLoss> OnPolicyCore for PolicyGradient<L> {
     }
 
     fn rollout_steps(&self) -> usize {
-        self.cfg.rollout_steps()
+        self.cfg.common().rollout_steps
     }
 
     fn actor_critic(&self) -> &GaussianActorCritic {
@@ -107,6 +109,35 @@ impl<L: PolicyLoss> OnPolicyCore for PolicyGradient<L> {
 
     fn parts(&mut self) -> Parts<'_> {
         self.ac.parts()
+    }
+}
+
+impl<L: PolicyLoss> OnPolicy<PolicyGradient<L>> {
+    /// A fresh VPG or PPO learner for `obs_dim`-D observations and the action box [`low`, `high`]: the config
+    /// checked, then the Gaussian actor-critic built from the learner's seeded RNG.
+    pub fn new(obs_dim: usize, low: &[f64], high: &[f64], cfg: L) -> Result<Self> {
+        cfg.validate()?;
+        let common = cfg.common();
+        Self::build(
+            L::NAME,
+            obs_dim,
+            low,
+            high,
+            common.seed,
+            |act_dim, rng, dev| {
+                let ac = GaussianActorCritic::new(
+                    L::NAME,
+                    obs_dim,
+                    act_dim,
+                    common.hidden,
+                    common.log_std_init,
+                    common.lr,
+                    rng,
+                    dev,
+                )?;
+                Ok(PolicyGradient::new(ac, cfg.clone()))
+            },
+        )
     }
 }
 
@@ -145,38 +176,6 @@ impl<C: OnPolicyCore> OnPolicy<C> {
             last: None,
             rng,
         })
-    }
-
-    /// A shell around a VPG or PPO core: the Gaussian actor-critic built from `common` and the learner's seeded
-    /// RNG, then wrapped by `core`.
-    pub(crate) fn with_actor_critic(
-        learner: &'static str,
-        obs_dim: usize,
-        low: &[f64],
-        high: &[f64],
-        common: &Common<'_>,
-        core: impl FnOnce(GaussianActorCritic) -> C,
-    ) -> Result<Self> {
-        Self::build(
-            learner,
-            obs_dim,
-            low,
-            high,
-            common.seed,
-            |act_dim, rng, dev| {
-                let ac = GaussianActorCritic::new(
-                    learner,
-                    obs_dim,
-                    act_dim,
-                    common.hidden,
-                    common.log_std_init,
-                    common.lr,
-                    rng,
-                    dev,
-                )?;
-                Ok(core(ac))
-            },
-        )
     }
 
     /// The current log σ of the policy, per action component (in [−1, 1] units).

@@ -61,15 +61,25 @@ pub fn gae(
     Ok((adv, ret))
 }
 
-/// The settings VPG and PPO share: checked once here, and the actor-critic built from them.
-pub(crate) struct Common<'a> {
+/// The settings every policy-gradient learner has, as its [`PolicyLoss::common`](crate::PolicyLoss::common)
+/// lends them: checked once here, and the actor-critic built from them.
+#[derive(Clone, Copy, Debug)]
+pub struct Common<'a> {
+    /// Hidden layer widths of the policy mean and of V.
     pub hidden: &'a [usize],
+    /// Adam learning rate of both networks.
     pub lr: f64,
+    /// Discount γ.
     pub gamma: f64,
+    /// GAE λ.
     pub gae_lambda: f64,
+    /// Transitions per update (Algorithm 1: one epoch's env steps).
     pub rollout_steps: usize,
+    /// Global gradient-norm clip; `None`: no clipping.
     pub max_grad_norm: Option<f64>,
+    /// Initial log σ of the state-independent diagonal Gaussian.
     pub log_std_init: f64,
+    /// Seed of the initialisation, the action noise and the minibatch shuffles.
     pub seed: u64,
 }
 
@@ -82,7 +92,9 @@ pub(crate) fn bad(name: &'static str, value: impl ToString, hint: &'static str) 
 }
 
 impl Common<'_> {
-    pub(crate) fn validate(&self) -> Result<()> {
+    /// Checks every shared setting; a learner's own [`PolicyLoss::validate`](crate::PolicyLoss::validate)
+    /// calls it first.
+    pub fn validate(&self) -> Result<()> {
         check_network(self.lr, self.gamma, self.hidden, self.max_grad_norm)?;
         if !(0.0..=1.0).contains(&self.gae_lambda) {
             return Err(bad(

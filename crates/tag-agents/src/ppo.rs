@@ -75,8 +75,20 @@ impl Default for PpoConfig {
     }
 }
 
-impl PpoConfig {
-    /// The settings shared with the other policy-gradient learner.
+/// PPO's part inside the on-policy shell: the policy-gradient core of VPG (the same policy and V), updated by `update_epochs`
+/// passes of shuffled minibatches over each full rollout. Policy loss −mean min(ρ Â, clip(ρ, 1 − ε, 1 + ε) Â)
+/// − c_H H(π_θ), with ρ = π_θ(a|s) / π_old(a|s) and π_old the policy at the start of the update (so a teacher
+/// action has ρ = 1 in the first minibatch, and no importance weight relative to the guided policy: eq. 22);
+/// value loss mean (V(s) − R)², one Adam step each per minibatch, each with its gradient norm clipped to
+/// `max_grad_norm` when set (`Adam::step_clipped`).
+pub type PpoCore = PolicyGradient<PpoConfig>;
+
+/// PPO (the second policy-based learner of Algorithm 1): [`PpoCore`] inside the on-policy shell.
+pub type Ppo = OnPolicy<PpoCore>;
+
+impl PolicyLoss for PpoConfig {
+    const NAME: &'static str = "PPO";
+
     fn common(&self) -> Common<'_> {
         Common {
             hidden: &self.hidden,
@@ -137,36 +149,6 @@ impl PpoConfig {
             ));
         }
         Ok(())
-    }
-}
-
-/// PPO's part inside the on-policy shell: the policy-gradient core of VPG (the same policy and V), updated by `update_epochs`
-/// passes of shuffled minibatches over each full rollout. Policy loss −mean min(ρ Â, clip(ρ, 1 − ε, 1 + ε) Â)
-/// − c_H H(π_θ), with ρ = π_θ(a|s) / π_old(a|s) and π_old the policy at the start of the update (so a teacher
-/// action has ρ = 1 in the first minibatch, and no importance weight relative to the guided policy: eq. 22);
-/// value loss mean (V(s) − R)², one Adam step each per minibatch, each with its gradient norm clipped to
-/// `max_grad_norm` when set (`Adam::step_clipped`).
-pub type PpoCore = PolicyGradient<PpoConfig>;
-
-/// PPO (the second policy-based learner of Algorithm 1): [`PpoCore`] inside the on-policy shell.
-pub type Ppo = OnPolicy<PpoCore>;
-
-impl Ppo {
-    /// A fresh PPO learner for `obs_dim`-D observations and the action box [`low`, `high`].
-    pub fn new(obs_dim: usize, low: &[f64], high: &[f64], cfg: PpoConfig) -> Result<Self> {
-        cfg.validate()?;
-        let common = cfg.common();
-        OnPolicy::with_actor_critic("PPO", obs_dim, low, high, &common, |ac| {
-            PolicyGradient::new(ac, cfg.clone())
-        })
-    }
-}
-
-impl PolicyLoss for PpoConfig {
-    const NAME: &'static str = "PPO";
-
-    fn rollout_steps(&self) -> usize {
-        self.rollout_steps
     }
 
     /// All passes over the rollout. Losses are means over the minibatches; `clip_frac` is the share of

@@ -12,7 +12,7 @@ use crate::buffer::Batch;
 use crate::checkpoint::Parts;
 use crate::error::{AgentError, Result, check_finite, check_len, check_network, check_spaces};
 use crate::nn::{Adam, Mlp};
-use crate::offpolicy::{OffPolicy, OffPolicyCore, Schedule};
+use crate::offpolicy::{Acting, OffPolicy, OffPolicyCore, Schedule};
 
 mod host;
 #[cfg(test)]
@@ -314,25 +314,6 @@ impl SacCore {
         }
     }
 
-    /// A uniform warm-up action (drawn in f32: runs recorded before the off-policy shell keep their numbers).
-    pub(crate) fn random_action(act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
-        (0..act_dim)
-            .map(|_| rng.random_range(-1.0f32..1.0) as f64)
-            .collect()
-    }
-
-    /// A sampled action for one state.
-    pub(crate) fn explore(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
-        let (a, _) = self.sample_squashed(obs, true, rng)?;
-        to_f64(&a)
-    }
-
-    /// tanh(μ(s)) for one state.
-    pub(crate) fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>> {
-        let (mu, _) = self.actor_heads(obs, true)?;
-        to_f64(&mu.tanh()?)
-    }
-
     /// The actor network (output: μ, then log σ before its clamp).
     pub(crate) fn actor(&self) -> &Mlp {
         &self.actor
@@ -358,6 +339,27 @@ pub(crate) fn to_f64(t: &Tensor) -> Result<Vec<f64>> {
         .collect())
 }
 
+impl Acting for SacCore {
+    /// A uniform warm-up action (drawn in f32: runs recorded before the off-policy shell keep their numbers).
+    fn random_action(&self, act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
+        (0..act_dim)
+            .map(|_| rng.random_range(-1.0f32..1.0) as f64)
+            .collect()
+    }
+
+    /// A sampled action for one state.
+    fn explore(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
+        let (a, _) = self.sample_squashed(obs, true, rng)?;
+        to_f64(&a)
+    }
+
+    /// tanh(μ(s)) for one state.
+    fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>> {
+        let (mu, _) = self.actor_heads(obs, true)?;
+        to_f64(&mu.tanh()?)
+    }
+}
+
 impl OffPolicyCore for SacCore {
     type Config = SacConfig;
 
@@ -373,16 +375,8 @@ impl OffPolicyCore for SacCore {
         SacCore::schedule(self)
     }
 
-    fn random_action(&self, act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
-        SacCore::random_action(act_dim, rng)
-    }
-
-    fn explore(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
-        SacCore::explore(self, obs, rng)
-    }
-
-    fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>> {
-        SacCore::deterministic(self, obs)
+    fn acting(&self) -> &dyn Acting {
+        self
     }
 
     fn gradient_step(&mut self, batch: &Batch, rng: &mut ChaCha8Rng) -> Result<Losses> {

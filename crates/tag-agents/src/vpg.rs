@@ -55,8 +55,18 @@ impl Default for VpgConfig {
     }
 }
 
-impl VpgConfig {
-    /// The settings shared with the other policy-gradient learner.
+/// VPG's part inside the on-policy shell: a diagonal Gaussian policy (MLP mean, state-independent log σ) on
+/// [−1, 1]^m and a state-value baseline V. Each full rollout gives one policy-gradient step on
+/// −mean(log π_θ(a|s) Â) (eq. 22: the data the guided policy collected, teacher actions included, no
+/// importance weights), then `critic_steps` MSE steps on V.
+pub type VpgCore = PolicyGradient<VpgConfig>;
+
+/// VPG (the policy-based learner of Algorithm 1): [`VpgCore`] inside the on-policy shell.
+pub type Vpg = OnPolicy<VpgCore>;
+
+impl PolicyLoss for VpgConfig {
+    const NAME: &'static str = "VPG";
+
     fn common(&self) -> Common<'_> {
         Common {
             hidden: &self.hidden,
@@ -80,34 +90,6 @@ impl VpgConfig {
             ));
         }
         Ok(())
-    }
-}
-
-/// VPG's part inside the on-policy shell: a diagonal Gaussian policy (MLP mean, state-independent log σ) on
-/// [−1, 1]^m and a state-value baseline V. Each full rollout gives one policy-gradient step on
-/// −mean(log π_θ(a|s) Â) (eq. 22: the data the guided policy collected, teacher actions included, no
-/// importance weights), then `critic_steps` MSE steps on V.
-pub type VpgCore = PolicyGradient<VpgConfig>;
-
-/// VPG (the policy-based learner of Algorithm 1): [`VpgCore`] inside the on-policy shell.
-pub type Vpg = OnPolicy<VpgCore>;
-
-impl Vpg {
-    /// A fresh VPG learner for `obs_dim`-D observations and the action box [`low`, `high`].
-    pub fn new(obs_dim: usize, low: &[f64], high: &[f64], cfg: VpgConfig) -> Result<Self> {
-        cfg.validate()?;
-        let common = cfg.common();
-        OnPolicy::with_actor_critic("VPG", obs_dim, low, high, &common, |ac| {
-            PolicyGradient::new(ac, cfg.clone())
-        })
-    }
-}
-
-impl PolicyLoss for VpgConfig {
-    const NAME: &'static str = "VPG";
-
-    fn rollout_steps(&self) -> usize {
-        self.rollout_steps
     }
 
     fn learn(

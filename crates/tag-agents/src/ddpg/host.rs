@@ -131,7 +131,7 @@ impl DdpgCore {
 #[cfg(test)]
 mod tests {
     use candle_core::{Device, Tensor};
-    use rand::{Rng, SeedableRng};
+    use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
     use super::*;
@@ -173,16 +173,7 @@ mod tests {
             let d = Ddpg::new(o, &vec![-1.0; m], &vec![1.0; m], cfg).unwrap();
             let core = &d.core;
             let mut rng = ChaCha8Rng::seed_from_u64(4);
-            let mut v =
-                |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect() };
-            let b = Batch {
-                len: rows,
-                obs: v(rows * o),
-                action: v(rows * m),
-                reward: v(rows),
-                next_obs: v(rows * o),
-                terminated: (0..rows).map(|i| (i % 3 == 0) as u8 as f32).collect(),
-            };
+            let b = Batch::random(rows, o, m, 3, &mut rng);
             let [obs, act, rew, next, term] = batch_tensors(&b, &dev).unwrap();
 
             // candle's graph of the same losses.

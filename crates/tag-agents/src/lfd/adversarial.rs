@@ -14,7 +14,7 @@ use crate::buffer::Batch;
 use crate::checkpoint::Parts;
 use crate::error::{AgentError, Result, check_spaces};
 use crate::nn::{Adam, Mlp};
-use crate::offpolicy::{OffPolicy, OffPolicyCore, Schedule, batch_tensors, finite_loss};
+use crate::offpolicy::{Acting, OffPolicy, OffPolicyCore, Schedule, batch_tensors, finite_loss};
 use crate::sac::{SacConfig, SacCore};
 
 /// The discriminator's settings, shared by GAIL-SAC and VAIL-SAC.
@@ -370,16 +370,8 @@ impl OffPolicyCore for AdversarialCore {
         self.sac.schedule()
     }
 
-    fn random_action(&self, act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
-        SacCore::random_action(act_dim, rng)
-    }
-
-    fn explore(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
-        self.sac.explore(obs, rng)
-    }
-
-    fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>> {
-        self.sac.deterministic(obs)
+    fn acting(&self) -> &dyn Acting {
+        &self.sac
     }
 
     /// A discriminator step on demonstration pairs against the replay minibatch's first rows, then SAC's

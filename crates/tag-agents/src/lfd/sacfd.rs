@@ -2,6 +2,7 @@
 //! minibatches with a fixed share of demonstration transitions, and a behaviour-cloning term on the actor gated
 //! by the Q-filter.
 
+#[cfg(test)]
 use candle_core::Tensor;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -12,7 +13,7 @@ use crate::agent::Losses;
 use crate::buffer::Batch;
 use crate::checkpoint::Parts;
 use crate::error::{Result, check_spaces};
-use crate::offpolicy::{OffPolicy, OffPolicyCore, Schedule};
+use crate::offpolicy::{Acting, OffPolicy, OffPolicyCore, Schedule};
 use crate::sac::{SacConfig, SacCore};
 
 /// SACfD's hyperparameters: SAC's, and the demonstration share and behaviour-cloning weight.
@@ -158,16 +159,8 @@ impl OffPolicyCore for SacFdCore {
         }
     }
 
-    fn random_action(&self, act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
-        SacCore::random_action(act_dim, rng)
-    }
-
-    fn explore(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
-        self.sac.explore(obs, rng)
-    }
-
-    fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>> {
-        self.sac.deterministic(obs)
+    fn acting(&self) -> &dyn Acting {
+        &self.sac
     }
 
     /// SAC's host step on the mixed minibatch with the behaviour-cloning term added to the actor's loss

@@ -393,16 +393,7 @@ mod tests {
     use crate::sac::SacConfig;
 
     fn batch(rows: usize, o: usize, m: usize, rng: &mut ChaCha8Rng) -> Batch {
-        let mut v =
-            |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect() };
-        Batch {
-            len: rows,
-            obs: v(rows * o),
-            action: v(rows * m),
-            reward: v(rows),
-            next_obs: v(rows * o),
-            terminated: (0..rows).map(|i| (i % 5 == 0) as u8 as f32).collect(),
-        }
+        Batch::random(rows, o, m, 5, rng)
     }
 
     /// The host step's critic and actor gradients equal candle's autograd on the reference losses (`reference.rs`),
