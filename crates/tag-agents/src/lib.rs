@@ -1,42 +1,6 @@
-//! # tag-agents
+#![doc = include_str!("../README.md")]
 //!
-//! Learners on [candle](https://github.com/huggingface/candle) (CPU) and one training loop that wraps any of
-//! them in TAG (Section IV-D/E, Algorithms 1 and 2). TAG-SAC on sparse-reach, from demonstrations to records:
-//!
-//! ```
-//! use tag_agents::{Sac, SacConfig, TrainConfig, TrainOptions, train};
-//! use tag_envs::{Demonstrations, Env, SparseReachExpert, sparse_reach};
-//! use tag_policy::{GpTeacher, GpTeacherConfig, GuidedParams, GuidedPolicy, RewardShaping};
-//!
-//! // 50 expert state-action pairs, the GP teacher fitted on them (eqs. 9-14).
-//! let mut env = sparse_reach(10)?;
-//! let demos = Demonstrations::record(&mut env, &mut SparseReachExpert, 50, 0, "today", "doctest")?;
-//! let teacher = GpTeacher::fit(&demos, &GpTeacherConfig::default())?;
-//! // The guided policy of eq. 16 with the paper's β, T_gp, T_r, and δ = 0.1 (eq. 15).
-//! let (low, high) = (env.action_space().low().to_vec(), env.action_space().high().to_vec());
-//! let mut guided = GuidedPolicy::new(teacher, &GuidedParams::paper_sparse_reach(0.1), low, high, 0)?;
-//!
-//! let config = SacConfig { hidden: vec![64, 64], batch_size: 64, warmup_steps: 200, ..SacConfig::default() };
-//! let space = env.action_space().clone();
-//! let mut sac = Sac::new(env.observation_space().dim(), space.low(), space.high(), config)?;
-//! let train_config = TrainConfig {
-//!     epochs: 2,
-//!     steps_per_epoch: 500,
-//!     shaping: Some(RewardShaping { c: 1.0 }), // eq. 24, for value-based learners
-//!     ..TrainConfig::default()
-//! };
-//! let (mut test_env, mut records) = (sparse_reach(10)?, Vec::new());
-//! train(
-//!     &mut sac,
-//!     &mut env,
-//!     TrainOptions::new(&mut test_env, &train_config, &mut records).guide(Some(&mut guided)),
-//! )?;
-//! assert_eq!(records.len(), 2);
-//! assert!(records[0].guided_ratio > 0.0, "the teacher acted on some steps of the first epoch");
-//! # Ok::<(), Box<dyn std::error::Error>>(())
-//! ```
-//!
-//! What is here:
+//! ## What is here
 //!
 //! * [`Agent`]: `select_action` (stochastic, training), `act_deterministic` (evaluation), `observe` a
 //!   [`Transition`] (terminated and truncated kept apart), `update`;

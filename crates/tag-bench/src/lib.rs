@@ -1,6 +1,6 @@
-//! # tag-bench
+#![doc = include_str!("../README.md")]
 //!
-//! The paper's experiments as data, run locally, reported beside the paper's numbers:
+//! ## What is here
 //!
 //! * [`paper`]: the published Tables I–IV (`data/paper/table-N.toml`) and the paper's claims about them;
 //! * [`spec`]: experiment specs (`data/experiments/table-N.toml`) with presets `smoke`, `ci`, `quick`, `paper`;

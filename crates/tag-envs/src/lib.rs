@@ -1,4 +1,6 @@
-//! `tag-envs`: Gymnasium-shaped environments for the TAG reproduction.
+#![doc = include_str!("../README.md")]
+//!
+//! ## What is here
 //!
 //! - [`Env`]: `reset(seed)` → observation, `step(action)` → [`StepResult`] (observation, reward,
 //!   `terminated`, `truncated`, [`Info`]), with [`BoxSpace`] observation and action spaces.

@@ -1,6 +1,6 @@
-//! # tag-gp
+#![doc = include_str!("../README.md")]
 //!
-//! Exact Gaussian-process regression for the teacher model of the TAG paper (Section III-C and IV-B):
+//! ## What is here
 //!
 //! * kernels: the squared exponential of eq. 7 and the Matérn family of eq. 8 (ν ∈ {½, 3⁄2, 5⁄2}),
 //!   hyperparameters as one log-space vector `theta` with bounds ([`Kernel`], [`StationaryKernel`]);
@@ -12,19 +12,6 @@
 //! * a local teacher model (Section VI's future work): a k-d tree of leaves, one exact GP each, sharing one set
 //!   of hyperparameters, so that advice costs the same at any n ([`LocalGp`]).
 //!
-//! ```
-//! use nalgebra::DMatrix;
-//! use tag_gp::{GpParams, Noise, StationaryKernel};
-//!
-//! let x = DMatrix::from_row_slice(4, 1, &[0.0, 1.0, 2.0, 3.0]);
-//! let y = DMatrix::from_row_slice(4, 1, &[0.0, 0.8, 0.9, 0.1]);
-//! let gp = GpParams::new(StationaryKernel::squared_exponential(1.0)?)
-//!     .noise(Noise::Fixed(1e-6))
-//!     .fit(&x, &y)?;
-//! let (mean, var) = gp.predict(&[1.5])?;
-//! assert!(var < 0.1 && mean[0] > 0.5);
-//! # Ok::<(), tag_gp::GpError>(())
-//! ```
 
 mod error;
 mod gp;

@@ -1,11 +1,6 @@
-//! # tag-io
+#![doc = include_str!("../README.md")]
 //!
-//! The one way the workspace writes a file, and the one digest its manifests record.
-//!
-//! [`write_atomic`] writes to a temporary name beside the target, fsyncs it, renames it over the target and
-//! fsyncs the directory, so that after a crash or a power cut a reader finds either the old file or the new
-//! one, whole, never a mix or an empty file; on an error (a full disk) the temporary file is removed and the
-//! target is left as it was.
+//! On an error (a full disk) the temporary file is removed and the target is left as it was.
 
 use std::fs;
 use std::io::Write;
