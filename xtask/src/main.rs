@@ -29,6 +29,7 @@ enum Cmd {
     /// Run one cell of a grid by id into its results directory, as a cluster's array task does (the job script
     /// that `reproduce-table --launcher slurm` writes calls it). Resumes the cell from its checkpoint; on SIGTERM
     /// it checkpoints at the epoch's end and exits with status 75.
+    #[command(hide = true)]
     RunCell {
         #[command(flatten)]
         grid: reproduce::GridArgs,

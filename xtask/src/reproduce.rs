@@ -14,11 +14,11 @@ use tag_bench::reproduce::{
 /// `reproduce-table` and a cluster task's `run-cell`, so that a task expands the grid its submission did.
 #[derive(clap::Args, Clone, Debug)]
 pub struct GridArgs {
-    /// Which table: 1, 2, 3, 4 or all.
-    #[arg(long, default_value = "all")]
+    /// Which tables: 1, 2, 3, 4 (or I-IV), a comma-separated list (1,3), or all.
+    #[arg(long, default_value = "all", value_parser = parse_table_arg)]
     pub table: String,
-    /// Preset: smoke, ci, quick or paper.
-    #[arg(long, default_value = "quick")]
+    /// Preset (the costs are the committed runs' on 2 cores; --dry-run estimates any grid).
+    #[arg(long, default_value = "standard", value_parser = preset_values())]
     pub preset: String,
     /// Replaces the preset's number of seeds.
     #[arg(long)]
@@ -26,18 +26,77 @@ pub struct GridArgs {
     /// Replaces the preset's epochs (timing probes; the cells get other ids).
     #[arg(long)]
     pub epochs: Option<usize>,
-    /// Env family for every table: sparse-reach (random target, the default) or sparse-reach-fixed (the
-    /// target at the centre in every episode; docs/reproduction.md). Another family's run is named
-    /// <preset>-<env> (its default results directory).
-    #[arg(long)]
+    /// Env family for every table. Another family's run is named <preset>-<env> (its default results
+    /// directory).
+    #[arg(long, value_parser = env_values())]
     pub env: Option<String>,
-    /// A reading of the paper's setup, data/readings/<NAME>.toml (e.g. spinning-up): learner settings applied to
-    /// every method alike (docs/reproduction.md, "Readings"). Its run is named <preset>[-<env>]-<NAME>.
-    #[arg(long, value_name = "NAME")]
+    /// A reading of the paper's setup, data/readings/<NAME>.toml: learner settings applied to every method alike
+    /// (docs/reproduction.md, "Readings"). Its run is named <preset>[-<env>]-<NAME>.
+    #[arg(long, value_name = "NAME", value_parser = reading_values())]
     pub reading: Option<String>,
     /// Output directory (default: results/<preset>/, or results/<preset>-<env>/ with --env).
     #[arg(long)]
     pub out: Option<PathBuf>,
+}
+
+/// The presets of `data/experiments/`, each with its cost: the committed runs' summed cell wall times
+/// (`docs/results/<preset>/`), on 2 cores. A test checks that the list is the specs' own.
+pub const PRESETS: [(&str, &str); 5] = [
+    (
+        "smoke",
+        "seconds: 1 seed, 2 epochs, L = 10 (plumbing; the tests)",
+    ),
+    (
+        "ci",
+        "CI's regression, 3 seeds, L = 10 and 30: ~2 min on 2 cores, + ~6 min for Table IV's 4 epochs of Hopper",
+    ),
+    (
+        "quick",
+        "every available cell, 1 seed (no intervals): ~3 min on 2 cores, + ~2.9 h for Table IV (MuJoCo)",
+    ),
+    (
+        "standard",
+        "the default: every available cell, 3 seeds (intervals), 80 epochs: Tables I-III ~15 min on 2 cores; Table IV is quick's",
+    ),
+    (
+        "paper",
+        "the paper's protocol, 5 seeds, 100 epochs: Tables I-III ~37 min on 2 cores (1.2 core-hours)",
+    ),
+];
+
+fn preset_values() -> clap::builder::PossibleValuesParser {
+    clap::builder::PossibleValuesParser::new(
+        PRESETS.map(|(name, cost)| clap::builder::PossibleValue::new(name).help(cost)),
+    )
+}
+
+fn env_values() -> clap::builder::PossibleValuesParser {
+    clap::builder::PossibleValuesParser::new([
+        clap::builder::PossibleValue::new("sparse-reach")
+            .help("a random target in every episode (the default reading)"),
+        clap::builder::PossibleValue::new("sparse-reach-fixed")
+            .help("the target at the centre in every episode (docs/reproduction.md)"),
+    ])
+}
+
+/// The readings of `data/readings/` (their file stems), listed in `--help`.
+fn reading_values() -> clap::builder::PossibleValuesParser {
+    let mut names: Vec<String> = std::fs::read_dir(crate::workspace_root().join("data/readings"))
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let p = e.path();
+            (p.extension()? == "toml").then(|| p.file_stem()?.to_str().map(str::to_string))?
+        })
+        .collect();
+    names.sort();
+    clap::builder::PossibleValuesParser::new(names)
+}
+
+/// `--table`: checked when the command line is parsed, kept as given (a cluster task is handed the same string).
+fn parse_table_arg(s: &str) -> std::result::Result<String, String> {
+    tables(s).map(|_| s.to_string()).map_err(|e| e.to_string())
 }
 
 impl GridArgs {
@@ -107,6 +166,7 @@ pub enum Launcher {
 
 /// The `sbatch` options of `--launcher slurm`.
 #[derive(clap::Args, Clone, Debug)]
+#[command(next_help_heading = "Slurm (with --launcher slurm; docs/cluster.md)")]
 pub struct SlurmArgs {
     /// Slurm partition of the array (default: the cluster's default partition).
     #[arg(long)]
@@ -134,9 +194,13 @@ pub struct Args {
     /// Cells run in parallel (default: the number of cores; local launcher).
     #[arg(long)]
     pub jobs: Option<usize>,
+    /// Print the grid (cells to run, cells reusable from the results directory, cells this build cannot run)
+    /// and the estimated core-hours to run, from the committed runs' wall times; run nothing, write nothing.
+    #[arg(long)]
+    pub dry_run: bool,
     /// Where the cells run: local (this machine) or slurm (one sbatch job array of the unfinished cells, each
     /// task a `run-cell`; run the command again, or with --collect, once they are done).
-    #[arg(long, value_enum, default_value_t = Launcher::Local)]
+    #[arg(long, value_enum, default_value_t = Launcher::Local, help_heading = "Slurm (with --launcher slurm; docs/cluster.md)")]
     pub launcher: Launcher,
     #[command(flatten)]
     pub slurm: SlurmArgs,
@@ -150,16 +214,16 @@ pub struct Args {
     /// Compare the finals with data/expected/<preset>.toml (on a CPU without AVX-512:
     /// data/expected/<preset>-avx2.toml); exit non-zero on a regression. With
     /// --seeds, --epochs, --table or --env the run is another grid: name its bands with --expected.
-    #[arg(long)]
+    #[arg(long, help_heading = "Regression against committed bands")]
     pub check: bool,
     /// Write data/expected/<preset>.toml from this run (bands from the seed spread), once every cell of the
     /// grid finished. A file of data/expected/ is written only as the preset's own, with no override; with
     /// overrides, --expected FILE must name a file outside data/expected/.
-    #[arg(long)]
+    #[arg(long, help_heading = "Regression against committed bands")]
     pub write_expected: bool,
     /// The expected file of --check or --write-expected (default: data/expected/<preset>.toml, refused
     /// with overrides).
-    #[arg(long)]
+    #[arg(long, help_heading = "Regression against committed bands")]
     pub expected: Option<PathBuf>,
 }
 
@@ -289,6 +353,9 @@ pub fn run(a: Args) -> Result<()> {
     }
     let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let mut opts = a.grid.options(&root, jobs, progress)?;
+    if a.dry_run {
+        return dry_run(&opts);
+    }
     // The grid expanded once before anything is created: a preset, reading, env or count that does not exist
     // is an error here, not after a results directory, its lock and its log were made (`--preset ../x` would
     // make them outside results/).
@@ -640,5 +707,62 @@ pub fn run_cell(
             std::process::exit(STOPPED_EXIT);
         }
     }
+    Ok(())
+}
+
+/// `--dry-run`: the grid as it stands in the results directory, and what running it would cost.
+fn dry_run(opts: &ReproduceOptions) -> Result<()> {
+    use tag_bench::estimate::DryStatus;
+    let d = tag_bench::estimate::dry_run(opts)?;
+    println!(
+        "reproduce-table --dry-run: tables {:?}, preset {}, results directory {}",
+        opts.tables,
+        opts.preset,
+        opts.out.display()
+    );
+    // Per method and row: cells to run and their estimate.
+    let mut rows: std::collections::BTreeMap<(String, String), (usize, usize, f64)> =
+        Default::default();
+    for c in &d.cells {
+        let key = (
+            c.cell.config.algorithm.name().to_string(),
+            c.cell.config.row_label(),
+        );
+        let e = rows.entry(key).or_default();
+        e.0 += 1;
+        if c.status == DryStatus::ToRun {
+            e.1 += 1;
+            e.2 += c.estimate_s.unwrap_or(0.0);
+        }
+    }
+    println!(
+        "{:<28} {:<10} {:>6} {:>7} {:>10}",
+        "method", "row", "cells", "to run", "core-min"
+    );
+    for ((m, r), (n, run, s)) in &rows {
+        println!("{m:<28} {r:<10} {n:>6} {run:>7} {:>10.1}", s / 60.0);
+    }
+    let (to_run, reusable) = (d.count(&DryStatus::ToRun), d.count(&DryStatus::Reusable));
+    let unavailable = d.cells.len() - to_run - reusable;
+    let hours = d.core_hours_to_run();
+    println!(
+        "{} cells: {to_run} to run, {reusable} reusable, {unavailable} not runnable in this build{}",
+        d.cells.len(),
+        if unavailable > 0 {
+            " (MuJoCo: cargo xtask setup, then cargo xtask-mujoco)"
+        } else {
+            ""
+        }
+    );
+    println!(
+        "estimated {hours:.2} core-hours to run, about {:.1} min on {} cores (from {} committed cells' wall times{})",
+        hours * 60.0 / opts.jobs as f64,
+        opts.jobs,
+        d.committed_cells,
+        match d.unestimated() {
+            0 => String::new(),
+            n => format!("; {n} cells have no estimate"),
+        }
+    );
     Ok(())
 }

@@ -216,7 +216,11 @@ fn unknown_names_and_absurd_counts_fail_before_anything_is_created() {
         assert!(!dir.exists(), "{} exists before the test", dir.display());
         let (ok, text) = xtask(&["reproduce-table", "--preset", preset]);
         assert!(!ok, "{text}");
-        assert!(text.contains(&format!("preset `{preset}`")), "{text}");
+        // Refused by the command line's list of presets, before the grid is expanded.
+        assert!(
+            text.contains(&format!("'{preset}'")) && text.contains("possible values"),
+            "{text}"
+        );
         assert!(!dir.exists(), "--preset {preset} created {}", dir.display());
     }
     let e = refused(
@@ -224,4 +228,66 @@ fn unknown_names_and_absurd_counts_fail_before_anything_is_created() {
         &["--preset", "smoke", "--epochs", "18446744073709551615"],
     );
     assert!(e.contains("give between 1 and 100000 epochs"), "{e}");
+}
+
+#[test]
+fn help_lists_the_choices_and_hides_the_internal_subcommand() {
+    let (ok, top) = xtask(&["--help"]);
+    assert!(ok, "{top}");
+    assert!(top.contains("reproduce-table"), "{top}");
+    assert!(
+        !top.contains("run-cell"),
+        "the cluster tasks' subcommand is listed: {top}"
+    );
+    let (ok, help) = xtask(&["reproduce-table", "--help"]);
+    assert!(ok, "{help}");
+    for choice in [
+        "smoke:",
+        "ci:",
+        "quick:",
+        "paper:",
+        "sparse-reach-fixed",
+        "spinning-up",
+    ] {
+        assert!(help.contains(choice), "--help lacks {choice}: {help}");
+    }
+    assert!(help.contains("Slurm (with --launcher slurm"), "{help}");
+    let (ok, text) = xtask(&["reproduce-table", "--preset", "nope"]);
+    assert!(!ok && text.contains("possible values"), "{text}");
+    let (ok, text) = xtask(&["reproduce-table", "--table", "5"]);
+    assert!(!ok && text.contains("give 1, 2, 3, 4 or all"), "{text}");
+}
+
+/// The presets `--help` lists, with their costs, are the specs' own.
+#[test]
+fn the_cli_presets_are_the_specs_presets() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let (_, help) = xtask(&["reproduce-table", "--help"]);
+    for t in [1, 2, 3, 4] {
+        let spec = tag_bench::ExperimentSpec::load_table(&root, t).unwrap();
+        for name in spec.presets.keys() {
+            assert!(
+                help.contains(&format!("- {name}:")),
+                "preset {name} of table {t} is not offered by --preset: {help}"
+            );
+        }
+    }
+}
+
+#[test]
+fn dry_run_prints_the_grid_and_writes_nothing() {
+    let out = scratch("dry-run");
+    let (ok, text) = xtask(&[
+        "reproduce-table",
+        "--dry-run",
+        "--preset",
+        "smoke",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{text}");
+    assert!(text.contains("18 cells"), "{text}");
+    assert!(text.contains("0 reusable"), "{text}");
+    assert!(text.contains("core-hours to run"), "{text}");
+    assert!(!out.exists(), "--dry-run created {}", out.display());
 }

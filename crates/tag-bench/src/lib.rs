@@ -23,6 +23,7 @@ mod cell_config;
 mod cell_env;
 pub mod check;
 mod error;
+pub mod estimate;
 #[cfg(feature = "mujoco")]
 pub mod expert;
 pub mod grid;

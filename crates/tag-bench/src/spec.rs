@@ -308,7 +308,7 @@ pub struct ExperimentSpec {
 }
 
 /// The presets every spec must define.
-pub const PRESETS: [&str; 4] = ["smoke", "ci", "quick", "paper"];
+pub const PRESETS: [&str; 5] = ["smoke", "ci", "quick", "standard", "paper"];
 
 /// The most seeds a preset or `--seeds` may ask for: the paper runs 5, and 1000 seeds of the `paper` preset
 /// would already take months on one machine. A larger number is almost surely a typo.

@@ -48,7 +48,7 @@ fn all_ids() -> String {
     for table in 1..=4 {
         let spec = ExperimentSpec::load(&root.join(format!("data/experiments/table-{table}.toml")))
             .unwrap();
-        for preset in ["smoke", "ci", "quick", "paper"] {
+        for preset in ["smoke", "ci", "quick", "standard", "paper"] {
             for (name, over) in &grids {
                 match expand(&spec, preset, over, &root) {
                     Ok(cells) => {
