@@ -231,6 +231,7 @@ fn migrate_cell(
         label: cell.label(),
         config: k.clone(),
         git_commit: old["git_commit"].as_str().unwrap_or("unknown").to_string(),
+        machine: serde_json::from_value(old["machine"].clone()).ok(),
         started_unix_s: old["started_unix_s"].as_u64().unwrap_or(0),
         wall_time_s: old["wall_time_s"].as_f64().unwrap_or(0.0),
         outcome: derived,

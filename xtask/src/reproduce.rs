@@ -356,6 +356,13 @@ pub fn run(a: Args) -> Result<()> {
     if a.dry_run {
         return dry_run(&opts);
     }
+    let commit = tag_bench::runner::git_commit(&root);
+    if tag_bench::provenance::is_dirty(&commit) && !a.status {
+        eprintln!(
+            "warning: the working tree has uncommitted changes; the cells record commit {commit} (the digest \
+             names the diff). Commit first for a run others can reproduce."
+        );
+    }
     // The grid expanded once before anything is created: a preset, reading, env or count that does not exist
     // is an error here, not after a results directory, its lock and its log were made (`--preset ../x` would
     // make them outside results/).

@@ -23,6 +23,9 @@ pub struct CellSummary {
     pub config: CellConfig,
     /// `git rev-parse HEAD` of the workspace, with `-dirty` when the tree had changes.
     pub git_commit: String,
+    /// The machine and toolchain it ran on (absent in summaries written before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub machine: Option<crate::provenance::Machine>,
     /// Seconds since the Unix epoch when the cell started.
     pub started_unix_s: u64,
     /// Wall time of the cell, seconds.

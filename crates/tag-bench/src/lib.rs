@@ -32,6 +32,7 @@ pub mod lock;
 pub mod paper;
 pub mod plot;
 pub mod pool;
+pub mod provenance;
 pub mod report;
 pub mod reproduce;
 pub mod runner;

@@ -401,6 +401,23 @@ fn render_readme(
             list.join(", ")
         );
     }
+    let mut machines: BTreeMap<String, usize> = BTreeMap::new();
+    for s in outcomes.iter().filter_map(|o| o.status.summary()) {
+        let m = s
+            .machine
+            .as_ref()
+            .map_or_else(|| "not recorded".to_string(), |m| m.describe());
+        *machines.entry(m).or_default() += 1;
+    }
+    if !machines.is_empty() {
+        let list: Vec<String> = machines.iter().map(|(m, n)| format!("{m} ({n})")).collect();
+        let _ = writeln!(
+            md,
+            "On: {} (the CPU, the SIMD level its matmul kernels ran at, the compiler and the dependencies' \
+             lock file).\n",
+            list.join("; ")
+        );
+    }
     let migrated = outcomes
         .iter()
         .filter_map(|o| o.status.summary())

@@ -86,25 +86,7 @@ fn teacher_json(t: &GpTeacher) -> serde_json::Value {
     serde_json::json!({ "kind": "gp", "outputs": outputs })
 }
 
-/// The commit of the workspace at `root` (`unknown` without git).
-pub fn git_commit(root: &Path) -> String {
-    let run = |args: &[&str]| {
-        std::process::Command::new("git")
-            .arg("-C")
-            .arg(root)
-            .args(args)
-            .output()
-            .ok()
-    };
-    let Some(out) = run(&["rev-parse", "HEAD"]).filter(|o| o.status.success()) else {
-        return "unknown".into();
-    };
-    let head = String::from_utf8_lossy(&out.stdout).trim().to_string();
-    let dirty = run(&["status", "--porcelain", "--untracked-files=no"])
-        .map(|o| !o.stdout.is_empty())
-        .unwrap_or(false);
-    if dirty { format!("{head}-dirty") } else { head }
-}
+pub use crate::provenance::git_commit;
 
 /// The teacher's demonstrations of a cell ([`load_demo_file`]), in the cell env's observation units.
 fn load_demos(
@@ -461,6 +443,7 @@ pub fn run_cell(
         label: cell.label(),
         config: cfg.clone(),
         git_commit: git_commit.to_string(),
+        machine: Some(crate::provenance::Machine::here(root)),
         started_unix_s,
         wall_time_s: start.elapsed().as_secs_f64(),
         outcome: RecordsSummary::of(cfg, &records, &csv, &jsonl)?,
