@@ -39,30 +39,37 @@ fn markdown_files(root: &Path) -> Vec<PathBuf> {
     out
 }
 
-/// The text outside fenced code blocks and inline code spans, line by line.
-fn prose_lines(text: &str) -> Vec<String> {
-    let mut out = Vec::new();
+/// The lines outside fenced code blocks, with their 0-based line numbers.
+fn unfenced(text: &str) -> Vec<(usize, &str)> {
     let mut fenced = false;
-    for line in text.lines() {
+    let mut out = Vec::new();
+    for (n, line) in text.lines().enumerate() {
         if line.trim_start().starts_with("```") {
             fenced = !fenced;
-            continue;
+        } else if !fenced {
+            out.push((n, line));
         }
-        if fenced {
-            continue;
-        }
-        let mut kept = String::new();
-        let mut in_code = false;
-        for c in line.chars() {
-            if c == '`' {
-                in_code = !in_code;
-            } else if !in_code {
-                kept.push(c);
-            }
-        }
-        out.push(kept);
     }
     out
+}
+
+/// The text outside fenced code blocks and inline code spans, with 0-based line numbers.
+fn prose_lines(text: &str) -> Vec<(usize, String)> {
+    unfenced(text)
+        .into_iter()
+        .map(|(n, line)| {
+            let mut kept = String::new();
+            let mut in_code = false;
+            for c in line.chars() {
+                if c == '`' {
+                    in_code = !in_code;
+                } else if !in_code {
+                    kept.push(c);
+                }
+            }
+            (n, kept)
+        })
+        .collect()
 }
 
 /// GitHub's anchor of a heading: lower case, inline markup and punctuation dropped (letters, digits, `_`, `-`
@@ -70,13 +77,8 @@ fn prose_lines(text: &str) -> Vec<String> {
 fn anchors(text: &str) -> BTreeSet<String> {
     let mut seen: BTreeMap<String, usize> = BTreeMap::new();
     let mut out = BTreeSet::new();
-    let mut fenced = false;
-    for line in text.lines() {
-        if line.trim_start().starts_with("```") {
-            fenced = !fenced;
-            continue;
-        }
-        if fenced || !line.starts_with('#') {
+    for (_, line) in unfenced(text) {
+        if !line.starts_with('#') {
             continue;
         }
         let title = line.trim_start_matches('#').trim();
@@ -161,8 +163,8 @@ fn every_relative_link_and_anchor_resolves() {
         let text = std::fs::read_to_string(file).unwrap();
         let own = anchors(&text);
         let name = file.strip_prefix(&root).unwrap().display().to_string();
-        for (n, line) in prose_lines(&text).iter().enumerate() {
-            for target in link_targets(line) {
+        for (n, line) in prose_lines(&text) {
+            for target in link_targets(&line) {
                 if target.is_empty()
                     || target.starts_with("http://")
                     || target.starts_with("https://")

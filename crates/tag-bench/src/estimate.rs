@@ -141,13 +141,11 @@ impl Rates {
                     continue;
                 };
                 let c = &v["config"];
-                let (Some(method), Some(env), Some(size)) = (
-                    c["algorithm"].as_str(),
-                    c["env"].as_str(),
-                    c["size"].as_u64(),
-                ) else {
+                let (Some(method), Some(env)) = (c["algorithm"].as_str(), c["env"].as_str()) else {
                     continue;
                 };
+                // MuJoCo cells have no arena size.
+                let size = c["size"].as_u64().unwrap_or(0);
                 if !(wall > 0.0 && steps > 0.0) {
                     continue;
                 }

@@ -33,6 +33,19 @@ pub struct PaperRow {
     pub std: Vec<f64>,
 }
 
+impl PaperRow {
+    /// The label as our tables print it: the paper's, with the arena size beside a bare number (Table III's
+    /// `1` … `5` are L = 10 … 50, which its caption says and its rows do not).
+    pub fn display_label(&self) -> String {
+        match self.env.strip_prefix("sparse-reach-") {
+            Some(size) if self.label.parse::<u32>().is_ok() => {
+                format!("{} (L = {size})", self.label)
+            }
+            _ => self.label.clone(),
+        }
+    }
+}
+
 /// The kind of a claim.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

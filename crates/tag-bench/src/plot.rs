@@ -10,6 +10,7 @@ use plotters::prelude::*;
 
 use crate::cell::load_records;
 use crate::error::{BenchError, Result};
+use crate::paper::PaperTable;
 use crate::pool::{CellOutcome, CellStatus};
 use crate::spec::{Learner, Method};
 use crate::stats::{self, Interval};
@@ -115,13 +116,6 @@ pub fn curve(
     ))
 }
 
-fn unavailable(cells: &[CellOutcome], algorithm: &str) -> Option<String> {
-    cells.iter().find_map(|o| match &o.status {
-        CellStatus::Unavailable(r) if o.cell.config.algorithm == algorithm => Some(r.clone()),
-        _ => None,
-    })
-}
-
 /// The rows of the cells, one panel each: (row, panel title). Sparse-reach sizes ascending (`L = 10`), then
 /// named envs in the order the cells list them (their spec's order: `delayed-hopper`, …).
 fn rows(cells: &[CellOutcome]) -> Vec<(String, String)> {
@@ -153,20 +147,62 @@ const COLORS: [RGBColor; 5] = [
     RGBColor(255, 127, 14),
 ];
 
-/// A named, coloured curve (or none, when nothing finished).
-type Series = (String, RGBColor, Option<Vec<CurvePoint>>);
+/// One method's curve in a panel, with the paper's final mean for that method and row when the paper gives one.
+struct Series {
+    color: RGBColor,
+    data: Option<Vec<CurvePoint>>,
+    paper_final: Option<f64>,
+}
 
-/// Draws one panel with the given series; a panel with no data says why.
+/// The paper's final mean of `method` in `row` (its table's cell), if the table has that column and row.
+fn paper_final(paper: Option<&PaperTable>, method: &Method, row: &str) -> Option<f64> {
+    let p = paper?;
+    let col = p.columns.iter().position(|c| c.algorithm == *method)?;
+    p.rows.iter().find(|r| r.env == row).map(|r| r.mean[col])
+}
+
+/// Why a panel of `methods` in `row` has no curve: a cell this build cannot run, failed or unfinished cells, or
+/// none in the run's grid. Empty when a curve was drawn for each.
+fn not_drawn(cells: &[CellOutcome], methods: &[Method], row: &str) -> String {
+    let mine: Vec<&CellOutcome> = cells
+        .iter()
+        .filter(|o| o.cell.config.row() == row && methods.contains(&o.cell.config.algorithm))
+        .collect();
+    if let Some(r) = mine.iter().find_map(|o| match &o.status {
+        CellStatus::Unavailable(r) => Some(r),
+        _ => None,
+    }) {
+        return format!("not available: {r}");
+    }
+    let count = |f: fn(&CellStatus) -> bool| mine.iter().filter(|o| f(&o.status)).count();
+    let failed = count(|s| matches!(s, CellStatus::Failed(_)));
+    let unfinished = count(|s| matches!(s, CellStatus::Unfinished(_)));
+    if failed > 0 {
+        format!("not drawn: {failed} cell(s) failed (run.log says why)")
+    } else if unfinished > 0 {
+        format!(
+            "not run: {unfinished} cell(s) unfinished in this results directory (run the grid, or --collect \
+             once a cluster run is done)"
+        )
+    } else if mine.is_empty() {
+        "not run: this run's grid has no cell of this panel".into()
+    } else {
+        String::new()
+    }
+}
+
+/// Draws one panel: each series' band (when it has one: two or more seeds), its mean curve, and the paper's
+/// final mean as a dashed line in its colour. A panel with no curve says why (`note`), in the panel.
 fn panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     title: &str,
     series: &[Series],
     note: &str,
 ) -> std::result::Result<(), String> {
-    // Every value drawn, band edges included, so that the axes hold the bands.
+    // Every value drawn, band edges and the paper's finals included, so that the axes hold them all.
     let pts: Vec<(f64, f64)> = series
         .iter()
-        .filter_map(|s| s.2.as_ref())
+        .filter_map(|s| s.data.as_ref())
         .flatten()
         .flat_map(|p| {
             let band = p.band.map(|b| [(p.env_steps, b.lo), (p.env_steps, b.hi)]);
@@ -187,17 +223,22 @@ fn panel<DB: DrawingBackend>(
         }
         return Ok(());
     }
+    let finals = series.iter().filter_map(|s| s.paper_final);
     let x_max = pts.iter().map(|p| p.0).fold(1.0, f64::max);
     let (mut y_min, mut y_max) = pts
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-            (a.min(p.1), b.max(p.1))
+        .map(|p| p.1)
+        .chain(finals)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| {
+            (a.min(y), b.max(y))
         });
     y_min = y_min.min(0.0) - 5.0;
     y_max = y_max.max(100.0) + 5.0;
     let mut chart = ChartBuilder::on(area)
         .caption(title, (FAMILY, 15))
         .margin(8)
+        // Room for the last x tick's label ("100k") inside the panel.
+        .margin_right(26)
         .x_label_area_size(34)
         .y_label_area_size(44)
         .build_cartesian_2d(0.0..x_max, y_min..y_max)
@@ -210,6 +251,7 @@ fn panel<DB: DrawingBackend>(
         .y_labels(5)
         .label_style((FAMILY, 11))
         .axis_desc_style((FAMILY, 12))
+        .y_label_formatter(&|y| format!("{y:.0}"))
         .x_label_formatter(&|x| {
             if *x >= 1000.0 {
                 format!("{:.0}k", x / 1000.0)
@@ -220,8 +262,12 @@ fn panel<DB: DrawingBackend>(
         .draw()
         .map_err(|e| e.to_string())?;
     // The bands first, under every line: the upper edge left to right, then the lower edge back.
-    for (_, color, data) in series {
-        if let Some(d) = data.as_ref().filter(|d| d.iter().all(|p| p.band.is_some())) {
+    for s in series {
+        if let Some(d) = s
+            .data
+            .as_ref()
+            .filter(|d| d.iter().all(|p| p.band.is_some()))
+        {
             let outline: Vec<(f64, f64)> = d
                 .iter()
                 .filter_map(|p| p.band.map(|b| (p.env_steps, b.hi)))
@@ -234,34 +280,31 @@ fn panel<DB: DrawingBackend>(
             chart
                 .draw_series(std::iter::once(Polygon::new(
                     outline,
-                    color.mix(0.18).filled(),
+                    s.color.mix(0.18).filled(),
                 )))
                 .map_err(|e| e.to_string())?;
         }
     }
-    for (name, color, data) in series {
-        if let Some(d) = data {
-            let c = *color;
+    for s in series {
+        if let Some(y) = s.paper_final {
+            chart
+                .draw_series(DashedLineSeries::new(
+                    [(0.0, y), (x_max, y)],
+                    6,
+                    4,
+                    s.color.stroke_width(1),
+                ))
+                .map_err(|e| e.to_string())?;
+        }
+        if let Some(d) = &s.data {
             chart
                 .draw_series(LineSeries::new(
                     d.iter().map(|p| (p.env_steps, p.mean)),
-                    c.stroke_width(2),
+                    s.color.stroke_width(2),
                 ))
-                .map_err(|e| e.to_string())?
-                .label(name.clone())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2))
-                });
+                .map_err(|e| e.to_string())?;
         }
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font((FAMILY, 11))
-        .draw()
-        .map_err(|e| e.to_string())?;
     if !note.is_empty() {
         let small = TextStyle::from((FAMILY, 10).into_font()).color(&RGBColor(120, 120, 120));
         area.draw_text(note, &small, (50, 26))
@@ -269,6 +312,51 @@ fn panel<DB: DrawingBackend>(
     }
     Ok(())
 }
+
+/// The figure's heading: its title, then one legend for every panel (outside the plot areas, so that no
+/// curve is hidden): each method's colour, the paper's finals, and what the shading is.
+fn heading<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    entries: &[(String, RGBColor)],
+    banded: bool,
+) -> std::result::Result<(), String> {
+    let big = TextStyle::from((FAMILY, 18).into_font()).color(&BLACK);
+    area.draw_text(title, &big, (10, 8))
+        .map_err(|e| e.to_string())?;
+    let small = TextStyle::from((FAMILY, 13).into_font()).color(&BLACK);
+    let mut x = 10;
+    for (name, color) in entries {
+        area.draw(&PathElement::new(
+            vec![(x, 44), (x + 22, 44)],
+            color.stroke_width(3),
+        ))
+        .map_err(|e| e.to_string())?;
+        area.draw_text(name, &small, (x + 28, 37))
+            .map_err(|e| e.to_string())?;
+        x += 28 + 8 * name.chars().count() as i32 + 24;
+    }
+    let how = if banded {
+        "solid: ours, mean over seeds (window 3); shaded: 95 % bootstrap interval of that mean; dashed: the paper's final mean"
+    } else {
+        "solid: ours, one seed per curve (window 3; one seed has no interval); dashed: the paper's final mean"
+    };
+    let grey = TextStyle::from((FAMILY, 12).into_font()).color(&RGBColor(90, 90, 90));
+    area.draw_text(how, &grey, (x.max(10) + 10, 38))
+        .map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+/// Whether any series of the figure has a band (two or more seeds).
+fn any_band<'a>(series: impl IntoIterator<Item = &'a Series>) -> bool {
+    series.into_iter().any(|s| {
+        s.data
+            .as_ref()
+            .is_some_and(|d| d.iter().all(|p| p.band.is_some()))
+    })
+}
+
+const HEADING_PX: u32 = 60;
 
 fn wrap(s: &str, width: usize) -> Vec<String> {
     let mut lines = Vec::new();
@@ -302,9 +390,14 @@ const FIG5_LEARNERS: [&str; 4] = ["vpg", "ppo", "ddpg", "sac"];
 const FIG6_METHODS: [&str; 5] = ["sac", "sacfd", "gail-sac", "vail-sac", "tag-sac"];
 
 /// Fig. 5: rows VPG, PPO, DDPG, SAC; columns the sizes of the run; in each panel the learner with and without
-/// TAG (mean over seeds, window 3).
-pub fn fig5(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
-    atomic_png(path, |tmp| fig5_into(tmp, path, cells, out))
+/// TAG (mean over seeds, window 3), with `paper`'s (Table I's) final means dashed.
+pub fn fig5(
+    path: &Path,
+    cells: &[CellOutcome],
+    out: &Path,
+    paper: Option<&PaperTable>,
+) -> Result<()> {
+    atomic_png(path, |tmp| fig5_into(tmp, path, cells, out, paper))
 }
 
 /// Draws into `<name>.tmp.png` beside `path` (plotters picks the format by the extension) and renames it over
@@ -320,46 +413,55 @@ fn atomic_png(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()>
     drawn
 }
 
-fn fig5_into(path: &Path, named: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
-    register_font()?;
+/// The panels of a figure: the rows of its cells, or one panel that says the run has none.
+fn panels_of(cells: &[CellOutcome]) -> Vec<(String, String)> {
     let panels = rows(cells);
-    let cols = panels.len().max(1);
+    if panels.is_empty() {
+        vec![(String::new(), "no cells".to_string())]
+    } else {
+        panels
+    }
+}
+
+fn fig5_into(
+    path: &Path,
+    named: &Path,
+    cells: &[CellOutcome],
+    out: &Path,
+    paper: Option<&PaperTable>,
+) -> Result<()> {
+    register_font()?;
+    let panels = panels_of(cells);
+    let cols = panels.len();
     let rows = FIG5_LEARNERS.len();
     let (pw, ph) = (380u32, 270u32);
-    let root = BitMapBackend::new(path, ((pw * cols as u32).max(900), ph * rows as u32 + 40))
-        .into_drawing_area();
+    let root = BitMapBackend::new(
+        path,
+        ((pw * cols as u32).max(1100), ph * rows as u32 + HEADING_PX),
+    )
+    .into_drawing_area();
     let err = plot_err(named);
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-    let (top, body) = root.split_vertically(40);
-    top.draw_text(
-        "Fig. 5: mean test return per epoch, with and without TAG (ours; mean over seeds, shaded: 95 % CI; window 3)",
-        &TextStyle::from((FAMILY, 18).into_font()).color(&BLACK),
-        (10, 10),
-    )
-    .map_err(|e| err(e.to_string()))?;
+    let (top, body) = root.split_vertically(HEADING_PX);
     let areas = body.split_evenly((rows, cols));
+    let mut all = Vec::new();
     for (r, l) in FIG5_LEARNERS.iter().enumerate() {
         let l =
             &Learner::parse(l).ok_or_else(|| err(format!("{l} is not in the learner registry")))?;
+        let methods = [Method::Plain(*l), Method::Tag(*l)];
         for (c, (row, title)) in panels.iter().enumerate() {
-            let plain = Method::Plain(*l).id();
-            let tag = Method::Tag(*l).id();
-            let series = vec![
-                (
-                    l.name().to_string(),
-                    COLORS[0],
-                    curve(cells, out, &plain, row)?,
-                ),
-                (
-                    format!("TAG-{}", l.name()),
-                    COLORS[1],
-                    curve(cells, out, &tag, row)?,
-                ),
-            ];
-            let note = unavailable(cells, &plain)
-                .or_else(|| unavailable(cells, &tag))
-                .map(|r| format!("not available: {r}"))
-                .unwrap_or_default();
+            let series = methods
+                .iter()
+                .enumerate()
+                .map(|(k, m)| {
+                    Ok(Series {
+                        color: COLORS[k],
+                        data: curve(cells, out, &m.id(), row)?,
+                        paper_final: paper_final(paper, m, row),
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let note = not_drawn(cells, &methods, row);
             let letter = (b'a' + r as u8) as char;
             panel(
                 &areas[r * cols + c],
@@ -368,38 +470,68 @@ fn fig5_into(path: &Path, named: &Path, cells: &[CellOutcome], out: &Path) -> Re
                 &note,
             )
             .map_err(&err)?;
+            all.extend(series);
         }
     }
+    heading(
+        &top,
+        "Fig. 5: test return per epoch, each learner alone and with TAG (ours beside the paper's finals)",
+        &[
+            ("the learner alone".to_string(), COLORS[0]),
+            ("with TAG".to_string(), COLORS[1]),
+        ],
+        any_band(&all),
+    )
+    .map_err(&err)?;
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
 }
 
-/// Fig. 6: one panel per size, TAG-SAC and the Table II methods of the run (mean over seeds, window 3).
-pub fn fig6(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
+/// Fig. 6: one panel per size, TAG-SAC and the Table II methods of the run (mean over seeds, window 3), with
+/// `paper`'s (Table II's) final means dashed.
+pub fn fig6(
+    path: &Path,
+    cells: &[CellOutcome],
+    out: &Path,
+    paper: Option<&PaperTable>,
+) -> Result<()> {
     methods_figure(
         path,
         cells,
         out,
-        "Fig. 6: TAG-SAC vs the Table II methods (ours; mean over seeds, shaded: 95 % CI; window 3)",
+        paper,
+        "Fig. 6: TAG-SAC and the Table II methods on sparse-reach (ours beside the paper's finals)",
     )
 }
 
 /// Fig. 7: one panel per delayed MuJoCo robot, TAG-SAC and the Table IV methods of the run (mean over seeds,
-/// window 3; the paper smooths "with a sliding window" of unstated length).
-pub fn fig7(path: &Path, cells: &[CellOutcome], out: &Path) -> Result<()> {
+/// window 3; the paper smooths "with a sliding window" of unstated length), with Table IV's finals dashed.
+pub fn fig7(
+    path: &Path,
+    cells: &[CellOutcome],
+    out: &Path,
+    paper: Option<&PaperTable>,
+) -> Result<()> {
     methods_figure(
         path,
         cells,
         out,
-        "Fig. 7: TAG-SAC vs the Table IV methods, delayed MuJoCo (ours; shaded: 95 % CI over seeds)",
+        paper,
+        "Fig. 7: TAG-SAC and the Table IV methods on delayed MuJoCo (ours beside the paper's finals)",
     )
 }
 
 /// One panel per row of the cells, each with the curves of SAC, the learning-from-demonstration baselines and
 /// TAG-SAC (Figs. 6 and 7 share this layout).
-fn methods_figure(path: &Path, cells: &[CellOutcome], out: &Path, heading: &str) -> Result<()> {
+fn methods_figure(
+    path: &Path,
+    cells: &[CellOutcome],
+    out: &Path,
+    paper: Option<&PaperTable>,
+    title: &str,
+) -> Result<()> {
     atomic_png(path, |tmp| {
-        methods_figure_into(tmp, path, cells, out, heading)
+        methods_figure_into(tmp, path, cells, out, paper, title)
     })
 }
 
@@ -408,45 +540,63 @@ fn methods_figure_into(
     named: &Path,
     cells: &[CellOutcome],
     out: &Path,
-    heading: &str,
+    paper: Option<&PaperTable>,
+    title: &str,
 ) -> Result<()> {
     register_font()?;
-    let panels = rows(cells);
-    let cols = panels.len().max(1);
+    let panels = panels_of(cells);
+    let cols = panels.len();
     let (pw, ph) = (380u32, 300u32);
-    let root = BitMapBackend::new(path, ((pw * cols as u32).max(900), ph + 40)).into_drawing_area();
+    let root = BitMapBackend::new(path, ((pw * cols as u32).max(1100), ph + HEADING_PX))
+        .into_drawing_area();
     let err = plot_err(named);
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-    let (top, body) = root.split_vertically(40);
-    top.draw_text(
-        heading,
-        &TextStyle::from((FAMILY, 18).into_font()).color(&BLACK),
-        (10, 10),
-    )
-    .map_err(|e| err(e.to_string()))?;
+    let (top, body) = root.split_vertically(HEADING_PX);
     let methods = FIG6_METHODS
         .iter()
         .map(|id| Method::parse(id))
         .collect::<Result<Vec<_>>>()?;
     let areas = body.split_evenly((1, cols));
-    for (c, (row, title)) in panels.iter().enumerate() {
+    let mut all = Vec::new();
+    for (c, (row, panel_title)) in panels.iter().enumerate() {
         let mut series = Vec::new();
         let mut missing = Vec::new();
         for (k, m) in methods.iter().enumerate() {
-            let d = curve(cells, out, &m.id(), row)?;
-            if d.is_none() && unavailable(cells, &m.id()).is_some() {
-                missing.push(m.name());
+            let data = curve(cells, out, &m.id(), row)?;
+            if data.is_none() {
+                missing.push(*m);
             }
-            series.push((m.name(), COLORS[k], d));
+            series.push(Series {
+                color: COLORS[k],
+                data,
+                paper_final: paper_final(paper, m, row),
+            });
         }
+        // Why the methods without a curve have none (all of them: the panel says so in its body).
         let note = if missing.is_empty() {
             String::new()
+        } else if missing.len() == methods.len() {
+            not_drawn(cells, &methods, row)
         } else {
-            format!("not available: {}", missing.join(", "))
+            let names: Vec<String> = missing.iter().map(|m| m.name()).collect();
+            format!("{}: {}", names.join(", "), not_drawn(cells, &missing, row))
         };
         let letter = (b'a' + c as u8) as char;
-        panel(&areas[c], &format!("({letter}) {title}"), &series, &note).map_err(&err)?;
+        panel(
+            &areas[c],
+            &format!("({letter}) {panel_title}"),
+            &series,
+            &note,
+        )
+        .map_err(&err)?;
+        all.extend(series);
     }
+    let entries: Vec<(String, RGBColor)> = methods
+        .iter()
+        .enumerate()
+        .map(|(k, m)| (m.name(), COLORS[k]))
+        .collect();
+    heading(&top, title, &entries, any_band(&all)).map_err(&err)?;
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
 }

@@ -195,7 +195,7 @@ pub fn table_report(
     let seeds = aggs.values().map(|a| a.seeds).max().unwrap_or(0);
     let _ = writeln!(
         md,
-        "Preset `{preset}`, up to {seeds} seed(s) per cell, commit `{git_commit}`. Each cell: **ours** mean ± std \
+        "Preset `{preset}`, up to {seeds} seed(s) per cell, drawn at commit `{git_commit}`. Each cell: **ours** mean ± std \
          (paper mean ± std). Ours: the mean test return of the last epoch (10 episodes unless the preset says \
          otherwise), averaged over seeds; ± is the std of all last-epoch test episodes pooled over seeds. \
          ⚠ marks our mean outside the paper's mean ± std; n/a: not run (reason below the table).\n"
@@ -212,7 +212,7 @@ pub fn table_report(
     let mut reasons: BTreeMap<(usize, String), Vec<String>> = BTreeMap::new();
     let (mut cells_compared, mut cells_inside) = (0, 0);
     for (ri, r) in paper.rows.iter().enumerate() {
-        let _ = write!(md, "| {} |", r.label);
+        let _ = write!(md, "| {} |", r.display_label());
         for (ci, c) in paper.columns.iter().enumerate() {
             let (pm, ps) = (r.mean[ci], r.std[ci]);
             let ours = aggs.get(&(c.algorithm, r.env.clone()));
@@ -266,7 +266,7 @@ pub fn table_report(
         let _ = writeln!(md);
         let _ = writeln!(md, "|---|{}", "---|".repeat(paper.columns.len()));
         for r in &paper.rows {
-            let _ = write!(md, "| {} |", r.label);
+            let _ = write!(md, "| {} |", r.display_label());
             for c in &paper.columns {
                 match aggs.get(&(c.algorithm, r.env.clone())) {
                     Some(a) => {
@@ -355,7 +355,7 @@ fn engagement(md: &mut String, paper: &PaperTable, aggs: &BTreeMap<(Method, Stri
     let _ = writeln!(md);
     let _ = writeln!(md, "|---|{}", "---|".repeat(columns.len()));
     for r in &paper.rows {
-        let _ = write!(md, "| {} |", r.label);
+        let _ = write!(md, "| {} |", r.display_label());
         for c in &columns {
             match aggs.get(&(c.algorithm, r.env.clone())) {
                 Some(a) => {

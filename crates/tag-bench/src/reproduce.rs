@@ -275,19 +275,20 @@ fn render(
         tables.push(rep);
     }
     let mut figures = Vec::new();
+    let paper_of = |t: u32| plan.tables.iter().find(|p| p.table == t).map(|p| &p.paper);
     if let Some(cells) = per_table.get(&1) {
         let p = opts.out.join("fig-5.png");
-        crate::plot::fig5(&p, cells, &opts.out)?;
+        crate::plot::fig5(&p, cells, &opts.out, paper_of(1))?;
         figures.push(p);
     }
     if let Some(cells) = per_table.get(&2) {
         let p = opts.out.join("fig-6.png");
-        crate::plot::fig6(&p, cells, &opts.out)?;
+        crate::plot::fig6(&p, cells, &opts.out, paper_of(2))?;
         figures.push(p);
     }
     if let Some(cells) = per_table.get(&4) {
         let p = opts.out.join("fig-7.png");
-        crate::plot::fig7(&p, cells, &opts.out)?;
+        crate::plot::fig7(&p, cells, &opts.out, paper_of(4))?;
         figures.push(p);
     }
     let results = RunResults {
@@ -354,8 +355,9 @@ fn render_readme(
     let _ = writeln!(md, "{}\n", agreement_line(tables));
     let _ = writeln!(
         md,
-        "Made by `cargo xtask reproduce-table --preset {}{args}` at commit `{git_commit}`. Tables: ours \
-         beside the paper's; figures: learning curves (mean over seeds, smoothed with a window of 3). Per-cell \
+        "Made by `cargo xtask reproduce-table --preset {}{args}`; tables and figures drawn at commit `{git_commit}` \
+         (where each cell ran: \"Cells\" below). Tables: ours beside the paper's; figures: learning curves (mean \
+         over seeds, smoothed with a window of 3) with the paper's finals dashed. Per-cell \
          records: `cells/<id>/records.csv` (one row per epoch), `records.jsonl`, `summary.json`. Log: \
          `run.log`. Budgets and findings: `docs/reproduction.md`.\n",
         opts.preset

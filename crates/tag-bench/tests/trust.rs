@@ -355,6 +355,7 @@ fn every_committed_run_is_reusable_under_todays_grid() {
     for (dir, preset, seeds, env) in [
         ("ci", "ci", None, None),
         ("quick", "quick", None, None),
+        ("standard", "standard", None, None),
         (
             "quick-sparse-reach-fixed",
             "quick",
