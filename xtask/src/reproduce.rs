@@ -56,7 +56,7 @@ pub const PRESETS: [(&str, &str); 5] = [
     ),
     (
         "standard",
-        "the default: every available cell, 3 seeds (intervals), 80 epochs: Tables I-III ~15 min on 2 cores; Table IV is quick's",
+        "the default: every available cell, 3 seeds (intervals), 80 epochs: Tables I-III ~18 min on 2 cores (0.6 core-hours); Table IV is quick's",
     ),
     (
         "paper",
