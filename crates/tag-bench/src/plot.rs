@@ -319,6 +319,7 @@ fn heading<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     title: &str,
     entries: &[(String, RGBColor)],
+    drawn: bool,
     banded: bool,
 ) -> std::result::Result<(), String> {
     let big = TextStyle::from((FAMILY, 18).into_font()).color(&BLACK);
@@ -336,7 +337,9 @@ fn heading<DB: DrawingBackend>(
             .map_err(|e| e.to_string())?;
         x += 28 + 8 * name.chars().count() as i32 + 24;
     }
-    let how = if banded {
+    let how = if !drawn {
+        "no curve drawn: each panel says why; dashed: the paper's final mean where a panel has axes"
+    } else if banded {
         "solid: ours, mean over seeds (window 3); shaded: 95 % bootstrap interval of that mean; dashed: the paper's final mean"
     } else {
         "solid: ours, one seed per curve (window 3; one seed has no interval); dashed: the paper's final mean"
@@ -345,6 +348,11 @@ fn heading<DB: DrawingBackend>(
     area.draw_text(how, &grey, (x.max(10) + 10, 38))
         .map_err(|e| e.to_string())?;
     Ok(())
+}
+
+/// Whether any series of the figure has a curve.
+fn any_curve<'a>(series: impl IntoIterator<Item = &'a Series>) -> bool {
+    series.into_iter().any(|s| s.data.is_some())
 }
 
 /// Whether any series of the figure has a band (two or more seeds).
@@ -480,6 +488,7 @@ fn fig5_into(
             ("the learner alone".to_string(), COLORS[0]),
             ("with TAG".to_string(), COLORS[1]),
         ],
+        any_curve(&all),
         any_band(&all),
     )
     .map_err(&err)?;
@@ -596,7 +605,7 @@ fn methods_figure_into(
         .enumerate()
         .map(|(k, m)| (m.name(), COLORS[k]))
         .collect();
-    heading(&top, title, &entries, any_band(&all)).map_err(&err)?;
+    heading(&top, title, &entries, any_curve(&all), any_band(&all)).map_err(&err)?;
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
 }
