@@ -80,12 +80,11 @@ pub fn dry_run(opts: &ReproduceOptions) -> Result<DryRun> {
         .cells()
         .into_iter()
         .map(|cell| {
-            let status = match runnable(&cell.config) {
-                Err(e) => DryStatus::Unavailable(e.to_string()),
-                Ok(()) => match cached(&opts.out, &cell) {
-                    Cached::Finished(_) => DryStatus::Reusable,
-                    Cached::Absent | Cached::Stale(_) => DryStatus::ToRun,
-                },
+            // The runner's order: a finished cell is reused whatever this build can run.
+            let status = match (cached(&opts.out, &cell), runnable(&cell.config)) {
+                (Cached::Finished(_), _) => DryStatus::Reusable,
+                (_, Err(e)) => DryStatus::Unavailable(e.to_string()),
+                (Cached::Absent | Cached::Stale(_), Ok(())) => DryStatus::ToRun,
             };
             let estimate_s = rates.estimate(&cell);
             DryCell {
