@@ -222,14 +222,19 @@ impl HostNet<'_> {
             let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
             if l + 1 < depth {
                 let y = &acts.h[l + 1];
+                // The mask is written into `tmp`, then swapped in: masked in place, the compiler turns the
+                // loop into a masked store of the zeros (`vmaskmovps`), microcoded on AMD Zen, where it
+                // cost 8 % of a sparse-reach SAC step. A full store to another buffer cannot be one.
+                tmp.resize(g.len(), 0.0);
                 simd(
                     #[inline(always)]
                     || {
-                        for (gi, &y) in g.iter_mut().zip(y) {
-                            *gi = if y > 0.0 { *gi } else { 0.0 };
+                        for ((t, &gi), &y) in tmp.iter_mut().zip(g.iter()).zip(y) {
+                            *t = if y > 0.0 { gi } else { 0.0 };
                         }
                     },
                 );
+                std::mem::swap(g, tmp);
             }
             if let Some(gr) = grads.as_deref_mut() {
                 // ∂W = gᵀ h: gᵀ(i, p) = g[p·out + i] (row stride 1, column stride `out`).
