@@ -188,7 +188,7 @@ impl SparseReach {
     /// A variant whose target is the same point, `target` (arena units), in every episode; only the agent's
     /// start is drawn (and redrawn while within the reach radius of the target). Not the variant the tables use
     /// (theirs draws the target too, `docs/environments.md`): the paper's text leaves open whether its target
-    /// moves, and this variant tests that reading (`docs/reproduction.md`, the teacher-alone study).
+    /// moves, and this variant tests that reading (`docs/reproduction.md`, "The target: fixed or random?").
     pub fn with_fixed_target(mut self, target: [f64; 2]) -> Result<Self> {
         let l = f64::from(self.size);
         if !target
