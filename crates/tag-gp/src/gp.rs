@@ -52,8 +52,10 @@ impl Noise {
     }
 }
 
-/// How hyperparameters are fitted.
+/// How hyperparameters are fitted. Omitted fields take the defaults when read (a spec's or a Python caller's
+/// partial table); a misspelt one is an error.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct FitOptions {
     /// Maximise the log marginal likelihood (eq. 12); `false` keeps the kernel's θ as given.
     pub optimize: bool,

@@ -1,0 +1,74 @@
+"""Demonstration files (JSON Lines, the format of ``tag_envs::Demonstrations``): read the repository's under
+``data/demos/``, write new ones from any policy, e.g. a Stable-Baselines3 model, that the Rust side and
+``cargo xtask`` read too."""
+
+from __future__ import annotations
+
+import datetime
+import sys
+from typing import Any, Callable, Dict, List, Optional
+
+import numpy as np
+
+from ._tag_rs import load_demonstrations, save_demonstrations
+
+
+def load(path) -> Dict[str, Any]:
+    """A demonstrations file as a dict: ``states`` (n × state_dim) and ``actions`` (n × action_dim) over every
+    pair, ``provenance``, and ``episodes`` (one dict per episode)."""
+    return load_demonstrations(str(path))
+
+
+def record(
+    env,
+    policy: Callable[[np.ndarray], Any],
+    pairs: int,
+    seed: int = 0,
+    expert: str = "python policy",
+    path=None,
+) -> Dict[str, Any]:
+    """Runs ``policy(obs) -> action`` on the Gymnasium ``env`` for at least ``pairs`` state–action pairs, episode
+    ``i`` reset with seed ``seed + i``, the last episode cut at ``pairs`` (its remaining steps are not run). With
+    an SB3 model: ``policy=lambda o: model.predict(o, deterministic=True)[0]``. Writes the file when ``path`` is
+    given; returns the episodes and provenance."""
+    if pairs < 1:
+        raise ValueError(f"pairs: {pairs}; record at least 1 pair")
+    episodes: List[Dict[str, Any]] = []
+    total = 0
+    i = 0
+    while total < pairs:
+        obs, _ = env.reset(seed=seed + i)
+        states, actions, rewards = [], [], []
+        terminated = truncated = False
+        while total < pairs:
+            action = np.asarray(policy(obs), dtype=np.float64).reshape(-1)
+            states.append(np.asarray(obs, dtype=np.float64).reshape(-1))
+            actions.append(action)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            rewards.append(float(reward))
+            total += 1
+            if terminated or truncated:
+                break
+        episodes.append(
+            {
+                "states": np.array(states),
+                "actions": np.array(actions),
+                "rewards": np.array(rewards),
+                "seed": seed + i,
+                "terminated": bool(terminated),
+                "truncated": bool(truncated),
+                "cut": not (terminated or truncated),
+            }
+        )
+        i += 1
+    spec = getattr(env, "spec", None)
+    provenance = {
+        "env": spec.id if spec is not None else type(env).__name__,
+        "expert": expert,
+        "seed": int(seed),
+        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d"),
+        "command": " ".join(sys.argv) or "python",
+    }
+    if path is not None:
+        save_demonstrations(str(path), episodes, provenance)
+    return {"episodes": episodes, "provenance": provenance}

@@ -1,0 +1,37 @@
+import numpy as np
+import pytest
+
+import tag_rs
+from tag_rs.envs import SparseReachEnv
+
+
+def test_committed_demonstrations_load(root):
+    d = tag_rs.demos.load(root / "data/demos/sparse-reach-L10.jsonl")
+    assert d["states"].shape == (50, 4) and d["actions"].shape == (50, 2)
+    assert d["provenance"]["env"] == "SparseReach-L10"
+    assert sum(len(e["states"]) for e in d["episodes"]) == 50
+
+
+def test_record_save_load_round_trip(tmp_path):
+    env = SparseReachEnv(size=10)
+
+    def expert(obs):  # straight at the target, full step (the obs is (target, agent) / L)
+        v = obs[:2] - obs[2:]
+        return v / max(np.linalg.norm(v), 1e-12)
+
+    rec = tag_rs.demos.record(env, expert, pairs=30, seed=11, expert="line", path=tmp_path / "d.jsonl")
+    back = tag_rs.demos.load(tmp_path / "d.jsonl")
+    states = np.vstack([e["states"] for e in rec["episodes"]])
+    assert back["states"].tolist() == states.tolist()
+    assert back["provenance"]["expert"] == "line" and back["provenance"]["seed"] == 11
+    assert any(e["terminated"] for e in back["episodes"])  # the expert reaches the target
+    t = tag_rs.GpTeacher.fit(back["states"], back["actions"])
+    assert t.advise(back["states"][0])[1] < 0.04
+
+
+def test_bad_files_raise(tmp_path):
+    with pytest.raises(OSError):
+        tag_rs.demos.load(tmp_path / "missing.jsonl")
+    (tmp_path / "bad.jsonl").write_text('{"kind": "pair"}\n')
+    with pytest.raises(ValueError, match="line 1"):
+        tag_rs.demos.load(tmp_path / "bad.jsonl")
