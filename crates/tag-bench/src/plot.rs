@@ -221,6 +221,30 @@ fn panel<DB: DrawingBackend>(
                 .map_err(|e| e.to_string())?;
             y += 16;
         }
+        // The paper's values stay on the figure when ours are missing: each final mean as a dashed stroke in
+        // its method's colour (the heading's legend names it) and the number.
+        let finals: Vec<(RGBColor, f64)> = series
+            .iter()
+            .filter_map(|s| s.paper_final.map(|v| (s.color, v)))
+            .collect();
+        if !finals.is_empty() {
+            y += 10;
+            area.draw_text("the paper's final means:", &small, (10, y))
+                .map_err(|e| e.to_string())?;
+            y += 18;
+            for (color, v) in finals {
+                for x in [12, 22, 32] {
+                    area.draw(&PathElement::new(
+                        vec![(x, y + 6), (x + 6, y + 6)],
+                        color.stroke_width(2),
+                    ))
+                    .map_err(|e| e.to_string())?;
+                }
+                area.draw_text(&format!("{v:.1}"), &small, (46, y))
+                    .map_err(|e| e.to_string())?;
+                y += 16;
+            }
+        }
         return Ok(());
     }
     let finals = series.iter().filter_map(|s| s.paper_final);
@@ -338,7 +362,7 @@ fn heading<DB: DrawingBackend>(
         x += 28 + 8 * name.chars().count() as i32 + 24;
     }
     let how = if !drawn {
-        "no curve drawn: each panel says why; dashed: the paper's final mean where a panel has axes"
+        "no curve drawn: each panel says why and lists the paper's final means (dashed, in each method's colour)"
     } else if banded {
         "solid: ours, mean over seeds (window 3); shaded: 95 % bootstrap interval of that mean; dashed: the paper's final mean"
     } else {
