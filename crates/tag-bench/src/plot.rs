@@ -362,7 +362,7 @@ fn heading<DB: DrawingBackend>(
         x += 28 + 8 * name.chars().count() as i32 + 24;
     }
     let how = if !drawn {
-        "no curve drawn: each panel says why and lists the paper's final means (dashed, in each method's colour)"
+        "no curve drawn: each panel says why and lists the paper's final means"
     } else if banded {
         "solid: ours, mean over seeds (window 3); shaded: 95 % bootstrap interval of that mean; dashed: the paper's final mean"
     } else {
