@@ -3,14 +3,14 @@
 //! around any Gymnasium env, which runs the Rust wrapper over a Python env (`PyEnv`) so that the rule exists
 //! once.
 
-use numpy::{IntoPyArray, PyArray1};
+use numpy::IntoPyArray;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 use tag_envs::{
     BoxSpace, DelayedReward, Env, EnvError, Info, SparseReachFamily, SparseReachOptions, StepResult,
 };
 
-use crate::{value_error, vector};
+use crate::{Arr1, value_error, vector};
 
 /// A Gymnasium env seen from Rust: its `reset` and `step` called with the interpreter attached. The Python
 /// observation and info of the last call are kept, so that a wrapper can hand them back unchanged; a Python
@@ -141,6 +141,14 @@ enum Inner {
 #[pyclass(module = "tag_rs")]
 pub struct RustEnv {
     inner: Inner,
+}
+
+/// A space's bounds as two arrays.
+fn bounds<'py>(py: Python<'py>, s: &BoxSpace) -> (Arr1<'py>, Arr1<'py>) {
+    (
+        s.low().to_vec().into_pyarray(py),
+        s.high().to_vec().into_pyarray(py),
+    )
 }
 
 fn info_dict<'py>(py: Python<'py>, info: &Info) -> PyResult<Bound<'py, PyDict>> {
@@ -304,28 +312,14 @@ impl RustEnv {
 
     /// The observation space's bounds, `(low, high)`.
     #[getter]
-    fn observation_bounds<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
-        let s = self.env().observation_space();
-        (
-            s.low().to_vec().into_pyarray(py),
-            s.high().to_vec().into_pyarray(py),
-        )
+    fn observation_bounds<'py>(&self, py: Python<'py>) -> (Arr1<'py>, Arr1<'py>) {
+        bounds(py, self.env().observation_space())
     }
 
     /// The action space's bounds, `(low, high)`.
     #[getter]
-    fn action_bounds<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>) {
-        let s = self.env().action_space();
-        (
-            s.low().to_vec().into_pyarray(py),
-            s.high().to_vec().into_pyarray(py),
-        )
+    fn action_bounds<'py>(&self, py: Python<'py>) -> (Arr1<'py>, Arr1<'py>) {
+        bounds(py, self.env().action_space())
     }
 
     /// The env's id, e.g. `SparseReach-L10`.
