@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ._tag_rs import RustEnv
+from ._tag_rs import RustEnv, delayed_mujoco_tasks
 
 SPARSE_REACH_ID = "tag_rs/SparseReach-v0"
 SPARSE_REACH_FIXED_ID = "tag_rs/SparseReachFixed-v0"
@@ -85,9 +85,26 @@ class DelayedReward(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self._rust.step(np.asarray(action, dtype=np.float64))
 
 
+def make_delayed(env_id: str, interval: int, **kwargs) -> gym.Env:
+    """``DelayedReward(gymnasium.make(env_id, **kwargs), interval)``: a delayed MuJoCo task (needs Gymnasium's
+    MuJoCo envs: ``pip install "gymnasium[mujoco]"``)."""
+    return DelayedReward(gym.make(env_id, **kwargs), interval)
+
+
 def register_envs() -> None:
-    """Registers ``tag_rs/SparseReach-v0`` and ``tag_rs/SparseReachFixed-v0`` (idempotent). The env ends its own
-    episodes at 2L steps, so no Gymnasium TimeLimit is added."""
+    """Registers (idempotent):
+
+    - ``tag_rs/SparseReach-v0`` and ``tag_rs/SparseReachFixed-v0``: sparse-reach with a random target and with
+      the target at the centre (``size=L``; the env ends its own episodes at 2L steps, so no Gymnasium TimeLimit
+      is added);
+    - ``tag_rs/DelayedHopper-v5``, ``tag_rs/DelayedWalker2d-v5``, ``tag_rs/DelayedHalfCheetah-v5``: Gymnasium's
+      v5 robots with the paper's reward delays (25, 20, 10 steps; Table IV), ``interval=h`` to change it.
+    """
     for env_id, fixed in ((SPARSE_REACH_ID, False), (SPARSE_REACH_FIXED_ID, True)):
         if env_id not in gym.registry:
             gym.register(id=env_id, entry_point=SparseReachEnv, kwargs={"fixed_target": fixed})
+    for robot_id, h in delayed_mujoco_tasks():
+        env_id = f"tag_rs/Delayed{robot_id}"
+        if env_id not in gym.registry:
+            # The inner env keeps its own 1000-step TimeLimit; this registration adds none.
+            gym.register(id=env_id, entry_point=make_delayed, kwargs={"env_id": robot_id, "interval": h})

@@ -90,3 +90,18 @@ def test_python_exceptions_of_the_inner_env_reach_the_caller():
     env.reset()
     with pytest.raises(RuntimeError, match="the simulator broke"):
         env.step([0.0])
+
+
+def test_delayed_mujoco_tasks_are_registered_with_the_papers_delays():
+    want = {"Hopper-v5": 25, "Walker2d-v5": 20, "HalfCheetah-v5": 10}
+    for robot, h in want.items():
+        spec = gym.spec(f"tag_rs/Delayed{robot}")
+        assert spec.kwargs == {"env_id": robot, "interval": h}
+
+
+def test_a_delayed_mujoco_task_runs_where_gymnasiums_mujoco_is_installed():
+    pytest.importorskip("mujoco")
+    env = gym.make("tag_rs/DelayedHopper-v5")
+    env.reset(seed=0)
+    rewards = [env.step(env.action_space.sample())[1] for _ in range(25)]
+    assert all(r == 0.0 for r in rewards[:24]) and rewards[24] != 0.0

@@ -143,6 +143,19 @@ pub struct RustEnv {
     inner: Inner,
 }
 
+/// The paper's delayed MuJoCo tasks (Table IV): each robot's Gymnasium id and its reward delay h (Hopper 25,
+/// Walker2d 20, HalfCheetah 10), from `tag_envs::locomotion`.
+#[pyfunction]
+pub fn delayed_mujoco_tasks() -> Vec<(&'static str, usize)> {
+    tag_envs::locomotion::Locomotion::ALL
+        .iter()
+        .map(|l| {
+            let s = l.spec();
+            (s.id, s.paper_delay)
+        })
+        .collect()
+}
+
 /// A space's bounds as two arrays.
 fn bounds<'py>(py: Python<'py>, s: &BoxSpace) -> (Arr1<'py>, Arr1<'py>) {
     (

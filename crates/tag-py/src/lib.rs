@@ -22,6 +22,7 @@ fn _tag_rs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<guided::GuidedPolicy>()?;
     m.add_class::<env::RustEnv>()?;
     m.add_function(wrap_pyfunction!(guided::shaped_reward, m)?)?;
+    m.add_function(wrap_pyfunction!(env::delayed_mujoco_tasks, m)?)?;
     m.add_function(wrap_pyfunction!(demos::load_demonstrations, m)?)?;
     m.add_function(wrap_pyfunction!(demos::save_demonstrations, m)?)?;
     Ok(())
