@@ -110,3 +110,19 @@ def test_bad_advice_inputs_raise_value_error(root):
         t.advise_batch(np.zeros((2, 5)))
     with pytest.raises(OSError):
         tag_rs.GpTeacher.load("/nonexistent/teacher.json")
+
+
+def test_a_teacher_pickles_to_the_same_advice(root):
+    import copy
+    import pickle
+
+    x, y = demos(root)
+    t = tag_rs.GpTeacher.fit(x, y, {"fit": {"n_restarts": 0}})
+    u = pickle.loads(pickle.dumps(t))
+    s = probe_states(seed=4)
+    assert t.advise_batch(s)[0].tolist() == u.advise_batch(s)[0].tolist()
+    assert u.config == t.config and u.config["fit"]["n_restarts"] == 0
+    assert copy.deepcopy(t).advise(s[0])[1] == t.advise(s[0])[1]
+    local = tag_rs.GpTeacher.fit(x, y, {"local": {}})
+    with pytest.raises(ValueError, match="refit"):
+        pickle.dumps(local)

@@ -238,6 +238,33 @@ impl GpTeacher {
         Ok(out)
     }
 
+    /// Pickling (and so `copy.deepcopy`, and saving an object that holds a teacher, such as a Stable-Baselines3
+    /// model): the exact teacher as the JSON of `save`, with its configuration. A local teacher is refitted from
+    /// its demonstrations instead (the fit is deterministic).
+    fn __reduce__<'py>(slf: &Bound<'py, Self>) -> PyResult<(Bound<'py, PyAny>, (String, String))> {
+        let me = slf.borrow();
+        if me.inner.local().is_some() {
+            return Err(value_error(
+                "a local GP teacher is not pickled; refit it from its demonstrations with the same config \
+                 (the fit is deterministic)",
+            ));
+        }
+        let model = me.inner.model().to_json().map_err(value_error)?;
+        let config = serde_json::to_string(&me.config).map_err(value_error)?;
+        Ok((slf.get_type().getattr("_from_state")?, (model, config)))
+    }
+
+    /// Rebuilds a teacher from `__reduce__`'s state.
+    #[staticmethod]
+    fn _from_state(model: &str, config: &str) -> PyResult<Self> {
+        let model = tag_gp::MultiOutputGp::from_json(model).map_err(value_error)?;
+        let config = serde_json::from_str(config).map_err(value_error)?;
+        Ok(Self {
+            inner: tag_policy::GpTeacher::from_model(model),
+            config,
+        })
+    }
+
     fn __repr__(&self) -> String {
         format!(
             "GpTeacher(state_dim={}, action_dim={}, gps={})",
