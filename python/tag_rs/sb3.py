@@ -1,0 +1,128 @@
+"""Stable-Baselines3's off-policy learners with TAG around them: ``TagSAC``, ``TagTD3``, ``TagDDPG``.
+
+Each is SB3's learner with two changes, as TAG wraps an agent that never knows a teacher exists (Algorithm 1):
+
+- the action collected at each step is the guided policy's (eq. 16): the teacher's action, drawn from the δ-box
+  of eq. 15 around f(s), when σ²(s) < T_gp, ξ < β and κ < T_r; the learner's own action otherwise. The replay
+  buffer stores the action that was executed;
+- the reward stored for a step whose action came from the teacher is r + c (eq. 24).
+
+κ is the learner's average test return at its last evaluation: ``TagEvalCallback`` (SB3's ``EvalCallback``)
+sets it after every evaluation; before the first one κ = −∞, so the teacher is consulted. The teacher sees the
+env's own observations (the demonstrations' units): VecNormalize is not supported.
+
+    teacher = tag_rs.GpTeacher.fit(demos["states"], demos["actions"])
+    model = TagSAC("MlpPolicy", env, teacher=teacher, beta=0.5, t_gp=0.04, t_r=80.0, delta=0.1, c=1.0)
+    model.learn(10_000, callback=TagEvalCallback(eval_env, eval_freq=400, n_eval_episodes=10))
+"""
+
+from __future__ import annotations
+
+from typing import Any, Optional
+
+import numpy as np
+from stable_baselines3 import DDPG, SAC, TD3
+from stable_baselines3.common.callbacks import EvalCallback
+
+from ._tag_rs import GpTeacher, GuidedPolicy
+
+__all__ = ["TagSAC", "TagTD3", "TagDDPG", "TagEvalCallback"]
+
+
+class _Tag:
+    """The TAG part shared by the off-policy learners (a mixin before SB3's class)."""
+
+    def _tag_init(self, teacher, beta, t_gp, t_r, delta, c, guide_seed):
+        if teacher is not None and not isinstance(teacher, GpTeacher):
+            raise ValueError(f"teacher: expected a tag_rs.GpTeacher, got {type(teacher).__name__}")
+        if not np.isfinite(c):
+            raise ValueError(f"c: {c}; the shaping bonus of eq. 24 must be finite")
+        self.tag_teacher = teacher
+        self.tag_params = dict(beta=beta, t_gp=t_gp, t_r=t_r, delta=delta, seed=guide_seed)
+        self.tag_c = float(c)
+        self.tag_kappa = -np.inf
+        self._tag_guided = None
+        self._tag_policy = None
+        if teacher is not None:
+            self.tag_policy  # built now, so that bad parameters fail before any learning
+
+    @property
+    def tag_policy(self) -> GuidedPolicy:
+        """The guided policy (eq. 16) around the teacher, over the env's action box."""
+        if self._tag_policy is None:
+            if self.tag_teacher is None:
+                raise ValueError("teacher: none set; pass teacher=tag_rs.GpTeacher.fit(...) or set model.tag_teacher")
+            self._tag_policy = GuidedPolicy(
+                self.tag_teacher, low=self.action_space.low, high=self.action_space.high, **self.tag_params
+            )
+        return self._tag_policy
+
+    def _excluded_save_params(self):
+        # The guided policy is rebuilt from the teacher and tag_params after loading (its RNG starts afresh).
+        return super()._excluded_save_params() + ["_tag_policy", "_tag_guided"]
+
+    def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1):
+        action, buffer_action = super()._sample_action(learning_starts, action_noise, n_envs)
+        if self._vec_normalize_env is not None:
+            raise ValueError("TAG's teacher reads the env's own observations; train without VecNormalize")
+        obs = np.asarray(self._last_obs, dtype=np.float64).reshape(n_envs, -1)
+        agent = np.asarray(action, dtype=np.float64).reshape(n_envs, -1)
+        actions, guided, _ = self.tag_policy.decide_batch(obs, self.tag_kappa, agent)
+        if guided.any():
+            action = actions.astype(np.asarray(action).dtype).reshape(np.shape(action))
+            buffer_action = self.policy.scale_action(action)
+        self._tag_guided = guided
+        return action, buffer_action
+
+    def _store_transition(self, replay_buffer, buffer_action, new_obs, reward, dones, infos) -> None:
+        if self._tag_guided is not None and self.tag_c != 0.0:
+            reward = reward + self.tag_c * self._tag_guided  # eq. 24: r⁺ = r + c · 1{guided}
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+
+    def tag_stats(self) -> dict:
+        """The guided policy's counts since the last call (steps, guided, asked, ratio), then new ones."""
+        return self.tag_policy.take_stats()
+
+
+def _tag_class(base, name: str):
+    def __init__(
+        self,
+        policy,
+        env,
+        teacher: Optional[GpTeacher] = None,
+        *,
+        beta: float = 0.5,
+        t_gp: float = 0.04,
+        t_r: float = 80.0,
+        delta: Any = 0.1,
+        c: float = 1.0,
+        guide_seed: int = 0,
+        **kwargs,
+    ):
+        base.__init__(self, policy, env, **kwargs)
+        self._tag_init(teacher, beta, t_gp, t_r, delta, c, guide_seed)
+
+    doc = (
+        f"SB3's {base.__name__} with TAG (eqs. 15, 16 and 24): ``teacher`` a fitted ``tag_rs.GpTeacher``; ``beta`` "
+        "β ∈ [0, 1]; ``t_gp`` T_gp; ``t_r`` T_r; ``delta`` δ (one or one per action component, in (0, 1)); ``c`` "
+        "the bonus of eq. 24; ``guide_seed`` the RNG of ξ and of eq. 15's draw; every other argument is "
+        f"{base.__name__}'s. The defaults are the paper's sparse-reach setting (β = 0.5, T_gp = 0.04, T_r = 80) and "
+        "ours for δ and c."
+    )
+    return type(name, (_Tag, base), {"__init__": __init__, "__doc__": doc})
+
+
+TagSAC = _tag_class(SAC, "TagSAC")
+TagTD3 = _tag_class(TD3, "TagTD3")
+TagDDPG = _tag_class(DDPG, "TagDDPG")
+
+
+class TagEvalCallback(EvalCallback):
+    """SB3's ``EvalCallback`` that also sets the learner's κ (``tag_kappa``) to the mean test return after each
+    evaluation: the κ < T_r gate of eq. 16 turns the teacher off once the agent's test return reaches T_r."""
+
+    def _on_step(self) -> bool:
+        go_on = super()._on_step()
+        if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0 and hasattr(self.model, "tag_kappa"):
+            self.model.tag_kappa = float(self.last_mean_reward)
+        return go_on

@@ -1,0 +1,96 @@
+"""tag_rs.sb3: Stable-Baselines3's SAC, TD3 and DDPG with TAG around them. Skipped where SB3 is not installed,
+except in CI (TAG_RS_REQUIRE_SB3=1), where a missing SB3 is a failure."""
+
+import os
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+if os.environ.get("TAG_RS_REQUIRE_SB3"):
+    import stable_baselines3  # noqa: F401
+else:
+    pytest.importorskip("stable_baselines3")
+
+import torch
+from stable_baselines3 import SAC
+from stable_baselines3.common.evaluation import evaluate_policy
+
+import tag_rs
+from tag_rs.sb3 import TagDDPG, TagEvalCallback, TagSAC, TagTD3
+
+torch.set_num_threads(1)
+ENV = "tag_rs/SparseReachFixed-v0"  # the target at the centre: the reading under which the GP teacher is confident
+def settings(**over):
+    """The tables' learner settings (64-64 nets, batch 64, warm-up 200, lr 1e-3, γ 0.99), a fresh dict per learner
+    (SB3 writes into its policy_kwargs)."""
+    s = dict(policy_kwargs=dict(net_arch=[64, 64]), batch_size=64, learning_starts=200, learning_rate=1e-3,
+             gamma=0.99, verbose=0)
+    s.update(over)
+    return s
+
+
+@pytest.fixture(scope="module")
+def teacher(root):
+    d = tag_rs.demos.load(root / "data/demos/sparse-reach-fixed-L10.jsonl")
+    return tag_rs.GpTeacher.fit(d["states"], d["actions"])
+
+
+def test_tag_sac_beats_sac_at_a_small_budget(teacher):
+    """1000 steps on sparse-reach L = 10 (fixed target), 4 seeds each, the same SB3 settings for both. Measured
+    (2026-12-21, AMD EPYC, torch 2.16 on 1 thread): TagSAC 17.8, 33.1, 98.3, 38.2 (mean 47), SAC 12.1, 23.5, 2.4,
+    17.8 (mean 14); the teacher acted on ≈ 20 % of the steps."""
+    tag, sac = [], []
+    for seed in range(4):
+        m = TagSAC("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, seed=seed, **settings())
+        m.learn(1000, callback=TagEvalCallback(gym.make(ENV, size=10), eval_freq=200, n_eval_episodes=10, verbose=0))
+        assert m.tag_stats()["ratio"] > 0.05
+        tag.append(evaluate_policy(m, gym.make(ENV, size=10), n_eval_episodes=20)[0])
+        b = SAC("MlpPolicy", gym.make(ENV, size=10), seed=seed, **settings()).learn(1000)
+        sac.append(evaluate_policy(b, gym.make(ENV, size=10), n_eval_episodes=20)[0])
+    print(f"TagSAC {np.round(tag, 1)} (mean {np.mean(tag):.1f}); SAC {np.round(sac, 1)} (mean {np.mean(sac):.1f})")
+    assert np.mean(tag) >= 25.0
+    assert np.mean(tag) > np.mean(sac)
+
+
+@pytest.mark.parametrize("cls", [TagSAC, TagTD3, TagDDPG])
+def test_the_buffer_stores_the_executed_action_and_the_shaped_reward(teacher, cls):
+    """With β = 1, T_r = ∞ and a T_gp no σ² reaches, the teacher acts at every step: every stored action is
+    inside the δ-box around f(s) (eq. 15) and every stored reward carries the bonus c (eq. 24)."""
+    c, delta = 1000.0, 0.05
+    m = cls("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, beta=1.0, t_gp=1e9, t_r=np.inf, delta=delta,
+            c=c, seed=0, **settings(learning_starts=50))
+    m.learn(120)
+    n = m.replay_buffer.pos
+    obs = m.replay_buffer.observations[:n, 0].astype(np.float64)
+    stored = m.policy.unscale_action(m.replay_buffer.actions[:n, 0])
+    f, _ = teacher.advise_batch(obs)
+    assert np.all(np.abs(stored - np.clip(f, -1, 1)) <= delta + 1e-5)
+    assert np.all(m.replay_buffer.rewards[:n, 0] >= c - 1.0)  # an env step pays at least −0.5
+    assert m.tag_stats()["ratio"] == 1.0
+
+
+def test_kappa_at_t_r_turns_the_teacher_off(teacher):
+    m = TagSAC("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, beta=1.0, t_gp=1e9, t_r=80.0, seed=0,
+               **settings())
+    m.tag_kappa = 90.0
+    m.learn(100)
+    assert m.tag_stats()["guided"] == 0
+
+
+def test_save_and_load_keep_the_teacher(teacher, tmp_path):
+    m = TagSAC("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, seed=0, **settings())
+    m.learn(50)
+    m.save(tmp_path / "tag_sac")
+    n = TagSAC.load(tmp_path / "tag_sac", env=gym.make(ENV, size=10))
+    s = np.full(4, 0.3)
+    assert n.tag_teacher.advise(s)[1] == teacher.advise(s)[1]
+    assert n.tag_params == m.tag_params and n.tag_c == m.tag_c
+    n.learn(20)
+
+
+def test_bad_tag_arguments_raise_value_error(teacher):
+    with pytest.raises(ValueError, match="beta"):
+        TagSAC("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, beta=2.0)
+    with pytest.raises(ValueError, match="teacher"):
+        TagSAC("MlpPolicy", gym.make(ENV, size=10), teacher="not a teacher")
