@@ -1,22 +1,21 @@
 //! Demonstration files (the JSON Lines format of `tag_envs::Demonstrations`): read into arrays, and written from
 //! episodes recorded in Python, with the Rust crate's validation on both sides.
 
-use numpy::{IntoPyArray, PyArray2, PyArrayMethods};
+use numpy::IntoPyArray;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use tag_envs::{DemoEpisode, Demonstrations, Provenance};
 
-use crate::{matrix, os_error, value_error, vector};
+use crate::{Arr2, array2, matrix, os_error, value_error, vector};
 
-fn to_2d<'py>(
-    py: Python<'py>,
-    rows: &[Vec<f64>],
-    cols: usize,
-) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    let flat: Vec<f64> = rows.iter().flatten().copied().collect();
-    flat.into_pyarray(py)
-        .reshape([rows.len(), cols])
-        .map_err(value_error)
+/// Rows of equal length as a 2-D array.
+fn rows_2d<'py>(py: Python<'py>, rows: &[Vec<f64>], cols: usize) -> PyResult<Arr2<'py>> {
+    array2(
+        py,
+        rows.iter().flatten().copied().collect(),
+        rows.len(),
+        cols,
+    )
 }
 
 /// Reads a demonstrations file: a dict with `states` (n × state_dim) and `actions` (n × action_dim) over every
@@ -32,8 +31,8 @@ pub fn load_demonstrations(
     }
     let demos = Demonstrations::load(&path).map_err(value_error)?;
     let out = PyDict::new(py);
-    out.set_item("states", to_2d(py, &demos.states(), demos.state_dim)?)?;
-    out.set_item("actions", to_2d(py, &demos.actions(), demos.action_dim)?)?;
+    out.set_item("states", rows_2d(py, &demos.states(), demos.state_dim)?)?;
+    out.set_item("actions", rows_2d(py, &demos.actions(), demos.action_dim)?)?;
     let p = &demos.provenance;
     let prov = PyDict::new(py);
     prov.set_item("env", &p.env)?;
@@ -45,8 +44,8 @@ pub fn load_demonstrations(
     let episodes = PyList::empty(py);
     for e in &demos.episodes {
         let d = PyDict::new(py);
-        d.set_item("states", to_2d(py, &e.states, demos.state_dim)?)?;
-        d.set_item("actions", to_2d(py, &e.actions, demos.action_dim)?)?;
+        d.set_item("states", rows_2d(py, &e.states, demos.state_dim)?)?;
+        d.set_item("actions", rows_2d(py, &e.actions, demos.action_dim)?)?;
         d.set_item("rewards", e.rewards.clone().into_pyarray(py))?;
         d.set_item("seed", e.seed)?;
         d.set_item("terminated", e.terminated)?;

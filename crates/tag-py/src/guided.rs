@@ -1,12 +1,12 @@
 //! `GuidedPolicy` (eq. 16 with the advice box of eq. 15) around a `GpTeacher`, and eq. 24's shaped reward.
 
-use numpy::{IntoPyArray, PyArray1, PyArrayMethods};
+use numpy::{IntoPyArray, PyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use tag_policy::{Advice, GuidedParams, RewardShaping};
 
 use crate::teacher::GpTeacher;
-use crate::{Arr1, Arr2, matrix, value_error, vector};
+use crate::{Arr1, Arr2, array2, matrix, value_error, vector};
 
 /// The guided policy π_θ^h of eq. 16: at state s it takes the teacher's action, drawn from
 /// U(f(s) − δ, f(s) + δ) (eq. 15) and clipped to [low, high], when σ²(s) < T_gp, ξ < β (ξ ~ U(0, 1) drawn from
@@ -133,11 +133,11 @@ impl GuidedPolicy {
                 }
             }
         }
-        let actions = actions
-            .into_pyarray(py)
-            .reshape([n, m])
-            .map_err(value_error)?;
-        Ok((actions, guided.into_pyarray(py), sigma2.into_pyarray(py)))
+        Ok((
+            array2(py, actions, n, m)?,
+            guided.into_pyarray(py),
+            sigma2.into_pyarray(py),
+        ))
     }
 
     /// The counts since the last `take_stats`: `steps`, `guided` (the teacher acted), `asked` (ξ < β and

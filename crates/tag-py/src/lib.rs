@@ -33,6 +33,19 @@ pub(crate) type Arr1<'py> = Bound<'py, numpy::PyArray1<f64>>;
 /// A 2-D `float64` NumPy array handed to Python.
 pub(crate) type Arr2<'py> = Bound<'py, numpy::PyArray2<f64>>;
 
+/// `data` (row-major, `rows × cols`) as a 2-D NumPy array.
+pub(crate) fn array2(
+    py: Python<'_>,
+    data: Vec<f64>,
+    rows: usize,
+    cols: usize,
+) -> PyResult<Arr2<'_>> {
+    use numpy::IntoPyArray;
+    data.into_pyarray(py)
+        .reshape([rows, cols])
+        .map_err(value_error)
+}
+
 /// A library error as Python's `ValueError`, with the library's message (which says what to change).
 pub(crate) fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())

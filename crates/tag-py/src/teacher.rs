@@ -2,13 +2,13 @@
 //! actions, with its configuration given as the same keys as an experiment spec's teacher table.
 
 use nalgebra::DMatrix;
-use numpy::{IntoPyArray, PyArrayMethods};
+use numpy::IntoPyArray;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use tag_envs::{DemoEpisode, Demonstrations, Provenance};
 use tag_policy::{GpTeacherConfig, Teacher};
 
-use crate::{Arr1, Arr2, matrix, os_error, value_error, vector};
+use crate::{Arr1, Arr2, array2, matrix, os_error, value_error, vector};
 
 /// The GP teacher of Section IV-B: one GP per action component (eq. 13, the default) or one with shared
 /// hyperparameters, fitted on demonstration pairs; f(s) is the posterior mean and σ²(s) = max_i Var_i(s)
@@ -190,7 +190,7 @@ impl GpTeacher {
             Ok((actions, sigma2))
         });
         let (actions, sigma2) = out.map_err(value_error)?;
-        Ok((to_2d(py, actions, n, m)?, sigma2.into_pyarray(py)))
+        Ok((array2(py, actions, n, m)?, sigma2.into_pyarray(py)))
     }
 
     /// The posterior mean and variance of every action component for every row of `obs` (eq. 13), as
@@ -214,7 +214,7 @@ impl GpTeacher {
             mean.extend_from_slice(&adv.mean);
             var.extend_from_slice(&adv.variances);
         }
-        Ok((to_2d(py, mean, n, m)?, to_2d(py, var, n, m)?))
+        Ok((array2(py, mean, n, m)?, array2(py, var, n, m)?))
     }
 
     /// What the fit found, per GP (one per action component in the per-output mode): `theta` (log-space
@@ -273,10 +273,4 @@ impl GpTeacher {
             self.inner.model().gps().len()
         )
     }
-}
-
-fn to_2d<'py>(py: Python<'py>, data: Vec<f64>, rows: usize, cols: usize) -> PyResult<Arr2<'py>> {
-    data.into_pyarray(py)
-        .reshape([rows, cols])
-        .map_err(value_error)
 }
