@@ -9,7 +9,7 @@ Reinforcement Learning* (IEEE TNNLS, 2023), computed by the tag-rs Rust crates.
 - :mod:`tag_rs.envs` — sparse-reach and the delayed-reward wrapper as Gymnasium envs
   (``gymnasium.make("tag_rs/SparseReach-v0", size=30)`` after ``import tag_rs``).
 - :mod:`tag_rs.demos` — demonstration files: load the repository's, record new ones.
-- :mod:`tag_rs.sb3` — Stable-Baselines3's SAC, TD3 and DDPG with TAG around them (``import tag_rs.sb3``; needs
+- :mod:`tag_rs.sb3` — Stable-Baselines3's SAC, TD3, DDPG and PPO with TAG around them (``import tag_rs.sb3``; needs
   stable-baselines3).
 
 Errors from Rust arrive as ``ValueError`` (bad input; the message says what to change) or ``OSError`` (files).

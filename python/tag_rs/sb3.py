@@ -1,11 +1,16 @@
-"""Stable-Baselines3's off-policy learners with TAG around them: ``TagSAC``, ``TagTD3``, ``TagDDPG``.
+"""Stable-Baselines3's learners with TAG around them: ``TagSAC``, ``TagTD3``, ``TagDDPG`` and ``TagPPO``.
 
-Each is SB3's learner with two changes, as TAG wraps an agent that never knows a teacher exists (Algorithm 1):
+Each is SB3's learner with the changes of Algorithm 1, as TAG wraps an agent that never knows a teacher exists:
 
 - the action collected at each step is the guided policy's (eq. 16): the teacher's action, drawn from the δ-box
-  of eq. 15 around f(s), when σ²(s) < T_gp, ξ < β and κ < T_r; the learner's own action otherwise. The replay
-  buffer stores the action that was executed;
-- the reward stored for a step whose action came from the teacher is r + c (eq. 24).
+  of eq. 15 around f(s), when σ²(s) < T_gp, ξ < β and κ < T_r; the learner's own action otherwise. The buffer
+  stores the action that was executed;
+- value-based learners (SAC, TD3, DDPG): the reward stored for a step whose action came from the teacher is
+  r + c (eq. 24);
+- PPO (policy-based): no shaping; a teacher's action enters the rollout with its log-probability under the
+  policy that collected the rollout, so the update is eq. 22's gradient on the guided policy's data with no
+  importance weight toward the guided policy (ρ = 1 for that action in the first minibatch), as our Rust
+  TAG-PPO does.
 
 κ is the learner's average test return at its last evaluation: ``TagEvalCallback`` (SB3's ``EvalCallback``)
 sets it after every evaluation; before the first one κ = −∞, so the teacher is consulted. The teacher sees the
@@ -21,16 +26,17 @@ from __future__ import annotations
 from typing import Any, Optional
 
 import numpy as np
-from stable_baselines3 import DDPG, SAC, TD3
+import torch
+from stable_baselines3 import DDPG, PPO, SAC, TD3
 from stable_baselines3.common.callbacks import EvalCallback
 
 from ._tag_rs import GpTeacher, GuidedPolicy
 
-__all__ = ["TagSAC", "TagTD3", "TagDDPG", "TagEvalCallback"]
+__all__ = ["TagSAC", "TagTD3", "TagDDPG", "TagPPO", "TagEvalCallback"]
 
 
 class _Tag:
-    """The TAG part shared by the off-policy learners (a mixin before SB3's class)."""
+    """The TAG part shared by every learner (a mixin before SB3's class): the teacher, eq. 16's parameters, κ."""
 
     def _tag_init(self, teacher, beta, t_gp, t_r, delta, c, guide_seed):
         if teacher is not None and not isinstance(teacher, GpTeacher):
@@ -61,10 +67,21 @@ class _Tag:
         # The guided policy is rebuilt from the teacher and tag_params after loading (its RNG starts afresh).
         return super()._excluded_save_params() + ["_tag_policy", "_tag_guided"]
 
-    def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1):
-        action, buffer_action = super()._sample_action(learning_starts, action_noise, n_envs)
+    def _tag_check_env(self):
         if self._vec_normalize_env is not None:
             raise ValueError("TAG's teacher reads the env's own observations; train without VecNormalize")
+
+    def tag_stats(self) -> dict:
+        """The guided policy's counts since the last call (steps, guided, asked, ratio), then new ones."""
+        return self.tag_policy.take_stats()
+
+
+class _TagOffPolicy(_Tag):
+    """TAG around an off-policy learner: the guided action at collection, eq. 24's bonus in the replay buffer."""
+
+    def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1):
+        action, buffer_action = super()._sample_action(learning_starts, action_noise, n_envs)
+        self._tag_check_env()
         obs = np.asarray(self._last_obs, dtype=np.float64).reshape(n_envs, -1)
         agent = np.asarray(action, dtype=np.float64).reshape(n_envs, -1)
         actions, guided, _ = self.tag_policy.decide_batch(obs, self.tag_kappa, agent)
@@ -78,10 +95,6 @@ class _Tag:
         if self._tag_guided is not None and self.tag_c != 0.0:
             reward = reward + self.tag_c * self._tag_guided  # eq. 24: r⁺ = r + c · 1{guided}
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
-
-    def tag_stats(self) -> dict:
-        """The guided policy's counts since the last call (steps, guided, asked, ratio), then new ones."""
-        return self.tag_policy.take_stats()
 
 
 def _tag_class(base, name: str):
@@ -109,12 +122,71 @@ def _tag_class(base, name: str):
         f"{base.__name__}'s. The defaults are the paper's sparse-reach setting (β = 0.5, T_gp = 0.04, T_r = 80) and "
         "ours for δ and c."
     )
-    return type(name, (_Tag, base), {"__init__": __init__, "__doc__": doc})
+    return type(name, (_TagOffPolicy, base), {"__init__": __init__, "__doc__": doc})
 
 
 TagSAC = _tag_class(SAC, "TagSAC")
 TagTD3 = _tag_class(TD3, "TagTD3")
 TagDDPG = _tag_class(DDPG, "TagDDPG")
+
+
+class TagPPO(_Tag, PPO):
+    """SB3's PPO with TAG (eqs. 15, 16 and 22): ``teacher`` a fitted ``tag_rs.GpTeacher``; ``beta`` β ∈ [0, 1];
+    ``t_gp`` T_gp; ``t_r`` T_r; ``delta`` δ (one or one per action component, in (0, 1)); ``guide_seed`` the RNG
+    of ξ and of eq. 15's draw; every other argument is PPO's. No reward shaping: eq. 22 is the policy-based
+    learners' use of the teacher.
+
+    SB3's rollout loop calls the policy once per step for (action, V(s), log π(a|s)). During collection TAG
+    wraps that call: where eq. 16 picks the teacher, the action becomes the teacher's and its log-probability is
+    recomputed under the same policy; V(s) does not depend on the action. Everything else is PPO's own loop."""
+
+    def __init__(
+        self,
+        policy,
+        env,
+        teacher: Optional[GpTeacher] = None,
+        *,
+        beta: float = 0.5,
+        t_gp: float = 0.04,
+        t_r: float = 80.0,
+        delta: Any = 0.1,
+        guide_seed: int = 0,
+        **kwargs,
+    ):
+        PPO.__init__(self, policy, env, **kwargs)
+        self._tag_init(teacher, beta, t_gp, t_r, delta, 0.0, guide_seed)
+
+    def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
+        self._tag_check_env()
+        policy, forward = self.policy, self.policy.forward
+
+        def guided_forward(obs, deterministic: bool = False):
+            actions, values, log_probs = forward(obs, deterministic)
+            n = actions.shape[0]
+            agent = actions.detach().cpu().numpy().astype(np.float64).reshape(n, -1)
+            if policy.squash_output:  # the policy's units are [−1, 1]; the teacher's are the env's
+                agent = policy.unscale_action(agent)
+            states = obs.detach().cpu().numpy().astype(np.float64).reshape(n, -1)
+            chosen, guided, _ = self.tag_policy.decide_batch(states, self.tag_kappa, agent)
+            self._tag_guided = guided
+            if guided.any():
+                taught = chosen[guided]
+                if policy.squash_output:
+                    taught = policy.scale_action(taught)
+                rows = torch.as_tensor(guided, device=actions.device)
+                actions, log_probs = actions.clone(), log_probs.clone()
+                actions[rows] = torch.as_tensor(taught, dtype=actions.dtype, device=actions.device).reshape(
+                    actions[rows].shape
+                )
+                # eq. 22: the teacher's action is scored by π_θ, the policy this rollout's ratios start from.
+                log_probs[rows] = policy.get_distribution(obs[rows]).log_prob(actions[rows])
+            return actions, values, log_probs
+
+        policy.forward = guided_forward
+        try:
+            return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
+        finally:
+            del policy.forward  # back to the class's forward
 
 
 class TagEvalCallback(EvalCallback):

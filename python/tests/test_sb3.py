@@ -13,11 +13,12 @@ else:
     pytest.importorskip("stable_baselines3")
 
 import torch
-from stable_baselines3 import SAC
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 
 import tag_rs
-from tag_rs.sb3 import TagDDPG, TagEvalCallback, TagSAC, TagTD3
+from tag_rs.sb3 import TagDDPG, TagEvalCallback, TagPPO, TagSAC, TagTD3
 
 torch.set_num_threads(1)
 ENV = "tag_rs/SparseReachFixed-v0"  # the target at the centre: the reading under which the GP teacher is confident
@@ -51,6 +52,73 @@ def test_tag_sac_beats_sac_at_a_small_budget(teacher):
     print(f"TagSAC {np.round(tag, 1)} (mean {np.mean(tag):.1f}); SAC {np.round(sac, 1)} (mean {np.mean(sac):.1f})")
     assert np.mean(tag) >= 25.0
     assert np.mean(tag) > np.mean(sac)
+
+
+PPO_SETTINGS = dict(policy_kwargs=dict(net_arch=[64, 64]), learning_rate=1e-3, gamma=0.99, n_steps=500,
+                    batch_size=100, verbose=0)
+
+
+def test_tag_ppo_beats_ppo_at_a_small_budget(teacher):
+    """3000 steps on sparse-reach L = 10 (fixed target), 4 seeds each, the same SB3 settings for both. Measured
+    (2026-12-21, AMD EPYC, torch 2.16 on 1 thread): TagPPO 98.5 on every seed, PPO 53.4, 8.8, 28.7, 68.5 (mean
+    40); the teacher acted on ≈ 20 % of the steps. At 2000 steps: TagPPO mean 59, PPO 32."""
+    tag, ppo = [], []
+    for seed in range(4):
+        m = TagPPO("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, seed=seed, **PPO_SETTINGS)
+        m.learn(3000, callback=TagEvalCallback(gym.make(ENV, size=10), eval_freq=500, n_eval_episodes=10, verbose=0))
+        assert m.tag_stats()["ratio"] > 0.05
+        tag.append(evaluate_policy(m, gym.make(ENV, size=10), n_eval_episodes=20)[0])
+        b = PPO("MlpPolicy", gym.make(ENV, size=10), seed=seed, **PPO_SETTINGS).learn(3000)
+        ppo.append(evaluate_policy(b, gym.make(ENV, size=10), n_eval_episodes=20)[0])
+    print(f"TagPPO {np.round(tag, 1)} (mean {np.mean(tag):.1f}); PPO {np.round(ppo, 1)} (mean {np.mean(ppo):.1f})")
+    assert np.mean(tag) >= 70.0
+    assert np.mean(tag) > np.mean(ppo)
+
+
+class _RolloutCheck(BaseCallback):
+    """At the end of each collection, before PPO's update: the stored actions and their stored log-probabilities
+    against the teacher's advice and the policy that collected them."""
+
+    def __init__(self, teacher, delta):
+        super().__init__()
+        self.teacher, self.delta, self.checked = teacher, delta, 0
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        buf = self.model.rollout_buffer
+        obs, actions = buf.observations[:, 0].astype(np.float64), buf.actions[:, 0].astype(np.float64)
+        f, _ = self.teacher.advise_batch(obs)
+        assert np.all(np.abs(actions - np.clip(f, -1, 1)) <= self.delta + 1e-5)  # eq. 15's δ-box around f(s)
+        with torch.no_grad():
+            _, logp, _ = self.model.policy.evaluate_actions(torch.as_tensor(buf.observations[:, 0]),
+                                                            torch.as_tensor(buf.actions[:, 0]))
+        np.testing.assert_allclose(buf.log_probs[:, 0], logp.numpy(), rtol=1e-5, atol=1e-5)  # ρ = 1 at the start
+        self.checked += 1
+
+
+def test_tag_ppo_rollout_holds_the_teachers_actions_and_their_log_probs(teacher):
+    """With β = 1, T_r = ∞ and a T_gp no σ² reaches, the teacher acts at every step: every action in the rollout
+    is in the δ-box around f(s) (eq. 15) and its stored log π(a|s) is the collecting policy's (eq. 22)."""
+    delta = 0.05
+    m = TagPPO("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, beta=1.0, t_gp=1e9, t_r=np.inf, delta=delta,
+               seed=0, **dict(PPO_SETTINGS, n_steps=64, batch_size=32))
+    check = _RolloutCheck(teacher, delta)
+    m.learn(128, callback=check)
+    assert check.checked == 2
+    assert m.tag_stats()["ratio"] == 1.0
+
+
+def test_tag_ppo_with_beta_0_is_ppo(teacher):
+    """β = 0: the teacher is never consulted (ξ < 0 never holds) and TagPPO is PPO, parameter for parameter, for
+    the same seed; the guided policy draws from its own RNG, not torch's."""
+    kw = dict(PPO_SETTINGS, n_steps=64, batch_size=32)
+    m = TagPPO("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, beta=0.0, seed=3, **kw).learn(128)
+    b = PPO("MlpPolicy", gym.make(ENV, size=10), seed=3, **kw).learn(128)
+    assert m.tag_stats()["guided"] == 0
+    for x, y in zip(m.policy.parameters(), b.policy.parameters()):
+        assert torch.equal(x, y)
 
 
 @pytest.mark.parametrize("cls", [TagSAC, TagTD3, TagDDPG])
@@ -94,3 +162,5 @@ def test_bad_tag_arguments_raise_value_error(teacher):
         TagSAC("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, beta=2.0)
     with pytest.raises(ValueError, match="teacher"):
         TagSAC("MlpPolicy", gym.make(ENV, size=10), teacher="not a teacher")
+    with pytest.raises(ValueError, match="t_gp"):
+        TagPPO("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, t_gp=-1.0)
