@@ -27,8 +27,9 @@ def record(
     expert: str = "python policy",
     path=None,
 ) -> Dict[str, Any]:
-    """Runs ``policy(obs) -> action`` on the Gymnasium ``env`` for at least ``pairs`` state–action pairs, episode
-    ``i`` reset with seed ``seed + i``, the last episode cut at ``pairs`` (its remaining steps are not run). With
+    """Runs ``policy(obs) -> action`` on the Gymnasium ``env`` for ``pairs`` state–action pairs, episode ``i``
+    reset with seed ``seed + i``. The last episode is cut at ``pairs`` and then run to its end unrecorded, for its
+    full return (``full_return``: the r_max of T_r = 0.8 r_max counts whole episodes), as the Rust recorder does. With
     an SB3 model: ``policy=lambda o: model.predict(o, deterministic=True)[0]``. Writes the file when ``path`` is
     given; returns the episodes and provenance."""
     if pairs < 1:
@@ -49,17 +50,23 @@ def record(
             total += 1
             if terminated or truncated:
                 break
-        episodes.append(
-            {
-                "states": np.array(states),
-                "actions": np.array(actions),
-                "rewards": np.array(rewards),
-                "seed": seed + i,
-                "terminated": bool(terminated),
-                "truncated": bool(truncated),
-                "cut": not (terminated or truncated),
-            }
-        )
+        cut = not (terminated or truncated)
+        episode = {
+            "states": np.array(states),
+            "actions": np.array(actions),
+            "rewards": np.array(rewards),
+            "seed": seed + i,
+            "terminated": bool(terminated),
+            "truncated": bool(truncated),
+            "cut": cut,
+        }
+        if cut:
+            full = float(np.sum(rewards))
+            while not (terminated or truncated):
+                obs, reward, terminated, truncated, _ = env.step(np.asarray(policy(obs), dtype=np.float64).reshape(-1))
+                full += float(reward)
+            episode["full_return"] = full
+        episodes.append(episode)
         i += 1
     spec = getattr(env, "spec", None)
     provenance = {

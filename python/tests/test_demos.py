@@ -29,6 +29,24 @@ def test_record_save_load_round_trip(tmp_path):
     assert t.advise(back["states"][0])[1] < 0.04
 
 
+def test_a_cut_episode_is_run_to_its_end_for_its_full_return(tmp_path):
+    """One pair fewer than the first episode's length cuts it; the file holds those pairs, and the episode's full
+    return, of the steps run past the cut, is the one an uncut recording of it gives."""
+    env = SparseReachEnv(size=10)
+
+    def expert(obs):
+        v = obs[:2] - obs[2:]
+        return v / max(np.linalg.norm(v), 1e-12)
+
+    whole = tag_rs.demos.record(env, expert, pairs=200, seed=3)["episodes"][0]
+    n = len(whole["states"]) - 1
+    assert not whole["cut"] and n >= 1
+    tag_rs.demos.record(env, expert, pairs=n, seed=3, path=tmp_path / "cut.jsonl")
+    (e,) = tag_rs.demos.load(tmp_path / "cut.jsonl")["episodes"]
+    assert e["cut"] and len(e["states"]) == n
+    assert e["full_return"] == float(np.sum(whole["rewards"]))
+
+
 def test_bad_files_raise(tmp_path):
     with pytest.raises(OSError):
         tag_rs.demos.load(tmp_path / "missing.jsonl")

@@ -103,5 +103,8 @@ def test_a_delayed_mujoco_task_runs_where_gymnasiums_mujoco_is_installed():
     pytest.importorskip("mujoco")
     env = gym.make("tag_rs/DelayedHopper-v5")
     env.reset(seed=0)
-    rewards = [env.step(env.action_space.sample())[1] for _ in range(25)]
-    assert all(r == 0.0 for r in rewards[:24]) and rewards[24] != 0.0
+    # Zero torques: the hopper stays up past 25 steps (random ones can topple it sooner, and an episode's end
+    # pays the held reward early).
+    steps = [env.step(np.zeros(3))[1:3] for _ in range(25)]
+    assert not any(terminated for _, terminated in steps)
+    assert all(r == 0.0 for r, _ in steps[:24]) and steps[24][0] != 0.0
