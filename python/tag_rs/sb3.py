@@ -172,7 +172,11 @@ class TagPPO(_Tag, PPO):
             if guided.any():
                 taught = chosen[guided]
                 if policy.squash_output:
-                    taught = policy.scale_action(taught)
+                    # A tanh-squashed policy never reaches ±1 itself, and at ±1 its log-probability depends on the
+                    # float precision it is computed in (SB3 clamps atanh's argument by that precision's ε), so
+                    # the rollout's float32 value and the update's float64 one would differ by tens of nats. A
+                    # teacher's action on the box's edge is kept 1e-6 inside it.
+                    taught = np.clip(policy.scale_action(taught), -1.0 + 1e-6, 1.0 - 1e-6)
                 rows = torch.as_tensor(guided, device=actions.device)
                 actions, log_probs = actions.clone(), log_probs.clone()
                 actions[rows] = torch.as_tensor(taught, dtype=actions.dtype, device=actions.device).reshape(

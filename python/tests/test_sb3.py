@@ -88,9 +88,12 @@ class _RolloutCheck(BaseCallback):
 
     def _on_rollout_end(self) -> None:
         buf = self.model.rollout_buffer
-        obs, actions = buf.observations[:, 0].astype(np.float64), buf.actions[:, 0].astype(np.float64)
+        obs = buf.observations[:, 0].astype(np.float64)
+        actions = self.model.policy.unscale_action(buf.actions[:, 0]) if self.model.policy.squash_output \
+            else buf.actions[:, 0].astype(np.float64)
         f, _ = self.teacher.advise_batch(obs)
         assert np.all(np.abs(actions - np.clip(f, -1, 1)) <= self.delta + 1e-5)  # eq. 15's δ-box around f(s)
+        assert np.any(np.abs(actions) > 1 - 1e-3)  # some on the box's edge (f(s) beyond it, clipped)
         with torch.no_grad():
             _, logp, _ = self.model.policy.evaluate_actions(torch.as_tensor(buf.observations[:, 0]),
                                                             torch.as_tensor(buf.actions[:, 0]))
@@ -98,12 +101,15 @@ class _RolloutCheck(BaseCallback):
         self.checked += 1
 
 
-def test_tag_ppo_rollout_holds_the_teachers_actions_and_their_log_probs(teacher):
+@pytest.mark.parametrize("policy", [{}, dict(use_sde=True, policy_kwargs=dict(net_arch=[64, 64], squash_output=True))],
+                         ids=["gaussian", "gsde-squashed"])
+def test_tag_ppo_rollout_holds_the_teachers_actions_and_their_log_probs(teacher, policy):
     """With β = 1, T_r = ∞ and a T_gp no σ² reaches, the teacher acts at every step: every action in the rollout
-    is in the δ-box around f(s) (eq. 15) and its stored log π(a|s) is the collecting policy's (eq. 22)."""
+    is in the δ-box around f(s) (eq. 15) and its stored log π(a|s) is the collecting policy's (eq. 22), also for
+    a tanh-squashed policy, whose log-probability at the box's edge is the delicate case."""
     delta = 0.05
     m = TagPPO("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, beta=1.0, t_gp=1e9, t_r=np.inf, delta=delta,
-               seed=0, **dict(PPO_SETTINGS, n_steps=64, batch_size=32))
+               seed=0, **dict(PPO_SETTINGS, n_steps=64, batch_size=32, **policy))
     check = _RolloutCheck(teacher, delta)
     m.learn(128, callback=check)
     assert check.checked == 2
