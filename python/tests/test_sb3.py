@@ -152,15 +152,18 @@ def test_kappa_at_t_r_turns_the_teacher_off(teacher):
     assert m.tag_stats()["guided"] == 0
 
 
-def test_save_and_load_keep_the_teacher(teacher, tmp_path):
-    m = TagSAC("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, seed=0, **settings())
+@pytest.mark.parametrize("cls", [TagSAC, TagPPO])
+def test_save_and_load_keep_the_teacher(teacher, tmp_path, cls):
+    kw = settings() if cls is TagSAC else dict(PPO_SETTINGS, n_steps=32, batch_size=16)
+    m = cls("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, seed=0, **kw)
     m.learn(50)
-    m.save(tmp_path / "tag_sac")
-    n = TagSAC.load(tmp_path / "tag_sac", env=gym.make(ENV, size=10))
+    m.save(tmp_path / "tag")
+    n = cls.load(tmp_path / "tag", env=gym.make(ENV, size=10))
     s = np.full(4, 0.3)
     assert n.tag_teacher.advise(s)[1] == teacher.advise(s)[1]
     assert n.tag_params == m.tag_params and n.tag_c == m.tag_c
     n.learn(20)
+    assert n.tag_stats()["steps"] > 0
 
 
 def test_bad_tag_arguments_raise_value_error(teacher):
