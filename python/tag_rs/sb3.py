@@ -36,11 +36,33 @@ __all__ = ["TagSAC", "TagTD3", "TagDDPG", "TagPPO", "TagEvalCallback"]
 
 
 class _Tag:
-    """The TAG part shared by every learner (a mixin before SB3's class): the teacher, eq. 16's parameters, κ."""
+    """The TAG part shared by every learner (a mixin before SB3's class): the teacher, eq. 16's parameters, κ, and
+    for value-based learners eq. 24's bonus c (``_tag_shapes``)."""
 
-    def _tag_init(self, teacher, beta, t_gp, t_r, delta, c, guide_seed):
+    _tag_shapes = True
+
+    def __init__(
+        self,
+        policy,
+        env,
+        teacher: Optional[GpTeacher] = None,
+        *,
+        beta: float = 0.5,
+        t_gp: float = 0.04,
+        t_r: float = 80.0,
+        delta: Any = 0.1,
+        c: Optional[float] = None,
+        guide_seed: int = 0,
+        **kwargs,
+    ):
+        super().__init__(policy, env, **kwargs)
         if teacher is not None and not isinstance(teacher, GpTeacher):
             raise ValueError(f"teacher: expected a tag_rs.GpTeacher, got {type(teacher).__name__}")
+        if c is None:
+            c = 1.0 if self._tag_shapes else 0.0
+        elif not self._tag_shapes:
+            raise ValueError(f"c: {c}; {type(self).__name__} takes no shaping bonus (eq. 22 uses the teacher's "
+                             "actions, not rewards)")
         if not np.isfinite(c):
             raise ValueError(f"c: {c}; the shaping bonus of eq. 24 must be finite")
         self.tag_teacher = teacher
@@ -98,31 +120,14 @@ class _TagOffPolicy(_Tag):
 
 
 def _tag_class(base, name: str):
-    def __init__(
-        self,
-        policy,
-        env,
-        teacher: Optional[GpTeacher] = None,
-        *,
-        beta: float = 0.5,
-        t_gp: float = 0.04,
-        t_r: float = 80.0,
-        delta: Any = 0.1,
-        c: float = 1.0,
-        guide_seed: int = 0,
-        **kwargs,
-    ):
-        base.__init__(self, policy, env, **kwargs)
-        self._tag_init(teacher, beta, t_gp, t_r, delta, c, guide_seed)
-
     doc = (
         f"SB3's {base.__name__} with TAG (eqs. 15, 16 and 24): ``teacher`` a fitted ``tag_rs.GpTeacher``; ``beta`` "
         "β ∈ [0, 1]; ``t_gp`` T_gp; ``t_r`` T_r; ``delta`` δ (one or one per action component, in (0, 1)); ``c`` "
-        "the bonus of eq. 24; ``guide_seed`` the RNG of ξ and of eq. 15's draw; every other argument is "
+        "the bonus of eq. 24 (default 1); ``guide_seed`` the RNG of ξ and of eq. 15's draw; every other argument is "
         f"{base.__name__}'s. The defaults are the paper's sparse-reach setting (β = 0.5, T_gp = 0.04, T_r = 80) and "
         "ours for δ and c."
     )
-    return type(name, (_TagOffPolicy, base), {"__init__": __init__, "__doc__": doc})
+    return type(name, (_TagOffPolicy, base), {"__doc__": doc})
 
 
 TagSAC = _tag_class(SAC, "TagSAC")
@@ -133,28 +138,14 @@ TagDDPG = _tag_class(DDPG, "TagDDPG")
 class TagPPO(_Tag, PPO):
     """SB3's PPO with TAG (eqs. 15, 16 and 22): ``teacher`` a fitted ``tag_rs.GpTeacher``; ``beta`` β ∈ [0, 1];
     ``t_gp`` T_gp; ``t_r`` T_r; ``delta`` δ (one or one per action component, in (0, 1)); ``guide_seed`` the RNG
-    of ξ and of eq. 15's draw; every other argument is PPO's. No reward shaping: eq. 22 is the policy-based
-    learners' use of the teacher.
+    of ξ and of eq. 15's draw; every other argument is PPO's. No reward shaping (no ``c``): eq. 22 is the
+    policy-based learners' use of the teacher.
 
     SB3's rollout loop calls the policy once per step for (action, V(s), log π(a|s)). During collection TAG
     wraps that call: where eq. 16 picks the teacher, the action becomes the teacher's and its log-probability is
     recomputed under the same policy; V(s) does not depend on the action. Everything else is PPO's own loop."""
 
-    def __init__(
-        self,
-        policy,
-        env,
-        teacher: Optional[GpTeacher] = None,
-        *,
-        beta: float = 0.5,
-        t_gp: float = 0.04,
-        t_r: float = 80.0,
-        delta: Any = 0.1,
-        guide_seed: int = 0,
-        **kwargs,
-    ):
-        PPO.__init__(self, policy, env, **kwargs)
-        self._tag_init(teacher, beta, t_gp, t_r, delta, 0.0, guide_seed)
+    _tag_shapes = False
 
     def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
         self._tag_check_env()

@@ -173,3 +173,5 @@ def test_bad_tag_arguments_raise_value_error(teacher):
         TagSAC("MlpPolicy", gym.make(ENV, size=10), teacher="not a teacher")
     with pytest.raises(ValueError, match="t_gp"):
         TagPPO("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, t_gp=-1.0)
+    with pytest.raises(ValueError, match="c: 1.0; TagPPO takes no shaping"):
+        TagPPO("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, c=1.0)
