@@ -34,6 +34,9 @@ def record(
     given; returns the episodes and provenance."""
     if pairs < 1:
         raise ValueError(f"pairs: {pairs}; record at least 1 pair")
+    def act(obs):
+        return np.asarray(policy(obs), dtype=np.float64).reshape(-1)
+
     episodes: List[Dict[str, Any]] = []
     total = 0
     i = 0
@@ -42,7 +45,7 @@ def record(
         states, actions, rewards = [], [], []
         terminated = truncated = False
         while total < pairs:
-            action = np.asarray(policy(obs), dtype=np.float64).reshape(-1)
+            action = act(obs)
             states.append(np.asarray(obs, dtype=np.float64).reshape(-1))
             actions.append(action)
             obs, reward, terminated, truncated, _ = env.step(action)
@@ -63,7 +66,7 @@ def record(
         if cut:
             full = float(np.sum(rewards))
             while not (terminated or truncated):
-                obs, reward, terminated, truncated, _ = env.step(np.asarray(policy(obs), dtype=np.float64).reshape(-1))
+                obs, reward, terminated, truncated, _ = env.step(act(obs))
                 full += float(reward)
             episode["full_return"] = full
         episodes.append(episode)
