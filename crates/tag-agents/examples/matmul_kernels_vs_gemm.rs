@@ -29,7 +29,8 @@ struct Product {
 
 /// gemm as `tag_agents`' host path calls it: single-threaded, dst overwritten (alpha 0, beta 1).
 fn gemm(p: Product, dst: &mut [f32], a: &[f32], b: &[f32]) {
-    // SAFETY: the operands were sized by `operands` for these strides; dst holds m × n and aliases neither.
+    // SAFETY: `main` draws m × k values for A and k × n for B, which the products' strides address (row-major or
+    // transposed views); dst holds m × n and aliases neither.
     unsafe {
         gemm::gemm(
             p.m,
