@@ -215,11 +215,12 @@ fn sac_step_matmuls(c: &mut Criterion) {
             out.push((rows, fan_out, fan_in, (fan_in, 1), (1, fan_in)));
         }
     }
+    /// `input`: how many of the first layer's input columns get a gradient (none: `None`).
     fn backward(
         sizes: &[usize],
         rows: usize,
         grads: bool,
-        want_input: bool,
+        input: Option<usize>,
         out: &mut Vec<Product>,
     ) {
         for l in (0..sizes.len() - 1).rev() {
@@ -227,8 +228,10 @@ fn sac_step_matmuls(c: &mut Criterion) {
             if grads {
                 out.push((fan_out, fan_in, rows, (1, fan_out), (fan_in, 1)));
             }
-            if l > 0 || want_input {
-                out.push((rows, fan_in, fan_out, (fan_out, 1), (fan_in, 1)));
+            match (l, input) {
+                (0, None) => {}
+                (0, Some(cols)) => out.push((rows, cols, fan_out, (fan_out, 1), (fan_in, 1))),
+                _ => out.push((rows, fan_in, fan_out, (fan_out, 1), (fan_in, 1))),
             }
         }
     }
@@ -247,16 +250,16 @@ fn sac_step_matmuls(c: &mut Criterion) {
             // Critic loss: both critics forward and backward to their parameters.
             for _ in 0..2 {
                 forward(&critic, batch, &mut p);
-                backward(&critic, batch, true, false, &mut p);
+                backward(&critic, batch, true, None, &mut p);
             }
-            // Actor loss: actor and both critics on s, the critics back to their input, the actor to its
-            // parameters.
+            // Actor loss: actor and both critics on s, each critic back to its action columns on the rows
+            // where it is the smaller (half of them, on random nets), the actor to its parameters.
             forward(&actor, batch, &mut p);
             forward(&critic, batch, &mut p);
             forward(&critic, batch, &mut p);
-            backward(&critic, batch, false, true, &mut p);
-            backward(&critic, batch, false, true, &mut p);
-            backward(&actor, batch, true, false, &mut p);
+            backward(&critic, batch / 2, false, Some(a), &mut p);
+            backward(&critic, batch - batch / 2, false, Some(a), &mut p);
+            backward(&actor, batch, true, None, &mut p);
             // One buffer per operand, shared by every product: each product finds its operands in cache, so
             // this is the floor of the step's matmuls (the step itself reads some of its operands cold).
             let mut rng = ChaCha8Rng::seed_from_u64(3);

@@ -15,6 +15,10 @@
 //! `policy_gradient/host.rs` and `lfd.rs` (whole updates, against reference losses on candle that exist only
 //! under `#[cfg(test)]`).
 
+use std::ops::Range;
+
+mod blocked;
+
 use candle_core::{CpuStorage, Storage, StorageRef};
 use gemm::{Parallelism, gemm};
 
@@ -91,7 +95,8 @@ pub(crate) fn simd<R>(f: impl FnOnce() -> R) -> R {
 /// `dst = A · B` for `dst` of `m × n` (row-major, overwritten), A of `m × k` with A(i, p) = `a[i·a_rs + p·a_cs]`
 /// and B of `k × n` with B(p, j) = `b[p·b_rs + j·b_cs]`: transposed operands are strides, never copies.
 /// Single-threaded (`Parallelism::None`): at these sizes a second thread costs more than it brings, and the
-/// result cannot depend on the thread count.
+/// result cannot depend on the thread count. The small products of the sparse-reach networks go to a
+/// register-blocked kernel of ours on AVX2 CPUs ([`blocked`]), with gemm's bits.
 #[allow(clippy::too_many_arguments)]
 fn matmul(
     (m, n, k): (usize, usize, usize),
@@ -112,8 +117,30 @@ fn matmul(
         b.len() > last(k, n, b_rs, b_cs),
         "matmul: right operand size"
     );
-    // SAFETY: the asserts above keep every index the kernel reads (A, B) or writes (dst, m × n contiguous rows)
-    // inside its slice; `dst` is borrowed mutably, so it aliases neither operand.
+    if blocked::takes((m, n, k), a_cs, b_rs) {
+        // SAFETY: `takes` checked the CPU, the asserts above the operands' extents.
+        unsafe { blocked::matmul((m, n, k), dst, a, (a_rs, a_cs), b, (b_rs, b_cs)) };
+    } else {
+        // SAFETY: as the asserts above.
+        unsafe { gemm_product((m, n, k), dst, a, (a_rs, a_cs), b, (b_rs, b_cs)) };
+    }
+}
+
+/// The product of [`matmul`] on gemm.
+///
+/// # Safety
+/// Every index the strides address in A (m × k), B (k × n) and dst (m × n contiguous rows) is inside its
+/// slice ([`matmul`]'s asserts); `dst` is borrowed mutably, so it aliases neither operand.
+#[allow(clippy::too_many_arguments)]
+unsafe fn gemm_product(
+    (m, n, k): (usize, usize, usize),
+    dst: &mut [f32],
+    a: &[f32],
+    (a_rs, a_cs): (usize, usize),
+    b: &[f32],
+    (b_rs, b_cs): (usize, usize),
+) {
+    // SAFETY: this function's contract.
     unsafe {
         gemm(
             m,
@@ -201,18 +228,51 @@ impl HostNet<'_> {
 
     /// The backward pass from `g` = ∂L/∂(output) (`rows × out`, consumed) through the forward that filled
     /// `acts`. With `grads`, ∂L/∂W = gᵀ h and ∂L/∂b = column sums of g are written for every layer (not
-    /// accumulated). With `want_input`, `g` holds ∂L/∂x (`rows × in`) on return; otherwise the first layer's
-    /// input product is skipped. Under ReLU, g is masked by the layer's output > 0 (candle's convention here,
-    /// and PyTorch's: the derivative at exactly 0 is 0). `tmp` is scratch.
+    /// accumulated). With `input = Some(cols)`, `g` holds ∂L/∂x of those input columns (`rows × cols.len()`)
+    /// on return; with `None` the first layer's input product is skipped. Under ReLU, g is masked by the
+    /// layer's output > 0 (candle's convention here, and PyTorch's: the derivative at exactly 0 is 0). `tmp` is
+    /// scratch.
     pub(crate) fn backward(
         &self,
         acts: &Acts,
         g: &mut Vec<f32>,
         tmp: &mut Vec<f32>,
-        mut grads: Option<&mut NetGrads>,
-        want_input: bool,
+        grads: Option<&mut NetGrads>,
+        input: Option<Range<usize>>,
     ) {
-        let rows = acts.rows;
+        self.backward_in(acts, None, g, tmp, grads, input);
+    }
+
+    /// ∂L/∂x of the input columns `cols` for the forward rows `rows` only (`g`: `rows.len() × out` on entry,
+    /// `rows.len() × cols.len()` on return), no parameter gradients. Each row's input gradient depends on its
+    /// own row alone (the products g W and the ReLU masks are row by row), so a row left out is one whose g is
+    /// 0: its ∂x is exactly ±0 and adding it changes nothing. Every element is the same product chain as in
+    /// [`backward`](Self::backward) over all rows, so the bits are the same, as long as gemm takes its packed
+    /// path: with a single row it takes its matrix–vector path, which sums in another order, so give it two
+    /// rows or more (a test pins the bits).
+    pub(crate) fn input_grad_rows(
+        &self,
+        acts: &Acts,
+        rows: &[usize],
+        g: &mut Vec<f32>,
+        tmp: &mut Vec<f32>,
+        cols: Range<usize>,
+    ) {
+        self.backward_in(acts, Some(rows), g, tmp, None, Some(cols));
+    }
+
+    /// [`backward`](Self::backward) on the forward rows `sel` (all when `None`); `grads` needs all rows.
+    fn backward_in(
+        &self,
+        acts: &Acts,
+        sel: Option<&[usize]>,
+        g: &mut Vec<f32>,
+        tmp: &mut Vec<f32>,
+        mut grads: Option<&mut NetGrads>,
+        input: Option<Range<usize>>,
+    ) {
+        debug_assert!(sel.is_none() || grads.is_none(), "∂W needs every row");
+        let rows = sel.map_or(acts.rows, <[usize]>::len);
         let depth = self.depth();
         if let Some(gr) = grads.as_deref_mut() {
             gr.w.resize_with(depth, Vec::new);
@@ -228,9 +288,13 @@ impl HostNet<'_> {
                 tmp.resize(g.len(), 0.0);
                 simd(
                     #[inline(always)]
-                    || {
-                        for ((t, &gi), &y) in tmp.iter_mut().zip(g.iter()).zip(y) {
-                            *t = if y > 0.0 { gi } else { 0.0 };
+                    || match sel {
+                        None => mask(tmp, g, y),
+                        Some(sel) => {
+                            let pairs = tmp.chunks_exact_mut(fan_out).zip(g.chunks_exact(fan_out));
+                            for ((t, gr), &i) in pairs.zip(sel) {
+                                mask(t, gr, &y[i * fan_out..(i + 1) * fan_out]);
+                            }
                         }
                     },
                 );
@@ -263,20 +327,31 @@ impl HostNet<'_> {
                     },
                 );
             }
-            if l > 0 || want_input {
-                // ∂x = g W.
-                tmp.resize(rows * fan_in, 0.0);
-                matmul(
-                    (rows, fan_in, fan_out),
-                    tmp,
-                    g,
-                    (fan_out, 1),
-                    self.w(l),
-                    (fan_in, 1),
-                );
-                std::mem::swap(g, tmp);
-            }
+            let cols = match (l, &input) {
+                (0, None) => continue,
+                (0, Some(cols)) => cols.clone(),
+                _ => 0..fan_in,
+            };
+            // ∂x = g W, on the wanted columns of W (a column's chain of products is the same either way).
+            tmp.resize(rows * cols.len(), 0.0);
+            matmul(
+                (rows, cols.len(), fan_out),
+                tmp,
+                g,
+                (fan_out, 1),
+                &self.w(l)[cols.start..],
+                (fan_in, 1),
+            );
+            std::mem::swap(g, tmp);
         }
+    }
+}
+
+/// `t = g` where the layer's output `y` > 0, else 0 (ReLU's backward), element by element.
+#[inline(always)]
+fn mask(t: &mut [f32], g: &[f32], y: &[f32]) {
+    for ((t, &gi), &y) in t.iter_mut().zip(g).zip(y) {
+        *t = if y > 0.0 { gi } else { 0.0 };
     }
 }
 
@@ -362,11 +437,136 @@ pub(crate) mod tests {
             let want_out = out.flatten_all().unwrap().to_vec1::<f32>().unwrap();
             assert_close(acts.output(), &want_out, "output");
             let (mut g, mut tmp, mut grads) = (c.clone(), Vec::new(), NetGrads::default());
-            host.backward(&acts, &mut g, &mut tmp, Some(&mut grads), true);
+            host.backward(&acts, &mut g, &mut tmp, Some(&mut grads), Some(0..fin));
             let want_dx = store.get(xv.as_tensor()).unwrap();
             assert_close(&g, &want_dx.flatten_all().unwrap().to_vec1().unwrap(), "dx");
             assert_grads_close(net.vars(), grads.slices(), &store, "param");
         }
+    }
+
+    /// The input gradient of a subset of rows, or of some input columns, has the bits of the same rows and
+    /// columns of the whole backward (each element is the same chain of products), for subsets of two rows
+    /// or more, at the sparse-reach and the paper's sizes.
+    #[test]
+    fn input_gradient_of_some_rows_and_columns_keeps_the_bits() {
+        let dev = Device::Cpu;
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        for (sizes, rows) in [
+            (vec![6, 64, 64, 1], 64),
+            (vec![14, 256, 256, 1], 256),
+            (vec![5, 9, 3], 7),
+        ] {
+            let net = Mlp::new(&sizes, &mut rng, &dev).unwrap();
+            let host = net.host().unwrap();
+            let (fin, fout) = (sizes[0], *sizes.last().unwrap());
+            let mut acts = Acts::default();
+            for x in acts.input_mut(rows, fin) {
+                *x = rng.random_range(-2.0f32..2.0);
+            }
+            host.forward(&mut acts);
+            let c: Vec<f32> = (0..rows * fout)
+                .map(|_| rng.random_range(-1.0f32..1.0))
+                .collect();
+            let (mut whole, mut tmp) = (c.clone(), Vec::new());
+            host.backward(&acts, &mut whole, &mut tmp, None, Some(0..fin));
+            let cols = fin - 2..fin;
+            let mut some_cols = c.clone();
+            host.backward(&acts, &mut some_cols, &mut tmp, None, Some(cols.clone()));
+            for (i, got) in some_cols.chunks_exact(cols.len()).enumerate() {
+                let want = &whole[i * fin + cols.start..i * fin + cols.end];
+                assert!(bits_equal(got, want), "columns {cols:?} of row {i}");
+            }
+            for take in [2, 3, rows / 2 + 1, rows] {
+                // A random subset of `take` rows, in order.
+                let mut sel: Vec<usize> = (0..rows).collect();
+                while sel.len() > take {
+                    sel.remove(rng.random_range(0..sel.len()));
+                }
+                let mut g: Vec<f32> = sel
+                    .iter()
+                    .flat_map(|&i| c[i * fout..(i + 1) * fout].iter().copied())
+                    .collect();
+                host.input_grad_rows(&acts, &sel, &mut g, &mut tmp, cols.clone());
+                assert_eq!(g.len(), sel.len() * cols.len());
+                for (&i, got) in sel.iter().zip(g.chunks_exact(cols.len())) {
+                    let want = &whole[i * fin + cols.start..i * fin + cols.end];
+                    assert!(
+                        bits_equal(got, want),
+                        "row {i} of {take} rows, sizes {sizes:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// The products `matmul` runs (gemm, or the register-blocked kernel where it takes them) have gemm's bits,
+    /// on the shapes and layouts of the sparse-reach and paper-size steps; and the kernel, wherever the CPU
+    /// can run it, equals the chain of fused multiply-adds from +0 that defines it.
+    #[test]
+    fn every_product_has_gemm_bits() {
+        let mut rng = ChaCha8Rng::seed_from_u64(17);
+        // (fan_in, fan_out, rows): the layers of the sparse-reach and the paper's networks, and odd sizes.
+        let layers = [
+            (4, 64, 64),
+            (6, 64, 64),
+            (64, 64, 64),
+            (64, 4, 64),
+            (64, 1, 64),
+            (6, 64, 32),
+            (64, 64, 31),
+            (64, 64, 2),
+            (17, 256, 256),
+            (256, 256, 256),
+            (5, 48, 7),
+        ];
+        let mut taken = 0;
+        for (fan_in, fan_out, rows) in layers {
+            // The forward x Wᵀ, ∂W = gᵀ h and ∂x = g W, as `HostNet` calls them.
+            for (m, n, k, sa, sb) in [
+                (rows, fan_out, fan_in, (fan_in, 1), (1, fan_in)),
+                (fan_out, fan_in, rows, (1, fan_out), (fan_in, 1)),
+                (rows, fan_in, fan_out, (fan_out, 1), (fan_in, 1)),
+            ] {
+                let a: Vec<f32> = (0..m * k).map(|_| rng.random_range(-2.0f32..2.0)).collect();
+                let b: Vec<f32> = (0..k * n).map(|_| rng.random_range(-2.0f32..2.0)).collect();
+                let mut got = vec![f32::NAN; m * n];
+                matmul((m, n, k), &mut got, &a, sa, &b, sb);
+                let mut want = vec![f32::NAN; m * n];
+                // SAFETY: the operands hold what the strides address (the same call as `matmul`'s).
+                unsafe { gemm_product((m, n, k), &mut want, &a, sa, &b, sb) };
+                assert!(bits_equal(&got, &want), "{m} × {n} × {k}: not gemm's bits");
+                taken += usize::from(blocked::takes((m, n, k), sa.1, sb.0));
+                #[cfg(target_arch = "x86_64")]
+                if n % 16 == 0
+                    && is_x86_feature_detected!("avx2")
+                    && is_x86_feature_detected!("fma")
+                {
+                    let chain: Vec<f32> = (0..m * n)
+                        .map(|e| {
+                            let (i, j) = (e / n, e % n);
+                            (0..k).fold(0.0f32, |s, p| {
+                                a[i * sa.0 + p * sa.1].mul_add(b[p * sb.0 + j * sb.1], s)
+                            })
+                        })
+                        .collect();
+                    got.fill(f32::NAN);
+                    // SAFETY: AVX2 and FMA were detected; the operands hold what the strides address.
+                    unsafe { blocked::matmul((m, n, k), &mut got, &a, sa, &b, sb) };
+                    assert!(
+                        bits_equal(&got, &chain),
+                        "{m} × {n} × {k}: the kernel is not the chain"
+                    );
+                }
+            }
+        }
+        // On a CPU where the kernel runs, it ran on the 64-wide products.
+        if blocked::takes((64, 64, 64), 1, 64) {
+            assert!(taken >= 8, "the kernel took only {taken} products");
+        }
+    }
+
+    fn bits_equal(a: &[f32], b: &[f32]) -> bool {
+        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
     }
 
     /// Each host gradient in `got` against candle's gradient of the matching parameter in `store`.

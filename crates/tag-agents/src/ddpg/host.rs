@@ -87,7 +87,7 @@ impl DdpgCore {
             &mut s.g,
             &mut s.tmp,
             Some(&mut s.critic_grads),
-            false,
+            None,
         );
         Ok(sq * inv_n)
     }
@@ -110,18 +110,18 @@ impl DdpgCore {
 
         s.g.clear();
         s.g.resize(n, -inv_n);
-        critic.backward(&s.critic_acts, &mut s.g, &mut s.tmp, None, true);
+        critic.backward(&s.critic_acts, &mut s.g, &mut s.tmp, None, Some(o..o + m));
         let mut g_z = std::mem::take(&mut s.y);
         g_z.clear();
-        for (row, a) in s.g.chunks_exact(o + m).zip(s.a.chunks_exact(m)) {
-            g_z.extend(row[o..].iter().zip(a).map(|(&d, &a)| d * (1.0 - a * a)));
+        for (row, a) in s.g.chunks_exact(m).zip(s.a.chunks_exact(m)) {
+            g_z.extend(row.iter().zip(a).map(|(&d, &a)| d * (1.0 - a * a)));
         }
         actor.backward(
             &s.actor_acts,
             &mut g_z,
             &mut s.tmp,
             Some(&mut s.actor_grads),
-            false,
+            None,
         );
         s.y = g_z;
         Ok(loss)

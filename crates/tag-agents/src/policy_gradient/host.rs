@@ -115,7 +115,7 @@ impl GaussianActorCritic {
             &mut s.g,
             &mut s.tmp,
             Some(&mut s.mean_grads),
-            false,
+            None,
         );
         let mut grads: Vec<&mut [f32]> = s.mean_grads.slices_mut().collect();
         grads.push(&mut s.log_std_grad);
@@ -149,7 +149,7 @@ impl GaussianActorCritic {
             &mut s.g,
             &mut s.tmp,
             Some(&mut s.value_grads),
-            false,
+            None,
         );
         self.opt_value
             .step_clipped(s.value_grads.slices_mut().collect(), max_grad_norm)?;

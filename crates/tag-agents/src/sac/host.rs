@@ -26,6 +26,8 @@ pub(crate) struct Scratch {
     g: Vec<f32>,
     g_a: Vec<f32>,
     tmp: Vec<f32>,
+    /// The minibatch rows a critic's backward runs on.
+    rows: Vec<usize>,
 }
 
 /// A term added to the actor's loss whose gradient reaches the actor through the mean head μ only (SACfD's
@@ -253,7 +255,7 @@ impl SacCore {
                 s.g.push(d * inv_n);
             }
             loss += sq * inv_n;
-            net.backward(acts, &mut s.g, &mut s.tmp, Some(grads), false);
+            net.backward(acts, &mut s.g, &mut s.tmp, Some(grads), None);
         }
         Ok(loss * 0.5)
     }
@@ -282,15 +284,24 @@ impl SacCore {
         }
         let weights: Vec<(f32, f32)> = (0..n).map(|i| min_split(q1[i], q2[i])).collect();
 
-        // ∂L_π/∂ã through each critic: ∂L/∂Q_j = −w_j / n, then the action columns of ∂Q_j/∂[s, a].
+        // ∂L_π/∂ã through each critic: ∂L/∂Q_j = −w_j / n, then the action columns of ∂Q_j/∂[s, a]. A row
+        // whose min is the other critic's has w_j = 0 and adds exactly nothing, so each critic's backward runs
+        // on its own rows (about half), unless fewer than two are left (`input_grad_rows` says why).
         s.g_a.clear();
         s.g_a.resize(n * m, 0.0);
         for (j, (net, acts)) in q.iter().zip(&s.q_acts).enumerate() {
+            let w = |i: usize| [weights[i].0, weights[i].1][j];
+            s.rows.clear();
+            s.rows.extend((0..n).filter(|&i| w(i) != 0.0));
+            if s.rows.len() < 2 {
+                s.rows.clear();
+                s.rows.extend(0..n);
+            }
             s.g.clear();
-            s.g.extend(weights.iter().map(|w| -[w.0, w.1][j] * inv_n));
-            net.backward(acts, &mut s.g, &mut s.tmp, None, true);
-            for (ga, row) in s.g_a.chunks_exact_mut(m).zip(s.g.chunks_exact(o + m)) {
-                for (x, &d) in ga.iter_mut().zip(&row[o..]) {
+            s.g.extend(s.rows.iter().map(|&i| -w(i) * inv_n));
+            net.input_grad_rows(acts, &s.rows, &mut s.g, &mut s.tmp, o..o + m);
+            for (&i, d) in s.rows.iter().zip(s.g.chunks_exact(m)) {
+                for (x, &d) in s.g_a[i * m..(i + 1) * m].iter_mut().zip(d) {
                     *x += d;
                 }
             }
@@ -311,7 +322,7 @@ impl SacCore {
             &mut s.g,
             &mut s.tmp,
             Some(&mut s.actor_grads),
-            false,
+            None,
         );
         Ok(loss)
     }

@@ -1,0 +1,148 @@
+//! A register-blocked product for the small layers of the sparse-reach networks (64 wide, minibatch 64), on
+//! CPUs with AVX2 and FMA but no AVX-512, where `gemm` runs its AVX2 microkernels: at these sizes its packing and
+//! per-call setup cost more than the products (`docs/performance.md`, "Where the sparse-reach step's time goes").
+//!
+//! Each element is computed as gemm's packed microkernels compute it, a chain of fused multiply-adds from +0
+//! over p = 0..k in order, so the bits are gemm's: a test pins that against gemm, and the kernel against
+//! that chain written with `f32::mul_add`. [`takes`] keeps every product gemm sends down another path (its
+//! matrix–vector and small-k paths, its horizontal kernels) and every product on an AVX-512 CPU on gemm.
+
+use std::cell::RefCell;
+
+/// Whether [`matmul`] computes dst = A · B (`m × n` from `m × k` and `k × n`, strides as in `host::matmul`) in
+/// place of gemm: a width divisible by 16, no side above 64, shapes gemm sends through its packed microkernels
+/// (m, n ≥ 2, k ≥ 3, not its horizontal kernels' row-by-column case), and a CPU with AVX2 and FMA and without
+/// AVX-512 (gemm's AVX-512 kernels are faster than this one).
+pub(super) fn takes((m, n, k): (usize, usize, usize), a_cs: usize, b_rs: usize) -> bool {
+    let horizontal = a_cs == 1 && b_rs == 1 && m * n <= 16 * 16;
+    let shape = n % 16 == 0 && m >= 2 && k >= 3 && m <= 64 && n <= 64 && k <= 64 && !horizontal;
+    shape && cpu_fits()
+}
+
+#[cfg(target_arch = "x86_64")]
+fn cpu_fits() -> bool {
+    is_x86_feature_detected!("avx2")
+        && is_x86_feature_detected!("fma")
+        && !is_x86_feature_detected!("avx512f")
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn cpu_fits() -> bool {
+    false
+}
+
+thread_local! {
+    /// B as k rows of n contiguous values, when its rows are not contiguous already (the forward's Wᵀ).
+    static B_ROWS: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
+}
+
+/// dst = A · B for a product [`takes`] accepted: tiles of 6 rows × 16 columns held in 12 AVX2 accumulators,
+/// B read along its rows (copied into rows first when they are strided).
+///
+/// # Safety
+/// The CPU has AVX2 and FMA ([`takes`] checked it), and the caller checked that A, B and dst hold every
+/// element the strides address (`host::matmul`'s asserts).
+#[cfg(target_arch = "x86_64")]
+pub(super) unsafe fn matmul(
+    (m, n, k): (usize, usize, usize),
+    dst: &mut [f32],
+    a: &[f32],
+    (a_rs, a_cs): (usize, usize),
+    b: &[f32],
+    (b_rs, b_cs): (usize, usize),
+) {
+    B_ROWS.with_borrow_mut(|rows| {
+        let (rows, rs) = if b_cs == 1 {
+            (b, b_rs)
+        } else {
+            rows.clear();
+            for q in 0..k {
+                rows.extend((0..n).map(|j| b[q * b_rs + j * b_cs]));
+            }
+            (&rows[..], n)
+        };
+        let p = Tiles {
+            k,
+            n,
+            a_rs,
+            a_cs,
+            rs,
+        };
+        // SAFETY: as this function's contract; each tile's rows are < m and its columns < n.
+        unsafe {
+            for j0 in (0..n).step_by(16) {
+                let mut i0 = 0;
+                while i0 + 6 <= m {
+                    tile::<6>(p, (i0, j0), a, rows, dst);
+                    i0 += 6;
+                }
+                match m - i0 {
+                    0 => {}
+                    1 => tile::<1>(p, (i0, j0), a, rows, dst),
+                    2 => tile::<2>(p, (i0, j0), a, rows, dst),
+                    3 => tile::<3>(p, (i0, j0), a, rows, dst),
+                    4 => tile::<4>(p, (i0, j0), a, rows, dst),
+                    _ => tile::<5>(p, (i0, j0), a, rows, dst),
+                }
+            }
+        }
+    });
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+pub(super) unsafe fn matmul(
+    _: (usize, usize, usize),
+    _: &mut [f32],
+    _: &[f32],
+    _: (usize, usize),
+    _: &[f32],
+    _: (usize, usize),
+) {
+    unreachable!("`takes` is false off x86-64")
+}
+
+/// What a tile needs of the product: the depth, dst's width, A's strides and the row stride of B's rows.
+#[derive(Clone, Copy)]
+struct Tiles {
+    k: usize,
+    n: usize,
+    a_rs: usize,
+    a_cs: usize,
+    rs: usize,
+}
+
+/// The R × 16 tile of dst at (i0, j0): acc = +0, then acc += A(i, q) · B(q, j..j + 16) fused, q = 0..k.
+///
+/// # Safety
+/// AVX2 and FMA; A(i, q) for i < i0 + R, q < k, B's rows q < k up to column j0 + 16 and dst's rows up to i0 + R
+/// lie inside their slices.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn tile<const R: usize>(
+    p: Tiles,
+    (i0, j0): (usize, usize),
+    a: &[f32],
+    rows: &[f32],
+    dst: &mut [f32],
+) {
+    use std::arch::x86_64::*;
+    let mut acc = [[_mm256_setzero_ps(); 2]; R];
+    let (a, rows, d) = (a.as_ptr(), rows.as_ptr(), dst.as_mut_ptr());
+    // Raw pointers: bounds checks in this loop would cost more than its multiply-adds.
+    unsafe {
+        for q in 0..p.k {
+            let w = rows.add(q * p.rs + j0);
+            let (w0, w1) = (_mm256_loadu_ps(w), _mm256_loadu_ps(w.add(8)));
+            for (r, acc) in acc.iter_mut().enumerate() {
+                let x = _mm256_broadcast_ss(&*a.add((i0 + r) * p.a_rs + q * p.a_cs));
+                acc[0] = _mm256_fmadd_ps(x, w0, acc[0]);
+                acc[1] = _mm256_fmadd_ps(x, w1, acc[1]);
+            }
+        }
+        for (r, acc) in acc.iter().enumerate() {
+            let out = d.add((i0 + r) * p.n + j0);
+            _mm256_storeu_ps(out, acc[0]);
+            _mm256_storeu_ps(out.add(8), acc[1]);
+        }
+    }
+}
