@@ -204,8 +204,9 @@ fn anchors(c: &mut Criterion) {
 }
 
 /// The matmuls of one SAC gradient step alone, at the shapes and operand layouts of the host path
-/// (`tag_agents`' `host.rs`), on preallocated buffers: the step's arithmetic floor on this core, against which
-/// the whole step's time is read (what is left is element-wise work, copies and sampling).
+/// (`tag_agents`' `host.rs`), on the product it runs (`kernels::matmul`: gemm, or the blocked kernel where it
+/// takes the product) and on preallocated buffers: the step's arithmetic floor on this core, against which the
+/// whole step's time is read (what is left is element-wise work, copies and sampling).
 fn sac_step_matmuls(c: &mut Criterion) {
     /// (m, n, k, lhs strides, rhs strides) of one product dst = A · B, dst row-major.
     type Product = (usize, usize, usize, (usize, usize), (usize, usize));
@@ -277,32 +278,8 @@ fn sac_step_matmuls(c: &mut Criterion) {
             };
             c.bench_function(&label, |bch| {
                 bch.iter(|| {
-                    for &(m, n, k, (ars, acs), (brs, bcs)) in &p {
-                        // SAFETY: the operands hold at least m × k, k × n and m × n values, and the strides
-                        // address a row-major or transposed view of exactly that many.
-                        unsafe {
-                            gemm::gemm(
-                                m,
-                                n,
-                                k,
-                                d.as_mut_ptr(),
-                                1,
-                                n as isize,
-                                false,
-                                x.as_ptr(),
-                                acs as isize,
-                                ars as isize,
-                                y.as_ptr(),
-                                bcs as isize,
-                                brs as isize,
-                                0.0,
-                                1.0,
-                                false,
-                                false,
-                                false,
-                                gemm::Parallelism::None,
-                            );
-                        }
+                    for &(m, n, k, sa, sb) in &p {
+                        tag_agents::kernels::matmul((m, n, k), &mut d[..m * n], &x, sa, &y, sb);
                     }
                     black_box(&d);
                 })

@@ -1,16 +1,17 @@
-//! A measurement, not a path any learner takes: two matmul kernels of our own against `gemm` on the products of the
-//! sparse-reach SAC step (and three of the paper size), for `docs/performance.md`'s "what 20× would take".
-//! Each kernel computes every element as gemm's packed microkernels do (a chain of fused multiply-adds from +0 over
-//! p = 0..k, in order), so each is checked bit for bit against gemm first, then timed (best of 7).
+//! A measurement, not a path any learner takes: the host path's product (`tag_agents::kernels::matmul`, which
+//! runs the register-blocked kernel of `host/blocked.rs` where it takes the product, gemm elsewhere) and a simple
+//! kernel of our own against `gemm` alone, on the products of the sparse-reach SAC step (and three of the paper
+//! size), for `docs/performance.md`'s "what 20× would take". Each computes every element as gemm's packed
+//! microkernels do (a chain of fused multiply-adds from +0 over p = 0..k, in order), so each is checked bit for
+//! bit against gemm first, then timed (best of 7).
 //!
 //! ```sh
 //! RAYON_NUM_THREADS=1 cargo run --release -p tag-agents --example matmul_kernels_vs_gemm
 //! ```
 //!
 //! - `chain`: per output row, one fused multiply-add chain per element over the row held in 64-, 16- and 8-wide
-//!   blocks; B is copied into k × n rows first.
-//! - `blocked` (outputs of a width divisible by 16): tiles of 6 rows × 16 columns in 12 AVX2 accumulators, B read
-//!   along its rows where they are contiguous, else copied into k × n rows first.
+//!   blocks; B is copied into k × n rows first. A prototype that lost to the blocked kernel; kept for the figure.
+//! - `host`: the library's product; the line says whether the blocked kernel took it.
 //!
 //! Needs an x86-64 CPU with AVX2 and FMA.
 
@@ -31,29 +32,12 @@ struct Product {
 fn gemm(p: Product, dst: &mut [f32], a: &[f32], b: &[f32]) {
     // SAFETY: `main` draws m × k values for A and k × n for B, which the products' strides address (row-major or
     // transposed views); dst holds m × n and aliases neither.
-    unsafe {
-        gemm::gemm(
-            p.m,
-            p.n,
-            p.k,
-            dst.as_mut_ptr(),
-            1,
-            p.n as isize,
-            false,
-            a.as_ptr(),
-            p.a.1 as isize,
-            p.a.0 as isize,
-            b.as_ptr(),
-            p.b.1 as isize,
-            p.b.0 as isize,
-            0.0,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        );
-    }
+    unsafe { tag_agents::kernels::gemm_product((p.m, p.n, p.k), dst, a, p.a, b, p.b) };
+}
+
+/// The host path's product.
+fn host(p: Product, dst: &mut [f32], a: &[f32], b: &[f32]) {
+    tag_agents::kernels::matmul((p.m, p.n, p.k), dst, a, p.a, b, p.b);
 }
 
 /// B(p, j) as k rows of n contiguous values.
@@ -98,74 +82,6 @@ fn chain(p: Product, dst: &mut [f32], a: &[f32], b: &[f32], bp: &mut Vec<f32>) {
         }
         for jj in j..p.n {
             block::<1>(p, i, jj, a, bp, d);
-        }
-    }
-}
-
-/// `blocked`: see the module's doc. `p.n` must be a multiple of 16.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-fn blocked(p: Product, dst: &mut [f32], a: &[f32], b: &[f32], bp: &mut Vec<f32>) {
-    use std::arch::x86_64::*;
-    /// The R × 16 tile at (i0, j0); `rows` holds B's k rows, `rs` apart. Raw pointers inside: bounds checks in
-    /// this loop cost more than the multiply-adds (`blocked` checks the extents once).
-    #[target_feature(enable = "avx2,fma")]
-    fn tile<const R: usize>(
-        p: Product,
-        (i0, j0): (usize, usize),
-        a: &[f32],
-        rows: &[f32],
-        rs: usize,
-        dst: &mut [f32],
-    ) {
-        let mut acc = [[_mm256_setzero_ps(); 2]; R];
-        let (a, rows, d) = (a.as_ptr(), rows.as_ptr(), dst.as_mut_ptr());
-        // SAFETY: `blocked` asserted that every A(i, q) for i < m and q < k and every B row q < k up to column n
-        // lies inside its slice, and that dst holds m × n; this tile's rows are < m and its columns ≤ n.
-        unsafe {
-            for q in 0..p.k {
-                let w = rows.add(q * rs + j0);
-                let (w0, w1) = (_mm256_loadu_ps(w), _mm256_loadu_ps(w.add(8)));
-                for (r, acc) in acc.iter_mut().enumerate() {
-                    let x = _mm256_broadcast_ss(&*a.add((i0 + r) * p.a.0 + q * p.a.1));
-                    acc[0] = _mm256_fmadd_ps(x, w0, acc[0]);
-                    acc[1] = _mm256_fmadd_ps(x, w1, acc[1]);
-                }
-            }
-            for (r, acc) in acc.iter().enumerate() {
-                let out = d.add((i0 + r) * p.n + j0);
-                _mm256_storeu_ps(out, acc[0]);
-                _mm256_storeu_ps(out.add(8), acc[1]);
-            }
-        }
-    }
-    assert_eq!(
-        p.n % 16,
-        0,
-        "blocked: the output's width must be a multiple of 16"
-    );
-    let (rows, rs) = if p.b.1 == 1 {
-        (b, p.b.0)
-    } else {
-        rows_of_b(p, b, bp);
-        (&bp[..], p.n)
-    };
-    let last = |r: usize, c: usize, (rs, cs): (usize, usize)| (r - 1) * rs + (c - 1) * cs;
-    assert!(a.len() > last(p.m, p.k, p.a) && rows.len() > last(p.k, p.n, (rs, 1)));
-    assert_eq!(dst.len(), p.m * p.n);
-    for j0 in (0..p.n).step_by(16) {
-        let mut i0 = 0;
-        while i0 + 6 <= p.m {
-            tile::<6>(p, (i0, j0), a, rows, rs, dst);
-            i0 += 6;
-        }
-        match p.m - i0 {
-            0 => {}
-            1 => tile::<1>(p, (i0, j0), a, rows, rs, dst),
-            2 => tile::<2>(p, (i0, j0), a, rows, rs, dst),
-            3 => tile::<3>(p, (i0, j0), a, rows, rs, dst),
-            4 => tile::<4>(p, (i0, j0), a, rows, rs, dst),
-            _ => tile::<5>(p, (i0, j0), a, rows, rs, dst),
         }
     }
 }
@@ -255,21 +171,21 @@ fn main() {
         gemm(p, &mut want, &a, &b);
         let t_gemm = time(|| gemm(p, std::hint::black_box(&mut want), &a, &b));
         let mut got = vec![f32::NAN; p.m * p.n];
-        // SAFETY (both kernels): AVX2 and FMA were detected above.
+        // SAFETY: AVX2 and FMA were detected above.
         unsafe { chain(p, &mut got, &a, &b, &mut bp) };
         let chain_same = same(&got, &want);
         let t_chain = time(|| unsafe { chain(p, std::hint::black_box(&mut got), &a, &b, &mut bp) });
-        let blocked_figure = if p.n % 16 == 0 {
-            got.fill(f32::NAN);
-            unsafe { blocked(p, &mut got, &a, &b, &mut bp) };
-            let ok = same(&got, &want);
-            let t = time(|| unsafe { blocked(p, std::hint::black_box(&mut got), &a, &b, &mut bp) });
-            format!("blocked {t:.2} µs (gemm's bits: {ok})")
+        got.fill(f32::NAN);
+        host(p, &mut got, &a, &b);
+        let host_same = same(&got, &want);
+        let t_host = time(|| host(p, std::hint::black_box(&mut got), &a, &b));
+        let kernel = if tag_agents::kernels::blocked_takes((p.m, p.n, p.k), p.a.1, p.b.0) {
+            "blocked kernel"
         } else {
-            "blocked: width not a multiple of 16".to_string()
+            "gemm"
         };
         println!(
-            "{:<38} m {:>3} n {:>3} k {:>3}: gemm {t_gemm:.2} µs, chain {t_chain:.2} µs (gemm's bits: {chain_same}), {blocked_figure}",
+            "{:<38} m {:>3} n {:>3} k {:>3}: gemm {t_gemm:.2} µs, chain {t_chain:.2} µs (gemm's bits: {chain_same}), host ({kernel}) {t_host:.2} µs (gemm's bits: {host_same})",
             p.name, p.m, p.n, p.k
         );
     }

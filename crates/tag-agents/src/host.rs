@@ -19,6 +19,8 @@ use std::ops::Range;
 
 mod blocked;
 
+pub use blocked::takes as blocked_takes;
+
 use candle_core::{CpuStorage, Storage, StorageRef};
 use gemm::{Parallelism, gemm};
 
@@ -92,19 +94,62 @@ pub(crate) fn simd<R>(f: impl FnOnce() -> R) -> R {
     pulp::Arch::new().dispatch(f)
 }
 
+/// What a layer's forward does to its product before the next layer reads it: z + b (b one value per output
+/// column), then ReLU when `relu` (`v < 0 → 0`, so a NaN stays a NaN and is reported as a non-finite loss).
+#[derive(Clone, Copy, Debug)]
+pub struct Epilogue<'a> {
+    pub bias: &'a [f32],
+    pub relu: bool,
+}
+
+impl Epilogue<'_> {
+    /// The epilogue as one pass over a stored product `z` (rows of `bias.len()` values).
+    fn apply(self, z: &mut [f32]) {
+        let Epilogue { bias, relu } = self;
+        simd(
+            #[inline(always)]
+            || {
+                for row in z.chunks_exact_mut(bias.len()) {
+                    for (v, &bj) in row.iter_mut().zip(bias) {
+                        let y = *v + bj;
+                        *v = if relu && y < 0.0 { 0.0 } else { y };
+                    }
+                }
+            },
+        );
+    }
+}
+
 /// `dst = A · B` for `dst` of `m × n` (row-major, overwritten), A of `m × k` with A(i, p) = `a[i·a_rs + p·a_cs]`
 /// and B of `k × n` with B(p, j) = `b[p·b_rs + j·b_cs]`: transposed operands are strides, never copies.
 /// Single-threaded (`Parallelism::None`): at these sizes a second thread costs more than it brings, and the
 /// result cannot depend on the thread count. The small products of the sparse-reach networks go to a
 /// register-blocked kernel of ours on AVX2 CPUs ([`blocked`]), with gemm's bits.
+///
+/// # Panics
+/// On an empty or undersized operand (every caller sizes them from the network's shapes).
+pub fn matmul(
+    shape: (usize, usize, usize),
+    dst: &mut [f32],
+    a: &[f32],
+    a_strides: (usize, usize),
+    b: &[f32],
+    b_strides: (usize, usize),
+) {
+    matmul_then(shape, dst, a, a_strides, b, b_strides, None);
+}
+
+/// [`matmul`], then the epilogue `epi` on dst: inside the blocked kernel's tiles where it runs (no second pass
+/// over dst, the same bits), else as a pass after gemm.
 #[allow(clippy::too_many_arguments)]
-fn matmul(
+pub fn matmul_then(
     (m, n, k): (usize, usize, usize),
     dst: &mut [f32],
     a: &[f32],
     (a_rs, a_cs): (usize, usize),
     b: &[f32],
     (b_rs, b_cs): (usize, usize),
+    epi: Option<Epilogue>,
 ) {
     let last = |rows: usize, cols: usize, rs: usize, cs: usize| (rows - 1) * rs + (cols - 1) * cs;
     assert!(m > 0 && n > 0 && k > 0, "matmul: empty operand");
@@ -117,12 +162,18 @@ fn matmul(
         b.len() > last(k, n, b_rs, b_cs),
         "matmul: right operand size"
     );
+    if let Some(e) = epi {
+        assert_eq!(e.bias.len(), n, "matmul: one bias per output column");
+    }
     if blocked::takes((m, n, k), a_cs, b_rs) {
         // SAFETY: `takes` checked the CPU, the asserts above the operands' extents.
-        unsafe { blocked::matmul((m, n, k), dst, a, (a_rs, a_cs), b, (b_rs, b_cs)) };
+        unsafe { blocked::matmul((m, n, k), dst, a, (a_rs, a_cs), b, (b_rs, b_cs), epi) };
     } else {
         // SAFETY: as the asserts above.
         unsafe { gemm_product((m, n, k), dst, a, (a_rs, a_cs), b, (b_rs, b_cs)) };
+        if let Some(e) = epi {
+            e.apply(dst);
+        }
     }
 }
 
@@ -131,8 +182,7 @@ fn matmul(
 /// # Safety
 /// Every index the strides address in A (m × k), B (k × n) and dst (m × n contiguous rows) is inside its
 /// slice ([`matmul`]'s asserts); `dst` is borrowed mutably, so it aliases neither operand.
-#[allow(clippy::too_many_arguments)]
-unsafe fn gemm_product(
+pub unsafe fn gemm_product(
     (m, n, k): (usize, usize, usize),
     dst: &mut [f32],
     a: &[f32],
@@ -191,8 +241,7 @@ impl HostNet<'_> {
     }
 
     /// The forward pass on the `acts.rows` inputs already in `acts.h[0]` ([`Acts::input_mut`]): layer by
-    /// layer z = h Wᵀ + b, then ReLU on hidden layers (`v < 0 → 0`, so a NaN stays a NaN and is reported as a
-    /// non-finite loss).
+    /// layer z = h Wᵀ + b, then ReLU on hidden layers ([`Epilogue`]).
     pub(crate) fn forward(&self, acts: &mut Acts) {
         let rows = acts.rows;
         let depth = self.depth();
@@ -203,25 +252,18 @@ impl HostNet<'_> {
             let (x, z) = (&done[l], &mut rest[0]);
             z.resize(rows * fan_out, 0.0);
             // Wᵀ(p, j) = W(j, p) = w[j·in + p]: row stride 1, column stride `in`.
-            matmul(
+            let epi = Epilogue {
+                bias: self.b(l),
+                relu: l + 1 < depth,
+            };
+            matmul_then(
                 (rows, fan_out, fan_in),
                 z,
                 x,
                 (fan_in, 1),
                 self.w(l),
                 (1, fan_in),
-            );
-            let (relu, bias) = (l + 1 < depth, self.b(l));
-            simd(
-                #[inline(always)]
-                || {
-                    for row in z.chunks_exact_mut(fan_out) {
-                        for (v, &bj) in row.iter_mut().zip(bias) {
-                            let y = *v + bj;
-                            *v = if relu && y < 0.0 { 0.0 } else { y };
-                        }
-                    }
-                },
+                Some(epi),
             );
         }
     }
@@ -286,11 +328,20 @@ impl HostNet<'_> {
                 // loop into a masked store of the zeros (`vmaskmovps`), microcoded on AMD Zen, where it
                 // cost 8 % of a sparse-reach SAC step. A full store to another buffer cannot be one.
                 tmp.resize(g.len(), 0.0);
+                // With parameter gradients, ∂b's column sums of the masked g are taken in the same pass.
+                let db = grads.as_deref_mut().map(|gr| zeroed(&mut gr.b[l], fan_out));
                 simd(
                     #[inline(always)]
-                    || match sel {
-                        None => mask(tmp, g, y),
-                        Some(sel) => {
+                    || match (sel, db) {
+                        (None, None) => mask(tmp, g, y),
+                        (None, Some(db)) => {
+                            let pairs = tmp.chunks_exact_mut(fan_out).zip(g.chunks_exact(fan_out));
+                            for ((t, gr), y) in pairs.zip(y.chunks_exact(fan_out)) {
+                                mask(t, gr, y);
+                                column_sums(db, t);
+                            }
+                        }
+                        (Some(sel), _) => {
                             let pairs = tmp.chunks_exact_mut(fan_out).zip(g.chunks_exact(fan_out));
                             for ((t, gr), &i) in pairs.zip(sel) {
                                 mask(t, gr, &y[i * fan_out..(i + 1) * fan_out]);
@@ -312,20 +363,15 @@ impl HostNet<'_> {
                     &acts.h[l],
                     (fan_in, 1),
                 );
-                let db = &mut gr.b[l];
-                db.clear();
-                db.resize(fan_out, 0.0);
-                let g: &[f32] = g;
-                simd(
-                    #[inline(always)]
-                    || {
-                        for row in g.chunks_exact(fan_out) {
-                            for (a, &v) in db.iter_mut().zip(row) {
-                                *a += v;
-                            }
-                        }
-                    },
-                );
+                if l + 1 == depth {
+                    // ∂b of the output layer (a hidden layer's was summed with its mask above).
+                    let db = zeroed(&mut gr.b[l], fan_out);
+                    let g: &[f32] = g;
+                    simd(
+                        #[inline(always)]
+                        || g.chunks_exact(fan_out).for_each(|row| column_sums(db, row)),
+                    );
+                }
             }
             let cols = match (l, &input) {
                 (0, None) => continue,
@@ -353,6 +399,21 @@ fn mask(t: &mut [f32], g: &[f32], y: &[f32]) {
     for ((t, &gi), &y) in t.iter_mut().zip(g).zip(y) {
         *t = if y > 0.0 { gi } else { 0.0 };
     }
+}
+
+/// `acc += row` element by element: one row's share of ∂b = column sums of g, rows added in order from +0.
+#[inline(always)]
+fn column_sums(acc: &mut [f32], row: &[f32]) {
+    for (a, &v) in acc.iter_mut().zip(row) {
+        *a += v;
+    }
+}
+
+/// `v` as `len` zeros (+0), its allocation reused.
+fn zeroed(v: &mut Vec<f32>, len: usize) -> &mut [f32] {
+    v.clear();
+    v.resize(len, 0.0);
+    v
 }
 
 /// Scales every gradient by `max_norm / (norm + 1e-6)` when their global L2 norm exceeds `max_norm`, as
@@ -551,7 +612,7 @@ pub(crate) mod tests {
                         .collect();
                     got.fill(f32::NAN);
                     // SAFETY: AVX2 and FMA were detected; the operands hold what the strides address.
-                    unsafe { blocked::matmul((m, n, k), &mut got, &a, sa, &b, sb) };
+                    unsafe { blocked::matmul((m, n, k), &mut got, &a, sa, &b, sb, None) };
                     assert!(
                         bits_equal(&got, &chain),
                         "{m} × {n} × {k}: the kernel is not the chain"
@@ -562,6 +623,47 @@ pub(crate) mod tests {
         // On a CPU where the kernel runs, it ran on the 64-wide products.
         if blocked::takes((64, 64, 64), 1, 64) {
             assert!(taken >= 8, "the kernel took only {taken} products");
+        }
+    }
+
+    /// A forward's product with its epilogue (bias and ReLU inside the blocked kernel's tiles, or a pass after
+    /// gemm) has the bits of gemm's product followed by the epilogue's own pass, NaN rows included.
+    #[test]
+    fn the_epilogue_keeps_the_bits() {
+        let mut rng = ChaCha8Rng::seed_from_u64(23);
+        for (fan_in, fan_out, rows) in [
+            (4, 64, 64),
+            (64, 64, 64),
+            (64, 64, 31),
+            (6, 48, 7),
+            (64, 4, 64),
+            (17, 256, 256),
+        ] {
+            let (m, n, k, sa, sb) = (rows, fan_out, fan_in, (fan_in, 1), (1, fan_in));
+            let mut a: Vec<f32> = (0..m * k).map(|_| rng.random_range(-2.0f32..2.0)).collect();
+            a[k] = f32::NAN;
+            let b: Vec<f32> = (0..k * n).map(|_| rng.random_range(-2.0f32..2.0)).collect();
+            let bias: Vec<f32> = (0..n).map(|_| rng.random_range(-3.0f32..3.0)).collect();
+            for relu in [true, false] {
+                let epi = Epilogue { bias: &bias, relu };
+                let mut got = vec![f32::NAN; m * n];
+                matmul_then((m, n, k), &mut got, &a, sa, &b, sb, Some(epi));
+                let mut want = vec![f32::NAN; m * n];
+                // SAFETY: the operands hold what the strides address (the same call as `matmul`'s).
+                unsafe { gemm_product((m, n, k), &mut want, &a, sa, &b, sb) };
+                epi.apply(&mut want);
+                assert!(
+                    bits_equal(&got, &want),
+                    "{m} × {n} × {k}, relu {relu}: not the epilogue's bits"
+                );
+                assert!(
+                    got[n..2 * n].iter().all(|v| v.is_nan()),
+                    "a NaN row stays NaN"
+                );
+                if relu {
+                    assert!(got.contains(&0.0), "ReLU cut nothing");
+                }
+            }
         }
     }
 

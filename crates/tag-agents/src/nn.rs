@@ -237,30 +237,54 @@ impl Mlp {
         Ok(Self { layers })
     }
 
-    /// Polyak averaging θ_target ← (1 − τ) θ_target + τ θ (`self` is the target), in place.
+    /// Polyak averaging θ_target ← (1 − τ) θ_target + τ θ (`self` is the target), in place. The host steps
+    /// fuse it into the online network's Adam pass instead (`Adam::step_clipped_polyak`).
     pub fn polyak_from(&self, online: &Mlp, tau: f64) -> Result<()> {
-        let k = PolyakKernel {
-            keep: (1.0 - tau) as f32,
-            take: tau as f32,
-        };
-        for (t, o) in self.vars().iter().zip(online.vars()) {
-            if t.dims() != o.dims() {
-                return Err(AgentError::InvalidConfig {
-                    name: "polyak_from",
-                    value: format!("{:?} vs {:?}", t.dims(), o.dims()),
-                    hint: "target and online networks must have the same sizes",
-                });
-            }
+        let k = Polyak::new(tau);
+        let targets = self.vars();
+        check_targets(&online.vars(), &targets)?;
+        for (t, o) in targets.iter().zip(online.vars()) {
             t.as_tensor().inplace_op2(o.as_tensor(), &k)?;
         }
         Ok(())
     }
 }
 
-/// θ_t ← keep · θ_t + take · θ over the `f32` storage of a target parameter.
-struct PolyakKernel {
+/// `targets` pairs with `online` parameter by parameter, each of the same shape (target networks are
+/// [`Mlp::deep_clone`]s of their online networks).
+pub(crate) fn check_targets(online: &[Var], targets: &[Var]) -> Result<()> {
+    let dims = |v: &[Var]| v.iter().map(|v| v.dims().to_vec()).collect::<Vec<_>>();
+    if dims(online) != dims(targets) {
+        return Err(AgentError::InvalidConfig {
+            name: "polyak_from",
+            value: format!("{:?} vs {:?}", dims(targets), dims(online)),
+            hint: "target and online networks must have the same sizes",
+        });
+    }
+    Ok(())
+}
+
+/// Polyak averaging of a target parameter θ_t toward its online parameter θ: θ_t ← keep · θ_t + take · θ, with
+/// keep = 1 − τ and take = τ in `f32`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Polyak {
     keep: f32,
     take: f32,
+}
+
+impl Polyak {
+    pub(crate) fn new(tau: f64) -> Self {
+        Self {
+            keep: (1.0 - tau) as f32,
+            take: tau as f32,
+        }
+    }
+
+    /// One element: the new θ_t from θ_t and θ.
+    #[inline(always)]
+    pub(crate) fn apply(self, t: f32, o: f32) -> f32 {
+        t * self.keep + o * self.take
+    }
 }
 
 /// The mutable contiguous `f32` data of a parameter's storage.
@@ -271,7 +295,7 @@ fn cpu_f32_mut<'a>(s: &'a mut CpuStorage, l: &Layout) -> candle_core::Result<&'a
     }
 }
 
-impl InplaceOp2 for PolyakKernel {
+impl InplaceOp2 for Polyak {
     fn name(&self) -> &'static str {
         "tag-polyak"
     }
@@ -288,12 +312,12 @@ impl InplaceOp2 for PolyakKernel {
         if t.len() != o.len() {
             candle_core::bail!("polyak: {} vs {} elements", t.len(), o.len());
         }
-        let (keep, take) = (self.keep, self.take);
+        let k = *self;
         crate::host::simd(
             #[inline(always)]
             || {
                 for (t, &o) in t.iter_mut().zip(o) {
-                    *t = *t * keep + o * take;
+                    *t = k.apply(*t, o);
                 }
             },
         );

@@ -1,5 +1,5 @@
 //! DDPG's gradient step on the host (`crate::host`): critic, then actor against the updated critic, then
-//! Polyak, with the gradients written out.
+//! Polyak (fused into each Adam pass), with the gradients written out.
 
 use super::DdpgCore;
 use crate::agent::Losses;
@@ -34,15 +34,15 @@ impl DdpgCore {
     fn step_host_in(&mut self, s: &mut Scratch, b: &Batch) -> Result<Losses> {
         let clip = self.cfg.max_grad_norm;
         let critic = finite_value("DDPG", "critic", self.critic_grads(s, b)? as f64)?;
-        self.opt_critic
-            .step_clipped(s.critic_grads.slices_mut().collect(), clip)?;
+        // Each Adam step averages its target network toward the updated one in the same pass (nothing reads
+        // either target again in this step).
+        let tau = self.cfg.tau;
+        let grads = s.critic_grads.slices_mut().collect();
+        (self.opt_critic).step_clipped_polyak(grads, clip, &self.critic_target.vars(), tau)?;
 
         let actor = finite_value("DDPG", "actor", self.actor_grads(s, b)? as f64)?;
-        self.opt_actor
-            .step_clipped(s.actor_grads.slices_mut().collect(), clip)?;
-
-        self.actor_target.polyak_from(&self.actor, self.cfg.tau)?;
-        self.critic_target.polyak_from(&self.critic, self.cfg.tau)?;
+        let grads = s.actor_grads.slices_mut().collect();
+        (self.opt_actor).step_clipped_polyak(grads, clip, &self.actor_target.vars(), tau)?;
         Ok(vec![("critic", critic), ("actor", actor)])
     }
 

@@ -9,11 +9,13 @@
 
 use std::cell::RefCell;
 
+use super::Epilogue;
+
 /// Whether [`matmul`] computes dst = A · B (`m × n` from `m × k` and `k × n`, strides as in `host::matmul`) in
 /// place of gemm: a width divisible by 16, no side above 64, shapes gemm sends through its packed microkernels
 /// (m, n ≥ 2, k ≥ 3, not its horizontal kernels' row-by-column case), and a CPU with AVX2 and FMA and without
 /// AVX-512 (gemm's AVX-512 kernels are faster than this one).
-pub(super) fn takes((m, n, k): (usize, usize, usize), a_cs: usize, b_rs: usize) -> bool {
+pub fn takes((m, n, k): (usize, usize, usize), a_cs: usize, b_rs: usize) -> bool {
     let horizontal = a_cs == 1 && b_rs == 1 && m * n <= 16 * 16;
     let shape = n % 16 == 0 && m >= 2 && k >= 3 && m <= 64 && n <= 64 && k <= 64 && !horizontal;
     shape && cpu_fits()
@@ -37,7 +39,9 @@ thread_local! {
 }
 
 /// dst = A · B for a product [`takes`] accepted: tiles of 6 rows × 16 columns held in 12 AVX2 accumulators,
-/// B read along its rows (copied into rows first when they are strided).
+/// B read along its rows (copied into rows first when they are strided). With `epi`, each tile gets its bias and
+/// ReLU in registers before it is stored, the same operations as the pass [`Epilogue::apply`] makes over a
+/// stored product, so the same bits without a second pass over dst.
 ///
 /// # Safety
 /// The CPU has AVX2 and FMA ([`takes`] checked it), and the caller checked that A, B and dst hold every
@@ -50,6 +54,7 @@ pub(super) unsafe fn matmul(
     (a_rs, a_cs): (usize, usize),
     b: &[f32],
     (b_rs, b_cs): (usize, usize),
+    epi: Option<Epilogue>,
 ) {
     B_ROWS.with_borrow_mut(|rows| {
         let (rows, rs) = if b_cs == 1 {
@@ -67,6 +72,7 @@ pub(super) unsafe fn matmul(
             a_rs,
             a_cs,
             rs,
+            epi,
         };
         // SAFETY: as this function's contract; each tile's rows are < m and its columns < n.
         unsafe {
@@ -97,29 +103,34 @@ pub(super) unsafe fn matmul(
     _: (usize, usize),
     _: &[f32],
     _: (usize, usize),
+    _: Option<Epilogue>,
 ) {
     unreachable!("`takes` is false off x86-64")
 }
 
-/// What a tile needs of the product: the depth, dst's width, A's strides and the row stride of B's rows.
+/// What a tile needs of the product: the depth, dst's width, A's strides, the row stride of B's rows and the
+/// epilogue.
 #[derive(Clone, Copy)]
-struct Tiles {
+struct Tiles<'a> {
     k: usize,
     n: usize,
     a_rs: usize,
     a_cs: usize,
     rs: usize,
+    epi: Option<Epilogue<'a>>,
 }
 
-/// The R × 16 tile of dst at (i0, j0): acc = +0, then acc += A(i, q) · B(q, j..j + 16) fused, q = 0..k.
+/// The R × 16 tile of dst at (i0, j0): acc = +0, then acc += A(i, q) · B(q, j..j + 16) fused, q = 0..k; then,
+/// with an epilogue, acc + b_j and ReLU (`acc < 0 → +0`, an ordered compare, so a NaN stays a NaN and −0 stays
+/// −0, as in [`Epilogue::apply`]).
 ///
 /// # Safety
-/// AVX2 and FMA; A(i, q) for i < i0 + R, q < k, B's rows q < k up to column j0 + 16 and dst's rows up to i0 + R
-/// lie inside their slices.
+/// AVX2 and FMA; A(i, q) for i < i0 + R, q < k, B's rows q < k up to column j0 + 16, dst's rows up to i0 + R
+/// and the epilogue's bias up to column j0 + 16 lie inside their slices.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn tile<const R: usize>(
-    p: Tiles,
+    p: Tiles<'_>,
     (i0, j0): (usize, usize),
     a: &[f32],
     rows: &[f32],
@@ -137,6 +148,21 @@ unsafe fn tile<const R: usize>(
                 let x = _mm256_broadcast_ss(&*a.add((i0 + r) * p.a_rs + q * p.a_cs));
                 acc[0] = _mm256_fmadd_ps(x, w0, acc[0]);
                 acc[1] = _mm256_fmadd_ps(x, w1, acc[1]);
+            }
+        }
+        if let Some(e) = p.epi {
+            let b = e.bias.as_ptr().add(j0);
+            let (b0, b1) = (_mm256_loadu_ps(b), _mm256_loadu_ps(b.add(8)));
+            let zero = _mm256_setzero_ps();
+            for acc in &mut acc {
+                acc[0] = _mm256_add_ps(acc[0], b0);
+                acc[1] = _mm256_add_ps(acc[1], b1);
+                if e.relu {
+                    for v in acc.iter_mut() {
+                        let negative = _mm256_cmp_ps::<_CMP_LT_OQ>(*v, zero);
+                        *v = _mm256_andnot_ps(negative, *v);
+                    }
+                }
             }
         }
         for (r, acc) in acc.iter().enumerate() {

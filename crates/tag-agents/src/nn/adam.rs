@@ -5,7 +5,7 @@ use std::cell::RefCell;
 use candle_core::backprop::GradStore;
 use candle_core::{CpuStorage, InplaceOp2, Layout, Tensor, Var};
 
-use super::{TensorMap, cpu_f32, cpu_f32_mut};
+use super::{Polyak, TensorMap, check_targets, cpu_f32, cpu_f32_mut};
 use crate::error::{AgentError, Result};
 
 /// Gradient-norm clipping (the only one in the crate): when the global L2 norm of the gradients of `vars`
@@ -65,13 +65,15 @@ struct AdamStep {
 }
 
 impl AdamStep {
-    /// θ, m and v updated in place from g (all of one length).
+    /// θ, m and v updated in place from g (all of one length); with `target`, its θ_t averaged toward the
+    /// updated θ in the same pass ([`Polyak`]).
     fn apply(
         &self,
         theta: &mut [f32],
         g: &[f32],
         m: &mut [f32],
         v: &mut [f32],
+        target: Option<(&mut [f32], Polyak)>,
     ) -> candle_core::Result<()> {
         let n = theta.len();
         if g.len() != n || m.len() != n || v.len() != n {
@@ -81,32 +83,53 @@ impl AdamStep {
         // `simd` compiles it for AVX-512 or AVX2 where the CPU has them (the same bits: no fused operations).
         let (theta, m, v, g) = (&mut theta[..n], &mut m[..n], &mut v[..n], &g[..n]);
         let k = *self;
-        crate::host::simd(
-            #[inline(always)]
-            || {
-                for i in 0..n {
-                    let gi = g[i];
-                    let mi = m[i] * k.beta1 + gi * k.one_minus_beta1;
-                    let vi = v[i] * k.beta2 + (gi * gi) * k.one_minus_beta2;
-                    // A moment below f32's smallest normal number is flushed to 0. A parameter whose gradient
-                    // has been 0 for ≈ 800 steps (a dead ReLU unit) has m shrunk by β₁ = 0.9 per step into
-                    // the subnormal range, where every multiply on it costs ≈ 100 cycles on x86 (it cost a
-                    // quarter of a small SAC step); the flush cannot change θ's update (lr · 1e-38 / ε is far
-                    // below θ's last bit) nor a later moment unless |g| < 1e-37. Checked: the 78 ci cells'
-                    // records are bit-identical with and without it.
-                    let mi = if mi.abs() < f32::MIN_POSITIVE {
-                        0.0
-                    } else {
-                        mi
-                    };
-                    let vi = if vi < f32::MIN_POSITIVE { 0.0 } else { vi };
-                    m[i] = mi;
-                    v[i] = vi;
-                    theta[i] -= (mi * k.step) / ((vi * k.c2).sqrt() + k.eps);
+        match target {
+            None => crate::host::simd(
+                #[inline(always)]
+                || {
+                    for i in 0..n {
+                        k.element(&mut theta[i], g[i], &mut m[i], &mut v[i]);
+                    }
+                },
+            ),
+            Some((t, polyak)) => {
+                if t.len() != n {
+                    candle_core::bail!("polyak: {} vs {n} elements", t.len());
                 }
-            },
-        );
+                let t = &mut t[..n];
+                crate::host::simd(
+                    #[inline(always)]
+                    || {
+                        for i in 0..n {
+                            k.element(&mut theta[i], g[i], &mut m[i], &mut v[i]);
+                            t[i] = polyak.apply(t[i], theta[i]);
+                        }
+                    },
+                );
+            }
+        }
         Ok(())
+    }
+
+    /// One element of the formula in [`Adam`].
+    #[inline(always)]
+    fn element(self, theta: &mut f32, gi: f32, m: &mut f32, v: &mut f32) {
+        let mi = *m * self.beta1 + gi * self.one_minus_beta1;
+        let vi = *v * self.beta2 + (gi * gi) * self.one_minus_beta2;
+        // A moment below f32's smallest normal number is flushed to 0. A parameter whose gradient has been 0 for
+        // ≈ 800 steps (a dead ReLU unit) has m shrunk by β₁ = 0.9 per step into the subnormal range, where every
+        // multiply on it costs ≈ 100 cycles on x86 (it cost a quarter of a small SAC step); the flush cannot
+        // change θ's update (lr · 1e-38 / ε is far below θ's last bit) nor a later moment unless |g| < 1e-37.
+        // Checked: the 78 ci cells' records are bit-identical with and without it.
+        let mi = if mi.abs() < f32::MIN_POSITIVE {
+            0.0
+        } else {
+            mi
+        };
+        let vi = if vi < f32::MIN_POSITIVE { 0.0 } else { vi };
+        *m = mi;
+        *v = vi;
+        *theta -= (mi * self.step) / ((vi * self.c2).sqrt() + self.eps);
     }
 }
 
@@ -117,6 +140,8 @@ struct AdamKernel<'a> {
     v: RefCell<&'a mut [f32]>,
     host: Option<&'a [f32]>,
     k: AdamStep,
+    /// A target parameter averaged toward this one in the same pass (host gradients only).
+    target: Option<(&'a Var, Polyak)>,
 }
 
 impl InplaceOp2 for AdamKernel<'_> {
@@ -133,8 +158,8 @@ impl InplaceOp2 for AdamKernel<'_> {
     ) -> candle_core::Result<()> {
         let theta = cpu_f32_mut(s1, l1)?;
         let g = cpu_f32(s2, l2)?;
-        self.k
-            .apply(theta, g, &mut self.m.borrow_mut(), &mut self.v.borrow_mut())
+        let (mut m, mut v) = (self.m.borrow_mut(), self.v.borrow_mut());
+        self.k.apply(theta, g, &mut m, &mut v, None)
     }
 }
 
@@ -148,8 +173,46 @@ impl candle_core::InplaceOp1 for AdamKernel<'_> {
         let Some(g) = self.host else {
             candle_core::bail!("adam: no host gradient")
         };
+        let (mut m, mut v) = (self.m.borrow_mut(), self.v.borrow_mut());
+        match self.target {
+            None => self.k.apply(theta, g, &mut m, &mut v, None),
+            // The target's storage is another `Var`'s (a deep clone), locked here while this one is.
+            Some((target, polyak)) => target.as_tensor().inplace_op1(&TargetPass {
+                theta: RefCell::new(theta),
+                g,
+                m: RefCell::new(&mut m),
+                v: RefCell::new(&mut v),
+                k: self.k,
+                polyak,
+            }),
+        }
+    }
+}
+
+/// The pass of [`AdamKernel`] with a target, run on the target's storage: θ, m, v and θ_t element by element.
+struct TargetPass<'a> {
+    theta: RefCell<&'a mut [f32]>,
+    g: &'a [f32],
+    m: RefCell<&'a mut [f32]>,
+    v: RefCell<&'a mut [f32]>,
+    k: AdamStep,
+    polyak: Polyak,
+}
+
+impl candle_core::InplaceOp1 for TargetPass<'_> {
+    fn name(&self) -> &'static str {
+        "tag-adam-polyak"
+    }
+
+    fn cpu_fwd(&self, s1: &mut CpuStorage, l1: &Layout) -> candle_core::Result<()> {
+        let t = cpu_f32_mut(s1, l1)?;
+        let (mut theta, mut m, mut v) = (
+            self.theta.borrow_mut(),
+            self.m.borrow_mut(),
+            self.v.borrow_mut(),
+        );
         self.k
-            .apply(theta, g, &mut self.m.borrow_mut(), &mut self.v.borrow_mut())
+            .apply(&mut theta, self.g, &mut m, &mut v, Some((t, self.polyak)))
     }
 }
 
@@ -206,6 +269,7 @@ impl Adam {
                 v: RefCell::new(v),
                 host: None,
                 k,
+                target: None,
             };
             var.as_tensor().inplace_op2(&g, &op)?;
         }
@@ -213,22 +277,32 @@ impl Adam {
     }
 
     /// One step from host gradients, one per parameter in this optimiser's order (the host path of
-    /// `host.rs`); the same arithmetic as [`Adam::step`].
-    fn step_host<'g>(&mut self, grads: impl IntoIterator<Item = &'g [f32]>) -> Result<()> {
+    /// `host.rs`); the same arithmetic as [`Adam::step`]. With `targets` (one per parameter, same order), each
+    /// target is averaged toward its updated parameter in the same pass.
+    fn step_host<'g>(
+        &mut self,
+        grads: impl IntoIterator<Item = &'g [f32]>,
+        targets: Option<(&[Var], Polyak)>,
+    ) -> Result<()> {
+        if let Some((t, _)) = targets {
+            check_targets(&self.vars, t)?;
+        }
         let k = self.next_step();
         let mut used = 0;
-        for (((var, m), v), g) in self
+        for (i, (((var, m), v), g)) in self
             .vars
             .iter()
             .zip(&mut self.m)
             .zip(&mut self.v)
             .zip(grads)
+            .enumerate()
         {
             let op = AdamKernel {
                 m: RefCell::new(m),
                 v: RefCell::new(v),
                 host: Some(g),
                 k,
+                target: targets.map(|(t, polyak)| (&t[i], polyak)),
             };
             var.as_tensor().inplace_op1(&op)?;
             used += 1;
@@ -253,7 +327,26 @@ impl Adam {
         if let Some(c) = clip {
             crate::host::clip_host(&mut grads, c);
         }
-        self.step_host(grads.into_iter().map(|g| &*g))
+        self.step_host(grads.into_iter().map(|g| &*g), None)
+    }
+
+    /// [`Adam::step_clipped`], then Polyak averaging θ_t ← (1 − τ) θ_t + τ θ of the target networks' parameters
+    /// `targets` (one per parameter of this optimiser, same order and shapes) toward the updated ones, in the
+    /// same pass over the parameters: what `Mlp::polyak_from` does, in the same arithmetic, without a second
+    /// pass. Nothing reads a target between its online network's Adam step and its averaging, so the result is
+    /// the same as averaging at the end of the gradient step.
+    pub(crate) fn step_clipped_polyak(
+        &mut self,
+        mut grads: Vec<&mut [f32]>,
+        clip: Option<f64>,
+        targets: &[Var],
+        tau: f64,
+    ) -> Result<()> {
+        if let Some(c) = clip {
+            crate::host::clip_host(&mut grads, c);
+        }
+        let polyak = Polyak::new(tau);
+        self.step_host(grads.into_iter().map(|g| &*g), Some((targets, polyak)))
     }
 
     /// One step on `loss`: its gradients, their global norm over this optimiser's parameters clipped to
@@ -306,5 +399,83 @@ impl Adam {
         }
         self.t = t;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_core::Device;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+    use crate::nn::Mlp;
+
+    fn bits(vars: &[Var]) -> Vec<u32> {
+        vars.iter()
+            .flat_map(|v| {
+                v.as_tensor()
+                    .flatten_all()
+                    .unwrap()
+                    .to_vec1::<f32>()
+                    .unwrap()
+            })
+            .map(f32::to_bits)
+            .collect()
+    }
+
+    /// Adam with its target's Polyak averaging in the same pass leaves the parameters, the moments and the
+    /// target with the bits of an Adam step followed by `Mlp::polyak_from`, step after step, clipped or not.
+    #[test]
+    fn the_fused_polyak_keeps_the_bits() {
+        let dev = Device::Cpu;
+        let mut rng = ChaCha8Rng::seed_from_u64(31);
+        let online = Mlp::new(&[5, 32, 17, 3], &mut rng, &dev).unwrap();
+        let build = || {
+            let net = online.deep_clone().unwrap();
+            let target = net.deep_clone().unwrap();
+            let opt = Adam::new(net.vars(), 1e-3).unwrap();
+            (net, target, opt)
+        };
+        let ((net_a, target_a, mut opt_a), (net_b, target_b, mut opt_b)) = (build(), build());
+        for (step, clip) in [None, Some(0.1), None].into_iter().enumerate() {
+            let mut grads: Vec<Vec<f32>> = (net_a.vars().iter())
+                .map(|v| {
+                    (0..v.elem_count())
+                        .map(|_| rng.random_range(-1.0f32..1.0))
+                        .collect()
+                })
+                .collect();
+            let mut copy = grads.clone();
+            opt_a
+                .step_clipped(grads.iter_mut().map(|g| g.as_mut_slice()).collect(), clip)
+                .unwrap();
+            target_a.polyak_from(&net_a, 0.005).unwrap();
+            let copies = copy.iter_mut().map(|g| g.as_mut_slice()).collect();
+            (opt_b)
+                .step_clipped_polyak(copies, clip, &target_b.vars(), 0.005)
+                .unwrap();
+            assert_eq!(bits(&net_a.vars()), bits(&net_b.vars()), "step {step}: θ");
+            assert_eq!(
+                bits(&target_a.vars()),
+                bits(&target_b.vars()),
+                "step {step}: θ_t"
+            );
+            assert_eq!(opt_a.m, opt_b.m, "step {step}: m");
+            assert_eq!(opt_a.v, opt_b.v, "step {step}: v");
+        }
+        // A target of other shapes is refused before any parameter moves.
+        let other = Mlp::new(&[5, 8, 3], &mut rng, &dev).unwrap();
+        let before = bits(&net_b.vars());
+        let mut grads: Vec<Vec<f32>> = (net_b.vars().iter())
+            .map(|v| vec![0.5; v.elem_count()])
+            .collect();
+        let g = grads.iter_mut().map(|g| g.as_mut_slice()).collect();
+        let err = opt_b.step_clipped_polyak(g, None, &other.vars(), 0.005);
+        assert!(
+            matches!(err, Err(AgentError::InvalidConfig { .. })),
+            "{err:?}"
+        );
+        assert_eq!(bits(&net_b.vars()), before);
     }
 }

@@ -119,7 +119,8 @@ impl Squashed {
 
 impl SacCore {
     /// One gradient step on the host: the reference step of `reference.rs` without an actor term, same order (critics,
-    /// then the actor against the updated critics, then α, then Polyak), same random draws.
+    /// then the actor against the updated critics, then α, then Polyak, here fused into the critics' Adam pass),
+    /// same random draws.
     pub(crate) fn step_host(
         &mut self,
         name: &'static str,
@@ -161,9 +162,18 @@ impl SacCore {
     ) -> Result<Losses> {
         let clip = self.cfg.max_grad_norm;
         let critic = finite_value(name, "critic", self.critic_grads(s, b, rng)? as f64)?;
+        // The critics' Adam step, with the targets' Polyak averaging in the same pass (nothing reads the
+        // targets again in this step).
         let [g1, g2] = &mut s.q_grads;
-        self.opt_critic
-            .step_clipped(g1.slices_mut().chain(g2.slices_mut()).collect(), clip)?;
+        let targets: Vec<_> = (self.q1_target.vars().into_iter())
+            .chain(self.q2_target.vars())
+            .collect();
+        self.opt_critic.step_clipped_polyak(
+            g1.slices_mut().chain(g2.slices_mut()).collect(),
+            clip,
+            &targets,
+            self.cfg.tau,
+        )?;
 
         let actor = finite_value(name, "actor", self.actor_grads(s, b, rng, extra)? as f64)?;
         self.opt_actor
@@ -179,8 +189,6 @@ impl SacCore {
                 .step_clipped(vec![&mut [-mean_gap][..]], clip)?;
         }
 
-        self.q1_target.polyak_from(&self.q1, self.cfg.tau)?;
-        self.q2_target.polyak_from(&self.q2, self.cfg.tau)?;
         Ok(vec![
             ("critic", critic),
             ("actor", actor),
