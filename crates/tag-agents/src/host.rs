@@ -479,10 +479,8 @@ pub(crate) mod tests {
         ] {
             let net = Mlp::new(&sizes, &mut rng, &dev).unwrap();
             let (fin, fout) = (sizes[0], *sizes.last().unwrap());
-            let mut draw =
-                |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-2.0f32..2.0)).collect() };
-            let x = draw(rows * fin);
-            let c = draw(rows * fout);
+            let x = uniform(rows * fin, &mut rng);
+            let c = uniform(rows * fout, &mut rng);
 
             // candle: L = sum(c ⊙ f(x)), gradients to the parameters and to x.
             let xv = candle_core::Var::from_vec(x.clone(), (rows, fin), &dev).unwrap();
@@ -579,6 +577,7 @@ pub(crate) mod tests {
             (17, 256, 256),
             (256, 256, 256),
             (5, 48, 7),
+            (20, 32, 16),
         ];
         let mut taken = 0;
         for (fan_in, fan_out, rows) in layers {
@@ -588,8 +587,7 @@ pub(crate) mod tests {
                 (fan_out, fan_in, rows, (1, fan_out), (fan_in, 1)),
                 (rows, fan_in, fan_out, (fan_out, 1), (fan_in, 1)),
             ] {
-                let a: Vec<f32> = (0..m * k).map(|_| rng.random_range(-2.0f32..2.0)).collect();
-                let b: Vec<f32> = (0..k * n).map(|_| rng.random_range(-2.0f32..2.0)).collect();
+                let (a, b) = (uniform(m * k, &mut rng), uniform(k * n, &mut rng));
                 let mut got = vec![f32::NAN; m * n];
                 matmul((m, n, k), &mut got, &a, sa, &b, sb);
                 let mut want = vec![f32::NAN; m * n];
@@ -640,9 +638,9 @@ pub(crate) mod tests {
             (17, 256, 256),
         ] {
             let (m, n, k, sa, sb) = (rows, fan_out, fan_in, (fan_in, 1), (1, fan_in));
-            let mut a: Vec<f32> = (0..m * k).map(|_| rng.random_range(-2.0f32..2.0)).collect();
+            let mut a = uniform(m * k, &mut rng);
             a[k] = f32::NAN;
-            let b: Vec<f32> = (0..k * n).map(|_| rng.random_range(-2.0f32..2.0)).collect();
+            let b = uniform(k * n, &mut rng);
             let bias: Vec<f32> = (0..n).map(|_| rng.random_range(-3.0f32..3.0)).collect();
             for relu in [true, false] {
                 let epi = Epilogue { bias: &bias, relu };
@@ -665,6 +663,11 @@ pub(crate) mod tests {
                 }
             }
         }
+    }
+
+    /// `n` values drawn uniformly from [−2, 2).
+    fn uniform(n: usize, rng: &mut ChaCha8Rng) -> Vec<f32> {
+        (0..n).map(|_| rng.random_range(-2.0f32..2.0)).collect()
     }
 
     fn bits_equal(a: &[f32], b: &[f32]) -> bool {

@@ -60,10 +60,8 @@ pub(super) unsafe fn matmul(
         let (rows, rs) = if b_cs == 1 {
             (b, b_rs)
         } else {
-            rows.clear();
-            for q in 0..k {
-                rows.extend((0..n).map(|j| b[q * b_rs + j * b_cs]));
-            }
+            // SAFETY: as this function's contract.
+            unsafe { rows_of((k, n), b, (b_rs, b_cs), rows) };
             (&rows[..], n)
         };
         let p = Tiles {
@@ -93,6 +91,95 @@ pub(super) unsafe fn matmul(
             }
         }
     });
+}
+
+/// B (k × n, B(q, j) = `b[q·b_rs + j·b_cs]`) copied into `rows` as k rows of n contiguous values. The forward's
+/// B is Wᵀ (`b_rs = 1`): W's rows are read 8 × 8 at a time and transposed in registers, since a copy one strided
+/// element at a time cost ≈ 16 % of a sparse-reach DDPG step (perf). A copy: the values, and so the product's
+/// bits, are unchanged.
+///
+/// # Safety
+/// AVX2; every B(q, j) for q < k, j < n lies inside `b`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn rows_of(
+    (k, n): (usize, usize),
+    b: &[f32],
+    (b_rs, b_cs): (usize, usize),
+    rows: &mut Vec<f32>,
+) {
+    use std::arch::x86_64::*;
+    rows.clear();
+    if b_rs != 1 {
+        for q in 0..k {
+            rows.extend((0..n).map(|j| b[q * b_rs + j * b_cs]));
+        }
+        return;
+    }
+    rows.reserve(k * n);
+    let (k8, n8) = (k - k % 8, n - n % 8);
+    let (src, dst) = (b.as_ptr(), rows.as_mut_ptr());
+    // SAFETY: column j of W (row j of the copy's transpose) is `b[j·b_cs..j·b_cs + k]`, inside `b` by the
+    // contract for j < n; `rows` has room for k × n values, and the loops below write every one of them (the
+    // 8 × 8 blocks, the rows q ≥ k8 of each block column, the columns j ≥ n8) before its length is set.
+    unsafe {
+        for j0 in (0..n8).step_by(8) {
+            for q0 in (0..k8).step_by(8) {
+                let at = |i: usize| src.add((j0 + i) * b_cs + q0);
+                let r = [
+                    _mm256_loadu_ps(at(0)),
+                    _mm256_loadu_ps(at(1)),
+                    _mm256_loadu_ps(at(2)),
+                    _mm256_loadu_ps(at(3)),
+                    _mm256_loadu_ps(at(4)),
+                    _mm256_loadu_ps(at(5)),
+                    _mm256_loadu_ps(at(6)),
+                    _mm256_loadu_ps(at(7)),
+                ];
+                // r[i] = B(q0..q0 + 8, j0 + i); transpose to o[c] = B(q0 + c, j0..j0 + 8).
+                let t0 = _mm256_unpacklo_ps(r[0], r[1]);
+                let t1 = _mm256_unpackhi_ps(r[0], r[1]);
+                let t2 = _mm256_unpacklo_ps(r[2], r[3]);
+                let t3 = _mm256_unpackhi_ps(r[2], r[3]);
+                let t4 = _mm256_unpacklo_ps(r[4], r[5]);
+                let t5 = _mm256_unpackhi_ps(r[4], r[5]);
+                let t6 = _mm256_unpacklo_ps(r[6], r[7]);
+                let t7 = _mm256_unpackhi_ps(r[6], r[7]);
+                let u0 = _mm256_shuffle_ps::<0x44>(t0, t2);
+                let u1 = _mm256_shuffle_ps::<0xEE>(t0, t2);
+                let u2 = _mm256_shuffle_ps::<0x44>(t1, t3);
+                let u3 = _mm256_shuffle_ps::<0xEE>(t1, t3);
+                let u4 = _mm256_shuffle_ps::<0x44>(t4, t6);
+                let u5 = _mm256_shuffle_ps::<0xEE>(t4, t6);
+                let u6 = _mm256_shuffle_ps::<0x44>(t5, t7);
+                let u7 = _mm256_shuffle_ps::<0xEE>(t5, t7);
+                let o = [
+                    _mm256_permute2f128_ps::<0x20>(u0, u4),
+                    _mm256_permute2f128_ps::<0x20>(u1, u5),
+                    _mm256_permute2f128_ps::<0x20>(u2, u6),
+                    _mm256_permute2f128_ps::<0x20>(u3, u7),
+                    _mm256_permute2f128_ps::<0x31>(u0, u4),
+                    _mm256_permute2f128_ps::<0x31>(u1, u5),
+                    _mm256_permute2f128_ps::<0x31>(u2, u6),
+                    _mm256_permute2f128_ps::<0x31>(u3, u7),
+                ];
+                for (c, o) in o.iter().enumerate() {
+                    _mm256_storeu_ps(dst.add((q0 + c) * n + j0), *o);
+                }
+            }
+            for q in k8..k {
+                for j in j0..j0 + 8 {
+                    *dst.add(q * n + j) = *src.add(j * b_cs + q);
+                }
+            }
+        }
+        for j in n8..n {
+            for q in 0..k {
+                *dst.add(q * n + j) = *src.add(j * b_cs + q);
+            }
+        }
+        rows.set_len(k * n);
+    }
 }
 
 #[cfg(not(target_arch = "x86_64"))]
