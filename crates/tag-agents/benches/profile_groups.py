@@ -34,20 +34,26 @@ def groups(perf_data):
                 break
             chain.append(nxt)
         chain = " ".join(chain)
-        if "microkernel" in sym:
+        if "blocked::tile" in sym:
+            g = "blocked kernel: tiles (the products, bias and ReLU)"
+        elif "blocked::rows_of" in sym:
+            g = "blocked kernel: the forward's Wᵀ copy"
+        elif "LocalKey" in sym and "blocked" in chain:
+            g = "blocked kernel: driver"
+        elif "microkernel" in sym:
             g = "gemm: microkernels"
         elif "pack_" in chain or "pack_" in sym:
             g = "gemm: packing operands"
         elif "gemm" in sym or "LocalKey" in sym or "dyn_stack" in sym:
             g = "gemm: driver, workspace"
-        elif "forward::{closure" in chain:
-            g = "bias + ReLU (forward)"
-        elif "backward::{closure_env#0}" in chain:
-            g = "ReLU mask (backward)"
-        elif "backward::{closure_env#1}" in chain:
-            g = "bias gradient column sums"
+        elif "apply::{closure" in chain and "adam" not in chain:
+            g = "bias + ReLU after a gemm product (forward)"
+        elif "backward_in::{closure_env#1}" in chain:
+            g = "ReLU mask, with the bias gradient's column sums (backward)"
+        elif "backward_in::{closure_env#2}" in chain or "backward_in::{closure_env#3}" in chain:
+            g = "bias gradient column sums, output layer"
         elif "adam" in chain:
-            g = "Adam"
+            g = "Adam (with the targets' Polyak)"
         elif "cpu_fwd" in chain and "nn::{impl" in chain:
             g = "Polyak"
         elif any(k in sym for k in ["expm1", "logf", "tanhf", "expf", "Rng", "rand", "chacha"]):
