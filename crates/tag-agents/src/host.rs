@@ -123,8 +123,8 @@ impl Epilogue<'_> {
 /// `dst = A · B` for `dst` of `m × n` (row-major, overwritten), A of `m × k` with A(i, p) = `a[i·a_rs + p·a_cs]`
 /// and B of `k × n` with B(p, j) = `b[p·b_rs + j·b_cs]`: transposed operands are strides, never copies.
 /// Single-threaded (`Parallelism::None`): at these sizes a second thread costs more than it brings, and the
-/// result cannot depend on the thread count. The small products of the sparse-reach networks go to a
-/// register-blocked kernel of ours on AVX2 CPUs ([`blocked`]), with gemm's bits.
+/// result cannot depend on the thread count. Shallow products (k ≤ 64: the sparse-reach networks', the first
+/// layers' and the heads') go to a register-blocked kernel of ours on AVX2 CPUs ([`blocked`]), with gemm's bits.
 ///
 /// # Panics
 /// On an empty or undersized operand (every caller sizes them from the network's shapes).
@@ -576,6 +576,10 @@ pub(crate) mod tests {
             (64, 64, 2),
             (17, 256, 256),
             (256, 256, 256),
+            (14, 256, 256),
+            (256, 6, 256),
+            (64, 64, 256),
+            (6, 64, 256),
             (5, 48, 7),
             (20, 32, 16),
         ];

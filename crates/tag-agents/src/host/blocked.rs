@@ -1,23 +1,32 @@
-//! A register-blocked product for the small layers of the sparse-reach networks (64 wide, minibatch 64), on
-//! CPUs with AVX2 and FMA but no AVX-512, where `gemm` runs its AVX2 microkernels: at these sizes its packing and
-//! per-call setup cost more than the products (`docs/performance.md`, "Where the sparse-reach step's time goes").
+//! A register-blocked product for the shallow products of our networks (depth k ≤ 64: every product of the
+//! sparse-reach networks, 64 wide, and the first layers' forward and the heads' ∂x of the paper-size and Hopper
+//! networks, 256 wide), on CPUs with AVX2 and FMA but no AVX-512, where `gemm` runs its AVX2 microkernels: at
+//! these depths its packing and per-call setup cost more than the products (`docs/performance.md`).
 //!
 //! Each element is computed as gemm's packed microkernels compute it, a chain of fused multiply-adds from +0
 //! over p = 0..k in order, so the bits are gemm's: a test pins that against gemm, and the kernel against
 //! that chain written with `f32::mul_add`. [`takes`] keeps every product gemm sends down another path (its
 //! matrix–vector and small-k paths, its horizontal kernels) and every product on an AVX-512 CPU on gemm.
+//!
+//! Deep products (k = 256) stay on gemm: there gemm's microkernels run at this core's FMA peak, and a version
+//! of this kernel with B packed into 16-column strips and a transposed A into 6-row panels (unpacked, the
+//! strips' k lines at a 1 KiB stride conflict in L1) came out at 0.97–1.05× gemm's time on the 256 × 256 × 256
+//! products (Zen 3, `examples/matmul_kernels_vs_gemm.rs`): no gain to pay for the code.
 
 use std::cell::RefCell;
 
 use super::Epilogue;
 
 /// Whether [`matmul`] computes dst = A · B (`m × n` from `m × k` and `k × n`, strides as in `host::matmul`) in
-/// place of gemm: a width divisible by 16, no side above 64, shapes gemm sends through its packed microkernels
+/// place of gemm: a width divisible by 16, m and n up to 256, a depth k up to 64, and up to 32 when n > 64 (gemm's
+/// depth blocks are at least 512 deep, so its chain over k is one, as here; a 16-column strip of B, k cache
+/// lines at a stride of n values, then stays in a 32 KiB 8-way L1 between the tiles that reuse it), shapes gemm sends through its packed microkernels
 /// (m, n ≥ 2, k ≥ 3, not its horizontal kernels' row-by-column case), and a CPU with AVX2 and FMA and without
 /// AVX-512 (gemm's AVX-512 kernels are faster than this one).
 pub fn takes((m, n, k): (usize, usize, usize), a_cs: usize, b_rs: usize) -> bool {
     let horizontal = a_cs == 1 && b_rs == 1 && m * n <= 16 * 16;
-    let shape = n % 16 == 0 && m >= 2 && k >= 3 && m <= 64 && n <= 64 && k <= 64 && !horizontal;
+    let depth = k <= 64 && (n <= 64 || k <= 32);
+    let shape = n % 16 == 0 && m >= 2 && k >= 3 && m <= 256 && n <= 256 && depth && !horizontal;
     shape && cpu_fits()
 }
 
