@@ -10,10 +10,14 @@ and the lowest and highest.
     python3 crates/tag-agents/benches/paired_ratios.py hopper target/release/examples/hopper_sac_throughput \\
         <python with torch, stable-baselines3 and gymnasium[mujoco]> [ROUNDS]
 
+    python3 crates/tag-agents/benches/paired_ratios.py before-after <old bench binary> <new bench binary> [ROUNDS]
+
 `step`: the SAC step at the paper size against its own matmuls (the bench's floor) and at the sparse-reach size
 (batch 64) against PyTorch's same step (`torch_sac_update.py`), and one 256 × 256 × 256 product on gemm (what the
 steps' matmuls run on) against PyTorch's BLAS; criterion's and the script's median per round, 1 thread each. `hopper`: SAC on dense Hopper-v5, env steps/s after a 1000-step warm-up (3000 timed), ours against
-Stable-Baselines3's (`sb3_sac_hopper.py`). Run it from the workspace root on an otherwise idle machine.
+Stable-Baselines3's (`sb3_sac_hopper.py`). `before-after`: every learner's step (`gradient_step|on_policy_update`)
+on two builds of the bench (copy the old one aside before rebuilding), the order alternating round by round,
+criterion's median each with `--measurement-time 1`; the ratio is new over old. Run it from the workspace root on an otherwise idle machine.
 """
 import os
 import re
@@ -78,16 +82,29 @@ def hopper_round(example, python):
     return {"ours / SB3, Hopper-v5 steps/s": ours / sb3}
 
 
+def before_after_round(old, new, first_old):
+    order = [("old", old), ("new", new)] if first_old else [("new", new), ("old", old)]
+    times = {tag: criterion_medians(run([binary, "--bench", "gradient_step|on_policy_update", "--warm-up-time", "1",
+                                         "--measurement-time", "1", "--noplot"])) for tag, binary in order}
+    ratios = {}
+    for name, t_old in times["old"].items():
+        if name in times["new"]:
+            ratios[f"{name}: new / old"] = times["new"][name] / t_old
+            print(f"  {name}: old {t_old:.3f} ms, new {times['new'][name]:.3f} ms", flush=True)
+    return ratios
+
+
 def main():
-    if len(sys.argv) < 4 or sys.argv[1] not in ("step", "hopper"):
+    if len(sys.argv) < 4 or sys.argv[1] not in ("step", "hopper", "before-after"):
         sys.exit(__doc__)
-    kind, binary, python = sys.argv[1:4]
-    rounds = int(sys.argv[4]) if len(sys.argv) > 4 else (8 if kind == "step" else 4)
-    one = step_round if kind == "step" else hopper_round
+    kind, first, second = sys.argv[1:4]
+    rounds = int(sys.argv[4]) if len(sys.argv) > 4 else (4 if kind == "hopper" else 8)
+    one = {"step": lambda: step_round(first, second), "hopper": lambda: hopper_round(first, second)}.get(kind)
     ratios = {}
     for r in range(rounds):
         print(f"round {r + 1} of {rounds}", flush=True)
-        for k, v in one(binary, python).items():
+        pairs = one() if one else before_after_round(first, second, r % 2 == 0)
+        for k, v in pairs.items():
             ratios.setdefault(k, []).append(v)
     for k, v in ratios.items():
         print(f"{k}: median {statistics.median(v):.2f} over {len(v)} rounds (lowest {min(v):.2f}, highest {max(v):.2f})")

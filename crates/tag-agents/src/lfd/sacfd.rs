@@ -164,9 +164,9 @@ impl OffPolicyCore for SacFdCore {
     }
 
     /// SAC's host step on the mixed minibatch with the behaviour-cloning term added to the actor's loss
-    /// (`SacCore::bc_term`, the host form of [`SacFdCore::bc_term`]). The term reads the critics at the
-    /// start of the step (before SAC's critic update) for its Q-filter; its gradient reaches the actor through
-    /// SAC's actor step.
+    /// (`SacCore::bc_term`, the host form of the candle reference `SacFdCore::bc_term` in the tests). The term
+    /// reads the critics at the start of the step (before SAC's critic update) for its Q-filter; its gradient
+    /// reaches the actor through SAC's actor step.
     fn gradient_step(&mut self, replay: &Batch, rng: &mut ChaCha8Rng) -> Result<Losses> {
         let batch = self.mix(replay, rng)?;
         let from = batch.len - self.cfg.demo_rows();
