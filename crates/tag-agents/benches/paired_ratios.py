@@ -17,7 +17,8 @@ and the lowest and highest.
 steps' matmuls run on) against PyTorch's BLAS; criterion's and the script's median per round, 1 thread each. `hopper`: SAC on dense Hopper-v5, env steps/s after a 1000-step warm-up (3000 timed), ours against
 Stable-Baselines3's (`sb3_sac_hopper.py`). `before-after`: every learner's step (`gradient_step|on_policy_update`)
 on two builds of the bench (copy the old one aside before rebuilding), the order alternating round by round,
-criterion's median each with `--measurement-time 1`; the ratio is new over old. Run it from the workspace root on an otherwise idle machine.
+criterion's median each with `--measurement-time 1`; the ratio is new over old. Run it from the workspace root on
+an otherwise idle machine.
 """
 import os
 import re

@@ -124,7 +124,8 @@ impl Epilogue<'_> {
 /// and B of `k × n` with B(p, j) = `b[p·b_rs + j·b_cs]`: transposed operands are strides, never copies.
 /// Single-threaded (`Parallelism::None`): at these sizes a second thread costs more than it brings, and the
 /// result cannot depend on the thread count. Shallow products (k ≤ 64: the sparse-reach networks', the first
-/// layers' and the heads') go to a register-blocked kernel of ours on AVX2 CPUs (`host/blocked.rs`), with gemm's bits.
+/// layers' and the heads') go to a register-blocked kernel of ours on AVX2 CPUs (`host/blocked.rs`), with
+/// gemm's bits.
 ///
 /// # Panics
 /// On an empty or undersized operand (every caller sizes them from the network's shapes).

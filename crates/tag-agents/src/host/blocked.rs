@@ -1,7 +1,8 @@
-//! A register-blocked product for the shallow products of our networks (depth k ≤ 64, and ≤ 32 for outputs wider
-//! than 64: the sparse-reach networks' 64-wide products, and the first layers' forward and the heads' ∂x of the
-//! 256-wide paper-size and Hopper networks), on CPUs with AVX2 and FMA but no AVX-512, where `gemm` runs its AVX2 microkernels: at
-//! these depths its packing and per-call setup cost more than the products (`docs/performance.md`).
+//! A register-blocked product for the shallow products of our networks (depth k ≤ 64, and ≤ 32 for outputs
+//! wider than 64: the sparse-reach networks' 64-wide products, and the first layers' forward and the heads' ∂x
+//! of the 256-wide paper-size and Hopper networks), on CPUs with AVX2 and FMA but no AVX-512, where `gemm` runs
+//! its AVX2 microkernels: at these depths its packing and per-call setup cost more than the products
+//! (`docs/performance.md`).
 //!
 //! Each element is computed as gemm's packed microkernels compute it, a chain of fused multiply-adds from +0
 //! over p = 0..k in order, so the bits are gemm's: a test pins that against gemm, and the kernel against
@@ -11,18 +12,20 @@
 //! Deep products (k = 256) stay on gemm: there gemm's microkernels run at this core's FMA peak, and a version
 //! of this kernel with B packed into 16-column strips and a transposed A into 6-row panels (unpacked, the
 //! strips' k lines at a 1 KiB stride conflict in L1) came out at 0.95–1.06× gemm's time on the 256 × 256 × 256
-//! products (Zen 3, `examples/matmul_kernels_vs_gemm.rs`): no gain to pay for the code.
+//! products (Zen 3, `examples/matmul_kernels_vs_gemm.rs` with `docs/log/blocked-kernel-packed-256.patch`
+//! applied): no gain to pay for the code.
 
 use std::cell::RefCell;
 
 use super::Epilogue;
 
-/// Whether `blocked::matmul` computes dst = A · B (`m × n` from `m × k` and `k × n`, strides as in `host::matmul`) in
-/// place of gemm: a width divisible by 16, m and n up to 256, a depth k up to 64, and up to 32 when n > 64 (gemm's
-/// depth blocks are at least 512 deep, so its chain over k is one, as here; a 16-column strip of B, k cache
-/// lines at a stride of n values, then stays in a 32 KiB 8-way L1 between the tiles that reuse it), shapes gemm sends through its packed microkernels
-/// (m, n ≥ 2, k ≥ 3, not its horizontal kernels' row-by-column case), and a CPU with AVX2 and FMA and without
-/// AVX-512 (gemm's AVX-512 kernels are faster than this one).
+/// Whether `blocked::matmul` computes dst = A · B (`m × n` from `m × k` and `k × n`, strides as in
+/// `host::matmul`) in place of gemm: a width divisible by 16, m and n up to 256, a depth k up to 64, and up to 32
+/// when n > 64 (gemm's depth blocks are at least 512 deep, so its chain over k is one, as here; a 16-column strip
+/// of B, k cache lines at a stride of n values, then stays in a 32 KiB 8-way L1 between the tiles that reuse it),
+/// shapes gemm sends through its packed microkernels (m, n ≥ 2, k ≥ 3, not its horizontal kernels'
+/// row-by-column case), and a CPU with AVX2 and FMA and without AVX-512 (gemm's AVX-512 kernels are faster than
+/// this one).
 pub fn takes((m, n, k): (usize, usize, usize), a_cs: usize, b_rs: usize) -> bool {
     let horizontal = a_cs == 1 && b_rs == 1 && m * n <= 16 * 16;
     let depth = k <= 64 && (n <= 64 || k <= 32);
