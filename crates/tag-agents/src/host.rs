@@ -269,21 +269,21 @@ impl HostNet<'_> {
         }
     }
 
-    /// The backward pass from `g` = ∂L/∂(output) (`rows × out`, consumed) through the forward that filled
-    /// `acts`. With `grads`, ∂L/∂W = gᵀ h and ∂L/∂b = column sums of g are written for every layer (not
-    /// accumulated). With `input = Some(cols)`, `g` holds ∂L/∂x of those input columns (`rows × cols.len()`)
-    /// on return; with `None` the first layer's input product is skipped. Under ReLU, g is masked by the
-    /// layer's output > 0 (candle's convention here, and PyTorch's: the derivative at exactly 0 is 0). `tmp` is
-    /// scratch.
+    /// The backward pass from `g` = ∂L/∂(output) (`rows × out`) through the forward that filled `acts`. With
+    /// `grads`, ∂L/∂W = gᵀ h and ∂L/∂b = column sums of g are written for every layer (not accumulated). With
+    /// `input = Some(cols)`, `g` holds ∂L/∂x of those input columns (`rows × cols.len()`) on return; with
+    /// `None` the first layer's input product is skipped and `g` is left as it came. Under ReLU, g is masked by
+    /// the layer's output > 0 (candle's convention here, and PyTorch's: the derivative at exactly 0 is 0).
+    /// `bufs` holds the layers' gradients on the way.
     pub(crate) fn backward(
         &self,
         acts: &Acts,
         g: &mut Vec<f32>,
-        tmp: &mut Vec<f32>,
+        bufs: &mut BackwardBufs,
         grads: Option<&mut NetGrads>,
         input: Option<Range<usize>>,
     ) {
-        self.backward_in(acts, None, g, tmp, grads, input);
+        self.backward_in(acts, None, g, bufs, grads, input);
     }
 
     /// ∂L/∂x of the input columns `cols` for the forward rows `rows` only (`g`: `rows.len() × out` on entry,
@@ -298,10 +298,10 @@ impl HostNet<'_> {
         acts: &Acts,
         rows: &[usize],
         g: &mut Vec<f32>,
-        tmp: &mut Vec<f32>,
+        bufs: &mut BackwardBufs,
         cols: Range<usize>,
     ) {
-        self.backward_in(acts, Some(rows), g, tmp, None, Some(cols));
+        self.backward_in(acts, Some(rows), g, bufs, None, Some(cols));
     }
 
     /// [`backward`](Self::backward) on the forward rows `sel` (all when `None`); `grads` needs all rows.
@@ -310,7 +310,7 @@ impl HostNet<'_> {
         acts: &Acts,
         sel: Option<&[usize]>,
         g: &mut Vec<f32>,
-        tmp: &mut Vec<f32>,
+        bufs: &mut BackwardBufs,
         mut grads: Option<&mut NetGrads>,
         input: Option<Range<usize>>,
     ) {
@@ -321,37 +321,41 @@ impl HostNet<'_> {
             gr.w.resize_with(depth, Vec::new);
             gr.b.resize_with(depth, Vec::new);
         }
+        // ∂L/∂(layer l's output) is `g` for the output layer; below it, `pre` before the layer's ReLU mask and
+        // `post` after it, `len` values each.
+        let BackwardBufs { pre, post } = bufs;
+        let mut len = g.len();
         for l in (0..depth).rev() {
             let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
             if l + 1 < depth {
                 let y = &acts.h[l + 1];
-                // The mask is written into `tmp`, then swapped in: masked in place, the compiler turns the
-                // loop into a masked store of the zeros (`vmaskmovps`), microcoded on AMD Zen, where it
-                // cost 8 % of a sparse-reach SAC step. A full store to another buffer cannot be one.
-                tmp.resize(g.len(), 0.0);
+                // The mask is written into another buffer: masked in place, the compiler turns the loop into
+                // a masked store of the zeros (`vmaskmovps`), microcoded on AMD Zen, where it cost 8 % of a
+                // sparse-reach SAC step. A full store to another buffer cannot be one.
+                let (t, gr) = (sized(post, len), &pre[..len]);
                 // With parameter gradients, ∂b's column sums of the masked g are taken in the same pass.
                 let db = grads.as_deref_mut().map(|gr| zeroed(&mut gr.b[l], fan_out));
                 simd(
                     #[inline(always)]
                     || match (sel, db) {
-                        (None, None) => mask(tmp, g, y),
+                        (None, None) => mask(t, gr, y),
                         (None, Some(db)) => {
-                            let pairs = tmp.chunks_exact_mut(fan_out).zip(g.chunks_exact(fan_out));
+                            let pairs = t.chunks_exact_mut(fan_out).zip(gr.chunks_exact(fan_out));
                             for ((t, gr), y) in pairs.zip(y.chunks_exact(fan_out)) {
                                 mask(t, gr, y);
                                 column_sums(db, t);
                             }
                         }
                         (Some(sel), _) => {
-                            let pairs = tmp.chunks_exact_mut(fan_out).zip(g.chunks_exact(fan_out));
+                            let pairs = t.chunks_exact_mut(fan_out).zip(gr.chunks_exact(fan_out));
                             for ((t, gr), &i) in pairs.zip(sel) {
                                 mask(t, gr, &y[i * fan_out..(i + 1) * fan_out]);
                             }
                         }
                     },
                 );
-                std::mem::swap(g, tmp);
             }
+            let cur: &[f32] = if l + 1 == depth { &g[..] } else { &post[..len] };
             if let Some(gr) = grads.as_deref_mut() {
                 // ∂W = gᵀ h: gᵀ(i, p) = g[p·out + i] (row stride 1, column stride `out`).
                 let dw = &mut gr.w[l];
@@ -359,7 +363,7 @@ impl HostNet<'_> {
                 matmul(
                     (fan_out, fan_in, rows),
                     dw,
-                    g,
+                    cur,
                     (1, fan_out),
                     &acts.h[l],
                     (fan_in, 1),
@@ -367,10 +371,12 @@ impl HostNet<'_> {
                 if l + 1 == depth {
                     // ∂b of the output layer (a hidden layer's was summed with its mask above).
                     let db = zeroed(&mut gr.b[l], fan_out);
-                    let g: &[f32] = g;
                     simd(
                         #[inline(always)]
-                        || g.chunks_exact(fan_out).for_each(|row| column_sums(db, row)),
+                        || {
+                            cur.chunks_exact(fan_out)
+                                .for_each(|row| column_sums(db, row))
+                        },
                     );
                 }
             }
@@ -380,18 +386,38 @@ impl HostNet<'_> {
                 _ => 0..fan_in,
             };
             // ∂x = g W, on the wanted columns of W (a column's chain of products is the same either way).
-            tmp.resize(rows * cols.len(), 0.0);
+            len = rows * cols.len();
             matmul(
                 (rows, cols.len(), fan_out),
-                tmp,
-                g,
+                sized(pre, len),
+                cur,
                 (fan_out, 1),
                 &self.w(l)[cols.start..],
                 (fan_in, 1),
             );
-            std::mem::swap(g, tmp);
+        }
+        if input.is_some() {
+            g.clear();
+            g.extend_from_slice(&pre[..len]);
         }
     }
+}
+
+/// A backward pass's two work buffers: a layer's gradient before its ReLU mask and after it. Each keeps its
+/// largest size from one pass to the next and is overwritten, never zero-filled: a buffer that shrank and
+/// grew again would be zeroed each time, a memset of a whole 256 × 256 layer per backward of the Hopper step.
+#[derive(Debug, Default)]
+pub(crate) struct BackwardBufs {
+    pre: Vec<f32>,
+    post: Vec<f32>,
+}
+
+/// The first `len` values of `v`, grown (never shrunk) to hold them.
+fn sized(v: &mut Vec<f32>, len: usize) -> &mut [f32] {
+    if v.len() < len {
+        v.resize(len, 0.0);
+    }
+    &mut v[..len]
 }
 
 /// `t = g` where the layer's output `y` > 0, else 0 (ReLU's backward), element by element.
@@ -496,7 +522,8 @@ pub(crate) mod tests {
             host.forward(&mut acts);
             let want_out = out.flatten_all().unwrap().to_vec1::<f32>().unwrap();
             assert_close(acts.output(), &want_out, "output");
-            let (mut g, mut tmp, mut grads) = (c.clone(), Vec::new(), NetGrads::default());
+            let (mut g, mut tmp, mut grads) =
+                (c.clone(), BackwardBufs::default(), NetGrads::default());
             host.backward(&acts, &mut g, &mut tmp, Some(&mut grads), Some(0..fin));
             let want_dx = store.get(xv.as_tensor()).unwrap();
             assert_close(&g, &want_dx.flatten_all().unwrap().to_vec1().unwrap(), "dx");
@@ -527,7 +554,7 @@ pub(crate) mod tests {
             let c: Vec<f32> = (0..rows * fout)
                 .map(|_| rng.random_range(-1.0f32..1.0))
                 .collect();
-            let (mut whole, mut tmp) = (c.clone(), Vec::new());
+            let (mut whole, mut tmp) = (c.clone(), BackwardBufs::default());
             host.backward(&acts, &mut whole, &mut tmp, None, Some(0..fin));
             let cols = fin - 2..fin;
             let mut some_cols = c.clone();

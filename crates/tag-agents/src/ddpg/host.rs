@@ -5,7 +5,7 @@ use super::DdpgCore;
 use crate::agent::Losses;
 use crate::buffer::Batch;
 use crate::error::Result;
-use crate::host::{Acts, NetGrads, concat_rows};
+use crate::host::{Acts, BackwardBufs, NetGrads, concat_rows};
 use crate::offpolicy::finite_value;
 
 /// The host step's buffers, reused from one step to the next.
@@ -18,7 +18,7 @@ pub(crate) struct Scratch {
     a: Vec<f32>,
     y: Vec<f32>,
     g: Vec<f32>,
-    tmp: Vec<f32>,
+    tmp: BackwardBufs,
 }
 
 impl DdpgCore {

@@ -8,7 +8,7 @@
 
 use super::GaussianActorCritic;
 use crate::error::Result;
-use crate::host::{Acts, NetGrads};
+use crate::host::{Acts, BackwardBufs, NetGrads};
 use crate::offpolicy::finite_value;
 
 /// The host path's buffers, reused from one update to the next.
@@ -25,7 +25,7 @@ pub(crate) struct Scratch {
     logp: Vec<f32>,
     log_std_grad: Vec<f32>,
     g: Vec<f32>,
-    tmp: Vec<f32>,
+    tmp: BackwardBufs,
 }
 
 impl GaussianActorCritic {

@@ -11,7 +11,7 @@ use super::SacCore;
 use crate::agent::Losses;
 use crate::buffer::Batch;
 use crate::error::Result;
-use crate::host::{Acts, HostNet, NetGrads, concat_rows, min_split};
+use crate::host::{Acts, BackwardBufs, HostNet, NetGrads, concat_rows, min_split};
 use crate::offpolicy::finite_value;
 
 /// The host step's buffers, reused from one step to the next.
@@ -25,7 +25,7 @@ pub(crate) struct Scratch {
     y: Vec<f32>,
     g: Vec<f32>,
     g_a: Vec<f32>,
-    tmp: Vec<f32>,
+    tmp: BackwardBufs,
     /// The minibatch rows a critic's backward runs on.
     rows: Vec<usize>,
 }
