@@ -7,8 +7,14 @@ docs/performance.md.
         --bench sac_gradient_step_paper --profile-time 6
     python3 crates/tag-agents/benches/profile_groups.py perf.data
 
+or of the Hopper run end to end (the example's commands are in its doc comment):
+
+    LD_LIBRARY_PATH=target/mujoco-3.17.0/lib RAYON_NUM_THREADS=1 perf record --call-graph dwarf,16384 -F 500 \
+        -o perf.data target/release/examples/hopper_sac_throughput 1000 2500
+
 A sample is put in a group by its own symbol, or for the element-wise loops (which run inside the dispatch of
-`host::simd`) by the closure of host.rs, adam.rs or nn.rs on its inlined call chain.
+`host::simd`) by the closure of host.rs, adam.rs or nn.rs on its inlined call chain, or by the function of ours
+that calls it where the chain has no inlined frames; MuJoCo's functions are one group.
 """
 import collections
 import re
@@ -52,6 +58,11 @@ def groups(perf_data):
             g = "ReLU mask, with the bias gradient's column sums (backward)"
         elif "backward_in::{closure_env#2}" in chain or "backward_in::{closure_env#3}" in chain:
             g = "bias gradient column sums, output layer"
+        elif "vectorize" in sym and "backward_in" in chain and "adam" not in chain:
+            # Without inlined frames in the chain (the Hopper example's profile), the innermost caller says it.
+            g = "ReLU mask, with the bias gradient's column sums (backward)"
+        elif "vectorize" in sym and "matmul_then" in chain and "adam" not in chain:
+            g = "bias + ReLU after a gemm product (forward)"
         elif "adam" in chain:
             g = "Adam (with the targets' Polyak)"
         elif "cpu_fwd" in chain and "nn::{impl" in chain:
@@ -62,6 +73,8 @@ def groups(perf_data):
             g = "copies and zeroing"
         elif any(k in sym for k in ["malloc", "free", "_int_", "calloc", "memalign", "unlink_chunk"]):
             g = "allocation"
+        elif "tag_envs::mujoco" in chain or sym.startswith(("mj", "fwd")):
+            g = "MuJoCo: the env's step"
         else:
             g = "other: " + sym[:60]
         share[g] += pct
