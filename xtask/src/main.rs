@@ -116,37 +116,52 @@ enum Cmd {
     },
     /// Appendix A: the guided ratio of teacher + random policy against the number m of demonstration trajectories.
     GuidelineDatasetSize {
+        /// `sparse-reach` (with --size), or `delayed-hopper`, `delayed-walker2d`, `delayed-halfcheetah`
+        /// (Table IV's teacher and gates; needs the MuJoCo build, `cargo xtask-mujoco`).
+        #[arg(long, default_value = "sparse-reach")]
+        env: String,
         /// Sparse-reach size L.
         #[arg(long, default_value_t = 10)]
         size: u32,
         /// Guided-ratio threshold (the paper: 20 %).
         #[arg(long, default_value_t = 0.2)]
         threshold: f64,
-        /// Env steps of the hybrid per m.
-        #[arg(long, default_value_t = 5000)]
-        steps: usize,
-        /// Largest m tried.
+        /// Env steps of the hybrid per m (default: 5000 on sparse-reach; on MuJoCo 10 000, TAG-SAC's warm-up).
+        #[arg(long)]
+        steps: Option<usize>,
+        /// Largest m tried (sparse-reach).
         #[arg(long, default_value_t = 20)]
         max_trajectories: usize,
+        /// MuJoCo: the m of the rows with the paper's 1000 pairs spread over m episodes.
+        #[arg(long, value_delimiter = ',', default_value = "1,2,5,10,20,50")]
+        spread: Vec<usize>,
+        /// MuJoCo: the m of the rows of m whole episodes (m = 1 is spread's m = 1).
+        #[arg(long, value_delimiter = ',', default_value = "2,5,10,20,50")]
+        whole: Vec<usize>,
+        /// MuJoCo: the most pairs an exact GP teacher is fitted on; larger sets get the local GP.
+        #[arg(long, default_value_t = 1000)]
+        max_exact_pairs: usize,
         /// Seed.
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// Keep going after the threshold is reached.
+        /// Keep going after the threshold is reached (sparse-reach; MuJoCo always runs every row).
         #[arg(long)]
         all: bool,
     },
     /// Appendix C: the noise on the teacher's input at which it stops reproducing a demonstration, and its sigma^2.
     GuidelineTGp {
+        /// `sparse-reach` (with --size), or `delayed-hopper`, `delayed-walker2d`, `delayed-halfcheetah` (the
+        /// teacher of the row that `guideline-dataset-size` chose, from data/guidelines/).
+        #[arg(long, default_value = "sparse-reach")]
+        env: String,
         /// Sparse-reach size L.
         #[arg(long, default_value_t = 10)]
         size: u32,
-        /// Noise standard deviations to try, in order (normalised state units).
-        #[arg(
-            long,
-            value_delimiter = ',',
-            default_value = "0,0.01,0.02,0.03,0.05,0.075,0.1,0.15,0.2,0.3,0.5"
-        )]
-        noise: Vec<f64>,
+        /// Noise standard deviations to try, in order (sparse-reach: normalised state units; MuJoCo: times
+        /// the demonstrations' per-dimension state std). Default: 0,0.01,0.02,0.03,0.05,0.075,0.1,0.15,0.2,0.3,0.5
+        /// on sparse-reach, 0,0.01,0.02,0.05,0.1,0.2,0.5,1 on MuJoCo.
+        #[arg(long, value_delimiter = ',')]
+        noise: Option<Vec<f64>>,
         /// A rollout succeeds with at least this fraction of the demonstration's return.
         #[arg(long, default_value_t = 0.9)]
         return_fraction: f64,
@@ -166,7 +181,11 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     if matches!(
         cli.command,
-        Cmd::ReproduceTable { .. } | Cmd::RunCell { .. } | Cmd::TrainExpert { .. }
+        Cmd::ReproduceTable { .. }
+            | Cmd::RunCell { .. }
+            | Cmd::TrainExpert { .. }
+            | Cmd::GuidelineDatasetSize { .. }
+            | Cmd::GuidelineTGp { .. }
     ) && std::env::var_os("RAYON_NUM_THREADS").is_none()
     {
         // Every cell runs on one thread (tag-bench's pool gives each worker a one-thread rayon pool), but
@@ -211,19 +230,59 @@ fn run(cli: Cli) -> Result<()> {
         }),
         Cmd::Setup => setup::run(),
         Cmd::GuidelineDatasetSize {
+            env,
             size,
             threshold,
             steps,
             max_trajectories,
+            spread,
+            whole,
+            max_exact_pairs,
             seed,
             all,
-        } => guidelines::dataset_size(size, threshold, steps, max_trajectories, seed, all),
+        } => match env.as_str() {
+            "sparse-reach" => guidelines::dataset_size(
+                size,
+                threshold,
+                steps.unwrap_or(5000),
+                max_trajectories,
+                seed,
+                all,
+            ),
+            robot => guidelines::mujoco_dataset_size(
+                robot,
+                threshold,
+                steps.unwrap_or(10_000),
+                &spread,
+                &whole,
+                max_exact_pairs,
+                seed,
+            ),
+        },
         Cmd::GuidelineTGp {
+            env,
             size,
             noise,
             return_fraction,
             seed,
-        } => guidelines::t_gp(size, &noise, return_fraction, seed),
+        } => match env.as_str() {
+            "sparse-reach" => guidelines::t_gp(
+                size,
+                noise
+                    .as_deref()
+                    .unwrap_or(&[0.0, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3, 0.5]),
+                return_fraction,
+                seed,
+            ),
+            robot => guidelines::mujoco_t_gp(
+                robot,
+                noise
+                    .as_deref()
+                    .unwrap_or(&[0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0]),
+                return_fraction,
+                seed,
+            ),
+        },
         Cmd::Demos {
             env,
             sizes,

@@ -45,6 +45,7 @@ pub fn run(a: Args) -> Result<()> {
         env: a.env.clone(),
         // The first id scheme predates readings: its cells ran the specs as they were.
         reading: None,
+        algorithms: None,
         progress: false,
     };
     let plan = Plan::load(&opts)?;

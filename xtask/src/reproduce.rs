@@ -34,6 +34,10 @@ pub struct GridArgs {
     /// (docs/reproduction.md, "Readings"). Its run is named <preset>[-<env>]-<NAME>.
     #[arg(long, value_name = "NAME", value_parser = reading_values())]
     pub reading: Option<String>,
+    /// Only these methods of each table, comma-separated (e.g. sac,tag-sac): part of a grid, the same cells
+    /// and ids as the full grid's.
+    #[arg(long, value_delimiter = ',')]
+    pub algorithms: Option<Vec<String>>,
     /// Output directory (default: results/<preset>/, or results/<preset>-<env>/ with --env).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -126,6 +130,7 @@ impl GridArgs {
             epochs: self.epochs,
             env: self.env.clone(),
             reading: self.reading.clone(),
+            algorithms: self.algorithms.clone(),
             progress,
         })
     }
@@ -146,6 +151,9 @@ impl GridArgs {
         }
         if let Some(env) = &self.env {
             v.extend(["--env".into(), env.clone()]);
+        }
+        if let Some(a) = &self.algorithms {
+            v.extend(["--algorithms".into(), a.join(",")]);
         }
         if let Some(r) = &self.reading {
             v.extend(["--reading".into(), r.clone()]);

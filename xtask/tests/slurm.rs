@@ -408,6 +408,7 @@ fn a_slurm_run_equals_a_local_run_and_a_killed_task_resumes_from_its_checkpoint(
         epochs: Some(300),
         env: None,
         reading: None,
+        algorithms: None,
         progress: false,
     })
     .unwrap();

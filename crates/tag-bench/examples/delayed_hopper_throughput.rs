@@ -11,7 +11,9 @@
 //! /tmp/torchvenv/bin/python crates/tag-agents/benches/sb3_sac_hopper.py 1000 4000   # SB3's SAC, 1 thread
 //! ```
 //!
-//! Argument: epochs of 1000 steps (default 4: one warm-up epoch, three timed).
+//! Arguments: epochs of 1000 steps (default 4: one warm-up epoch, three timed), then optionally a reading of
+//! `data/readings/` (e.g. `guidelines`: the teacher and T_gp that the appendix guidelines chose), so that the
+//! cost of the teacher's advice at that reading's number of pairs shows beside SAC's step in the same run.
 
 use std::sync::Mutex;
 
@@ -29,9 +31,14 @@ fn main() -> Res<()> {
     if epochs < 2 {
         return Err("give at least 2 epochs: the first is the warm-up".into());
     }
+    let reading = std::env::args().nth(2);
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let spec = ExperimentSpec::load_table(&root, 4)?;
-    let cells = expand(&spec, "quick", &GridOverrides::default(), &root)?;
+    let over = GridOverrides {
+        reading: reading.clone(),
+        ..GridOverrides::default()
+    };
+    let cells = expand(&spec, "quick", &over, &root)?;
     let out = std::env::temp_dir().join(format!(
         "tag-delayed-hopper-throughput-{}",
         std::process::id()
@@ -68,11 +75,15 @@ fn main() -> Res<()> {
         let steps = 1000 * (epochs - 1);
         println!(
             "tag-rs {} on delayed Hopper: {steps} learning steps in {timed:.2} s = {:.1} env steps/s \
-             (guided ratio {:.3}; {:.1} s in all)",
+             (guided ratio {:.3}; {:.1} s in all{})",
             cell.label(),
             steps as f64 / timed,
             summary.outcome.guided_ratio,
-            summary.wall_time_s
+            summary.wall_time_s,
+            reading
+                .as_deref()
+                .map(|r| format!("; reading {r}"))
+                .unwrap_or_default()
         );
     }
     let _ = std::fs::remove_dir_all(&out);

@@ -33,6 +33,9 @@ pub struct GridOverrides {
     /// fields go over the spec's and the preset's, for every method (changes the cell ids of the learners it
     /// touches).
     pub reading: Option<String>,
+    /// Only these methods of the preset's list (ids as in the spec, e.g. `sac`, `tag-sac`): a run of part of a
+    /// table. The cells and their ids are the full grid's.
+    pub algorithms: Option<Vec<String>>,
 }
 
 /// The most cells one grid may have: the `paper` preset of all tables is a few hundred; far more is almost surely
@@ -48,7 +51,30 @@ pub fn expand(
     root: &Path,
 ) -> Result<Vec<Cell>> {
     let p = spec.preset(preset)?;
-    let algorithms = p.algorithms.as_ref().unwrap_or(&spec.algorithms);
+    let all = p.algorithms.as_ref().unwrap_or(&spec.algorithms);
+    let algorithms: Vec<&String> = match &over.algorithms {
+        None => all.iter().collect(),
+        Some(only) => {
+            // Each name must be a method; a table keeps those of its own list (a run of several tables
+            // takes each table's part), and one that keeps none is an error.
+            for a in only {
+                Method::parse(a)?;
+            }
+            let kept: Vec<&String> = all.iter().filter(|a| only.contains(a)).collect();
+            if kept.is_empty() {
+                return Err(BenchError::Invalid {
+                    file: "--algorithms".into(),
+                    message: format!(
+                        "none of {} is a method of table {} at preset `{preset}`; its methods are: {}",
+                        only.join(", "),
+                        spec.table,
+                        all.join(", ")
+                    ),
+                });
+            }
+            kept
+        }
+    };
     let rows = rows(spec, p, over)?;
     let seeds = over.seeds.unwrap_or(p.seeds);
     if seeds == 0 || seeds > MAX_SEEDS {
@@ -115,11 +141,16 @@ pub fn expand(
             for k in 0..seeds as u64 {
                 let seed = p.first_seed + k;
                 let label = format!("{} {} seed {seed}", method.name(), row_label(env, size));
-                let demos_path = spec
-                    .tag
-                    .demos
-                    .replace("{env}", env)
-                    .replace("{size}", &size.to_string());
+                // A reading's row settings (demonstrations, T_gp, local GP) go over the spec's for that row.
+                let row_reading = reading.as_ref().and_then(|r| r.rows.get(env));
+                let demos_path = match row_reading.and_then(|r| r.demos.as_ref()) {
+                    Some(path) => path.clone(),
+                    None => spec
+                        .tag
+                        .demos
+                        .replace("{env}", env)
+                        .replace("{size}", &size.to_string()),
+                };
                 let teacher = match method.teacher() {
                     Some(kind) => {
                         let path = demos_path.clone();
@@ -129,13 +160,16 @@ pub fn expand(
                             demos: path,
                             demos_sha256: file.sha256.clone(),
                             beta: spec.tag.beta,
-                            t_gp: spec.tag.t_gp,
+                            t_gp: row_reading.and_then(|r| r.t_gp).unwrap_or(spec.tag.t_gp),
                             t_r: t_r(&spec.tag, &file, &label)?,
                             delta: spec.tag.delta,
                             t_eu: (kind == TeacherKind::Euclidean).then_some(spec.tag.t_eu),
                             gp: (kind == TeacherKind::Gp).then(|| {
                                 let mut gp = spec.tag.gp.clone();
-                                if let Some(local) = reading.as_ref().and_then(|r| r.local_gp) {
+                                if let Some(local) = row_reading
+                                    .and_then(|r| r.local_gp)
+                                    .or(reading.as_ref().and_then(|r| r.local_gp))
+                                {
                                     gp.local = Some(local);
                                 }
                                 if let Some(sigma2) = reading.as_ref().and_then(|r| r.sigma2) {

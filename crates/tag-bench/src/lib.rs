@@ -11,6 +11,8 @@
 //!   cell be reused only while its files check out ([`cell::cached`]); [`pool`]: the local worker pool, one
 //!   thread per cell, with progress bars; [`lock`]: one local run, or many cluster tasks, per results directory;
 //! * [`report`]: Markdown tables "ours (paper)", claims, the combined README; [`plot`]: Figs. 5 and 6;
+//! * [`guidelines`]: the appendix guidelines on delayed MuJoCo (how many demonstrations, how large T_gp) as
+//!   tables and the rules that read a choice off them;
 //! * [`check`]: the CI regression of the `ci` preset against `data/expected/ci.toml`; [`stats`]: interquartile
 //!   means, bootstrap intervals over seeds and the probability of improvement (Agarwal et al. 2021);
 //! * [`task`]: one cell run by id, as a cluster's array task runs it; [`slurm`]: the grid's unfinished cells as
@@ -27,6 +29,7 @@ pub mod estimate;
 #[cfg(feature = "mujoco")]
 pub mod expert;
 pub mod grid;
+pub mod guidelines;
 pub mod learner;
 pub mod lock;
 pub mod paper;

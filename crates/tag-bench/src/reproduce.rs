@@ -37,6 +37,8 @@ pub struct ReproduceOptions {
     pub env: Option<String>,
     /// A reading of the paper's setup ([`GridOverrides::reading`]).
     pub reading: Option<String>,
+    /// Only these methods of each table ([`GridOverrides::algorithms`]).
+    pub algorithms: Option<Vec<String>>,
     /// Draw progress bars.
     pub progress: bool,
 }
@@ -95,6 +97,7 @@ impl Plan {
             epochs: opts.epochs,
             env: opts.env.clone(),
             reading: opts.reading.clone(),
+            algorithms: opts.algorithms.clone(),
         };
         let mut tables = Vec::new();
         let mut n_cells = 0;
@@ -338,6 +341,9 @@ fn render_readme(
     }
     if let Some(n) = opts.epochs {
         args.push_str(&format!(" --epochs {n}"));
+    }
+    if let Some(a) = &opts.algorithms {
+        args.push_str(&format!(" --algorithms {}", a.join(",")));
     }
     if let Some(r) = &opts.reading {
         args.push_str(&format!(" --reading {r}"));

@@ -565,6 +565,30 @@ pub struct Reading {
     /// steps per epoch; the off-policy learners are left as they are.
     #[serde(default)]
     pub updates_per_epoch: Option<usize>,
+    /// Per row of a table of named envs (`[rows.delayed-hopper]`, …): the demonstrations, T_gp and teacher
+    /// that a rule chose for that row ([`RowReading`]), for every method of the row that uses them; rows not
+    /// named, and tables of sizes, are left as they are.
+    #[serde(default)]
+    pub rows: BTreeMap<String, RowReading>,
+}
+
+/// A reading's settings for one row (a named env): the demonstrations every method of the row that uses
+/// them reads (the GP and Euclidean teachers, SACfD, GAIL-SAC, VAIL-SAC), the teacher's T_gp (eq. 16) and
+/// its local GP, each in place of the spec's; and the rule that chose them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RowReading {
+    /// The rule that chose the values below, and the table it was read off.
+    pub rule: String,
+    /// The demonstrations (a path under the workspace root), in place of the spec's `tag.demos`.
+    #[serde(default)]
+    pub demos: Option<String>,
+    /// T_gp, in place of the spec's `tag.t_gp`.
+    #[serde(default)]
+    pub t_gp: Option<f64>,
+    /// The local GP teacher (`tag_gp::LocalConfig`) for the row's GP teachers, in place of the exact one.
+    #[serde(default)]
+    pub local_gp: Option<tag_gp::LocalConfig>,
 }
 
 impl Reading {
@@ -626,6 +650,29 @@ impl Reading {
                 "updates_per_epoch = 0: give at least 1 policy iteration per epoch (1 is the specs' cadence)"
                     .into(),
             ));
+        }
+        for (row, rr) in &r.rows {
+            if tag_envs::locomotion::Locomotion::parse_delayed(row).is_none() {
+                return Err(invalid(format!(
+                    "rows.{row}: a row of a reading is a named env of Table IV (delayed-hopper, \
+                     delayed-walker2d, delayed-halfcheetah)"
+                )));
+            }
+            if let Some(t) = rr.t_gp.filter(|t| !(t.is_finite() && *t > 0.0)) {
+                return Err(invalid(format!(
+                    "rows.{row}.t_gp = {t}: T_gp must be finite and > 0"
+                )));
+            }
+            if let Some(l) = &rr.local_gp {
+                l.validate()
+                    .map_err(|err| invalid(format!("rows.{row}.local_gp: {err}")))?;
+            }
+            if rr.local_gp.is_some() && r.sigma2.is_some_and(|s| !s.is_default()) {
+                return Err(invalid(format!(
+                    "rows.{row}.local_gp and sigma2 together: the local GP teacher reads σ² as eq. 10 on \
+                     the raw actions only; drop one of them"
+                )));
+            }
         }
         if r.local_gp.is_some() && r.sigma2.is_some_and(|s| !s.is_default()) {
             return Err(invalid(

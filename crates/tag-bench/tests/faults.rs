@@ -37,6 +37,7 @@ fn opts(out: &Path) -> ReproduceOptions {
         epochs: Some(EPOCHS),
         env: None,
         reading: None,
+        algorithms: None,
         progress: false,
     }
 }

@@ -636,3 +636,97 @@ fn the_updates_per_epoch_reading_splits_the_on_policy_rollouts_only_and_a_bad_co
         "{e}"
     );
 }
+
+#[test]
+fn a_readings_rows_set_the_demonstrations_t_gp_and_local_gp_of_their_row_only() {
+    let text = "description = \"x\"\n[rows.delayed-hopper]\nrule = \"a test\"\ndemos = \"alt.jsonl\"\n\
+                t_gp = 0.01\nlocal_gp = { leaf_size = 128, overlap = 32, fit_points = 1000, seed = 0 }\n";
+    let read_root = RootWithReading::new("rows", text);
+    std::fs::copy(
+        root().join("data/demos/delayed-hopper-v5.jsonl"),
+        read_root.0.join("alt.jsonl"),
+    )
+    .unwrap();
+    let spec = ExperimentSpec::load_table(&root(), 4).unwrap();
+    let today = expand(&spec, "quick", &GridOverrides::default(), &root()).unwrap();
+    let over = GridOverrides {
+        reading: Some("rows".into()),
+        ..GridOverrides::default()
+    };
+    let read = expand(&spec, "quick", &over, &read_root.0).unwrap();
+    assert_eq!(today.len(), read.len());
+    let mut changed = Vec::new();
+    for (a, b) in today.iter().zip(&read) {
+        let uses_demos = a.config.teacher.is_some() || a.config.demos.is_some();
+        if a.config.env != "delayed-hopper" || !uses_demos {
+            assert_eq!(a.id, b.id, "{} {}", a.config.algorithm, a.config.env);
+            continue;
+        }
+        assert_ne!(a.id, b.id, "{}", a.config.algorithm);
+        changed.push(a.config.algorithm.id());
+        if let Some(t) = &b.config.teacher {
+            assert_eq!(t.demos, "alt.jsonl");
+            assert_eq!(t.t_gp, 0.01);
+            assert_eq!(
+                t.gp.as_ref().and_then(|g| g.local),
+                Some(tag_gp::LocalConfig::default())
+            );
+        }
+        if let Some(d) = &b.config.demos {
+            assert_eq!(d.path, "alt.jsonl");
+        }
+    }
+    assert_eq!(changed, ["tag-sac", "sacfd", "gail-sac", "vail-sac"]);
+
+    // Only Table IV's robots are rows; T_gp must be positive; the row's local GP is checked.
+    for (name, body, needle) in [
+        (
+            "row-name",
+            "[rows.sparse-reach]\nrule = \"r\"\n",
+            "named env of Table IV",
+        ),
+        (
+            "row-tgp",
+            "[rows.delayed-hopper]\nrule = \"r\"\nt_gp = -1.0\n",
+            "T_gp must be finite and > 0",
+        ),
+        (
+            "row-local",
+            "[rows.delayed-hopper]\nrule = \"r\"\nlocal_gp = { leaf_size = 16, overlap = 8 }\n",
+            "rows.delayed-hopper.local_gp",
+        ),
+        ("row-rule", "[rows.delayed-hopper]\nt_gp = 0.01\n", "rule"),
+    ] {
+        let e =
+            RootWithReading::new(name, &format!("description = \"x\"\n{body}")).load_error(name);
+        assert!(e.contains(needle), "{name}: {e}");
+    }
+}
+
+#[test]
+fn algorithms_keep_part_of_a_grid_with_the_full_grids_ids() {
+    let r = root();
+    let spec = ExperimentSpec::load_table(&r, 4).unwrap();
+    let full = expand(&spec, "quick", &GridOverrides::default(), &r).unwrap();
+    let over = GridOverrides {
+        algorithms: Some(vec!["tag-sac".into(), "sac".into()]),
+        ..GridOverrides::default()
+    };
+    let part = expand(&spec, "quick", &over, &r).unwrap();
+    assert_eq!(part.len(), 2 * 3);
+    for c in &part {
+        assert!(full.iter().any(|f| f.id == c.id));
+        assert!(["sac", "tag-sac"].contains(&c.config.algorithm.id().as_str()));
+    }
+    for (bad, needle) in [
+        (vec!["tag-sacc".to_string()], "tag-sacc"),
+        (vec!["ppo".into()], "none of ppo"),
+    ] {
+        let over = GridOverrides {
+            algorithms: Some(bad),
+            ..GridOverrides::default()
+        };
+        let e = expand(&spec, "quick", &over, &r).unwrap_err().to_string();
+        assert!(e.contains(needle), "{e}");
+    }
+}

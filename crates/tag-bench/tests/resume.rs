@@ -33,6 +33,7 @@ fn opts(root: &Path, out: &Path, table: u32, epochs: usize) -> ReproduceOptions 
         epochs: Some(epochs),
         env: None,
         reading: None,
+        algorithms: None,
         progress: false,
     }
 }

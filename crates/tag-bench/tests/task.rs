@@ -27,6 +27,7 @@ fn opts(out: &Path) -> ReproduceOptions {
         epochs: None,
         env: None,
         reading: None,
+        algorithms: None,
         progress: false,
     }
 }

@@ -38,6 +38,7 @@ fn opts(root: &Path, out: &Path, tables: &[u32]) -> ReproduceOptions {
         epochs: None,
         env: None,
         reading: None,
+        algorithms: None,
         progress: false,
     }
 }

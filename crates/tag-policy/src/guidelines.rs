@@ -9,8 +9,8 @@ use tag_envs::{Demonstrations, Env, Expert};
 use tag_gp::Kernel;
 
 use crate::error::{PolicyError, Result};
-use crate::guided::{GuidedParams, GuidedPolicy};
-use crate::teacher::{GpTeacher, GpTeacherConfig};
+use crate::guided::{GuidedParams, GuidedPolicy, GuidedStats};
+use crate::teacher::{GpTeacher, GpTeacherConfig, Teacher};
 
 /// One row of the Appendix A table.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -103,27 +103,17 @@ pub fn dataset_size_guideline<E: Env + ?Sized, X: Expert + ?Sized>(
             high.clone(),
             cfg.seed ^ 0xA,
         )?;
-        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0xB);
-        let mut obs = env.reset(Some(cfg.seed.wrapping_add(10_000)))?;
-        for _ in 0..cfg.steps {
-            let d = guided.decide(&obs, f64::NEG_INFINITY, |_| {
-                Ok::<_, PolicyError>(
-                    (0..low.len())
-                        .map(|i| rng.random_range(low[i]..=high[i]))
-                        .collect(),
-                )
-            })?;
-            let step = env.step(&d.action)?;
-            obs = if step.done() {
-                env.reset(None)?
-            } else {
-                step.obs
-            };
-        }
+        let stats = random_hybrid(
+            env,
+            &mut guided,
+            cfg.steps,
+            cfg.seed.wrapping_add(10_000),
+            cfg.seed ^ 0xB,
+        )?;
         let row = DatasetSizeRow {
             trajectories: m,
             pairs: demos.len(),
-            guided_ratio: guided.stats().ratio(),
+            guided_ratio: stats.ratio(),
             length_scales,
             degenerate,
         };
@@ -134,6 +124,93 @@ pub fn dataset_size_guideline<E: Env + ?Sized, X: Expert + ?Sized>(
         }
     }
     Ok(rows)
+}
+
+/// Appendix A's step 2: the hybrid of `guided` (eq. 16) with a uniformly random agent runs `steps` env steps,
+/// from `env.reset(reset_seed)` (later episodes continue the env's own seeding); the agent's actions are drawn
+/// from a ChaCha8 stream seeded with `agent_seed`. κ is −∞ (a random agent's test return is below any T_r), so
+/// the returned counts are the ξ < β and σ²(s) < T_gp gates alone: TAG-SAC's uniform warm-up under eq. 16.
+pub fn random_hybrid<E: Env + ?Sized, T: Teacher>(
+    env: &mut E,
+    guided: &mut GuidedPolicy<T>,
+    steps: usize,
+    reset_seed: u64,
+    agent_seed: u64,
+) -> Result<GuidedStats> {
+    let (low, high) = (
+        env.action_space().low().to_vec(),
+        env.action_space().high().to_vec(),
+    );
+    let before = guided.stats();
+    let mut rng = ChaCha8Rng::seed_from_u64(agent_seed);
+    let mut obs = env.reset(Some(reset_seed))?;
+    for _ in 0..steps {
+        let d = guided.decide(&obs, f64::NEG_INFINITY, |_| {
+            Ok::<_, PolicyError>(
+                (0..low.len())
+                    .map(|i| rng.random_range(low[i]..=high[i]))
+                    .collect(),
+            )
+        })?;
+        let step = env.step(&d.action)?;
+        obs = if step.done() {
+            env.reset(None)?
+        } else {
+            step.obs
+        };
+    }
+    let after = guided.stats();
+    Ok(GuidedStats {
+        steps: after.steps - before.steps,
+        guided: after.guided - before.guided,
+        asked: after.asked - before.asked,
+    })
+}
+
+/// The share of `states` on which the teacher is confident, σ²(s) < `t_gp` (eq. 16's gate); 0 for no states.
+pub fn confident_share<T: Teacher + ?Sized>(
+    teacher: &mut T,
+    states: &[Vec<f64>],
+    t_gp: f64,
+) -> Result<f64> {
+    let mut a = vec![0.0; teacher.action_dim()];
+    let mut n = 0usize;
+    for s in states {
+        if let Some(v) = teacher.advise_gated(s, t_gp, &mut a)? {
+            n += usize::from(v < t_gp);
+        }
+    }
+    Ok(n as f64 / states.len().max(1) as f64)
+}
+
+/// The demonstration an Appendix C rollout tries to reproduce: its start (reset seed), its return and whether
+/// it ended by termination.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Reference {
+    /// Reset seed of the episode's start.
+    pub seed: u64,
+    /// The episode's (full, undelayed) return.
+    pub episode_return: f64,
+    /// The episode ended by termination, not by its time limit.
+    pub terminated: bool,
+}
+
+impl Reference {
+    /// Episode 0 of `demos` (its recorded seed, full return and ending).
+    pub fn first_episode(demos: &Demonstrations) -> Result<Self> {
+        let ep = demos
+            .episodes
+            .first()
+            .ok_or_else(|| PolicyError::Demonstrations("no episodes".into()))?;
+        let seed = ep
+            .seed
+            .ok_or_else(|| PolicyError::Demonstrations("episode 0 has no recorded seed".into()))?;
+        Ok(Self {
+            seed,
+            episode_return: ep.episode_return(),
+            terminated: ep.terminated,
+        })
+    }
 }
 
 /// One row of the Appendix C table.
@@ -152,27 +229,38 @@ pub struct TgpRow {
     pub max_sigma2: f64,
 }
 
-/// Appendix C: the teacher rolls out demonstration episode 0 from the same start (its seed) acting on
-/// s + N(0, η²I) for growing η; a rollout fails when it does not reach the episode's outcome (terminated as
-/// the expert did) with at least `return_fraction` of its return. The σ² shown at the first failing η bounds
-/// T_gp from above. Each η is averaged over `repeats` noise draws (the row reports the first failure, or the
-/// mean when all succeed).
+/// Appendix C: the teacher rolls out the `reference` demonstration from its start (its seed), acting on
+/// s + η · scale ⊙ N(0, I) for growing η (`scale`: one factor per state dimension, e.g. the demonstrations'
+/// per-dimension std; `None`: 1 in every dimension); a rollout fails when it does not reach the reference's
+/// outcome (terminated as the expert did) with at least `return_fraction` of its return. The σ² shown at the
+/// first failing η bounds T_gp from above. One rollout per η; the table stops at the first failure.
 pub fn t_gp_guideline<E: Env + ?Sized>(
     env: &mut E,
     teacher: &mut GpTeacher,
-    demos: &Demonstrations,
+    reference: &Reference,
+    scale: Option<&[f64]>,
     noise_levels: &[f64],
     return_fraction: f64,
     seed: u64,
 ) -> Result<Vec<TgpRow>> {
-    let ep = demos
-        .episodes
-        .first()
-        .ok_or_else(|| PolicyError::Demonstrations("no episodes".into()))?;
-    let start_seed = ep
-        .seed
-        .ok_or_else(|| PolicyError::Demonstrations("episode 0 has no recorded seed".into()))?;
-    let target = ep.episode_return();
+    let dim = env.observation_space().dim();
+    let ones = vec![1.0; dim];
+    let scale = scale.unwrap_or(&ones);
+    if scale.len() != dim {
+        return Err(PolicyError::DimensionMismatch {
+            what: "Appendix C noise scale",
+            expected: dim,
+            got: scale.len(),
+        });
+    }
+    if let Some(&bad) = scale.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
+        return Err(PolicyError::InvalidParameter {
+            name: "noise scale",
+            value: bad,
+            hint: "each state dimension's noise factor must be finite and >= 0",
+        });
+    }
+    let (start_seed, target) = (reference.seed, reference.episode_return);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut rows = Vec::new();
     for &eta in noise_levels {
@@ -193,9 +281,10 @@ pub fn t_gp_guideline<E: Env + ?Sized>(
         let run =
             crate::rollout::teacher_episode(teacher, env, Some(start_seed), max_steps, |obs| {
                 obs.iter()
-                    .map(|v| {
+                    .zip(scale)
+                    .map(|(v, c)| {
                         if eta > 0.0 {
-                            v + normal.sample(&mut rng)
+                            v + c * normal.sample(&mut rng)
                         } else {
                             *v
                         }
@@ -211,7 +300,7 @@ pub fn t_gp_guideline<E: Env + ?Sized>(
         let n = run.sigma2.len().max(1);
         let sum_s2: f64 = run.sigma2.iter().sum();
         let max_s2 = run.sigma2.iter().copied().fold(0.0f64, f64::max);
-        let success = terminated == ep.terminated && ret >= return_fraction * target;
+        let success = terminated == reference.terminated && ret >= return_fraction * target;
         rows.push(TgpRow {
             noise: eta,
             success,

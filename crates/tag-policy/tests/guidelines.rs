@@ -49,9 +49,34 @@ fn t_gp_guideline_finds_the_failing_noise_level() {
     let demos = Demonstrations::load(&p).unwrap();
     let mut teacher = GpTeacher::fit(&demos, &GpTeacherConfig::default()).unwrap();
     let mut env = sparse_reach(50).unwrap();
+    let reference = guidelines::Reference::first_episode(&demos).unwrap();
+    let levels = [0.0, 0.01, 1.0];
     let rows =
-        guidelines::t_gp_guideline(&mut env, &mut teacher, &demos, &[0.0, 0.01, 1.0], 0.9, 0)
+        guidelines::t_gp_guideline(&mut env, &mut teacher, &reference, None, &levels, 0.9, 0)
             .unwrap();
+    // A scale of 1 in every dimension is no scale; a scale of the wrong length is refused.
+    let ones = vec![1.0; demos.state_dim];
+    let scaled = guidelines::t_gp_guideline(
+        &mut env,
+        &mut teacher,
+        &reference,
+        Some(&ones),
+        &levels,
+        0.9,
+        0,
+    )
+    .unwrap();
+    assert_eq!(scaled, rows);
+    let short = guidelines::t_gp_guideline(
+        &mut env,
+        &mut teacher,
+        &reference,
+        Some(&[1.0]),
+        &levels,
+        0.9,
+        0,
+    );
+    assert!(short.unwrap_err().to_string().contains("noise scale"));
     // Noise-free, the teacher reproduces episode 0 of the demonstrations and is confident on it.
     let demo_return = demos.episodes[0].episode_return();
     assert!(
