@@ -170,7 +170,7 @@ pub fn table_report(
             .filter(|o| o.cell.config.algorithm == alg && o.cell.config.row() == row)
             .collect();
         if mine.is_empty() {
-            return Some("not in this preset".into());
+            return Some("not in this grid (its preset, or `--algorithms`)".into());
         }
         mine.iter().find_map(|o| match &o.status {
             CellStatus::Unavailable(r) => Some(format!("not available: {r}")),

@@ -353,22 +353,31 @@ fn every_committed_run_is_reusable_under_todays_grid() {
     // it, and pass the reuse check (a change to the id scheme must migrate them: `cargo xtask
     // migrate-results`). Cells the grid has gained since (new methods) may be missing.
     let root = workspace();
-    for (dir, preset, seeds, env) in [
-        ("ci", "ci", None, None),
-        ("quick", "quick", None, None),
-        ("standard", "standard", None, None),
+    for (dir, preset, seeds, env, reading) in [
+        ("ci", "ci", None, None, None),
+        ("quick", "quick", None, None, None),
+        ("standard", "standard", None, None, None),
         (
             "quick-sparse-reach-fixed",
             "quick",
             None,
             Some("sparse-reach-fixed"),
+            None,
         ),
-        ("paper", "paper", Some(5), None),
+        ("paper", "paper", Some(5), None, None),
+        (
+            "quick-guidelines",
+            "quick",
+            Some(2),
+            None,
+            Some("guidelines"),
+        ),
     ] {
         let out = root.join("docs/results").join(dir);
         let plan = tag_bench::reproduce::Plan::load(&ReproduceOptions {
             seeds,
             env: env.map(str::to_string),
+            reading: reading.map(str::to_string),
             preset: preset.into(),
             ..opts(&root, &out, &[1, 2, 3, 4])
         })
