@@ -29,9 +29,8 @@ use tag_bench::expert::{PolicyExpert, demos_path, expert_path, parse_env, record
 use tag_envs::mujoco::{Locomotion, MAX_EPISODE_STEPS, delayed, locomotion};
 use tag_envs::{ActionBox, Demonstrations, Env, Expert};
 use tag_gp::{Family, Sigma2Reading};
-use tag_policy::{
-    GpTeacher, GpTeacherConfig, GuidedParams, GuidedPolicy, KernelConfig, Source, Teacher,
-};
+use tag_policy::guidelines::confident_share;
+use tag_policy::{GpTeacher, GpTeacherConfig, GuidedParams, GuidedPolicy, KernelConfig, Source};
 
 type Res<T> = Result<T, Box<dyn std::error::Error>>;
 
@@ -99,19 +98,6 @@ fn guided_run(kind: Locomotion, teacher: GpTeacher) -> Res<(f64, Vec<Vec<f64>>)>
         };
     }
     Ok((guided as f64 / STEPS as f64, states))
-}
-
-/// The share of `states` on which σ²(s) < T_gp.
-fn confident_share(teacher: &mut GpTeacher, states: &[Vec<f64>]) -> Res<f64> {
-    let mut a = vec![0.0; teacher.action_dim()];
-    let mut n = 0usize;
-    for s in states {
-        let v = teacher
-            .advise_gated(s, T_GP, &mut a)?
-            .ok_or("a GP teacher always advises")?;
-        n += usize::from(v < T_GP);
-    }
-    Ok(n as f64 / states.len().max(1) as f64)
 }
 
 /// The expert's states on 5 deterministic episodes of the dense env (seeds 2·10⁹ + i).
@@ -199,8 +185,8 @@ fn robot(kind: Locomotion, name: &str, ks: &[usize], fits: &[(bool, bool)]) -> R
                     .with_reading(reading, model.scale().to_vec())?;
                 let (ratio, visited) = guided_run(kind, GpTeacher::from_model(read.clone()))?;
                 let mut teacher = GpTeacher::from_model(read);
-                let on_visited = confident_share(&mut teacher, &visited)?;
-                let on_exp = confident_share(&mut teacher, &on_expert)?;
+                let on_visited = confident_share(&mut teacher, &visited, T_GP)?;
+                let on_exp = confident_share(&mut teacher, &on_expert, T_GP)?;
                 println!(
                     "| {name} | {k} ({} ep.) | {} | {} | {} | {noise} | {amp} | {:.2} % | {:.2} % | {:.1} % | {fit_s:.0} s |",
                     demos.episodes.len(),
