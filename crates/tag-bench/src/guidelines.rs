@@ -399,6 +399,21 @@ mod measure {
         )
     }
 
+    /// `episodes` whole episodes of the expert on the delayed env from seeds [`HELD_OUT_SEED`] + i: states no
+    /// teacher was fitted on, where the confident share, the advice's cost and error, and Appendix C's
+    /// reference (episode 0) are read.
+    fn held_out(kind: Locomotion, root: &Path, episodes: usize) -> Result<Demonstrations> {
+        record_demos(
+            kind,
+            &expert_path(root, kind),
+            episodes * tag_envs::mujoco::MAX_EPISODE_STEPS,
+            episodes,
+            HELD_OUT_SEED,
+            "-",
+            "held out",
+        )
+    }
+
     fn bench_err(what: &str) -> impl Fn(tag_policy::PolicyError) -> BenchError + '_ {
         move |source| BenchError::Policy {
             cell: what.to_string(),
@@ -457,15 +472,7 @@ mod measure {
         mut on_row: impl FnMut(&DemoRow),
     ) -> Result<DatasetSizeTable> {
         let name = format!("delayed-{}", env_name(o.kind));
-        let held_out = record_demos(
-            o.kind,
-            &expert_path(root, o.kind),
-            o.held_out_episodes * tag_envs::mujoco::MAX_EPISODE_STEPS,
-            o.held_out_episodes,
-            HELD_OUT_SEED,
-            "-",
-            "held out",
-        )?;
+        let held_out = held_out(o.kind, root, o.held_out_episodes)?;
         let held_states: Vec<Vec<f64>> = held_out.states();
         let mut table = DatasetSizeTable {
             env: name.clone(),
@@ -543,16 +550,8 @@ mod measure {
         let demos = demos_of(kind, root, row.way, row.m, spread_pairs)?;
         let config = teacher_config(demos.len(), table.max_exact_pairs);
         let mut teacher = GpTeacher::fit(&demos, &config).map_err(bench_err(&what))?;
-        let reference_demo = record_demos(
-            kind,
-            &expert_path(root, kind),
-            tag_envs::mujoco::MAX_EPISODE_STEPS,
-            1,
-            HELD_OUT_SEED,
-            "-",
-            "held out",
-        )?;
-        let reference = Reference::first_episode(&reference_demo).map_err(bench_err(&what))?;
+        let held_out = held_out(kind, root, table.held_out_episodes)?;
+        let reference = Reference::first_episode(&held_out).map_err(bench_err(&what))?;
         // Each state dimension's noise in its own units: η times the demonstrations' std there.
         let states = demos.states();
         let n = states.len().max(1) as f64;
@@ -593,15 +592,6 @@ mod measure {
             provenance: o.provenance.clone(),
         };
         // The advice against the expert's own actions on the held-out episodes.
-        let held_out = record_demos(
-            kind,
-            &expert_path(root, kind),
-            table.held_out_episodes * tag_envs::mujoco::MAX_EPISODE_STEPS,
-            table.held_out_episodes,
-            HELD_OUT_SEED,
-            "-",
-            "held out",
-        )?;
         let chosen = out.chosen();
         let (mut all, mut n_all, mut conf, mut n_conf, mut states_conf) =
             (0.0, 0usize, 0.0, 0usize, 0usize);
