@@ -39,6 +39,15 @@ def test_each_gate_hands_over_to_the_agent(teacher):
         assert source == "agent" and action.tolist() == [0.25, -0.5]
 
 
+def test_a_nan_kappa_is_a_value_error(teacher):
+    t, d = teacher
+    g = policy(t)
+    for call in (lambda: g.decide(d["states"][0], float("nan"), np.zeros(2)),
+                 lambda: g.decide_batch(d["states"][:3], float("nan"), np.zeros((3, 2)))):
+        with pytest.raises(ValueError, match="kappa"):
+            call()
+
+
 def test_batch_is_the_same_draws_as_one_at_a_time(teacher):
     t, d = teacher
     states = np.vstack([d["states"][:10], np.random.default_rng(0).uniform(0, 1, (10, 4))])
@@ -64,7 +73,8 @@ def test_shaped_reward_is_eq_24():
 @pytest.mark.parametrize(
     "kw,match",
     [({"beta": 1.5}, "beta"), ({"t_gp": 0.0}, "T_gp"), ({"delta": 1.0}, "delta"),
-     ({"delta": [0.1, 0.1, 0.1]}, "delta"), ({"low": [-1.0]}, "low"), ({"low": [1.0, 1.0]}, "action space")],
+     ({"delta": [0.1, 0.1, 0.1]}, "delta"), ({"delta": 1e-17}, "spacing of f64"), ({"low": [-1.0]}, "low"),
+     ({"low": [1.0, 1.0]}, "action space")],
 )
 def test_bad_parameters_raise_value_error(teacher, kw, match):
     with pytest.raises(ValueError, match=match):

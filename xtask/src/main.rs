@@ -172,12 +172,24 @@ enum Cmd {
     /// Run `setup`, then every test of the workspace with every feature.
     Test {
         /// Extra arguments passed to `cargo test` (after `--`).
-        #[arg(trailing_var_arg = true)]
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
 }
 
+/// `xtask … | head -1` closes stdout early. Rust starts a program with SIGPIPE ignored, so the next `println!`
+/// fails with EPIPE and panics; with the default action restored the program ends as other Unix tools do,
+/// killed by SIGPIPE without a message. A run killed so resumes as from any other kill (its cells checkpoint).
+fn end_quietly_when_stdout_closes() {
+    #[cfg(unix)]
+    // SAFETY: installs the default disposition, no handler code; called first in main, before any thread.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 fn main() -> ExitCode {
+    end_quietly_when_stdout_closes();
     let cli = Cli::parse();
     if matches!(
         cli.command,

@@ -278,7 +278,7 @@ fn overrides(a: &Args) -> Result<Vec<String>> {
 
 /// The expected file of `--check` / `--write-expected`, after refusing the combinations that would compare a
 /// run with bands of another grid, or overwrite committed bands with them. Checked before any cell runs.
-fn expected_file(a: &Args, root: &std::path::Path) -> Result<Option<PathBuf>> {
+fn expected_file(a: &Args, root: &std::path::Path, out: &Path) -> Result<Option<PathBuf>> {
     if !a.check && !a.write_expected && a.expected.is_none() {
         return Ok(None);
     }
@@ -317,7 +317,7 @@ fn expected_file(a: &Args, root: &std::path::Path) -> Result<Option<PathBuf>> {
     };
     // Resolved, so that no spelling of a committed bands file (`..`, a link) slips past the rule below.
     let path = if a.write_expected {
-        tag_bench::check::writable_expected(root, &a.grid.preset, &path, &over)?
+        tag_bench::check::writable_expected(root, &a.grid.preset, &path, &over, out)?
     } else {
         tag_bench::check::resolve_path(&path)
     };
@@ -345,7 +345,6 @@ pub fn run(a: Args) -> Result<()> {
     if a.status {
         return status(&a, &root);
     }
-    let expected_path = expected_file(&a, &root)?;
     let jobs = a.jobs.unwrap_or_else(|| {
         std::thread::available_parallelism()
             .map(|n| n.get())
@@ -361,6 +360,7 @@ pub fn run(a: Args) -> Result<()> {
     }
     let progress = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let mut opts = a.grid.options(&root, jobs, progress)?;
+    let expected_path = expected_file(&a, &root, &opts.out)?;
     if a.dry_run {
         return dry_run(&opts);
     }
@@ -374,7 +374,17 @@ pub fn run(a: Args) -> Result<()> {
     // The grid expanded once before anything is created: a preset, reading, env or count that does not exist
     // is an error here, not after a results directory, its lock and its log were made (`--preset ../x` would
     // make them outside results/).
-    tag_bench::reproduce::Plan::load(&opts)?;
+    let plan = tag_bench::reproduce::Plan::load(&opts)?;
+    // Bands written without the cells this build cannot run would drop them from every later check.
+    if a.write_expected
+        && let Some((cell, why)) = plan.unavailable().into_iter().next()
+    {
+        bail!(
+            "--write-expected: this build cannot run {} ({}), so the bands would leave it out: {why}",
+            cell.label(),
+            cell.id
+        );
+    }
     // Absolute from here on: a cluster task's script names the directory, whatever the submitter's cwd.
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("creating {}", opts.out.display()))?;

@@ -118,7 +118,10 @@ fn an_absurd_seed_count_fails_at_once() {
 #[test]
 fn write_expected_into_a_named_file_with_overrides_is_allowed() {
     let out = scratch("we-named");
-    let file = out.join("bands.toml");
+    // Beside the results directory: inside it is refused (a run's files are not bands).
+    let bands = scratch("we-named-bands");
+    std::fs::create_dir_all(&bands).unwrap();
+    let file = bands.join("bands.toml");
     let before = committed_bands();
     let (ok, text) = xtask(&[
         "reproduce-table",
@@ -195,8 +198,10 @@ fn no_spelling_of_a_committed_bands_file_and_no_empty_grid_overwrites_it() {
         "clobber-empty",
         &["--preset", "ci", "--collect", "--write-expected"],
     );
+    // (A build without MuJoCo refuses first: Table IV's cells are not runnable in it.)
     assert!(
-        e.contains("needs every cell of the grid finished (0 finished"),
+        e.contains("needs every cell of the grid finished (0 finished")
+            || e.contains("this build cannot run"),
         "{e}"
     );
     let e = refused("check-empty", &["--preset", "ci", "--collect", "--check"]);
@@ -290,4 +295,44 @@ fn dry_run_prints_the_grid_and_writes_nothing() {
     assert!(text.contains("0 reusable"), "{text}");
     assert!(text.contains("core-hours to run"), "{text}");
     assert!(!out.exists(), "--dry-run created {}", out.display());
+}
+
+/// `xtask … | head -0`: stdout is a pipe nobody reads. The command ends without Rust's broken-pipe panic (killed
+/// by SIGPIPE, as other Unix tools end there) and leaves nothing behind.
+#[test]
+fn stdout_closed_early_ends_quietly() {
+    use std::os::unix::process::ExitStatusExt;
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = Command::new(env!("CARGO_BIN_EXE_xtask"))
+        .args(["reproduce-table", "--preset", "smoke", "--dry-run"])
+        .stdout(writer)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(out.status.signal(), Some(13), "{:?}: {stderr}", out.status);
+}
+
+/// A build without MuJoCo cannot run the ci preset's Table IV cells: bands written from it would leave them out
+/// of every later check, so `--write-expected` is refused before anything runs, saying which build can.
+#[cfg(not(feature = "mujoco"))]
+#[test]
+fn write_expected_in_a_build_that_cannot_run_every_cell_is_refused() {
+    let file = scratch("we-unavailable-bands").join("bands.toml");
+    let e = refused(
+        "we-unavailable",
+        &[
+            "--preset",
+            "ci",
+            "--write-expected",
+            "--expected",
+            file.to_str().unwrap(),
+        ],
+    );
+    assert!(
+        e.contains("this build cannot run") && e.contains("cargo xtask-mujoco"),
+        "{e}"
+    );
+    assert!(!file.exists());
 }

@@ -103,34 +103,61 @@ pub fn resolve_path(path: &Path) -> std::path::PathBuf {
     }
 }
 
-/// Where `--write-expected` may write, checked before any cell runs: `path` resolved ([`resolve_path`]). A
-/// file in the committed bands directory `data/expected/` may be written only as the preset's own default
-/// file of this CPU ([`default_expected`]) by a run with no `overrides` (another table set, seeds, epochs,
-/// env or reading makes another grid, whose bands would replace the committed ones). Any other spelling of
-/// a committed file (`data/expected/../expected/ci-avx2.toml`, a symbolic link) resolves to the same path
-/// and is refused the same way.
+/// Where `--write-expected` may write, checked before any cell runs: `path` resolved ([`resolve_path`]), so that
+/// no spelling of a file (`data/expected/../expected/ci-avx2.toml`, a symbolic link) slips past a rule. Judged
+/// by the target's location and contents, not by which checkout this binary was built in:
+/// - anywhere inside a results directory (this run's `out`, made or not, or a directory above the target that
+///   holds `cells/` or the results lock): refused, a run's records and tables are not bands;
+/// - in a `data/expected/` directory (this checkout's or another's): only the preset's own file of this CPU
+///   ([`default_expected`]'s name), by a run with no `overrides` (another table set, seeds, epochs, env or
+///   reading makes another grid, whose bands would replace the committed ones);
+/// - elsewhere: a new file, or an existing one that reads as a bands file.
 pub fn writable_expected(
     root: &Path,
     preset: &str,
     path: &Path,
     overrides: &[String],
+    out: &Path,
 ) -> Result<std::path::PathBuf> {
     let target = resolve_path(path);
-    let committed = resolve_path(&root.join("data/expected"));
-    if !target.starts_with(&committed) {
-        return Ok(target);
-    }
-    let own = resolve_path(&default_expected(root, preset));
+    let out = resolve_path(out);
+    let own = default_expected(root, preset);
+    let own_name = own.file_name().unwrap_or_default();
     let refuse = |why: String| BenchError::Invalid {
         file: target.display().to_string(),
         message: format!(
-            "{why}; the committed bands are rewritten only by `reproduce-table --preset {preset} \
-             --write-expected` with no other option (it writes {}). Name a file outside data/expected/ with \
-             --expected FILE",
-            own.display()
+            "{why}; --write-expected writes only bands: the committed bands only by `reproduce-table --preset \
+             {preset} --write-expected` with no other option (it writes data/expected/{}), any other run's to a \
+             new file outside data/expected/ and outside results directories, named with --expected FILE",
+            own_name.to_string_lossy()
         ),
     };
-    if target != own {
+    if target.is_dir() {
+        return Err(refuse("is a directory".into()));
+    }
+    if let Some(dir) = target
+        .ancestors()
+        .skip(1)
+        .find(|d| *d == out || d.join("cells").is_dir() || d.join(crate::lock::LOCK_FILE).exists())
+    {
+        return Err(refuse(format!(
+            "is inside the results directory {}",
+            dir.display()
+        )));
+    }
+    let in_expected = target
+        .parent()
+        .is_some_and(|d| d.ends_with("data/expected"));
+    if !in_expected {
+        if target.exists() && Expected::load(&target).is_err() {
+            return Err(refuse(
+                "exists and is not a bands file (it does not read as one); it is left as it is"
+                    .into(),
+            ));
+        }
+        return Ok(target);
+    }
+    if target.file_name() != Some(own_name) {
         return Err(refuse(format!(
             "is a committed bands file of data/expected/, not preset `{preset}`'s own on this CPU"
         )));
@@ -280,6 +307,13 @@ pub fn check(expected: &Expected, run: &RunResults) -> Vec<String> {
                 "{} {}: no result in this run (expected {:.2} in [{:.2}, {:.2}])",
                 e.algorithm, e.row, e.mean, e.lo, e.hi
             )),
+            // A band is a statement about its seeds' mean: a run with a seed unfinished (or more seeds) is
+            // another mean, whatever its value.
+            Some(v) if v.seeds != e.seeds => failures.push(format!(
+                "{} {}: {} seed(s) in this run, the band is over {} (finish the grid's cells, or check a run \
+                 of the preset as committed)",
+                e.algorithm, e.row, v.seeds, e.seeds
+            )),
             Some(v) if v.mean < e.lo || v.mean > e.hi => failures.push(format!(
                 "{} {}: final return {:.2} left its band [{:.2}, {:.2}] (committed run {:.2}, seed std {:.2})",
                 e.algorithm, e.row, v.mean, e.lo, e.hi, e.mean, e.seed_std
@@ -320,30 +354,46 @@ mod tests {
         let root = std::env::temp_dir().join(format!("tag-bands-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&root);
         std::fs::create_dir_all(root.join("data/expected")).unwrap();
+        let out = root.join("results/run");
         let own = default_expected(&root, "ci");
         let other = root.join(if own.ends_with("ci.toml") {
             "data/expected/ci-avx2.toml"
         } else {
             "data/expected/ci.toml"
         });
-        for p in [&own, &other] {
+        // Another checkout's committed bands, judged by where they are, not by this binary's checkout.
+        let second = root.join("second");
+        std::fs::create_dir_all(second.join("data/expected")).unwrap();
+        let second_own = second.join("data/expected").join(own.file_name().unwrap());
+        for p in [&own, &other, &second_own] {
             std::fs::write(p, "committed").unwrap();
         }
+        // A results directory (its cells/), and a file that is not bands.
+        std::fs::create_dir_all(root.join("old-run/cells/abc")).unwrap();
+        std::fs::write(root.join("old-run/cells/abc/records.jsonl"), "{}\n").unwrap();
+        std::fs::create_dir_all(root.join("mine")).unwrap();
+        std::fs::write(root.join("mine/notes.txt"), "not bands").unwrap();
         let none: &[String] = &[];
         let seeds = ["--seeds 1".to_string()];
-        // Allowed: the preset's own file with no overrides; any file outside data/expected/.
+        // Allowed: the preset's own file with no overrides (in any checkout); a new file elsewhere.
         assert_eq!(
-            writable_expected(&root, "ci", &own, none).unwrap(),
+            writable_expected(&root, "ci", &own, none, &out).unwrap(),
             std::fs::canonicalize(&own).unwrap()
         );
+        assert!(writable_expected(&root, "ci", &second_own, none, &out).is_ok());
         let outside = root.join("mine/bands.toml");
-        assert!(writable_expected(&root, "ci", &outside, &seeds).is_ok());
-        // Refused: overrides, another preset's or CPU's file, and other spellings of the same files.
+        assert!(writable_expected(&root, "ci", &outside, &seeds, &out).is_ok());
+        // Refused: overrides, another preset's or CPU's file, other spellings of the same files, another
+        // checkout's bands with overrides, results directories (this run's, made or not, and another), and an
+        // existing file that is not bands.
         let dotted = root
             .join("data/expected/../expected")
             .join(own.file_name().unwrap());
         let link = root.join("link.toml");
         std::os::unix::fs::symlink(&own, &link).unwrap();
+        let records = root.join("old-run/cells/abc/records.jsonl");
+        let in_out = out.join("bands.toml");
+        let notes = root.join("mine/notes.txt");
         for (preset, p, over, needle) in [
             (
                 "ci",
@@ -353,10 +403,14 @@ mod tests {
             ),
             ("ci", &dotted, &seeds[..], "another grid"),
             ("ci", &link, &seeds[..], "another grid"),
+            ("ci", &second_own, &seeds[..], "another grid"),
             ("ci", &other, none, "not preset `ci`'s own"),
             ("quick", &own, none, "not preset `quick`'s own"),
+            ("ci", &records, none, "inside the results directory"),
+            ("ci", &in_out, none, "inside the results directory"),
+            ("ci", &notes, &seeds[..], "is not a bands file"),
         ] {
-            let msg = writable_expected(&root, preset, p, over)
+            let msg = writable_expected(&root, preset, p, over, &out)
                 .unwrap_err()
                 .to_string();
             assert!(
@@ -364,9 +418,10 @@ mod tests {
                 "{msg}"
             );
         }
-        for p in [&own, &other] {
+        for p in [&own, &other, &second_own] {
             assert_eq!(std::fs::read_to_string(p).unwrap(), "committed");
         }
+        assert_eq!(std::fs::read_to_string(&records).unwrap(), "{}\n");
         std::fs::remove_dir_all(&root).unwrap();
     }
 

@@ -137,7 +137,17 @@ pub fn expand(
             // A reading's env options apply to sparse-reach rows; a table of named envs keeps its robots.
             let env_options = reading.as_ref().and_then(|r| r.env).filter(|_| size > 0);
             let max_steps = max_episode_steps(env, size, env_options.as_ref())?;
-            let steps_per_epoch = p.steps_per_epoch_factor * max_steps;
+            // Checked: the factor is bounded when the spec loads, the product is checked here.
+            let steps_per_epoch =
+                p.steps_per_epoch_factor
+                    .checked_mul(max_steps)
+                    .ok_or_else(|| BenchError::Invalid {
+                        file: format!("presets.{preset}"),
+                        message: format!(
+                            "steps_per_epoch_factor {} x {max_steps} steps per episode overflows",
+                            p.steps_per_epoch_factor
+                        ),
+                    })?;
             for k in 0..seeds as u64 {
                 let seed = p.first_seed + k;
                 let label = format!("{} {} seed {seed}", method.name(), row_label(env, size));

@@ -52,6 +52,19 @@ pub struct CellOutcome {
     pub rerun_because: Option<String>,
 }
 
+/// The error of a cell whose run panicked, with the panic's message.
+pub(crate) fn panicked(payload: &(dyn std::any::Any + Send)) -> BenchError {
+    let what = payload
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "no message".into());
+    BenchError::Runner(format!(
+        "the cell panicked ({what}): a bug in tag-rs, not in the input; please report it with the command \
+         that ran it and this cell's id"
+    ))
+}
+
 /// Runs `cells` (duplicates by id once) on `opts.jobs` worker threads, reusing finished ones ([`crate::cell::cached`]).
 /// `lock` must be the lock of `opts.out`: one writer per results directory. Returns one outcome per distinct
 /// cell, in the order given. Cells that fail or are unavailable do not stop the others.
@@ -166,7 +179,14 @@ pub fn run_grid(
                         };
                         save(&record);
                         let res = match held {
-                            Ok(_held) => pool.install(|| run_cell(cell, opts, &on_epoch)),
+                            // A panic (a bug: bad input is an error before work starts) fails this cell by
+                            // name, its task record says so, and the other cells go on.
+                            Ok(_held) => pool.install(|| {
+                                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                                    run_cell(cell, opts, &on_epoch)
+                                }))
+                                .unwrap_or_else(|p| Err(panicked(&*p)))
+                            }),
                             Err(e) => Err(e),
                         };
                         record.ended_unix_s = Some(crate::lock::unix_now());
@@ -233,4 +253,22 @@ pub fn run_grid(
             rerun_because,
         })
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_panic_becomes_the_cells_error_with_its_message() {
+        for payload in [
+            std::panic::catch_unwind(|| panic!("cannot sample empty range")).unwrap_err(),
+            std::panic::catch_unwind(|| panic!("{} pairs", 3)).unwrap_err(),
+        ] {
+            let e = super::panicked(&*payload).to_string();
+            assert!(
+                (e.contains("cannot sample empty range") || e.contains("3 pairs"))
+                    && e.contains("a bug in tag-rs"),
+                "{e}"
+            );
+        }
+    }
 }

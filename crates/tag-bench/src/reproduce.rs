@@ -155,6 +155,18 @@ impl Plan {
             .cloned()
             .collect()
     }
+
+    /// The cells this build cannot run (a MuJoCo cell without the `mujoco` feature), each with why and what to
+    /// do. Cheap: builds no env.
+    pub fn unavailable(&self) -> Vec<(crate::grid::Cell, String)> {
+        self.cells()
+            .into_iter()
+            .filter_map(|c| match crate::cell_env::runnable(&c.config) {
+                Ok(()) => None,
+                Err(e) => Some((c, e.to_string())),
+            })
+            .collect()
+    }
 }
 
 /// [`reproduce`] under a lock the caller already holds on `opts.out`.

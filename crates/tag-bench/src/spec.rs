@@ -319,6 +319,18 @@ pub const MAX_SHAPING_C: f64 = 1e6;
 /// The most epochs a preset or `--epochs` may ask for: the paper preset runs a few hundred, and a count the
 /// records' JSON and the TOML of the bands cannot hold would otherwise fail only when the first cell ends.
 pub const MAX_EPOCHS: usize = 100_000;
+/// The largest `steps_per_epoch_factor` (an epoch is this many max-length episodes): the tables use 5–20; at
+/// 10 000 one epoch of a 1000-step MuJoCo episode is 10⁷ env steps, a core-day.
+pub const MAX_STEPS_PER_EPOCH_FACTOR: usize = 10_000;
+/// The most test episodes per evaluation: the paper uses 10, and each costs as many env steps and forwards as
+/// an episode of training; 10 000 already makes an evaluation longer than a table's epoch.
+pub const MAX_EVAL_EPISODES: usize = 10_000;
+/// The widest hidden layer: the tables use 64 and 256. A width-w layer's weights hold w² f32s and Adam keeps
+/// two more copies: 65 536 is 51 GiB a layer, past any machine this runs on, while a typo like 1e8 would abort
+/// on allocation.
+pub const MAX_HIDDEN_WIDTH: usize = 65_536;
+/// The most hidden layers: the tables use 2.
+pub const MAX_HIDDEN_LAYERS: usize = 64;
 
 impl ExperimentSpec {
     /// Loads and validates `path`.
@@ -384,9 +396,9 @@ impl ExperimentSpec {
         if !(t.t_gp > 0.0 && t.t_gp.is_finite()) {
             return Err(bad(format!("tag.t_gp = {}: must be > 0", t.t_gp)));
         }
-        if !(t.delta > 0.0 && t.delta < 1.0) {
-            return Err(bad(format!("tag.delta = {}: must lie in (0, 1)", t.delta)));
-        }
+        // Every env of the tables has actions in [-1, 1]; tag-policy checks δ again against the env's own box.
+        tag_policy::check_delta(0, t.delta, 1.0)
+            .map_err(|e| bad(format!("tag.delta = {}: {e}", t.delta)))?;
         if !(t.t_eu > 0.0 && t.t_eu.is_finite()) {
             return Err(bad(format!("tag.t_eu = {}: must be > 0", t.t_eu)));
         }
@@ -449,6 +461,19 @@ impl ExperimentSpec {
             }
             if p.epochs > MAX_EPOCHS {
                 return Err(bad(format!("epochs = {}: at most {MAX_EPOCHS}", p.epochs)));
+            }
+            if p.steps_per_epoch_factor > MAX_STEPS_PER_EPOCH_FACTOR {
+                return Err(bad(format!(
+                    "steps_per_epoch_factor = {}: at most {MAX_STEPS_PER_EPOCH_FACTOR} (an epoch of that many \
+                     max-length episodes; the tables use 5-20)",
+                    p.steps_per_epoch_factor
+                )));
+            }
+            if p.eval_episodes > MAX_EVAL_EPISODES {
+                return Err(bad(format!(
+                    "eval_episodes = {}: at most {MAX_EVAL_EPISODES} (the paper tests on 10)",
+                    p.eval_episodes
+                )));
             }
             if p.seeds == 0
                 || p.epochs == 0
@@ -520,6 +545,19 @@ fn check_network(n: &NetworkSpec) -> std::result::Result<(), String> {
         return Err(format!(
             "hidden {:?}: give at least one width, each >= 1",
             n.hidden
+        ));
+    }
+    if let Some(w) = n.hidden.iter().find(|w| **w > MAX_HIDDEN_WIDTH) {
+        return Err(format!(
+            "hidden width {w}: at most {MAX_HIDDEN_WIDTH} (its weights alone would need {:.0} GiB; the tables \
+             use 64 and 256)",
+            (*w as f64).powi(2) * 4.0 * 3.0 / (1u64 << 30) as f64
+        ));
+    }
+    if n.hidden.len() > MAX_HIDDEN_LAYERS {
+        return Err(format!(
+            "{} hidden layers: at most {MAX_HIDDEN_LAYERS} (the tables use 2)",
+            n.hidden.len()
         ));
     }
     if !(n.lr > 0.0 && n.lr <= tag_agents::MAX_LR) {

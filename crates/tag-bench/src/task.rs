@@ -77,7 +77,11 @@ pub fn run_task(opts: &TaskOptions, id: &str) -> Result<TaskOutcome> {
         ended_unix_s: None,
     };
     record.save(out)?;
-    let result = run_locked(opts, id, &mut record);
+    // A panic fails the task by name with its record saying so, as a local worker's does.
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        run_locked(opts, id, &mut record)
+    }))
+    .unwrap_or_else(|p| Err(crate::pool::panicked(&*p)));
     record.ended_unix_s = Some(unix_now());
     match &result {
         Ok(TaskOutcome::Ran(_) | TaskOutcome::AlreadyFinished(_)) => {

@@ -251,6 +251,27 @@ fn bad_tag_parameters_are_errors_naming_the_field() {
             "tag.shaping_c",
         ),
         ("lr-huge", "lr = 1e-3", "lr = 1e6", "network: lr = 1000000"),
+        // Below the spacing of f64 at the action bound 1: eq. 15's box would hold one number.
+        ("delta-ulp", "delta = 0.1", "delta = 1e-17", "tag.delta"),
+        // Numbers that would wrap, abort on allocation or run for ever: refused with their bound.
+        (
+            "steps-factor",
+            "steps_per_epoch_factor = 1",
+            "steps_per_epoch_factor = 4611686018427387905",
+            "steps_per_epoch_factor = 4611686018427387905: at most 10000",
+        ),
+        (
+            "eval-episodes",
+            "eval_episodes = 2",
+            "eval_episodes = 1000000000000",
+            "eval_episodes = 1000000000000: at most 10000",
+        ),
+        (
+            "hidden-width",
+            "hidden = [64, 64]",
+            "hidden = [100000000, 64]",
+            "hidden width 100000000: at most 65536",
+        ),
         (
             "learner",
             "warmup_steps = 200\n\n[learners.ddpg]",

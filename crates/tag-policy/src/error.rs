@@ -15,6 +15,21 @@ pub enum PolicyError {
         /// What would be valid.
         hint: &'static str,
     },
+    /// δ_i is too small for eq. 15's box to hold more than one number at the action bound.
+    #[error(
+        "delta[{component}] = {delta:e} is below the spacing of f64 at the action bound {bound} ({min:e}): \
+         U(f - delta, f + delta) of eq. 15 would hold a single number there; use delta >= {min:e}"
+    )]
+    DeltaBelowResolution {
+        /// Which action component.
+        component: usize,
+        /// The δ_i given.
+        delta: f64,
+        /// max(|low_i|, |high_i|).
+        bound: f64,
+        /// The smallest δ_i accepted: the spacing of f64 at `bound`.
+        min: f64,
+    },
     /// Sizes that must agree do not.
     #[error("dimension mismatch in {what}: expected {expected}, got {got}")]
     DimensionMismatch {

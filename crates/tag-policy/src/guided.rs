@@ -111,15 +111,40 @@ impl GuidedParams {
                 });
             }
         };
-        if let Some(&d) = delta.iter().find(|d| !(**d > 0.0 && **d < 1.0)) {
-            return Err(PolicyError::InvalidParameter {
-                name: "delta",
-                value: d,
-                hint: "every delta_i must lie in (0, 1) (eq. 15)",
-            });
-        }
         Ok(delta)
     }
+}
+
+/// Checks one δ_i of eq. 15 against an action bound of magnitude `bound` (max(|low_i|, |high_i|)): δ_i must
+/// lie in (0, 1) and be at least the spacing of f64 at `bound`, or U(f − δ_i, f + δ_i) would hold a single
+/// number at the bound. Every paper env has bounds ±1, where the smallest δ_i is 2.2e-16.
+pub fn check_delta(component: usize, delta: f64, bound: f64) -> Result<()> {
+    if !(delta > 0.0 && delta < 1.0) {
+        return Err(PolicyError::InvalidParameter {
+            name: "delta",
+            value: delta,
+            hint: "every delta_i must lie in (0, 1) (eq. 15)",
+        });
+    }
+    let bound = bound.abs();
+    let min = bound.next_up() - bound;
+    if bound.is_finite() && delta < min {
+        return Err(PolicyError::DeltaBelowResolution {
+            component,
+            delta,
+            bound,
+            min,
+        });
+    }
+    Ok(())
+}
+
+/// One component of eq. 15's draw, U(f − δ, f + δ). An advice far outside the action box (the clip then
+/// moves it to the bound) can be so large that f ± δ round to f: the interval then holds f alone, and the
+/// draw is f (no random number is used).
+fn draw_eq15(rng: &mut ChaCha8Rng, f: f64, d: f64) -> f64 {
+    let (lo, hi) = (f - d, f + d);
+    if lo < hi { rng.random_range(lo..hi) } else { f }
 }
 
 /// Where an action came from.
@@ -239,6 +264,9 @@ impl<T: Teacher> GuidedPolicy<T> {
                 hint: "need finite bounds with low < high in every component",
             }
         })?;
+        for (i, &d) in delta.iter().enumerate() {
+            check_delta(i, d, low[i].abs().max(high[i].abs()))?;
+        }
         Ok(Self {
             teacher,
             rule: Rule::Eq16,
@@ -312,6 +340,15 @@ impl<T: Teacher> GuidedPolicy<T> {
     /// as an agent step in [`GuidedPolicy::take_stats`].
     pub fn advise(&mut self, s: &[f64], kappa: f64) -> Result<Advice> {
         check_finite("state", s)?;
+        // A NaN κ would fail κ < T_r and switch the teacher off without a word.
+        if kappa.is_nan() {
+            return Err(PolicyError::InvalidParameter {
+                name: "kappa",
+                value: kappa,
+                hint: "κ (the last evaluation's mean test return, eq. 16) must be a number; -inf before the \
+                       first evaluation keeps the teacher on",
+            });
+        }
         let xi: f64 = self.rng.random();
         self.stats.steps += 1;
         let mut sigma2 = None;
@@ -330,10 +367,7 @@ impl<T: Teacher> GuidedPolicy<T> {
             if self.rule == Rule::Eq25Literal || v < self.t_gp {
                 let mut action: Vec<f64> = match self.rule {
                     Rule::Eq16 => (0..self.advice.len())
-                        .map(|i| {
-                            let (f, d) = (self.advice[i], self.delta[i]);
-                            self.rng.random_range(f - d..f + d)
-                        })
+                        .map(|i| draw_eq15(&mut self.rng, self.advice[i], self.delta[i]))
                         .collect(),
                     Rule::Eq25Literal => self.advice.clone(),
                 };

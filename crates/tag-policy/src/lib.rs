@@ -20,7 +20,7 @@ mod teacher;
 pub use error::{PolicyError, Result};
 pub use guided::{
     Advice, Decision, GuidedParams, GuidedPolicy, GuidedStats, RewardShaping, RewardThreshold,
-    Rule, Source, lemma1_delta_bound, lemma1_holds_diag, t_r_from_demos,
+    Rule, Source, check_delta, lemma1_delta_bound, lemma1_holds_diag, t_r_from_demos,
 };
 pub use rollout::{TeacherEpisode, teacher_episode};
 pub use teacher::{Advised, EuclideanTeacher, GpTeacher, GpTeacherConfig, KernelConfig, Teacher};

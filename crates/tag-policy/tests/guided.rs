@@ -286,6 +286,11 @@ fn bad_parameters_are_errors_that_name_them() {
         g.decide(&[f64::NAN, 0.0], 0.0, agent),
         Err(PolicyError::NonFinite { .. })
     ));
+    let e = g
+        .decide(&[0.0, 0.0], f64::NAN, agent)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("kappa") && e.contains("must be a number"), "{e}");
 }
 
 #[test]
@@ -309,6 +314,47 @@ fn delta_may_be_a_vector_one_entry_per_component() {
     }
     assert!(max0 <= 0.01 && max0 > 0.009, "{max0}");
     assert!(max1 <= 0.5 && max1 > 0.49, "{max1}");
+}
+
+/// δ below the spacing of f64 at the action bound is refused up front with the smallest δ that works; the
+/// smallest accepted δ, and an advice so far outside the box that f ± δ round to f, draw without a panic.
+#[test]
+fn delta_below_the_resolution_of_the_action_bound_is_refused_and_huge_advice_draws_f() {
+    let t = Fixed {
+        advice: vec![0.5, -1e300],
+        sigma2: 0.0,
+    };
+    let with = |delta: f64| GuidedParams {
+        beta: 1.0,
+        delta: vec![delta],
+        ..params(1.0)
+    };
+    let err = GuidedPolicy::new(t.clone(), &with(1e-17), vec![-1.0; 2], vec![1.0; 2], 0)
+        .err()
+        .expect("1e-17 is below the f64 spacing at 1");
+    match &err {
+        PolicyError::DeltaBelowResolution { component, min, .. } => {
+            assert_eq!(*component, 0);
+            assert_eq!(*min, f64::EPSILON);
+        }
+        e => panic!("expected DeltaBelowResolution, got {e}"),
+    }
+    assert!(err.to_string().contains("use delta >="), "{err}");
+    // Against a box of ±1000 the spacing is 1.1e-13: 1e-14 passes at ±1 and fails there.
+    assert!(GuidedPolicy::new(t.clone(), &with(1e-14), vec![-1.0; 2], vec![1.0; 2], 0).is_ok());
+    assert!(matches!(
+        GuidedPolicy::new(t.clone(), &with(1e-14), vec![-1e3; 2], vec![1e3; 2], 0),
+        Err(PolicyError::DeltaBelowResolution { .. })
+    ));
+    let mut g = GuidedPolicy::new(t, &with(f64::EPSILON), vec![-1.0; 2], vec![1.0; 2], 0).unwrap();
+    for _ in 0..100 {
+        let a = g.decide(&[0.0, 0.0], 0.0, agent).unwrap().action;
+        assert!((a[0] - 0.5).abs() <= f64::EPSILON, "{a:?}");
+        assert_eq!(
+            a[1], -1.0,
+            "the advice -1e300 is drawn as itself and clipped"
+        );
+    }
 }
 
 #[test]
