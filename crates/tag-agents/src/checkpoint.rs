@@ -18,7 +18,9 @@
 //! bench cell's id) and the SHA-256 of its own fields. Reading checks all of them, then that every tensor
 //! file is valid safetensors and every float tensor is finite, and that the loop state's observation and
 //! episode return are finite. Any mismatch (a bit flipped in a weight, a file swapped with another cell's, a
-//! manifest edited by hand) is an error naming the file, never a resumed run on damaged state.
+//! manifest edited by hand without its digests) is an error naming the file, never a resumed run on damaged
+//! state. The digests are unkeyed: they catch accidents, not a consistent edit (weights changed and every
+//! digest recomputed), which resumes; only a keyed digest, its key outside the results directory, would.
 
 use std::collections::HashMap;
 use std::fs;
