@@ -114,7 +114,7 @@ impl DdpgConfig {
                 "batch_size must be >= 1 and <= buffer_capacity",
             ));
         }
-        crate::offpolicy::check_update_every(self.update_every)?;
+        crate::offpolicy::check_update_every(self.updates_per_step, self.update_every)?;
         Ok(())
     }
 }

@@ -167,6 +167,15 @@ pub(crate) fn check_spaces(
 /// scale, so above 1 the weights leave the range any loss here stays finite in within a few updates (the paper
 /// uses 1e-3); refusing it at construction beats a non-finite loss mid-run.
 pub const MAX_LR: f64 = 1.0;
+/// The widest hidden layer a learner builds: the tables use 64 and 256. A width-w layer's weights are w² f32s
+/// and Adam keeps two more copies, so 65 536 is 48 GiB a layer, past any machine this runs on, while a typo
+/// such as 1e8 would abort on allocation instead of failing with a message.
+pub const MAX_HIDDEN_WIDTH: usize = 65_536;
+/// The most hidden layers a learner builds: the tables use 2.
+pub const MAX_HIDDEN_LAYERS: usize = 64;
+/// The most gradient steps per observed transition (and per `update_every` transitions, each): the tables use
+/// 1, ensemble methods such as REDQ 20; 10⁹ would run for ever without a word.
+pub const MAX_UPDATES_PER_STEP: usize = 1000;
 
 /// The hyperparameters every learner shares: Adam's learning rate (in (0, [`MAX_LR`]]), γ ∈ [0, 1], at least one
 /// hidden width, each ≥ 1, and an optional gradient-norm clip (finite, > 0).
@@ -197,6 +206,14 @@ pub(crate) fn check_network(
             name: "hidden",
             value: format!("{hidden:?}"),
             hint: "give at least one hidden width, each >= 1",
+        });
+    }
+    if hidden.len() > MAX_HIDDEN_LAYERS || hidden.iter().any(|w| *w > MAX_HIDDEN_WIDTH) {
+        return Err(AgentError::InvalidConfig {
+            name: "hidden",
+            value: format!("{hidden:?}"),
+            hint: "at most 64 hidden layers, each at most 65536 wide (MAX_HIDDEN_LAYERS, MAX_HIDDEN_WIDTH: \
+                   a wider layer's weights and Adam's moments pass 48 GiB; the tables use 64-64 and 256-256)",
         });
     }
     if let Some(g) = max_grad_norm

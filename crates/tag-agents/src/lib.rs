@@ -50,7 +50,9 @@ pub use checkpoint::{
     inspect_checkpoint, peek_checkpoint,
 };
 pub use ddpg::{Ddpg, DdpgConfig, DdpgCore};
-pub use error::{AgentError, MAX_LR, Result};
+pub use error::{
+    AgentError, MAX_HIDDEN_LAYERS, MAX_HIDDEN_WIDTH, MAX_LR, MAX_UPDATES_PER_STEP, Result,
+};
 pub use expert::{PolicyMeta, SacPolicy};
 pub use lfd::{
     AdversarialConfig, AdversarialCore, Bottleneck, DemoBuffer, Discriminator, DiscriminatorConfig,

@@ -34,14 +34,32 @@ pub struct Schedule {
     pub update_every: usize,
 }
 
-/// Checks the `update_every` of an off-policy config (SAC's, DDPG's): at least 1, or left out (every
-/// transition).
-pub(crate) fn check_update_every(update_every: Option<usize>) -> Result<()> {
+/// Checks the update schedule of an off-policy config (SAC's, DDPG's): `updates_per_step` in 1..=
+/// [`crate::MAX_UPDATES_PER_STEP`], `update_every` at least 1 (or left out: every transition), and their
+/// product, the gradient steps of one update, representable.
+pub(crate) fn check_update_every(
+    updates_per_step: usize,
+    update_every: Option<usize>,
+) -> Result<()> {
+    if !(1..=crate::MAX_UPDATES_PER_STEP).contains(&updates_per_step) {
+        return Err(AgentError::InvalidConfig {
+            name: "updates_per_step",
+            value: updates_per_step.to_string(),
+            hint: "updates_per_step must lie in 1..=1000 (gradient steps per transition; the tables use 1)",
+        });
+    }
     if update_every == Some(0) {
         return Err(AgentError::InvalidConfig {
             name: "update_every",
             value: "0".into(),
             hint: "update_every must be >= 1 (or left out: every transition)",
+        });
+    }
+    if update_every.is_some_and(|u| u.checked_mul(updates_per_step).is_none()) {
+        return Err(AgentError::InvalidConfig {
+            name: "update_every",
+            value: format!("{update_every:?}"),
+            hint: "update_every × updates_per_step gradient steps per update overflows; give a smaller one",
         });
     }
     Ok(())
@@ -374,4 +392,22 @@ pub(crate) fn batch_tensors(b: &Batch, dev: &Device) -> Result<[Tensor; 5]> {
         Tensor::from_slice(&b.next_obs, (n, o), dev)?,
         Tensor::from_slice(&b.terminated, (n, 1), dev)?,
     ])
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_update_schedule_is_bounded_and_its_product_checked() {
+        let ok = super::check_update_every;
+        assert!(ok(1, None).is_ok() && ok(1000, Some(50)).is_ok());
+        for (u, every, needle) in [
+            (0, None, "updates_per_step must lie in 1..=1000"),
+            (1_000_000_000, None, "updates_per_step must lie in 1..=1000"),
+            (1, Some(0), "update_every must be >= 1"),
+            (1000, Some(usize::MAX), "overflows"),
+        ] {
+            let e = ok(u, every).unwrap_err().to_string();
+            assert!(e.contains(needle), "{u} {every:?}: {e}");
+        }
+    }
 }

@@ -116,7 +116,7 @@ impl SacConfig {
                 "a fixed alpha must be finite and > 0",
             ));
         }
-        crate::offpolicy::check_update_every(self.update_every)?;
+        crate::offpolicy::check_update_every(self.updates_per_step, self.update_every)?;
         if self.batch_size == 0 || self.buffer_capacity < self.batch_size {
             return Err(bad(
                 "batch_size",

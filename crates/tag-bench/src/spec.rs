@@ -325,12 +325,6 @@ pub const MAX_STEPS_PER_EPOCH_FACTOR: usize = 10_000;
 /// The most test episodes per evaluation: the paper uses 10, and each costs as many env steps and forwards as
 /// an episode of training; 10 000 already makes an evaluation longer than a table's epoch.
 pub const MAX_EVAL_EPISODES: usize = 10_000;
-/// The widest hidden layer: the tables use 64 and 256. A width-w layer's weights hold w² f32s and Adam keeps
-/// two more copies: 65 536 is 51 GiB a layer, past any machine this runs on, while a typo like 1e8 would abort
-/// on allocation.
-pub const MAX_HIDDEN_WIDTH: usize = 65_536;
-/// The most hidden layers: the tables use 2.
-pub const MAX_HIDDEN_LAYERS: usize = 64;
 
 impl ExperimentSpec {
     /// Loads and validates `path`.
@@ -547,6 +541,7 @@ fn check_network(n: &NetworkSpec) -> std::result::Result<(), String> {
             n.hidden
         ));
     }
+    use tag_agents::{MAX_HIDDEN_LAYERS, MAX_HIDDEN_WIDTH};
     if let Some(w) = n.hidden.iter().find(|w| **w > MAX_HIDDEN_WIDTH) {
         return Err(format!(
             "hidden width {w}: at most {MAX_HIDDEN_WIDTH} (its weights alone would need {:.0} GiB; the tables \
