@@ -169,7 +169,8 @@ enum Cmd {
         #[arg(long, default_value_t = 0)]
         seed: u64,
     },
-    /// Run `setup`, then every test of the workspace with every feature.
+    /// Run `setup`, then every test of the workspace with every feature, in the release profile: the tests then
+    /// share their compiled dependencies with this binary and with `cargo xtask-mujoco` (one build, not two).
     Test {
         /// Extra arguments passed to `cargo test` (after `--`).
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
@@ -314,7 +315,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Test { args } => {
             setup::run()?;
             let status = Command::new(env!("CARGO"))
-                .args(["test", "--workspace", "--all-features"])
+                .args(["test", "--release", "--workspace", "--all-features"])
                 .args(&args)
                 .current_dir(workspace_root())
                 .status()

@@ -515,15 +515,18 @@ fn status(a: &Args, root: &Path) -> Result<()> {
     let opts = a.grid.options(root, 1, false)?;
     let cells = tag_bench::reproduce::Plan::load(&opts)?.cells();
     // Without Slurm here (or with its controller down) the status is the results directory's alone.
-    let queue = match slurm::Slurm::find() {
+    let (queue, no_queue) = match slurm::Slurm::find() {
         Ok(s) => match s.queue() {
-            Ok(q) => Some(q),
+            Ok(q) => (Some(q), ""),
             Err(e) => {
                 eprintln!("no queue: {e}");
-                None
+                (
+                    None,
+                    " (squeue failed, as said above: the queue is not shown)",
+                )
             }
         },
-        Err(_) => None,
+        Err(_) => (None, " (no squeue on the PATH: the queue is not shown)"),
     };
     let states = slurm::status(&opts.out, &cells, queue.as_deref())?;
     let mut counts: std::collections::BTreeMap<&str, usize> = Default::default();
@@ -536,11 +539,7 @@ fn status(a: &Args, root: &Path) -> Result<()> {
         cells.len(),
         opts.out.display(),
         summary.join(", "),
-        if queue.is_none() {
-            " (no squeue on the PATH: the queue is not shown)"
-        } else {
-            ""
-        }
+        no_queue
     );
     for (c, s) in cells.iter().zip(&states) {
         let detail = match s {
@@ -563,9 +562,13 @@ fn status(a: &Args, root: &Path) -> Result<()> {
                 epochs_done,
                 epochs,
             } => format!("checkpoint after epoch {epochs_done} of {epochs}; the next run resumes it there"),
+            CellState::Restarts { why } => format!("will restart: {why}"),
             CellState::Queued { job, state } => format!("{job} {state}"),
             CellState::Stopped { message } => message.clone(),
             CellState::Failed { message, .. } => message.clone(),
+            CellState::Lost { log_tail } if log_tail.is_empty() => {
+                "killed, or failed before it could say why (it left no log); a resubmission reruns it".into()
+            }
             CellState::Lost { .. } => {
                 "killed, or failed before it could say why (its log below); a resubmission reruns it".into()
             }

@@ -14,7 +14,8 @@
 //! of one. Files of older checkpoints are deleted after the manifest switched.
 //!
 //! A checkpoint is trusted by content, not by parse: the manifest records the SHA-256 of each tensor file,
-//! the epochs done, env steps and records emitted when it was written, the owner it was written for (a
+//! the epochs done, env steps and records emitted when it was written with a digest of those records (their
+//! `records.jsonl` lines, which a resume checks before continuing the files), the owner it was written for (a
 //! bench cell's id) and the SHA-256 of its own fields. Reading checks all of them, then that every tensor
 //! file is valid safetensors and every float tensor is finite, and that the loop state's observation and
 //! episode return are finite. Any mismatch (a bit flipped in a weight, a file swapped with another cell's, a
@@ -235,6 +236,9 @@ pub(crate) struct Manifest {
     pub(crate) epochs_done: usize,
     /// Epoch records the run had emitted when it wrote the checkpoint (one per epoch: `epochs_done`).
     pub(crate) records: usize,
+    /// The digest of those records' `records.jsonl` lines ([`crate::sink::chain_records`]): a resume through
+    /// [`crate::RecordFiles::resume`] continues only records files that still hold them, value for value.
+    pub(crate) records_sha256: String,
     pub(crate) weights_file: String,
     pub(crate) weights_sha256: String,
     pub(crate) state_file: String,
@@ -270,11 +274,16 @@ pub struct CheckpointInfo {
     pub env_steps: usize,
     /// Epoch records emitted when it was written; the records files must hold these.
     pub records: usize,
+    /// The digest of those records' `records.jsonl` lines (a chain of SHA-256, one link per line; empty for
+    /// none), which [`crate::RecordFiles::check_resume`] recomputes.
+    pub records_sha256: String,
     /// The owner it was written for ([`CheckpointConfig::owner`]).
     pub owner: Option<String>,
 }
 
-const FORMAT: u32 = 2;
+/// 3: the records digest (`records_sha256`). A checkpoint of an older format is refused, and a bench cell then
+/// restarts.
+const FORMAT: u32 = 3;
 const MANIFEST: &str = "checkpoint.json";
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> AgentError + '_ {
@@ -412,6 +421,7 @@ pub(crate) fn write(
     learner: &str,
     epochs_done: usize,
     records: usize,
+    records_sha256: &str,
     state: &AgentState,
     train_config: &TrainConfig,
     loop_state: LoopState,
@@ -427,6 +437,7 @@ pub(crate) fn write(
         owner: owner.map(str::to_string),
         epochs_done,
         records,
+        records_sha256: records_sha256.to_string(),
         weights_file: weights_file.clone(),
         weights_sha256,
         state_file: state_file.clone(),
@@ -545,6 +556,7 @@ pub fn inspect_checkpoint(dir: &Path, owner: Option<&str>) -> Result<Option<Chec
         epochs_done: m.epochs_done,
         env_steps: m.loop_state.env_steps,
         records: m.records,
+        records_sha256: m.records_sha256,
         owner: m.owner,
     }))
 }
@@ -556,6 +568,7 @@ pub fn peek_checkpoint(dir: &Path) -> Result<Option<CheckpointInfo>> {
         epochs_done: m.epochs_done,
         env_steps: m.loop_state.env_steps,
         records: m.records,
+        records_sha256: m.records_sha256,
         owner: m.owner,
     }))
 }

@@ -64,7 +64,7 @@ pub use policy_gradient::{Common, GaussianActorCritic, gae};
 pub use ppo::{Ppo, PpoConfig, PpoCore};
 pub use rollout::{Rollout, RolloutTensors};
 pub use sac::{Sac, SacConfig, SacCore};
-pub use sink::{CSV_HEADER, RECORDS_CSV, RECORDS_JSONL, RecordFiles};
+pub use sink::{CSV_HEADER, RECORDS_CSV, RECORDS_JSONL, RecordFiles, records_sha256};
 pub use train::{
     EpochHook, EpochRecord, Guide, RecordSink, TrainConfig, TrainOptions, evaluate, mean_std, train,
 };

@@ -127,13 +127,15 @@ impl RecordFiles {
             if epoch < done {
                 csv.push_str(line);
                 csv.push('\n');
-                csv_kept.push((epoch, steps));
+                csv_kept.push((epoch, steps, line));
             }
         }
         // records.jsonl: the records of the epochs kept.
         let text = fs::read_to_string(&jsonl_path).map_err(io(&jsonl_path))?;
         let mut jsonl = String::new();
         let mut jsonl_kept = Vec::new();
+        let mut records_sha256 = String::new();
+        let mut csv_rows = Vec::new();
         for line in complete_lines(&text)
             .lines()
             .filter(|l| !l.trim().is_empty())
@@ -148,9 +150,12 @@ impl RecordFiles {
                 jsonl.push_str(line);
                 jsonl.push('\n');
                 jsonl_kept.push((r.epoch, r.env_steps));
+                records_sha256 = chain_records(&records_sha256, line);
+                csv_rows.push(Self::csv_row(&r));
             }
         }
-        for (path, kept) in [(&csv_path, &csv_kept), (&jsonl_path, &jsonl_kept)] {
+        let csv_epochs: Vec<(usize, usize)> = csv_kept.iter().map(|&(e, s, _)| (e, s)).collect();
+        for (path, kept) in [(&csv_path, &csv_epochs), (&jsonl_path, &jsonl_kept)] {
             let epochs: Vec<usize> = kept.iter().map(|&(e, _)| e).collect();
             if !epochs.iter().copied().eq(0..done) {
                 return Err(mismatch(
@@ -170,6 +175,31 @@ impl RecordFiles {
                     format!("its record of epoch {} ends at {steps} env steps", done - 1),
                 ));
             }
+        }
+        // The records' values, not only their epochs: records.jsonl's lines must hash to the digest the checkpoint
+        // recorded when it was written (an edited or damaged line would otherwise be resumed into the cell's
+        // results), and each records.csv row must be its record's row.
+        if records_sha256 != ckpt.records_sha256 {
+            return Err(mismatch(
+                &jsonl_path,
+                format!(
+                    "its records of epochs 0..{done} hash to {records_sha256}, not the {} the checkpoint \
+                     recorded (a line edited or damaged)",
+                    ckpt.records_sha256
+                ),
+            ));
+        }
+        let differs = csv_kept
+            .iter()
+            .zip(&csv_rows)
+            .find(|((_, _, row), want)| *row != want.as_str());
+        if let Some(((epoch, _, row), want)) = differs {
+            return Err(mismatch(
+                &csv_path,
+                format!(
+                    "its row of epoch {epoch} is {row:?}, records.jsonl's record gives {want:?}"
+                ),
+            ));
         }
         Ok((csv, jsonl))
     }
@@ -196,14 +226,38 @@ impl RecordFiles {
     }
 }
 
+/// One record as a `records.jsonl` line (without the newline): the bytes [`RecordFiles`] writes and
+/// [`chain_records`] hashes.
+pub(crate) fn jsonl_line(r: &EpochRecord) -> Result<String> {
+    serde_json::to_string(r).map_err(|e| AgentError::Sink(format!("an epoch record as JSON: {e}")))
+}
+
+/// The records digest after one more `records.jsonl` line: SHA-256 of the digest before it (empty before the
+/// first record), the line and its newline. A chain rather than one digest of the whole file, so that the
+/// training loop carries it across a resume as a string (the checkpoint's `records_sha256`).
+pub(crate) fn chain_records(before: &str, line: &str) -> String {
+    let mut bytes = Vec::with_capacity(before.len() + line.len() + 1);
+    bytes.extend_from_slice(before.as_bytes());
+    bytes.extend_from_slice(line.as_bytes());
+    bytes.push(b'\n');
+    tag_io::sha256_hex(&bytes)
+}
+
+/// The digest a checkpoint written after `records` (epochs `0..records.len()`, in order) records of them
+/// ([`CheckpointInfo::records_sha256`]): [`chain_records`] over their `records.jsonl` lines.
+pub fn records_sha256(records: &[EpochRecord]) -> Result<String> {
+    records.iter().try_fold(String::new(), |before, r| {
+        Ok(chain_records(&before, &jsonl_line(r)?))
+    })
+}
+
 impl RecordSink for RecordFiles {
     fn record(&mut self, r: &EpochRecord) -> Result<()> {
         let p = self.dir.join(RECORDS_CSV);
         writeln!(self.csv, "{}", Self::csv_row(r))
             .and_then(|()| self.csv.flush())
             .map_err(io(&p))?;
-        let line = serde_json::to_string(r)
-            .map_err(|e| AgentError::Sink(format!("an epoch record as JSON: {e}")))?;
+        let line = jsonl_line(r)?;
         let p = self.dir.join(RECORDS_JSONL);
         writeln!(self.jsonl, "{line}")
             .and_then(|()| self.jsonl.flush())

@@ -330,6 +330,7 @@ where
         mut obs,
         mut episode_return,
         mut env_steps,
+        mut records_sha256,
     } = start(agent, env, guide.as_deref_mut(), cfg, ckpt)?;
     // When the last checkpoint was written (or the run started), for `CheckpointConfig::every_seconds`.
     let mut last_write = std::time::Instant::now();
@@ -420,6 +421,10 @@ where
             "epoch done"
         );
         sink.record(&record).map_err(in_epoch)?;
+        records_sha256 = crate::sink::chain_records(
+            &records_sha256,
+            &crate::sink::jsonl_line(&record).map_err(in_epoch)?,
+        );
         if let Some(hook) = on_epoch.as_deref_mut() {
             hook(agent, &record).map_err(in_epoch)?;
         }
@@ -438,6 +443,7 @@ where
                 obs: obs.clone(),
                 episode_return,
                 env_steps,
+                records_sha256: records_sha256.clone(),
             };
             save(agent, env, guide.as_deref(), cfg, c, position).map_err(in_epoch)?;
             last_write = std::time::Instant::now();
@@ -462,6 +468,8 @@ struct LoopStart {
     obs: Vec<f64>,
     episode_return: f64,
     env_steps: usize,
+    /// The digest of the records emitted so far ([`crate::sink::chain_records`]; empty before the first).
+    records_sha256: String,
 }
 
 /// A fresh start, or a resume from the checkpoint in `ckpt`: the learner, the env, the guide's ξ stream and the
@@ -523,6 +531,7 @@ where
                 obs: l.obs,
                 episode_return: l.episode_return,
                 env_steps: l.env_steps,
+                records_sha256: m.records_sha256,
             }
         }
         None => LoopStart {
@@ -531,6 +540,7 @@ where
             obs: env.reset(Some(cfg.train_seed))?,
             episode_return: 0.0,
             env_steps: 0,
+            records_sha256: String::new(),
         },
     })
 }
@@ -565,6 +575,7 @@ where
         agent.name(),
         position.epoch,
         position.epoch,
+        &position.records_sha256,
         &state,
         cfg,
         loop_state,

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use tag_agents::{
     Agent, AgentError, CSV_HEADER, CheckpointConfig, CheckpointInfo, Ddpg, DdpgConfig, EpochRecord,
     Guide, Ppo, PpoConfig, RECORDS_CSV, RECORDS_JSONL, RecordFiles, RecordSink, Sac, SacConfig,
-    TrainConfig, TrainOptions, Vpg, VpgConfig, checkpoint_epochs, train,
+    TrainConfig, TrainOptions, Vpg, VpgConfig, checkpoint_epochs, records_sha256, train,
 };
 use tag_policy::{GpTeacher, GuidedPolicy, RewardShaping};
 
@@ -460,6 +460,7 @@ fn record_files_write_both_files_and_drop_records_past_a_checkpoint_on_resume() 
         epochs_done,
         env_steps,
         records: epochs_done,
+        records_sha256: records_sha256(&(0..epochs_done).map(rec).collect::<Vec<_>>()).unwrap(),
         owner: None,
     };
     // Records that are not the checkpoint's: a checkpoint later than the records (the files cut short), or
@@ -480,6 +481,34 @@ fn record_files_write_both_files_and_drop_records_past_a_checkpoint_on_resume() 
         std::fs::read_to_string(dir.join(RECORDS_CSV)).unwrap(),
         before
     );
+    // A value edited before the checkpoint, the line still a valid record at the right epoch and env steps:
+    // refused by the records digest (records.jsonl) or by the row's mismatch with its record (records.csv).
+    let (csv_path, jsonl_path) = (dir.join(RECORDS_CSV), dir.join(RECORDS_JSONL));
+    let jsonl_before = jsonl();
+    std::fs::write(&jsonl_path, jsonl_before.replacen("-0.25", "99.0", 1)).unwrap();
+    let msg = RecordFiles::resume(&dir, &at(2, 20))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("records.jsonl") && msg.contains("a line edited or damaged"),
+        "{msg}"
+    );
+    std::fs::write(&jsonl_path, &jsonl_before).unwrap();
+    std::fs::write(&csv_path, before.replacen("0,10,-0.25", "0,10,99", 1)).unwrap();
+    let msg = RecordFiles::resume(&dir, &at(2, 20))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("records.csv: its row of epoch 0 is \"0,10,99"),
+        "{msg}"
+    );
+    std::fs::write(&csv_path, &before).unwrap();
+    // A checkpoint whose digest is of other records (another run's, at the same epochs and env steps).
+    let other = CheckpointInfo {
+        records_sha256: records_sha256(&[rec(1), rec(0)]).unwrap(),
+        ..at(2, 20)
+    };
+    assert!(RecordFiles::check_resume(&dir, &other).is_err());
     let mut s = RecordFiles::resume(&dir, &at(2, 20)).unwrap();
     s.record(&rec(2)).unwrap();
     drop(s);

@@ -153,10 +153,23 @@ impl CellLock {
         Ok(Self { _file: file })
     }
 
-    /// Whether a task holds cell `id`'s lock now (it is running that cell).
+    /// Whether a task holds cell `id`'s lock now (it is running that cell). On a read-only results directory
+    /// (`--status` of an archived run) the lock file is opened for reading: flock needs no write access, only
+    /// NFS's emulation of it does, and there the read-write open is tried first.
     pub fn is_held(out: &Path, id: &str) -> Result<bool> {
         let path = Self::path(out, id);
-        let file = match OpenOptions::new().read(true).write(true).open(&path) {
+        let opened = match OpenOptions::new().read(true).write(true).open(&path) {
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::PermissionDenied | std::io::ErrorKind::ReadOnlyFilesystem
+                ) =>
+            {
+                OpenOptions::new().read(true).open(&path)
+            }
+            r => r,
+        };
+        let file = match opened {
             Ok(f) => f,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(false),
             Err(e) => return Err(io_err(&path)(e)),

@@ -243,7 +243,7 @@ fn parse_checkpoint_every(value: Option<&str>) -> Result<f64> {
 }
 
 /// A cell's checkpoint directory.
-fn checkpoint_dir(cell_dir: &Path) -> std::path::PathBuf {
+pub(crate) fn checkpoint_dir(cell_dir: &Path) -> std::path::PathBuf {
     cell_dir.join("checkpoint")
 }
 
@@ -256,14 +256,16 @@ pub(crate) fn discard_checkpoint(cell_dir: &Path) -> Result<()> {
     }
 }
 
-/// The checkpoint a cell resumes from: every check of [`tag_agents::inspect_checkpoint`] for this cell's id,
-/// and its records files holding exactly the checkpoint's epochs ([`tag_agents::RecordFiles::check_resume`]).
-/// `Ok(None)`: there is no checkpoint; `Err(why)`: there is one that must not be resumed.
-fn resumable(
-    ckpt: &tag_agents::CheckpointConfig,
+/// The checkpoint a cell resumes from: every check of [`tag_agents::inspect_checkpoint`] for the cell `owner`
+/// (its id), and its records files holding exactly the checkpoint's records ([`tag_agents::RecordFiles::check_resume`]).
+/// `Ok(None)`: there is no checkpoint; `Err(why)`: there is one that must not be resumed. Reads, never writes
+/// (`--status` makes the same call on a read-only directory).
+pub(crate) fn resumable(
+    ckpt_dir: &Path,
+    owner: &str,
     cell_dir: &Path,
 ) -> std::result::Result<Option<tag_agents::CheckpointInfo>, String> {
-    let info = tag_agents::inspect_checkpoint(&ckpt.dir, ckpt.owner.as_deref())
+    let info = tag_agents::inspect_checkpoint(ckpt_dir, Some(owner))
         .map_err(|e| format!("its checkpoint cannot be trusted ({e})"))?;
     let Some(info) = info else { return Ok(None) };
     tag_agents::RecordFiles::check_resume(cell_dir, &info)
@@ -320,7 +322,7 @@ pub fn run_cell(
     };
     let resume_from = match method {
         Method::TeacherOnly => None,
-        _ => resumable(&ckpt, &dir).unwrap_or_else(|why| {
+        _ => resumable(&ckpt.dir, &cell.id, &dir).unwrap_or_else(|why| {
             // Never a partial resume: a checkpoint that cannot be trusted, or records that are not its own,
             // and the cell starts again from epoch 0 (its records files are replaced).
             tracing::warn!(cell = %cell.id, "{label}: starting afresh, not resuming: {why}");

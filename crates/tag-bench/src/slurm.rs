@@ -304,12 +304,19 @@ pub enum CellState {
         /// of those recorded (from `records.jsonl`; `None` before its first epoch).
         progress: Option<Progress>,
     },
-    /// Not running, not finished, and a checkpoint is on disk: the next run resumes it from there.
+    /// Not running, not finished, and a checkpoint is on disk that passes every check a resume makes: the next
+    /// run resumes it from there.
     Checkpointed {
         /// Epochs the checkpoint holds.
         epochs_done: usize,
         /// The cell's epochs.
         epochs: usize,
+    },
+    /// Not running, not finished, and a checkpoint is on disk that a resume would refuse: the next run
+    /// starts the cell again from epoch 0.
+    Restarts {
+        /// Which check failed.
+        why: String,
     },
     /// Waiting in the queue (or starting).
     Queued {
@@ -349,6 +356,7 @@ impl CellState {
             CellState::Finished => "finished",
             CellState::Running { .. } => "running",
             CellState::Checkpointed { .. } => "checkpointed",
+            CellState::Restarts { .. } => "restarts",
             CellState::Queued { .. } => "pending",
             CellState::Stopped { .. } => "stopped",
             CellState::Failed { .. } => "failed",
@@ -457,15 +465,18 @@ pub fn status(out: &Path, cells: &[Cell], queue: Option<&[Queued]>) -> Result<Ve
                     progress: progress(out, c),
                 });
             }
-            // What a rerun would resume from (the manifest's word; its tensor files are checked on resume).
+            // What a rerun would do with the checkpoint on disk: every check a resume makes, read-only (the
+            // tensor files' digests included, so a damaged one shows here, not at the next run).
+            let dir = cell_dir(out, &c.id);
             let checkpointed =
-                tag_agents::peek_checkpoint(&cell_dir(out, &c.id).join("checkpoint"))
-                    .ok()
-                    .flatten()
-                    .map(|i| CellState::Checkpointed {
+                match crate::runner::resumable(&crate::runner::checkpoint_dir(&dir), &c.id, &dir) {
+                    Ok(Some(i)) => Some(CellState::Checkpointed {
                         epochs_done: i.epochs_done,
                         epochs: c.config.expected_records(),
-                    });
+                    }),
+                    Ok(None) => None,
+                    Err(why) => Some(CellState::Restarts { why }),
+                };
             if let Some(q) = queued(&c.id) {
                 return Ok(q);
             }
@@ -477,7 +488,10 @@ pub fn status(out: &Path, cells: &[Cell], queue: Option<&[Queued]>) -> Result<Ve
             };
             Ok(match record {
                 Some(r) => match r.state {
-                    TaskState::Stopped => CellState::Stopped { message: r.message },
+                    TaskState::Stopped => match checkpointed {
+                        Some(restarts @ CellState::Restarts { .. }) => restarts,
+                        _ => CellState::Stopped { message: r.message },
+                    },
                     TaskState::Failed => CellState::Failed {
                         log_tail: log_of(&r)
                             .map(|p| tail(&p, LOG_TAIL_LINES))

@@ -201,12 +201,38 @@ fn every_damaged_checkpoint_or_record_file_restarts_its_cell_and_the_records_equ
         ("records-csv-missing", false, |out, a, _| {
             std::fs::remove_file(cell_dir(out, a).join("records.csv")).unwrap();
         }),
+        // A value edited before the checkpoint, the line still a valid record of its epoch and env steps: the
+        // checkpoint's records digest sees it.
+        ("records-value-edited", false, |out, a, _| {
+            let p = cell_dir(out, a).join("records.jsonl");
+            let t = std::fs::read_to_string(&p).unwrap();
+            let lines: Vec<String> = t
+                .lines()
+                .enumerate()
+                .map(|(i, l)| {
+                    let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+                    if i == 1 {
+                        v["eval_mean"] = (v["eval_mean"].as_f64().unwrap() + 1.0).into();
+                    }
+                    serde_json::to_string(&v).unwrap()
+                })
+                .collect();
+            std::fs::write(&p, lines.join("\n") + "\n").unwrap();
+        }),
     ];
     for (name, resumes, fault) in cases {
         let out = fresh(&format!("faults-{name}"));
         std::fs::remove_dir_all(&out).unwrap();
         copy_dir(&base, &out);
         fault(&out, &a, &b);
+        // `--status` makes the resume's checks and says which way the next run will go.
+        let state =
+            &status(&out, &cells, None).unwrap()[cells.iter().position(|c| c.id == a).unwrap()];
+        assert_eq!(
+            matches!(state, CellState::Restarts { .. }),
+            !resumes,
+            "{name}: --status says {state:?}"
+        );
         let first_before = first_wall_time(&out, &a);
         reproduce(&opts(&out)).unwrap_or_else(|e| panic!("{name}: {e}"));
         for c in &cells {
@@ -372,4 +398,67 @@ fn a_full_disk_fails_clearly_leaves_no_partial_file_and_loses_nothing() {
             c.label()
         );
     }
+}
+
+/// `--status` of a read-only results directory (an archived run, a collaborator's mount) reads it, writes
+/// nothing, and makes the resume's checks there: an intact checkpoint "checkpointed", an edited record "restarts".
+#[test]
+#[ignore = "needs root to bind-mount a directory read-only; run by .ci/run"]
+fn status_reads_a_read_only_results_directory() {
+    let base = fresh("faults-ro-base");
+    let cells = Plan::load(&opts(&base)).unwrap().cells();
+    let learners: Vec<String> = cells
+        .iter()
+        .filter(|c| c.config.algorithm != "gp")
+        .map(|c| c.id.clone())
+        .collect();
+    let (a, b) = (&learners[0], &learners[1]);
+    for id in [a, b] {
+        stop_after_one_more_epoch(&base, id);
+    }
+    // b's first record edited (a valid line): the next run would restart b.
+    let p = cell_dir(&base, b).join("records.jsonl");
+    let t = std::fs::read_to_string(&p).unwrap();
+    let first = t.lines().next().unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(first).unwrap();
+    v["eval_mean"] = (v["eval_mean"].as_f64().unwrap() - 1.0).into();
+    std::fs::write(
+        &p,
+        t.replacen(first, &serde_json::to_string(&v).unwrap(), 1),
+    )
+    .unwrap();
+    let ro = fresh("faults-ro-mount");
+    let run = |args: &[&str]| {
+        let s = std::process::Command::new("mount")
+            .args(args)
+            .status()
+            .unwrap();
+        assert!(s.success(), "mount {args:?} failed (not root?)");
+    };
+    run(&["--bind", base.to_str().unwrap(), ro.to_str().unwrap()]);
+    run(&["-o", "remount,ro,bind", ro.to_str().unwrap()]);
+    let result = std::panic::catch_unwind(|| {
+        assert!(
+            std::fs::write(ro.join("probe"), b"x").is_err(),
+            "the mount is writable"
+        );
+        let states = status(&ro, &cells, None).unwrap();
+        let at = |id: &str| &states[cells.iter().position(|c| c.id == id).unwrap()];
+        assert_eq!(
+            at(a),
+            &CellState::Stopped {
+                message: TaskRecord::load(&base, a).unwrap().unwrap().message
+            }
+        );
+        match at(b) {
+            CellState::Restarts { why } => assert!(why.contains("records.jsonl"), "{why}"),
+            s => panic!("the edited cell's status is {s:?}"),
+        }
+    });
+    let unmounted = std::process::Command::new("umount")
+        .arg(&ro)
+        .status()
+        .unwrap();
+    result.unwrap_or_else(|p| std::panic::resume_unwind(p));
+    assert!(unmounted.success());
 }
