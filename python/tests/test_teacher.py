@@ -92,6 +92,15 @@ def test_save_and_load_give_the_same_advice(root, tmp_path):
         (np.zeros((3, 2)), np.zeros((3, 1)), {"kernel": {"lenght_scale": 1.0}}, "lenght_scale"),
         (np.zeros((3, 2)), np.zeros((3, 1)), {"mode": "per-output"}, "config"),
         ([["a", "b"]], [[0.0]], None, "states: not a numeric array"),
+        # What a fit would not survive is refused before it starts: restarts, iterations, an exact GP's size.
+        (np.zeros((3, 2)), np.zeros((3, 1)), {"fit": {"n_restarts": 10**12}}, "n_restarts"),
+        (np.zeros((3, 2)), np.zeros((3, 1)), {"fit": {"max_iters": 10**9}}, "max_iters"),
+        (
+            np.random.default_rng(0).normal(size=(5000, 2)),
+            np.zeros((5000, 1)),
+            None,
+            "5000 training points, but an exact GP takes at most 4096.*local GP",
+        ),
     ],
 )
 def test_bad_fit_inputs_raise_value_error_naming_the_argument(states, actions, config, match):

@@ -206,6 +206,10 @@ pub struct Args {
     /// and the estimated core-hours to run, from the committed runs' wall times; run nothing, write nothing.
     #[arg(long)]
     pub dry_run: bool,
+    /// Run even when the estimate (`--dry-run`'s) puts a cell above this machine's memory or the cells to run
+    /// above 12 core-hours; without it such a run is refused before anything is written.
+    #[arg(long)]
+    pub yes: bool,
     /// Where the cells run: local (this machine) or slurm (one sbatch job array of the unfinished cells, each
     /// task a `run-cell`; run the command again, or with --collect, once they are done).
     #[arg(long, value_enum, default_value_t = Launcher::Local, help_heading = "Slurm (with --launcher slurm; docs/cluster.md)")]
@@ -384,6 +388,16 @@ pub fn run(a: Args) -> Result<()> {
             cell.label(),
             cell.id
         );
+    }
+    // What running would cost, before anything is created: a cell beyond this machine's memory (a local run's
+    // only: a cluster's nodes are not this machine), or more core-hours than a run should take unasked.
+    if !a.collect && !a.status {
+        let d = tag_bench::estimate::dry_run(&opts)?;
+        let machine = match a.launcher {
+            Launcher::Local => tag_bench::estimate::machine_memory_bytes(),
+            Launcher::Slurm => None,
+        };
+        tag_bench::estimate::check_affordable(&d, machine, a.yes)?;
     }
     // Absolute from here on: a cluster task's script names the directory, whatever the submitter's cwd.
     std::fs::create_dir_all(&opts.out)
@@ -792,5 +806,27 @@ fn dry_run(opts: &ReproduceOptions) -> Result<()> {
             n => format!("; {n} cells have no estimate"),
         }
     );
+    if let Some(c) = d
+        .cells
+        .iter()
+        .filter(|c| c.status == DryStatus::ToRun)
+        .max_by_key(|c| c.memory_bytes)
+    {
+        println!(
+            "largest memory estimate: {:.2} GB ({}){}",
+            c.memory_bytes as f64 / 1e9,
+            c.cell.label(),
+            tag_bench::estimate::machine_memory_bytes().map_or(String::new(), |m| format!(
+                ", of this machine's {:.1} GB",
+                m as f64 / 1e9
+            ))
+        );
+    }
+    if hours > tag_bench::estimate::MAX_CORE_HOURS_UNASKED {
+        println!(
+            "more than {} core-hours: running it needs --yes",
+            tag_bench::estimate::MAX_CORE_HOURS_UNASKED
+        );
+    }
     Ok(())
 }

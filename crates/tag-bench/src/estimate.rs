@@ -11,7 +11,7 @@ use std::path::Path;
 
 use crate::cell::{Cached, cached};
 use crate::cell_env::runnable;
-use crate::error::Result;
+use crate::error::{BenchError, Result};
 use crate::grid::Cell;
 use crate::reproduce::{Plan, ReproduceOptions};
 
@@ -35,7 +35,13 @@ pub struct DryCell {
     pub status: DryStatus,
     /// Estimated seconds of one core to run it; `None` when no committed cell is alike enough.
     pub estimate_s: Option<f64>,
+    /// Estimated peak memory of the process running it ([`memory_bytes`]).
+    pub memory_bytes: u64,
 }
+
+/// The most core-hours a run may be estimated at without `--yes` (the committed quick Table IV, the largest
+/// committed run, is 5.8): a number typed one digit too long is a question, not a week of CPU.
+pub const MAX_CORE_HOURS_UNASKED: f64 = 12.0;
 
 /// A run's grid as it stands on disk.
 #[derive(Clone, Debug)]
@@ -86,11 +92,13 @@ pub fn dry_run(opts: &ReproduceOptions) -> Result<DryRun> {
                 (_, Err(e)) => DryStatus::Unavailable(e.to_string()),
                 (Cached::Absent | Cached::Stale(_), Ok(())) => DryStatus::ToRun,
             };
-            let estimate_s = rates.estimate(&cell);
+            let memory = memory_bytes(&cell);
+            let estimate_s = rates.estimate(&cell).map(|s| s * cost_factor(&cell));
             DryCell {
                 cell,
                 status,
                 estimate_s,
+                memory_bytes: memory,
             }
         })
         .collect();
@@ -98,6 +106,143 @@ pub fn dry_run(opts: &ReproduceOptions) -> Result<DryRun> {
         cells,
         committed_cells: rates.cells,
     })
+}
+
+/// Refuses a run whose cost the estimate puts out of reach unless `yes`: a cell to run whose memory estimate
+/// exceeds `machine_bytes` (`None`: unknown, not checked), or cells to run estimated at more than
+/// [`MAX_CORE_HOURS_UNASKED`] core-hours. The error gives the estimate and says how to go on.
+pub fn check_affordable(d: &DryRun, machine_bytes: Option<u64>, yes: bool) -> Result<()> {
+    if yes {
+        return Ok(());
+    }
+    let to_run = d.cells.iter().filter(|c| c.status == DryStatus::ToRun);
+    if let Some(total) = machine_bytes
+        && let Some(c) = to_run.clone().max_by_key(|c| c.memory_bytes)
+        && c.memory_bytes > total
+    {
+        return Err(BenchError::Invalid {
+            file: c.cell.label(),
+            message: format!(
+                "cell {} needs about {:.1} GB by its config (networks, replay buffer, rollouts; \
+                 crates/tag-bench/src/estimate.rs says how it is reckoned), more than this machine's {:.1} GB: \
+                 give it smaller networks or buffers, or pass --yes to run it anyway",
+                c.cell.id,
+                c.memory_bytes as f64 / 1e9,
+                total as f64 / 1e9
+            ),
+        });
+    }
+    let hours = d.core_hours_to_run();
+    if hours > MAX_CORE_HOURS_UNASKED {
+        return Err(BenchError::Invalid {
+            file: "the grid".into(),
+            message: format!(
+                "its {} cells to run are estimated at {hours:.1} core-hours (more than {MAX_CORE_HOURS_UNASKED}; \
+                 `--dry-run` lists them): pass --yes to run it, or fewer tables, seeds or epochs",
+                to_run.count()
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// This machine's memory (`MemTotal` of `/proc/meminfo`), `None` where it cannot be read.
+pub fn machine_memory_bytes() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    kib.checked_mul(1024)
+}
+
+/// A learner config's field, wherever it sits (the LfD learners nest SAC's config): the first found.
+fn field<'a>(v: &'a serde_json::Value, name: &str) -> Option<&'a serde_json::Value> {
+    match v {
+        serde_json::Value::Object(m) => m
+            .get(name)
+            .or_else(|| m.values().find_map(|x| field(x, name))),
+        _ => None,
+    }
+}
+
+/// Every `hidden` list of a learner config (the policy's and value networks', a discriminator's).
+fn hidden_lists(v: &serde_json::Value, out: &mut Vec<Vec<u64>>) {
+    if let serde_json::Value::Object(m) = v {
+        for (k, x) in m {
+            if k == "hidden"
+                && let Some(a) = x.as_array()
+            {
+                out.push(a.iter().filter_map(serde_json::Value::as_u64).collect());
+            } else {
+                hidden_lists(x, out);
+            }
+        }
+    }
+}
+
+/// Parameters of one MLP with these hidden widths between `inputs` and `outputs`, in f64 (no overflow).
+fn mlp_params(inputs: f64, hidden: &[u64], outputs: f64) -> f64 {
+    let mut widths = vec![inputs];
+    widths.extend(hidden.iter().map(|&w| w as f64));
+    widths.push(outputs);
+    widths.windows(2).map(|w| (w[0] + 1.0) * w[1]).sum()
+}
+
+/// The cell's peak memory in bytes, reckoned from its config: a base (the binary, candle, MuJoCo), each
+/// network's parameters twenty times over (actor and two critics, their targets, gradients and Adam's two
+/// moments), a batch's activations, the replay buffer at its fullest (capacity or every step of the run),
+/// and an on-policy epoch's rollout. The exact GP teacher's matrices are bounded apart (at most
+/// `tag_gp::MAX_EXACT_POINTS` pairs, 0.4 GB) and not counted. An estimate to catch numbers far out of reach, not
+/// a measurement.
+pub fn memory_bytes(cell: &Cell) -> u64 {
+    const BASE: f64 = 200e6;
+    let c = &cell.config;
+    let (obs, act) = crate::cell_env::env_dims(&c.env, c.size).unwrap_or((1, 1));
+    let (obs, act) = (obs as f64, act as f64);
+    let steps = c.train.epochs as f64 * c.train.steps_per_epoch as f64;
+    let mut bytes = BASE;
+    if let Some(l) = &c.learner {
+        let num = |name: &str| field(l, name).and_then(serde_json::Value::as_f64);
+        let mut lists = Vec::new();
+        hidden_lists(l, &mut lists);
+        let batch = num("batch_size").or(num("minibatch_size")).unwrap_or(64.0);
+        for h in &lists {
+            bytes += 20.0 * 4.0 * mlp_params(obs + act, h, 2.0 * act);
+            bytes += 15.0 * 4.0 * batch * h.iter().map(|&w| w as f64).sum::<f64>();
+        }
+        if let Some(capacity) = num("buffer_capacity") {
+            bytes += capacity.min(steps) * (2.0 * obs + act + 2.0) * 4.0;
+        }
+        if num("rollout_steps").is_some() || num("update_epochs").is_some() {
+            bytes += c.train.steps_per_epoch as f64 * (obs + act + 6.0) * 8.0;
+        }
+    }
+    bytes += c.train.eval_episodes as f64 * 64.0;
+    if bytes >= u64::MAX as f64 {
+        u64::MAX
+    } else {
+        bytes as u64
+    }
+}
+
+/// How much more a step of this cell costs than the committed cells' (whose rates the estimate uses): the
+/// gradient steps per env step, and the networks' parameters beyond 256-256's (the largest committed).
+fn cost_factor(cell: &Cell) -> f64 {
+    let c = &cell.config;
+    let Some(l) = &c.learner else { return 1.0 };
+    let (obs, act) = crate::cell_env::env_dims(&c.env, c.size).unwrap_or((1, 1));
+    let (obs, act) = (obs as f64, act as f64);
+    let num = |name: &str| field(l, name).and_then(serde_json::Value::as_f64);
+    // `update_every` batches the updates (that many env steps, then that many times `updates_per_step`
+    // gradient steps): per env step, `updates_per_step` either way.
+    let updates = num("updates_per_step").unwrap_or(1.0);
+    let mut lists = Vec::new();
+    hidden_lists(l, &mut lists);
+    let reference = mlp_params(obs + act, &[256, 256], 2.0 * act);
+    let widest = lists
+        .iter()
+        .map(|h| mlp_params(obs + act, h, 2.0 * act))
+        .fold(0.0, f64::max);
+    updates.max(1.0) * (widest / reference).max(1.0)
 }
 
 /// Seconds per env step of the committed cells, by how alike they are.

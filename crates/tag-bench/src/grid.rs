@@ -191,6 +191,24 @@ pub fn expand(
                     }
                     None => None,
                 };
+                // The exact GP's n × n matrices and n³ fits bound its pairs: more go to the local GP, refused
+                // here rather than when the cell's fit would run out of memory or time.
+                if let Some(t) = &teacher
+                    && t.gp.as_ref().is_some_and(|g| g.local.is_none())
+                {
+                    let pairs = demos.digest(root, &t.demos, env, size)?.pairs;
+                    if pairs > tag_gp::MAX_EXACT_POINTS {
+                        return Err(BenchError::Invalid {
+                            file: t.demos.clone(),
+                            message: format!(
+                                "{pairs} demonstration pairs for {label}'s exact GP teacher, which takes at most \
+                                 {}: give the teacher a local GP (`[local_gp]` in a reading, `tag.gp.local` in \
+                                 the spec; docs/gp.md) or fewer pairs",
+                                tag_gp::MAX_EXACT_POINTS
+                            ),
+                        });
+                    }
+                }
                 // Eq. 24 shaping: value-based learners under a teacher only.
                 let shaping = match learner {
                     Some(l) if l.value_based() && method.teacher().is_some() => {
@@ -225,13 +243,20 @@ pub fn expand(
                     });
                 }
                 let learner_config = match learner {
-                    Some(l) => Some(l.resolve_config(&crate::learner::LearnerInputs {
-                        network: &network,
-                        seed,
-                        rollout_steps: steps_per_epoch / updates_per_epoch,
-                        fields: &fields,
-                        label: &label,
-                    })?),
+                    Some(l) => Some(
+                        l.resolve_config(&crate::learner::LearnerInputs {
+                            network: &network,
+                            seed,
+                            rollout_steps: steps_per_epoch / updates_per_epoch,
+                            fields: &fields,
+                            label: &label,
+                        })
+                        // The fields come from the spec's `[learners.*]` and its preset's `learners`: name the file.
+                        .map_err(|e| BenchError::Invalid {
+                            file: format!("data/experiments/table-{}.toml", spec.table),
+                            message: e.to_string(),
+                        })?,
+                    ),
                     None => None,
                 };
                 let lfd_demos = match learner.filter(|l| l.uses_demos) {
@@ -309,6 +334,8 @@ struct DemoDigest {
     sha256: String,
     /// The best episode return it records (the paper's r_max).
     r_max: Option<f64>,
+    /// Its (state, action) pairs.
+    pairs: usize,
 }
 
 /// Each demonstrations file a grid uses, each read and checked once.
@@ -350,6 +377,7 @@ impl DemoDigests {
             path: path.to_string(),
             sha256: sha256_hex(&bytes),
             r_max: demos.max_return(),
+            pairs: demos.len(),
         };
         self.0.insert(path.to_string(), d.clone());
         Ok(d)

@@ -272,13 +272,36 @@ fn resolve<C: Serialize + DeserializeOwned + Default>(
             defaults.join(", ")
         ),
     };
+    let base = serde_json::Value::Object(obj.clone());
     for (k, x) in inputs.fields {
         obj.insert(k.clone(), x.clone());
     }
     let c: C = serde_json::from_value(v).map_err(|e| {
-        match inputs.fields.keys().find(|k| !defaults.contains(k)) {
-            Some(k) if e.to_string().contains("unknown field") => not_a_field(k),
-            _ => json_err(e),
+        if let Some(k) = inputs.fields.keys().find(|k| !defaults.contains(k))
+            && e.to_string().contains("unknown field")
+        {
+            return not_a_field(k);
+        }
+        // serde's message names the value, not the field: the field is the one that fails on its own.
+        let alone = |k: &String, x: &serde_json::Value| {
+            let mut one = base.clone();
+            if let Some(o) = one.as_object_mut() {
+                o.insert(k.clone(), x.clone());
+            }
+            serde_json::from_value::<C>(one).err()
+        };
+        match inputs
+            .fields
+            .iter()
+            .find_map(|(k, x)| alone(k, x).map(|e| (k, x, e)))
+        {
+            Some((k, x, e)) => BenchError::Invalid {
+                file: label.to_string(),
+                message: format!(
+                    "learner field `{k}` = {x}: {e}; give a value of {type_name}'s type for it"
+                ),
+            },
+            None => json_err(e),
         }
     })?;
     let out = serde_json::to_value(&c).map_err(json_err)?;

@@ -385,16 +385,16 @@ impl ExperimentSpec {
         }
         let t = &self.tag;
         if !(0.0..=1.0).contains(&t.beta) {
-            return Err(bad(format!("tag.beta = {}: must lie in [0, 1]", t.beta)));
+            return Err(bad(format!("tag.beta = {:?}: must lie in [0, 1]", t.beta)));
         }
         if !(t.t_gp > 0.0 && t.t_gp.is_finite()) {
-            return Err(bad(format!("tag.t_gp = {}: must be > 0", t.t_gp)));
+            return Err(bad(format!("tag.t_gp = {:?}: must be > 0", t.t_gp)));
         }
         // Every env of the tables has actions in [-1, 1]; tag-policy checks δ again against the env's own box.
         tag_policy::check_delta(0, t.delta, 1.0)
-            .map_err(|e| bad(format!("tag.delta = {}: {e}", t.delta)))?;
+            .map_err(|e| bad(format!("tag.delta = {:?}: {e}", t.delta)))?;
         if !(t.t_eu > 0.0 && t.t_eu.is_finite()) {
-            return Err(bad(format!("tag.t_eu = {}: must be > 0", t.t_eu)));
+            return Err(bad(format!("tag.t_eu = {:?}: must be > 0", t.t_eu)));
         }
         // T_r is a test return below which the teacher is asked (eq. 16); on every env of the paper the
         // returns the teacher should help reach are positive (sparse-reach ≤ 100, T_r = 0.8 · r_max on MuJoCo),
@@ -402,12 +402,12 @@ impl ExperimentSpec {
         match (t.t_r, t.t_r_of_r_max) {
             (Some(t_r), None) if !(t_r > 0.0 && t_r.is_finite()) => {
                 return Err(bad(format!(
-                    "tag.t_r = {t_r}: must be a finite return > 0 (the paper: 80 on sparse-reach)"
+                    "tag.t_r = {t_r:?}: must be a finite return > 0 (the paper: 80 on sparse-reach)"
                 )));
             }
             (None, Some(f)) if !(f > 0.0 && f.is_finite()) => {
                 return Err(bad(format!(
-                    "tag.t_r_of_r_max = {f}: must be a finite share > 0 of r_max (the paper: 0.8 on \
+                    "tag.t_r_of_r_max = {f:?}: must be a finite share > 0 of r_max (the paper: 0.8 on \
                      delayed MuJoCo)"
                 )));
             }
@@ -422,12 +422,15 @@ impl ExperimentSpec {
         }
         if !(t.shaping_c >= 0.0 && t.shaping_c <= MAX_SHAPING_C) {
             return Err(bad(format!(
-                "tag.shaping_c = {}: the eq. 24 bonus c must lie in [0, {MAX_SHAPING_C:e}] (0: no shaping); a \
+                "tag.shaping_c = {:?}: the eq. 24 bonus c must lie in [0, {MAX_SHAPING_C:e}] (0: no shaping); a \
                  critic's targets grow to c / (1 − γ) and their squared errors must stay inside f32",
                 t.shaping_c
             )));
         }
         crate::error::check_finite("tag.gp", &t.gp).map_err(|e| bad(e.to_string()))?;
+        t.gp.fit
+            .validate()
+            .map_err(|e| bad(format!("tag.gp.fit: {e}")))?;
         let (needs, rows) = if self.envs.is_empty() {
             ("{size}", "sizes")
         } else {
@@ -557,13 +560,13 @@ fn check_network(n: &NetworkSpec) -> std::result::Result<(), String> {
     }
     if !(n.lr > 0.0 && n.lr <= tag_agents::MAX_LR) {
         return Err(format!(
-            "lr = {}: must lie in (0, {}]; above it Adam's steps make the losses overflow (the paper uses 1e-3)",
+            "lr = {:?}: must lie in (0, {}]; above it Adam's steps make the losses overflow (the paper uses 1e-3)",
             n.lr,
             tag_agents::MAX_LR
         ));
     }
     if !(0.0..=1.0).contains(&n.gamma) {
-        return Err(format!("gamma = {}: must lie in [0, 1]", n.gamma));
+        return Err(format!("gamma = {:?}: must lie in [0, 1]", n.gamma));
     }
     Ok(())
 }

@@ -248,7 +248,14 @@ fn bad_tag_parameters_are_errors_naming_the_field() {
             "shaping-huge",
             "shaping_c = 1.0",
             "shaping_c = 1e308",
-            "tag.shaping_c",
+            "tag.shaping_c = 1e308: the eq. 24",
+        ),
+        // A huge number is printed as written, not as its 309 digits.
+        (
+            "t-gp-negative",
+            "t_gp = 0.04",
+            "t_gp = -1e308",
+            "tag.t_gp = -1e308: must be > 0",
         ),
         ("lr-huge", "lr = 1e-3", "lr = 1e6", "network: lr = 1000000"),
         // Below the spacing of f64 at the action bound 1: eq. 15's box would hold one number.
@@ -309,6 +316,44 @@ fn out_of_range_learner_fields_and_demonstrations_fail_before_any_cell() {
     let e = fails_before_any_cell(&root, &out, &[1]);
     assert!(
         e.contains("sparse-reach-L10.jsonl") && e.contains("state component 0 is 1e308"),
+        "{e}"
+    );
+}
+
+/// Demonstrations with more pairs than an exact GP takes fail when the grid expands, naming the file and the
+/// local GP, not when a cell's fit runs out of memory.
+#[test]
+fn more_pairs_than_an_exact_gp_takes_fail_before_any_cell() {
+    let (root, out) = sandbox("demo-many-pairs");
+    edit(&root.join("data/demos/sparse-reach-L10.jsonl"), |t| {
+        // The file's episodes repeated, renumbered, until there are more pairs than MAX_EXACT_POINTS.
+        let mut lines = t.lines();
+        let header = lines.next().unwrap().to_string();
+        let body: Vec<serde_json::Value> =
+            lines.map(|l| serde_json::from_str(l).unwrap()).collect();
+        let episodes = 1 + body
+            .iter()
+            .map(|v| v["episode"].as_u64().unwrap())
+            .max()
+            .unwrap();
+        let pairs = body.iter().filter(|v| v["kind"] == "pair").count();
+        let copies = tag_gp::MAX_EXACT_POINTS / pairs + 1;
+        let mut text = header + "\n";
+        for k in 0..copies as u64 {
+            for v in &body {
+                let mut v = v.clone();
+                v["episode"] = (v["episode"].as_u64().unwrap() + k * episodes).into();
+                text.push_str(&serde_json::to_string(&v).unwrap());
+                text.push('\n');
+            }
+        }
+        text
+    });
+    let e = fails_before_any_cell(&root, &out, &[1]);
+    assert!(
+        e.contains("sparse-reach-L10.jsonl")
+            && e.contains("at most 4096")
+            && e.contains("local GP"),
         "{e}"
     );
 }
@@ -422,4 +467,54 @@ fn every_committed_run_is_reusable_under_todays_grid() {
         }
         assert!(n > 0, "{dir}: no cells");
     }
+}
+
+/// A grid the estimate puts out of reach is refused before anything runs unless asked for: a cell beyond the
+/// machine's memory (networks at the width and depth limits), or cells beyond the unasked core-hours.
+#[test]
+fn an_unaffordable_grid_is_refused_with_its_estimate_unless_asked() {
+    use tag_bench::estimate::{MAX_CORE_HOURS_UNASKED, check_affordable, dry_run};
+    let (root, out) = sandbox("unaffordable");
+    let machine = Some(24_000_000_000u64);
+    let plain = dry_run(&opts(&root, &out, &[1])).unwrap();
+    check_affordable(&plain, machine, false).unwrap();
+
+    edit(&root.join("data/experiments/table-1.toml"), |t| {
+        t.replacen(
+            "network = { hidden = [8, 8], lr = 1e-3, gamma = 0.99 }",
+            "network = { hidden = [65536, 65536, 65536, 65536], lr = 1e-3, gamma = 0.99 }",
+            1,
+        )
+    });
+    let wide = dry_run(&opts(&root, &out, &[1])).unwrap();
+    let e = check_affordable(&wide, machine, false)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("GB by its config") && e.contains("--yes"), "{e}");
+    check_affordable(&wide, machine, true).unwrap();
+
+    let (root, out) = sandbox("unaffordable-epochs");
+    // The time estimate comes from committed cells' wall times: the ci run's summaries give them.
+    let cells = workspace().join("docs/results/ci/cells");
+    for e in std::fs::read_dir(&cells).unwrap() {
+        let id = e.unwrap().file_name();
+        let to = root.join("docs/results/ci/cells").join(&id);
+        std::fs::create_dir_all(&to).unwrap();
+        std::fs::copy(cells.join(&id).join("summary.json"), to.join("summary.json")).unwrap();
+    }
+    let long = dry_run(&ReproduceOptions {
+        epochs: Some(100_000),
+        seeds: Some(1000),
+        ..opts(&root, &out, &[1])
+    })
+    .unwrap();
+    assert!(long.core_hours_to_run() > MAX_CORE_HOURS_UNASKED);
+    let e = check_affordable(&long, machine, false)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("core-hours") && e.contains("--yes"), "{e}");
+    assert!(
+        !out.exists(),
+        "the estimate wrote into the results directory"
+    );
 }

@@ -20,6 +20,19 @@ pub enum GpError {
         /// The size it had.
         got: usize,
     },
+    /// More training points than an exact GP takes ([`crate::gp::MAX_EXACT_POINTS`]).
+    #[error(
+        "{n} training points, but an exact GP takes at most {max}: its n x n matrices would need {} MB and each \
+         fit iteration O(n^3) time; use the local GP (a teacher's `local` config, tag_gp::LocalGp; docs/gp.md) \
+         or fewer demonstration pairs",
+        3 * 8 * (*n as u128) * (*n as u128) / 1_000_000
+    )]
+    TooManyPoints {
+        /// Points given.
+        n: usize,
+        /// The most it takes.
+        max: usize,
+    },
     /// A value is NaN or infinite.
     #[error(
         "non-finite value in {what} at row {row}, column {col}: remove or impute NaN/inf before fitting or predicting"

@@ -52,6 +52,18 @@ impl Noise {
     }
 }
 
+/// The most training points an exact GP takes. Its n × n matrices (K_y, its Cholesky factor, K_y⁻¹ for
+/// eq. 12's gradient) take 3 × 8n² bytes, 400 MB at this n, and each L-BFGS iteration factorises K_y (n³/3
+/// flops, seconds per iteration at this n on one core; a 1000-pair fit took 1.5–5 min on a 2-core machine).
+/// More demonstrations go to the local GP ([`crate::LocalGp`], `docs/gp.md`), whose advice costs O(leaf) per
+/// query at any n.
+pub const MAX_EXACT_POINTS: usize = 4096;
+/// The most extra starts of a fit ([`FitOptions::n_restarts`]): each is a whole L-BFGS run; scikit-learn's
+/// examples use 0–10.
+pub const MAX_N_RESTARTS: usize = 1000;
+/// The most L-BFGS iterations per start ([`FitOptions::max_iters`]); the fits here converge in tens to hundreds.
+pub const MAX_ITERS: u64 = 100_000;
+
 /// How hyperparameters are fitted. Omitted fields take the defaults when read (a spec's or a Python caller's
 /// partial table); a misspelt one is an error.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -67,6 +79,35 @@ pub struct FitOptions {
     pub seed: u64,
     /// Stop when the gradient norm (in the optimiser's coordinates) falls below this.
     pub tol_grad: f64,
+}
+
+impl FitOptions {
+    /// Checks the fields against what a fit can afford ([`MAX_N_RESTARTS`], [`MAX_ITERS`]) and `tol_grad`
+    /// (finite, ≥ 0): what a fit would refuse, for a caller that wants to refuse it before any work starts.
+    pub fn validate(&self) -> Result<()> {
+        if self.n_restarts > MAX_N_RESTARTS {
+            return Err(GpError::InvalidHyperparameter {
+                name: "n_restarts".into(),
+                value: self.n_restarts as f64,
+                hint: "at most 1000 extra starts (each is a whole L-BFGS run; 0-10 is usual)",
+            });
+        }
+        if self.optimize && !(1..=MAX_ITERS).contains(&self.max_iters) {
+            return Err(GpError::InvalidHyperparameter {
+                name: "max_iters".into(),
+                value: self.max_iters as f64,
+                hint: "give the optimiser 1 to 100000 iterations per start, or set optimize = false",
+            });
+        }
+        if !(self.tol_grad.is_finite() && self.tol_grad >= 0.0) {
+            return Err(GpError::InvalidHyperparameter {
+                name: "tol_grad".into(),
+                value: self.tol_grad,
+                hint: "a finite gradient tolerance >= 0 (the default is 1e-9)",
+            });
+        }
+        Ok(())
+    }
 }
 
 impl Default for FitOptions {
@@ -130,15 +171,15 @@ impl<K: Kernel> GpParams<K> {
     /// Fits on prepared points and targets stored output by output (`y[c * n + i]`).
     pub fn fit_points(&self, pts: Points, y: Vec<f64>, n_out: usize) -> Result<ExactGp<K>> {
         self.noise.validate()?;
-        validate_data(&pts, &y, n_out)?;
-        self.kernel.check_input_dim(pts.dim())?;
-        if self.fit.max_iters == 0 && self.fit.optimize {
-            return Err(GpError::InvalidHyperparameter {
-                name: "max_iters".into(),
-                value: 0.0,
-                hint: "give the optimiser at least one iteration, or set optimize = false",
+        self.fit.validate()?;
+        if pts.len() > MAX_EXACT_POINTS {
+            return Err(GpError::TooManyPoints {
+                n: pts.len(),
+                max: MAX_EXACT_POINTS,
             });
         }
+        validate_data(&pts, &y, n_out)?;
+        self.kernel.check_input_dim(pts.dim())?;
         let mut kernel = self.kernel.clone();
         for (name, t) in kernel.theta_names().iter().zip(kernel.theta()) {
             check_positive(name, t.exp())?;

@@ -24,7 +24,9 @@ mod points;
 pub mod simd;
 
 pub use error::{GpError, Result};
-pub use gp::{ExactGp, FitOptions, GpParams, Noise, Workspace};
+pub use gp::{
+    ExactGp, FitOptions, GpParams, MAX_EXACT_POINTS, MAX_ITERS, MAX_N_RESTARTS, Noise, Workspace,
+};
 pub use kernel::{DEFAULT_BOUNDS, Family, Kernel, Param, StationaryKernel};
 pub use local::{LocalConfig, LocalGp};
 pub use multi::{Advice, MultiOutputGp, OutputMode, Sigma2Reading, TeacherWorkspace};

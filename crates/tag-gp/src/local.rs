@@ -71,6 +71,14 @@ impl LocalConfig {
                     hint: "a local GP needs at least 2 points per leaf and per hyperparameter fit",
                 });
             }
+            // Each leaf and the hyperparameter fit are exact GPs.
+            if v > crate::gp::MAX_EXACT_POINTS {
+                return Err(GpError::InvalidHyperparameter {
+                    name: name.into(),
+                    value: v as f64,
+                    hint: "at most 4096 (MAX_EXACT_POINTS): each leaf and the hyperparameter fit are exact GPs",
+                });
+            }
         }
         if 2 * self.overlap >= self.leaf_size {
             return Err(GpError::InvalidHyperparameter {

@@ -173,3 +173,48 @@ fn malformed_model_files_are_errors() {
     let r = ExactGp::<StationaryKernel>::load(std::path::Path::new("/nonexistent/model.json"));
     assert!(matches!(r, Err(GpError::Io { .. })));
 }
+
+/// What a fit could not afford is refused before any work: more points than an exact GP takes (with the
+/// local GP named), more restarts or iterations than the limits.
+#[test]
+fn an_unaffordable_fit_is_refused_before_it_starts() {
+    let n = tag_gp::MAX_EXACT_POINTS + 1;
+    let x = DMatrix::from_fn(n, 1, |i, _| i as f64);
+    let y = DMatrix::zeros(n, 1);
+    let e = GpParams::new(se()).fit(&x, &y).unwrap_err();
+    assert!(
+        matches!(e, GpError::TooManyPoints { n: m, .. } if m == n),
+        "{e}"
+    );
+    assert!(e.to_string().contains("local GP"), "{e}");
+    let (x, y) = (DMatrix::zeros(3, 1), DMatrix::zeros(3, 1));
+    for (opts, name) in [
+        (
+            FitOptions {
+                n_restarts: tag_gp::MAX_N_RESTARTS + 1,
+                ..FitOptions::default()
+            },
+            "n_restarts",
+        ),
+        (
+            FitOptions {
+                max_iters: tag_gp::MAX_ITERS + 1,
+                ..FitOptions::default()
+            },
+            "max_iters",
+        ),
+        (
+            FitOptions {
+                tol_grad: f64::NAN,
+                ..FitOptions::default()
+            },
+            "tol_grad",
+        ),
+    ] {
+        let e = GpParams::new(se())
+            .fit_options(opts)
+            .fit(&x, &y)
+            .unwrap_err();
+        assert!(e.to_string().contains(name), "{e}");
+    }
+}

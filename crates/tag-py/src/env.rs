@@ -208,25 +208,27 @@ impl RustEnv {
         fixed_target: bool,
         options: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let options: SparseReachOptions = match options {
-            None => SparseReachOptions::default(),
-            Some(o) => {
-                let text: String = py.import("json")?.call_method1("dumps", (o,))?.extract()?;
-                serde_json::from_str(&text).map_err(|e| {
-                    value_error(format!(
-                        "options (observation, time_limit_factor, reach_radius): {e}"
-                    ))
-                })?
-            }
-        };
-        let family = if fixed_target {
-            SparseReachFamily::FixedCentre
-        } else {
-            SparseReachFamily::RandomTarget
-        };
-        let env = family.make_with(size, &options).map_err(value_error)?;
-        Ok(Self {
-            inner: Inner::Native(Box::new(env)),
+        crate::guard(|| {
+            let options: SparseReachOptions = match options {
+                None => SparseReachOptions::default(),
+                Some(o) => {
+                    let text: String = py.import("json")?.call_method1("dumps", (o,))?.extract()?;
+                    serde_json::from_str(&text).map_err(|e| {
+                        value_error(format!(
+                            "options (observation, time_limit_factor, reach_radius): {e}"
+                        ))
+                    })?
+                }
+            };
+            let family = if fixed_target {
+                SparseReachFamily::FixedCentre
+            } else {
+                SparseReachFamily::RandomTarget
+            };
+            let env = family.make_with(size, &options).map_err(value_error)?;
+            Ok(Self {
+                inner: Inner::Native(Box::new(env)),
+            })
         })
     }
 
@@ -235,9 +237,11 @@ impl RustEnv {
     /// Gymnasium env with Box spaces.
     #[staticmethod]
     fn delayed(env: Bound<'_, PyAny>, interval: usize) -> PyResult<Self> {
-        let inner = DelayedReward::new(PyEnv::new(env)?, interval).map_err(value_error)?;
-        Ok(Self {
-            inner: Inner::DelayedPy(Box::new(inner)),
+        crate::guard(|| {
+            let inner = DelayedReward::new(PyEnv::new(env)?, interval).map_err(value_error)?;
+            Ok(Self {
+                inner: Inner::DelayedPy(Box::new(inner)),
+            })
         })
     }
 
@@ -250,33 +254,35 @@ impl RustEnv {
         seed: Option<u64>,
         options: Option<Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyTuple>> {
-        let obs = match &mut self.inner {
-            Inner::Native(e) => {
-                if let Some(o) = options.filter(|o| o.is_truthy().unwrap_or(true)) {
-                    return Err(value_error(format!(
-                        "reset options {o}: {} takes none; pass options=None",
-                        e.id()
-                    )));
+        crate::guard(|| {
+            let obs = match &mut self.inner {
+                Inner::Native(e) => {
+                    if let Some(o) = options.filter(|o| o.is_truthy().unwrap_or(true)) {
+                        return Err(value_error(format!(
+                            "reset options {o}: {} takes none; pass options=None",
+                            e.id()
+                        )));
+                    }
+                    e.reset(seed)
                 }
-                e.reset(seed)
+                Inner::DelayedPy(e) => {
+                    e.inner_mut().reset_options = options.map(Bound::unbind);
+                    e.reset(seed)
+                }
+            };
+            let obs = obs.map_err(|e| self.raise(e))?;
+            match &self.inner {
+                Inner::Native(_) => (obs.into_pyarray(py), PyDict::new(py)).into_pyobject(py),
+                Inner::DelayedPy(d) => {
+                    let pe = d.inner();
+                    (
+                        pe.last_obs.as_ref().map(|o| o.bind(py).clone()),
+                        pe.last_info.as_ref().map(|o| o.bind(py).clone()),
+                    )
+                        .into_pyobject(py)
+                }
             }
-            Inner::DelayedPy(e) => {
-                e.inner_mut().reset_options = options.map(Bound::unbind);
-                e.reset(seed)
-            }
-        };
-        let obs = obs.map_err(|e| self.raise(e))?;
-        match &self.inner {
-            Inner::Native(_) => (obs.into_pyarray(py), PyDict::new(py)).into_pyobject(py),
-            Inner::DelayedPy(d) => {
-                let pe = d.inner();
-                (
-                    pe.last_obs.as_ref().map(|o| o.bind(py).clone()),
-                    pe.last_info.as_ref().map(|o| o.bind(py).clone()),
-                )
-                    .into_pyobject(py)
-            }
-        }
+        })
     }
 
     /// One step: `(obs, reward, terminated, truncated, info)`. Under `delayed`, `info["dense_reward"]` is the
@@ -286,41 +292,43 @@ impl RustEnv {
         py: Python<'py>,
         action: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyTuple>> {
-        let m = self.env().action_space().dim();
-        let a = vector(py, action, "action", Some(m))?;
-        let r = match &mut self.inner {
-            Inner::Native(e) => e.step(&a),
-            Inner::DelayedPy(e) => e.step(&a),
-        };
-        let r = r.map_err(|e| self.raise(e))?;
-        match &self.inner {
-            Inner::Native(_) => (
-                r.obs.into_pyarray(py),
-                r.reward,
-                r.terminated,
-                r.truncated,
-                info_dict(py, &r.info)?,
-            )
-                .into_pyobject(py),
-            Inner::DelayedPy(d) => {
-                let pe = d.inner();
-                let info = match &pe.last_info {
-                    Some(i) => i.bind(py).call_method0("copy")?.cast_into::<PyDict>()?,
-                    None => PyDict::new(py),
-                };
-                if let Some(dense) = r.info.dense_reward {
-                    info.set_item("dense_reward", dense)?;
-                }
-                (
-                    pe.last_obs.as_ref().map(|o| o.bind(py).clone()),
+        crate::guard(|| {
+            let m = self.env().action_space().dim();
+            let a = vector(py, action, "action", Some(m))?;
+            let r = match &mut self.inner {
+                Inner::Native(e) => e.step(&a),
+                Inner::DelayedPy(e) => e.step(&a),
+            };
+            let r = r.map_err(|e| self.raise(e))?;
+            match &self.inner {
+                Inner::Native(_) => (
+                    r.obs.into_pyarray(py),
                     r.reward,
                     r.terminated,
                     r.truncated,
-                    info,
+                    info_dict(py, &r.info)?,
                 )
-                    .into_pyobject(py)
+                    .into_pyobject(py),
+                Inner::DelayedPy(d) => {
+                    let pe = d.inner();
+                    let info = match &pe.last_info {
+                        Some(i) => i.bind(py).call_method0("copy")?.cast_into::<PyDict>()?,
+                        None => PyDict::new(py),
+                    };
+                    if let Some(dense) = r.info.dense_reward {
+                        info.set_item("dense_reward", dense)?;
+                    }
+                    (
+                        pe.last_obs.as_ref().map(|o| o.bind(py).clone()),
+                        r.reward,
+                        r.terminated,
+                        r.truncated,
+                        info,
+                    )
+                        .into_pyobject(py)
+                }
             }
-        }
+        })
     }
 
     /// The observation space's bounds, `(low, high)`.

@@ -58,21 +58,24 @@ impl GuidedPolicy {
         high: &Bound<'_, PyAny>,
         seed: u64,
     ) -> PyResult<Self> {
-        let delta = match delta.extract::<f64>() {
-            Ok(d) => vec![d],
-            Err(_) => vector(py, delta, "delta", None)?,
-        };
-        let params = GuidedParams {
-            beta,
-            t_gp,
-            t_r,
-            delta,
-        };
-        let low = vector(py, low, "low", None)?;
-        let high = vector(py, high, "high", None)?;
-        let inner = tag_policy::GuidedPolicy::new(teacher.inner.clone(), &params, low, high, seed)
-            .map_err(value_error)?;
-        Ok(Self { inner })
+        crate::guard(|| {
+            let delta = match delta.extract::<f64>() {
+                Ok(d) => vec![d],
+                Err(_) => vector(py, delta, "delta", None)?,
+            };
+            let params = GuidedParams {
+                beta,
+                t_gp,
+                t_r,
+                delta,
+            };
+            let low = vector(py, low, "low", None)?;
+            let high = vector(py, high, "high", None)?;
+            let inner =
+                tag_policy::GuidedPolicy::new(teacher.inner.clone(), &params, low, high, seed)
+                    .map_err(value_error)?;
+            Ok(Self { inner })
+        })
     }
 
     /// Eq. 16 at one state `obs` given κ = `kappa`: `(action, source, sigma2)` with `source` "teacher" or
@@ -85,13 +88,18 @@ impl GuidedPolicy {
         kappa: f64,
         agent: &Bound<'py, PyAny>,
     ) -> PyResult<Decided<'py>> {
-        let s = vector(py, obs, "obs", Some(self.state_dim()))?;
-        let m = self.action_dim();
-        let (action, source, sigma2) = match self.inner.advise(&s, kappa).map_err(value_error)? {
-            Advice::Teacher { action, sigma2 } => (action, "teacher", Some(sigma2)),
-            Advice::AskAgent { sigma2 } => (agent_action(py, agent, &s, m)?, "agent", sigma2),
-        };
-        Ok((action.into_pyarray(py), source, sigma2))
+        crate::guard(|| {
+            let s = vector(py, obs, "obs", Some(self.state_dim()))?;
+            let m = self.action_dim();
+            let (action, source, sigma2) =
+                match self.inner.advise(&s, kappa).map_err(value_error)? {
+                    Advice::Teacher { action, sigma2 } => (action, "teacher", Some(sigma2)),
+                    Advice::AskAgent { sigma2 } => {
+                        (agent_action(py, agent, &s, m)?, "agent", sigma2)
+                    }
+                };
+            Ok((action.into_pyarray(py), source, sigma2))
+        })
     }
 
     /// [`decide`] for every row of `obs` (n × state_dim) with the agent's actions `agent_actions`
@@ -104,40 +112,42 @@ impl GuidedPolicy {
         kappa: f64,
         agent_actions: &Bound<'py, PyAny>,
     ) -> PyResult<DecidedBatch<'py>> {
-        let (d, m) = (self.state_dim(), self.action_dim());
-        let (s, n, _) = matrix(py, obs, "obs", Some(d))?;
-        let (a, n_a, _) = matrix(py, agent_actions, "agent_actions", Some(m))?;
-        if n_a != n {
-            return Err(value_error(format!(
-                "agent_actions: {n_a} rows for {n} rows of obs; give one action per state"
-            )));
-        }
-        let mut actions = Vec::with_capacity(n * m);
-        let mut guided = Vec::with_capacity(n);
-        let mut sigma2 = Vec::with_capacity(n);
-        for i in 0..n {
-            match self
-                .inner
-                .advise(&s[i * d..(i + 1) * d], kappa)
-                .map_err(value_error)?
-            {
-                Advice::Teacher { action, sigma2: v } => {
-                    actions.extend_from_slice(&action);
-                    guided.push(true);
-                    sigma2.push(v);
-                }
-                Advice::AskAgent { sigma2: v } => {
-                    actions.extend_from_slice(&a[i * m..(i + 1) * m]);
-                    guided.push(false);
-                    sigma2.push(v.unwrap_or(f64::NAN));
+        crate::guard(|| {
+            let (d, m) = (self.state_dim(), self.action_dim());
+            let (s, n, _) = matrix(py, obs, "obs", Some(d))?;
+            let (a, n_a, _) = matrix(py, agent_actions, "agent_actions", Some(m))?;
+            if n_a != n {
+                return Err(value_error(format!(
+                    "agent_actions: {n_a} rows for {n} rows of obs; give one action per state"
+                )));
+            }
+            let mut actions = Vec::with_capacity(n * m);
+            let mut guided = Vec::with_capacity(n);
+            let mut sigma2 = Vec::with_capacity(n);
+            for i in 0..n {
+                match self
+                    .inner
+                    .advise(&s[i * d..(i + 1) * d], kappa)
+                    .map_err(value_error)?
+                {
+                    Advice::Teacher { action, sigma2: v } => {
+                        actions.extend_from_slice(&action);
+                        guided.push(true);
+                        sigma2.push(v);
+                    }
+                    Advice::AskAgent { sigma2: v } => {
+                        actions.extend_from_slice(&a[i * m..(i + 1) * m]);
+                        guided.push(false);
+                        sigma2.push(v.unwrap_or(f64::NAN));
+                    }
                 }
             }
-        }
-        Ok((
-            array2(py, actions, n, m)?,
-            guided.into_pyarray(py),
-            sigma2.into_pyarray(py),
-        ))
+            Ok((
+                array2(py, actions, n, m)?,
+                guided.into_pyarray(py),
+                sigma2.into_pyarray(py),
+            ))
+        })
     }
 
     /// The counts since the last `take_stats`: `steps`, `guided` (the teacher acted), `asked` (ξ < β and

@@ -25,7 +25,15 @@ fn _tag_rs(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(env::delayed_mujoco_tasks, m)?)?;
     m.add_function(wrap_pyfunction!(demos::load_demonstrations, m)?)?;
     m.add_function(wrap_pyfunction!(demos::save_demonstrations, m)?)?;
+    m.add_function(wrap_pyfunction!(_panic_for_tests, m)?)?;
     Ok(())
+}
+
+/// Panics inside [`guard`], as a bug would: the tests check that Python sees a `RuntimeError`. Not part of the
+/// API (underscored, not re-exported by `tag_rs`).
+#[pyfunction]
+fn _panic_for_tests() -> PyResult<()> {
+    guard(|| panic!("a deliberate panic"))
 }
 
 /// A 1-D `float64` NumPy array handed to Python.
@@ -44,6 +52,25 @@ pub(crate) fn array2(
     data.into_pyarray(py)
         .reshape([rows, cols])
         .map_err(value_error)
+}
+
+/// Runs an entry point's body, turning a panic (a bug in tag-rs: bad input is a `ValueError` before any work)
+/// into Python's `RuntimeError` with the panic's message, so that `except Exception` catches it; PyO3's own
+/// `PanicException` derives from `BaseException`, which it does not.
+pub(crate) fn guard<T>(f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(r) => r,
+        Err(p) => {
+            let msg = p
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| p.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "(no message)".into());
+            Err(pyo3::exceptions::PyRuntimeError::new_err(format!(
+                "internal error in tag_rs, a bug: please report it with this message: {msg}"
+            )))
+        }
+    }
 }
 
 /// A library error as Python's `ValueError`, with the library's message (which says what to change).

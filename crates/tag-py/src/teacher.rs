@@ -59,70 +59,74 @@ impl GpTeacher {
         actions: &Bound<'_, PyAny>,
         config: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let config = config_from(py, config)?;
-        let (s, n, d) = matrix(py, states, "states", None)?;
-        let (a, n_a, m) = matrix(py, actions, "actions", None)?;
-        if n == 0 {
-            return Err(value_error(
-                "states: 0 rows; the teacher needs at least one demonstration pair",
-            ));
-        }
-        if n_a != n {
-            return Err(value_error(format!(
-                "actions: {n_a} rows for {n} rows of states; give one action per state"
-            )));
-        }
-        if d == 0 || m == 0 {
-            return Err(value_error(format!(
-                "states/actions: {d} state and {m} action columns; both must be at least 1"
-            )));
-        }
-        let episode = DemoEpisode {
-            seed: None,
-            states: s.chunks_exact(d).map(<[f64]>::to_vec).collect(),
-            actions: a.chunks_exact(m).map(<[f64]>::to_vec).collect(),
-            rewards: vec![0.0; n],
-            terminated: false,
-            truncated: false,
-            cut: false,
-            full_return: None,
-        };
-        let demos = Demonstrations {
-            provenance: Provenance {
-                env: "python".into(),
-                expert: "arrays".into(),
-                seed: 0,
-                date: String::new(),
-                command: "tag_rs.GpTeacher.fit".into(),
-            },
-            state_dim: d,
-            action_dim: m,
-            episodes: vec![episode],
-        };
-        // The fit runs without the interpreter lock: other Python threads go on meanwhile.
-        let inner = py
-            .detach(|| tag_policy::GpTeacher::fit(&demos, &config))
-            .map_err(value_error)?;
-        Ok(Self { inner, config })
+        crate::guard(|| {
+            let config = config_from(py, config)?;
+            let (s, n, d) = matrix(py, states, "states", None)?;
+            let (a, n_a, m) = matrix(py, actions, "actions", None)?;
+            if n == 0 {
+                return Err(value_error(
+                    "states: 0 rows; the teacher needs at least one demonstration pair",
+                ));
+            }
+            if n_a != n {
+                return Err(value_error(format!(
+                    "actions: {n_a} rows for {n} rows of states; give one action per state"
+                )));
+            }
+            if d == 0 || m == 0 {
+                return Err(value_error(format!(
+                    "states/actions: {d} state and {m} action columns; both must be at least 1"
+                )));
+            }
+            let episode = DemoEpisode {
+                seed: None,
+                states: s.chunks_exact(d).map(<[f64]>::to_vec).collect(),
+                actions: a.chunks_exact(m).map(<[f64]>::to_vec).collect(),
+                rewards: vec![0.0; n],
+                terminated: false,
+                truncated: false,
+                cut: false,
+                full_return: None,
+            };
+            let demos = Demonstrations {
+                provenance: Provenance {
+                    env: "python".into(),
+                    expert: "arrays".into(),
+                    seed: 0,
+                    date: String::new(),
+                    command: "tag_rs.GpTeacher.fit".into(),
+                },
+                state_dim: d,
+                action_dim: m,
+                episodes: vec![episode],
+            };
+            // The fit runs without the interpreter lock: other Python threads go on meanwhile.
+            let inner = py
+                .detach(|| tag_policy::GpTeacher::fit(&demos, &config))
+                .map_err(value_error)?;
+            Ok(Self { inner, config })
+        })
     }
 
     /// Loads a teacher written by `save` (or by the Rust crate's `GpTeacher::save`).
     #[staticmethod]
     fn load(path: std::path::PathBuf) -> PyResult<Self> {
-        if !path.exists() {
-            return Err(os_error(format!("{}: no such file", path.display())));
-        }
-        let inner = tag_policy::GpTeacher::load(&path).map_err(value_error)?;
-        Ok(Self {
-            inner,
-            config: GpTeacherConfig::default(),
+        crate::guard(|| {
+            if !path.exists() {
+                return Err(os_error(format!("{}: no such file", path.display())));
+            }
+            let inner = tag_policy::GpTeacher::load(&path).map_err(value_error)?;
+            Ok(Self {
+                inner,
+                config: GpTeacherConfig::default(),
+            })
         })
     }
 
     /// Saves the fitted exact teacher (hyperparameters and pairs) as JSON, readable by `load` and by the Rust
     /// crate.
     fn save(&self, path: std::path::PathBuf) -> PyResult<()> {
-        self.inner.save(&path).map_err(value_error)
+        crate::guard(|| self.inner.save(&path).map_err(value_error))
     }
 
     /// State dimension.
@@ -149,14 +153,16 @@ impl GpTeacher {
         py: Python<'py>,
         obs: &Bound<'py, PyAny>,
     ) -> PyResult<(Arr1<'py>, f64)> {
-        let s = vector(py, obs, "obs", Some(self.inner.state_dim()))?;
-        let mut action = vec![0.0; self.inner.action_dim()];
-        let sigma2 = self
-            .inner
-            .advise_into(&s, &mut action)
-            .map_err(value_error)?
-            .ok_or_else(|| value_error("the teacher gave no advice"))?;
-        Ok((action.into_pyarray(py), sigma2))
+        crate::guard(|| {
+            let s = vector(py, obs, "obs", Some(self.inner.state_dim()))?;
+            let mut action = vec![0.0; self.inner.action_dim()];
+            let sigma2 = self
+                .inner
+                .advise_into(&s, &mut action)
+                .map_err(value_error)?
+                .ok_or_else(|| value_error("the teacher gave no advice"))?;
+            Ok((action.into_pyarray(py), sigma2))
+        })
     }
 
     /// f(s) and σ²(s) for every row of `obs` (n × state_dim): `(actions (n × m), sigma2 (n,))`. The exact
@@ -168,53 +174,58 @@ impl GpTeacher {
         py: Python<'py>,
         obs: &Bound<'py, PyAny>,
     ) -> PyResult<Advised<'py>> {
-        let (d, m) = (self.inner.state_dim(), self.inner.action_dim());
-        let (s, n, _) = matrix(py, obs, "obs", Some(d))?;
-        let inner = &mut self.inner;
-        let out = py.detach(|| -> Result<_, String> {
-            if inner.local().is_none() {
-                let x = DMatrix::from_row_slice(n, d, &s);
-                let (mean, sigma2) = inner.model().advise_batch(&x).map_err(|e| e.to_string())?;
-                // nalgebra is column-major; NumPy's rows are contiguous.
-                let actions = (0..n * m).map(|k| mean[(k / m, k % m)]).collect();
-                return Ok((actions, sigma2));
-            }
-            let mut actions = vec![0.0; n * m];
-            let mut sigma2 = vec![0.0; n];
-            for i in 0..n {
-                let v = inner
-                    .advise_into(&s[i * d..(i + 1) * d], &mut actions[i * m..(i + 1) * m])
-                    .map_err(|e| e.to_string())?;
-                sigma2[i] = v.unwrap_or(f64::INFINITY);
-            }
-            Ok((actions, sigma2))
-        });
-        let (actions, sigma2) = out.map_err(value_error)?;
-        Ok((array2(py, actions, n, m)?, sigma2.into_pyarray(py)))
+        crate::guard(|| {
+            let (d, m) = (self.inner.state_dim(), self.inner.action_dim());
+            let (s, n, _) = matrix(py, obs, "obs", Some(d))?;
+            let inner = &mut self.inner;
+            let out = py.detach(|| -> Result<_, String> {
+                if inner.local().is_none() {
+                    let x = DMatrix::from_row_slice(n, d, &s);
+                    let (mean, sigma2) =
+                        inner.model().advise_batch(&x).map_err(|e| e.to_string())?;
+                    // nalgebra is column-major; NumPy's rows are contiguous.
+                    let actions = (0..n * m).map(|k| mean[(k / m, k % m)]).collect();
+                    return Ok((actions, sigma2));
+                }
+                let mut actions = vec![0.0; n * m];
+                let mut sigma2 = vec![0.0; n];
+                for i in 0..n {
+                    let v = inner
+                        .advise_into(&s[i * d..(i + 1) * d], &mut actions[i * m..(i + 1) * m])
+                        .map_err(|e| e.to_string())?;
+                    sigma2[i] = v.unwrap_or(f64::INFINITY);
+                }
+                Ok((actions, sigma2))
+            });
+            let (actions, sigma2) = out.map_err(value_error)?;
+            Ok((array2(py, actions, n, m)?, sigma2.into_pyarray(py)))
+        })
     }
 
     /// The posterior mean and variance of every action component for every row of `obs` (eq. 13), as
     /// scikit-learn's `predict(X, return_std=True)` gives them (the variance is std²): `(mean (n × m),
     /// var (n × m))`. The exact teacher only.
     fn predict<'py>(&self, py: Python<'py>, obs: &Bound<'py, PyAny>) -> PyResult<Predicted<'py>> {
-        if self.inner.local().is_some() {
-            return Err(value_error(
-                "predict: per-component variances are given by the exact teacher; fit without `local`",
-            ));
-        }
-        let (d, m) = (self.inner.state_dim(), self.inner.action_dim());
-        let (s, n, _) = matrix(py, obs, "obs", Some(d))?;
-        let model = self.inner.model();
-        let x = DMatrix::from_row_slice(n, d, &s);
-        let mut mean = Vec::with_capacity(n * m);
-        let mut var = Vec::with_capacity(n * m);
-        for i in 0..n {
-            let row: Vec<f64> = x.row(i).iter().copied().collect();
-            let adv = model.advise(&row).map_err(value_error)?;
-            mean.extend_from_slice(&adv.mean);
-            var.extend_from_slice(&adv.variances);
-        }
-        Ok((array2(py, mean, n, m)?, array2(py, var, n, m)?))
+        crate::guard(|| {
+            if self.inner.local().is_some() {
+                return Err(value_error(
+                    "predict: per-component variances are given by the exact teacher; fit without `local`",
+                ));
+            }
+            let (d, m) = (self.inner.state_dim(), self.inner.action_dim());
+            let (s, n, _) = matrix(py, obs, "obs", Some(d))?;
+            let model = self.inner.model();
+            let x = DMatrix::from_row_slice(n, d, &s);
+            let mut mean = Vec::with_capacity(n * m);
+            let mut var = Vec::with_capacity(n * m);
+            for i in 0..n {
+                let row: Vec<f64> = x.row(i).iter().copied().collect();
+                let adv = model.advise(&row).map_err(value_error)?;
+                mean.extend_from_slice(&adv.mean);
+                var.extend_from_slice(&adv.variances);
+            }
+            Ok((array2(py, mean, n, m)?, array2(py, var, n, m)?))
+        })
     }
 
     /// What the fit found, per GP (one per action component in the per-output mode): `theta` (log-space
@@ -257,11 +268,13 @@ impl GpTeacher {
     /// Rebuilds a teacher from `__reduce__`'s state.
     #[staticmethod]
     fn _from_state(model: &str, config: &str) -> PyResult<Self> {
-        let model = tag_gp::MultiOutputGp::from_json(model).map_err(value_error)?;
-        let config = serde_json::from_str(config).map_err(value_error)?;
-        Ok(Self {
-            inner: tag_policy::GpTeacher::from_model(model),
-            config,
+        crate::guard(|| {
+            let model = tag_gp::MultiOutputGp::from_json(model).map_err(value_error)?;
+            let config = serde_json::from_str(config).map_err(value_error)?;
+            Ok(Self {
+                inner: tag_policy::GpTeacher::from_model(model),
+                config,
+            })
         })
     }
 
