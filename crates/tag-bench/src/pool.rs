@@ -65,6 +65,41 @@ pub(crate) fn panicked(payload: &(dyn std::any::Any + Send)) -> BenchError {
     ))
 }
 
+/// Runs one cell by `run` under its lock, with a task record of who runs it: what `--status` reads, for a local
+/// run as for a cluster task. No one else holds the cell's lock (this run holds the directory alone; a `--status`
+/// probe holds it for moments, which `acquire` waits out); a record that cannot be written costs the status
+/// display only. A panic (a bug: bad input is an error before work starts) fails this cell by name, its task
+/// record says so, and the other cells go on.
+fn run_recorded(
+    out: &std::path::Path,
+    cell: &Cell,
+    run: impl FnOnce() -> Result<CellSummary>,
+) -> Result<CellSummary> {
+    let held = crate::lock::CellLock::acquire(out, &cell.id);
+    let mut record = crate::task_record::TaskRecord::local(&cell.id, &cell.label());
+    let save = |r: &crate::task_record::TaskRecord| {
+        if let Err(e) = r.save(out) {
+            tracing::warn!(cell = %cell.id, "its task record could not be written: {e}");
+        }
+    };
+    save(&record);
+    let res = match held {
+        Ok(_held) => std::panic::catch_unwind(std::panic::AssertUnwindSafe(run))
+            .unwrap_or_else(|p| Err(panicked(&*p))),
+        Err(e) => Err(e),
+    };
+    record.ended_unix_s = Some(crate::lock::unix_now());
+    match &res {
+        Ok(_) => record.state = crate::task_record::TaskState::Finished,
+        Err(e) => {
+            record.state = crate::task_record::TaskState::Failed;
+            record.message = e.to_string();
+        }
+    }
+    save(&record);
+    res
+}
+
 /// Runs `cells` (duplicates by id once) on `opts.jobs` worker threads, reusing finished ones ([`crate::cell::cached`]).
 /// `lock` must be the lock of `opts.out`: one writer per results directory. Returns one outcome per distinct
 /// cell, in the order given. Cells that fail or are unavailable do not stop the others.
@@ -166,38 +201,9 @@ pub fn run_grid(
                         };
                         tracing::info!(cell = %cell.id, "{}: started", cell.label());
                         let t0 = Instant::now();
-                        // Held while the cell runs, with a record of who runs it: what `--status` reads, for
-                        // a local run as for a cluster task. No one else holds the cell's lock (this run holds
-                        // the directory alone; a `--status` probe holds it for moments, which `acquire` waits
-                        // out); a record that cannot be written costs the status display only.
-                        let held = crate::lock::CellLock::acquire(&opts.out, &cell.id);
-                        let mut record = crate::task_record::TaskRecord::local(&cell.id, &cell.label());
-                        let save = |r: &crate::task_record::TaskRecord| {
-                            if let Err(e) = r.save(&opts.out) {
-                                tracing::warn!(cell = %cell.id, "its task record could not be written: {e}");
-                            }
-                        };
-                        save(&record);
-                        let res = match held {
-                            // A panic (a bug: bad input is an error before work starts) fails this cell by
-                            // name, its task record says so, and the other cells go on.
-                            Ok(_held) => pool.install(|| {
-                                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                                    run_cell(cell, opts, &on_epoch)
-                                }))
-                                .unwrap_or_else(|p| Err(panicked(&*p)))
-                            }),
-                            Err(e) => Err(e),
-                        };
-                        record.ended_unix_s = Some(crate::lock::unix_now());
-                        match &res {
-                            Ok(_) => record.state = crate::task_record::TaskState::Finished,
-                            Err(e) => {
-                                record.state = crate::task_record::TaskState::Failed;
-                                record.message = e.to_string();
-                            }
-                        }
-                        save(&record);
+                        let res = run_recorded(&opts.out, cell, || {
+                            pool.install(|| run_cell(cell, opts, &on_epoch))
+                        });
                         let status = match res {
                             Ok(s) => {
                                 tracing::info!(
@@ -257,6 +263,41 @@ pub fn run_grid(
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_panicking_cell_fails_by_name_and_its_task_record_says_so() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let out = std::env::temp_dir().join(format!("tag-pool-panic-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&out);
+        std::fs::create_dir_all(&out).unwrap();
+        let opts = crate::reproduce::ReproduceOptions {
+            root,
+            out: out.clone(),
+            tables: vec![1],
+            preset: "smoke".into(),
+            jobs: 1,
+            seeds: None,
+            epochs: None,
+            env: None,
+            reading: None,
+            algorithms: None,
+            progress: false,
+        };
+        let cell = crate::reproduce::Plan::load(&opts).unwrap().cells()[0].clone();
+        let e = super::run_recorded(&out, &cell, || panic!("cannot sample empty range"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("cannot sample empty range") && e.contains("a bug in tag-rs"),
+            "{e}"
+        );
+        let record = crate::task_record::TaskRecord::load(&out, &cell.id)
+            .unwrap()
+            .unwrap();
+        assert_eq!(record.state, crate::task_record::TaskState::Failed);
+        assert!(record.message.contains("panicked"), "{}", record.message);
+        std::fs::remove_dir_all(&out).unwrap();
+    }
+
     #[test]
     fn a_panic_becomes_the_cells_error_with_its_message() {
         for payload in [

@@ -500,7 +500,11 @@ fn an_unaffordable_grid_is_refused_with_its_estimate_unless_asked() {
         let id = e.unwrap().file_name();
         let to = root.join("docs/results/ci/cells").join(&id);
         std::fs::create_dir_all(&to).unwrap();
-        std::fs::copy(cells.join(&id).join("summary.json"), to.join("summary.json")).unwrap();
+        std::fs::copy(
+            cells.join(&id).join("summary.json"),
+            to.join("summary.json"),
+        )
+        .unwrap();
     }
     let long = dry_run(&ReproduceOptions {
         epochs: Some(100_000),
