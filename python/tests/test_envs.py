@@ -30,6 +30,10 @@ def test_trajectory_equals_the_rust_env(rust_fixtures):
 def test_bad_env_inputs_raise_value_error():
     with pytest.raises(ValueError, match="size"):
         SparseReachEnv(size=1)
+    # A negative or huge count is a ValueError naming the argument, not PyO3's OverflowError.
+    for size in (-3, 2**70):
+        with pytest.raises(ValueError, match="size = .*out of range"):
+            SparseReachEnv(size=size)
     with pytest.raises(ValueError, match="observation"):
         SparseReachEnv(observation="pixels")
     env = SparseReachEnv(size=10)
@@ -72,6 +76,8 @@ def test_delayed_reward_holds_and_pays_every_h_steps():
 def test_delayed_reward_rejects_h_0_and_passes_the_checker():
     with pytest.raises(ValueError, match="interval"):
         DelayedReward(gym.make("Pendulum-v1"), 0)
+    with pytest.raises(ValueError, match="interval = -1: out of range"):
+        DelayedReward(gym.make("Pendulum-v1"), -1)
     check_env(DelayedReward(gym.make("Pendulum-v1").unwrapped, 5), skip_render_check=True)
 
 

@@ -60,7 +60,9 @@ def test_teacher_fit_and_advice_take_any_input(teacher):
         n = int(rng.integers(1, 12))
         call(tag_rs.GpTeacher.fit, hostile_array(rng, (n, 4)), hostile_array(rng, (n, 2)),
              configs[rng.integers(0, len(configs))])
-        call(t.advise, hostile_array(rng, (1, 4))[0] if rng.integers(0, 2) else hostile_array(rng, (4,)))
+        rows = hostile_array(rng, (1, 4))
+        row = rows[0] if rng.integers(0, 2) and len(rows) else hostile_array(rng, (4,))
+        call(t.advise, row)
         call(t.advise_batch, hostile_array(rng, (3, 4)))
 
 
@@ -86,7 +88,7 @@ def test_envs_and_demo_files_take_any_input(tmp_path):
 
     rng = np.random.default_rng(3)
     for i in range(CASES // 10):
-        size = [0, 1, 10, 2**40, -3, 10.5][rng.integers(0, 6)]
+        size = [0, 1, 10, 2**40, -3, 10.5, -(2**70)][rng.integers(0, 7)]
         env = call(gym.make, "tag_rs/SparseReach-v0", size=size)
         if env is not None:
             call(env.reset, seed=int(rng.integers(0, 2**31)))

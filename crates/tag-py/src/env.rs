@@ -204,11 +204,12 @@ impl RustEnv {
     #[pyo3(signature = (size, fixed_target = false, options = None))]
     fn sparse_reach(
         py: Python<'_>,
-        size: u32,
+        size: &Bound<'_, PyAny>,
         fixed_target: bool,
         options: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         crate::guard(|| {
+            let size: u32 = crate::whole(size, "size")?;
             let options: SparseReachOptions = match options {
                 None => SparseReachOptions::default(),
                 Some(o) => {
@@ -236,8 +237,9 @@ impl RustEnv {
     /// and paid on every `interval`-th step of the episode and on its last; other steps pay 0. `env` is any
     /// Gymnasium env with Box spaces.
     #[staticmethod]
-    fn delayed(env: Bound<'_, PyAny>, interval: usize) -> PyResult<Self> {
+    fn delayed(env: Bound<'_, PyAny>, interval: &Bound<'_, PyAny>) -> PyResult<Self> {
         crate::guard(|| {
+            let interval: usize = crate::whole(interval, "interval")?;
             let inner = DelayedReward::new(PyEnv::new(env)?, interval).map_err(value_error)?;
             Ok(Self {
                 inner: Inner::DelayedPy(Box::new(inner)),
@@ -251,10 +253,14 @@ impl RustEnv {
     fn reset<'py>(
         &mut self,
         py: Python<'py>,
-        seed: Option<u64>,
+        seed: Option<Bound<'py, PyAny>>,
         options: Option<Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyTuple>> {
         crate::guard(|| {
+            let seed: Option<u64> = seed
+                .filter(|s| !s.is_none())
+                .map(|s| crate::whole(&s, "seed"))
+                .transpose()?;
             let obs = match &mut self.inner {
                 Inner::Native(e) => {
                     if let Some(o) = options.filter(|o| o.is_truthy().unwrap_or(true)) {

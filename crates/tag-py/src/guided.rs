@@ -43,9 +43,9 @@ fn agent_action(
 impl GuidedPolicy {
     /// `teacher`: a fitted `GpTeacher` (copied in); `beta` ∈ [0, 1]; `t_gp` > 0; `t_r` (a number, `inf` to
     /// consult always); `delta`: one half-width in (0, 1) for every component or one per component; `low`,
-    /// `high`: the env's action bounds; `seed`: the RNG of ξ and of eq. 15's draw.
+    /// `high`: the env's action bounds; `seed` (default 0): the RNG of ξ and of eq. 15's draw.
     #[new]
-    #[pyo3(signature = (teacher, *, beta, t_gp, t_r, delta, low, high, seed = 0))]
+    #[pyo3(signature = (teacher, *, beta, t_gp, t_r, delta, low, high, seed = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -56,9 +56,13 @@ impl GuidedPolicy {
         delta: &Bound<'_, PyAny>,
         low: &Bound<'_, PyAny>,
         high: &Bound<'_, PyAny>,
-        seed: u64,
+        seed: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         crate::guard(|| {
+            let seed: u64 = seed
+                .map(|s| crate::whole(s, "seed"))
+                .transpose()?
+                .unwrap_or(0);
             let delta = match delta.extract::<f64>() {
                 Ok(d) => vec![d],
                 Err(_) => vector(py, delta, "delta", None)?,

@@ -73,6 +73,49 @@ pub(crate) fn guard<T>(f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
     }
 }
 
+/// A whole-number argument `name` as `T`: a Python int outside `T`'s range (a negative count, a seed past
+/// 2⁶⁴) is a `ValueError` naming the argument, as numpy's are, rather than PyO3's `OverflowError`; another type
+/// stays PyO3's `TypeError`.
+pub(crate) fn whole<'py, T>(v: &Bound<'py, PyAny>, name: &str) -> PyResult<T>
+where
+    T: for<'a> pyo3::FromPyObject<'a, 'py, Error = PyErr> + num_bounds::Bounds,
+{
+    v.extract::<T>().map_err(|e| {
+        if v.is_instance_of::<pyo3::types::PyInt>() {
+            value_error(format!(
+                "{name} = {v}: out of range; give a whole number from {} to {}",
+                T::LOW,
+                T::HIGH
+            ))
+        } else {
+            e
+        }
+    })
+}
+
+/// The range [`whole`] names in its message.
+pub(crate) mod num_bounds {
+    /// A whole-number type's least and greatest values.
+    pub trait Bounds {
+        /// The least value.
+        const LOW: u128;
+        /// The greatest value.
+        const HIGH: u128;
+    }
+    impl Bounds for u32 {
+        const LOW: u128 = 0;
+        const HIGH: u128 = u32::MAX as u128;
+    }
+    impl Bounds for u64 {
+        const LOW: u128 = 0;
+        const HIGH: u128 = u64::MAX as u128;
+    }
+    impl Bounds for usize {
+        const LOW: u128 = 0;
+        const HIGH: u128 = usize::MAX as u128;
+    }
+}
+
 /// A library error as Python's `ValueError`, with the library's message (which says what to change).
 pub(crate) fn value_error(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
