@@ -12,9 +12,17 @@ Each is SB3's learner with the changes of Algorithm 1, as TAG wraps an agent tha
   importance weight toward the guided policy (ρ = 1 for that action in the first minibatch), as our Rust
   TAG-PPO does.
 
-κ is the learner's average test return at its last evaluation: ``TagEvalCallback`` (SB3's ``EvalCallback``)
-sets it after every evaluation; before the first one κ = −∞, so the teacher is consulted. The teacher sees the
-env's own observations (the demonstrations' units): VecNormalize is not supported.
+κ is the learner's average test return at its last evaluation: an ``EvalCallback`` passed to ``learn`` (SB3's
+own, or ``TagEvalCallback``) sets it from its last mean reward; before the first evaluation κ = −∞, so the teacher
+is consulted. With a finite T_r and no evaluation callback, ``learn`` warns once: κ would never be set and the T_r
+gate never closes. The teacher sees the env's own observations (the demonstrations' units): VecNormalize is not
+supported, and only flat Box observation and action spaces are, checked at construction with the teacher's
+dimensions against the env's.
+
+At SB3's log interval every learner records, through ``self.logger`` (stdout, ``progress.csv``, TensorBoard),
+``tag/guided_ratio`` (the share of steps whose action was the teacher's), ``tag/asked_ratio`` (of steps on which
+the teacher was asked: ξ < β and κ < T_r), ``tag/confident_ratio`` (of the asked steps, those with σ²(s) < T_gp)
+and ``tag/kappa``, counted since learning began (or the last ``tag_reset_stats()``).
 
     teacher = tag_rs.GpTeacher.fit(demos["states"], demos["actions"])
     model = TagSAC("MlpPolicy", env, teacher=teacher, beta=0.5, t_gp=0.04, t_r=80.0, delta=0.1, c=1.0)
@@ -23,12 +31,14 @@ env's own observations (the demonstrations' units): VecNormalize is not supporte
 
 from __future__ import annotations
 
+import warnings
 from typing import Any, Optional
 
 import numpy as np
 import torch
+from gymnasium import spaces
 from stable_baselines3 import DDPG, PPO, SAC, TD3
-from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
 
 from ._tag_rs import GpTeacher, GuidedPolicy
 
@@ -55,9 +65,13 @@ class _Tag:
         guide_seed: int = 0,
         **kwargs,
     ):
-        super().__init__(policy, env, **kwargs)
         if teacher is not None and not isinstance(teacher, GpTeacher):
             raise ValueError(f"teacher: expected a tag_rs.GpTeacher, got {type(teacher).__name__}")
+        # Before SB3's own checks (an AssertionError, or a failure at the first step of learn): an env object's
+        # spaces are known now; one made from an id is checked once SB3 has made it.
+        _check_spaces(getattr(env, "observation_space", None), getattr(env, "action_space", None))
+        super().__init__(policy, env, **kwargs)
+        _check_spaces(self.observation_space, self.action_space)
         if c is None:
             c = 1.0 if self._tag_shapes else 0.0
         elif not self._tag_shapes:
@@ -71,6 +85,9 @@ class _Tag:
         self.tag_kappa = -np.inf
         self._tag_guided = None
         self._tag_policy = None
+        self._tag_evals = []  # the EvalCallbacks of the current learn() call, which set κ
+        self._tag_eval_seen = {}
+        self._tag_warned = False
         if teacher is not None:
             self.tag_policy  # built now, so that bad parameters fail before any learning
 
@@ -80,22 +97,111 @@ class _Tag:
         if self._tag_policy is None:
             if self.tag_teacher is None:
                 raise ValueError("teacher: none set; pass teacher=tag_rs.GpTeacher.fit(...) or set model.tag_teacher")
+            _check_teacher(self.tag_teacher, self.observation_space, self.action_space)
             self._tag_policy = GuidedPolicy(
                 self.tag_teacher, low=self.action_space.low, high=self.action_space.high, **self.tag_params
             )
         return self._tag_policy
 
     def _excluded_save_params(self):
-        # The guided policy is rebuilt from the teacher and tag_params after loading (its RNG starts afresh).
-        return super()._excluded_save_params() + ["_tag_policy", "_tag_guided"]
+        # The guided policy is rebuilt from the teacher and tag_params after loading (its RNG starts afresh); the
+        # evaluation callbacks belong to a learn() call.
+        return super()._excluded_save_params() + ["_tag_policy", "_tag_guided", "_tag_evals", "_tag_eval_seen"]
+
+    def _init_callback(self, callback, progress_bar: bool = False) -> BaseCallback:
+        callback = super()._init_callback(callback, progress_bar)
+        self._tag_evals = _eval_callbacks(callback)
+        self._tag_eval_seen = {id(cb): cb.last_mean_reward for cb in self._tag_evals}
+        # κ set by hand (finite) is the caller's to manage: no warning then.
+        if (self.tag_teacher is not None and np.isfinite(self.tag_params["t_r"]) and not self._tag_evals
+                and self.tag_kappa == -np.inf and not self._tag_warned):
+            self._tag_warned = True
+            warnings.warn(
+                f"{type(self).__name__}: t_r = {self.tag_params['t_r']} but learn() has no EvalCallback, so κ (the "
+                "agent's test return) is never set and the κ < T_r gate of eq. 16 never turns the teacher off; pass "
+                "callback=EvalCallback(eval_env, ...) (or TagEvalCallback), or t_r=float('inf')",
+                UserWarning,
+                stacklevel=3,
+            )
+        return callback
+
+    def _tag_kappa_now(self) -> float:
+        """κ for the next decision: an evaluation callback's newest mean reward, else the value set by hand."""
+        for cb in self._tag_evals:
+            v = cb.last_mean_reward
+            if np.isfinite(v) and v != self._tag_eval_seen.get(id(cb)):
+                self._tag_eval_seen[id(cb)] = v
+                self.tag_kappa = float(v)
+        return self.tag_kappa
+
+    def dump_logs(self, *args) -> None:
+        if self.tag_teacher is not None:
+            for k, v in self.tag_stats().items():
+                if k.endswith("_ratio") or k == "kappa":
+                    self.logger.record(f"tag/{k}", v)
+        super().dump_logs(*args)
 
     def _tag_check_env(self):
         if self._vec_normalize_env is not None:
             raise ValueError("TAG's teacher reads the env's own observations; train without VecNormalize")
 
     def tag_stats(self) -> dict:
-        """The guided policy's counts since the last call (steps, guided, asked, ratio), then new ones."""
-        return self.tag_policy.take_stats()
+        """The guided policy's counts since learning began or the last ``tag_reset_stats()``, read without
+        resetting them: ``steps``, ``guided``, ``asked``, ``ratio`` (= ``guided_ratio``: guided / steps),
+        ``asked_ratio`` (asked / steps), ``confident_ratio`` (guided / asked: the share of the asked states on
+        which σ² < T_gp) and ``kappa`` (κ, the last evaluation's mean return)."""
+        s = dict(self.tag_policy.stats())
+        steps, asked = s["steps"], s["asked"]
+        s["guided_ratio"] = s["guided"] / steps if steps else 0.0
+        s["asked_ratio"] = asked / steps if steps else 0.0
+        s["confident_ratio"] = s["guided"] / asked if asked else 0.0
+        s["kappa"] = float(self.tag_kappa)
+        return s
+
+    def tag_reset_stats(self) -> None:
+        """Starts the counts of ``tag_stats`` afresh."""
+        self.tag_policy.take_stats()
+
+
+def _eval_callbacks(cb) -> list:
+    """The EvalCallbacks in a callback tree (a CallbackList, an EvalCallback's own callbacks)."""
+    found = []
+    if isinstance(cb, EvalCallback):
+        found.append(cb)
+    if isinstance(cb, CallbackList):
+        for c in cb.callbacks:
+            found += _eval_callbacks(c)
+    return found
+
+
+def _check_spaces(obs_space, action_space) -> None:
+    """TAG's teacher maps a flat state vector to a flat action vector: Box spaces only."""
+    if obs_space is not None and not isinstance(obs_space, spaces.Box):
+        raise ValueError(
+            f"observation space {obs_space}: TAG's teacher reads a flat Box observation (a vector of floats); "
+            f"{type(obs_space).__name__} is not supported (a Dict space can be flattened with "
+            "gymnasium.wrappers.FlattenObservation, if the teacher was fitted on the flattened vectors)"
+        )
+    if action_space is not None and not isinstance(action_space, spaces.Box):
+        raise ValueError(
+            f"action space {action_space}: TAG's teacher advises a continuous action in a Box (eq. 15's δ-box "
+            f"around it); {type(action_space).__name__} is not supported"
+        )
+
+
+def _check_teacher(teacher: GpTeacher, obs_space, action_space) -> None:
+    """The teacher's state and action dimensions against the env's (their units cannot be checked)."""
+    d, m = int(np.prod(obs_space.shape)), int(np.prod(action_space.shape))
+    if teacher.state_dim != d:
+        raise ValueError(
+            f"teacher: fitted on {teacher.state_dim}-dimensional states, but the env's observation space "
+            f"{obs_space} has {d} dimensions; fit the teacher on this env's observations"
+        )
+    if teacher.action_dim != m:
+        raise ValueError(
+            f"teacher: fitted on {teacher.action_dim}-dimensional actions, but the env's action space "
+            f"{action_space} has {m} dimensions; fit the teacher on this env's actions"
+        )
 
 
 class _TagOffPolicy(_Tag):
@@ -106,7 +212,7 @@ class _TagOffPolicy(_Tag):
         self._tag_check_env()
         obs = np.asarray(self._last_obs, dtype=np.float64).reshape(n_envs, -1)
         agent = np.asarray(action, dtype=np.float64).reshape(n_envs, -1)
-        actions, guided, _ = self.tag_policy.decide_batch(obs, self.tag_kappa, agent)
+        actions, guided, _ = self.tag_policy.decide_batch(obs, self._tag_kappa_now(), agent)
         if guided.any():
             action = actions.astype(np.asarray(action).dtype).reshape(np.shape(action))
             buffer_action = self.policy.scale_action(action)
@@ -119,15 +225,24 @@ class _TagOffPolicy(_Tag):
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
 
 
+_TEACHER_UNITS = (
+    "The teacher is fitted on the env's own observations and actions, in the env's units: its states are the "
+    "observation vectors the env returns (no VecNormalize, no frame stacking it was not fitted on), its actions lie "
+    "in the env's action box (not SB3's [−1, 1] scaling). Only the dimensions can be checked (at construction); a "
+    "teacher fitted in other units gives wrong advice silently."
+)
+
+
 def _tag_class(base, name: str):
     doc = (
         f"SB3's {base.__name__} with TAG (eqs. 15, 16 and 24): ``teacher`` a fitted ``tag_rs.GpTeacher``; ``beta`` "
         "β ∈ [0, 1]; ``t_gp`` T_gp; ``t_r`` T_r; ``delta`` δ (one or one per action component, in (0, 1)); ``c`` "
         "the bonus of eq. 24 (default 1); ``guide_seed`` the RNG of ξ and of eq. 15's draw; every other argument is "
         f"{base.__name__}'s. The defaults are the paper's sparse-reach setting (β = 0.5, T_gp = 0.04, T_r = 80) and "
-        "ours for δ and c."
+        "ours for δ and c. " + _TEACHER_UNITS
     )
-    return type(name, (_TagOffPolicy, base), {"__doc__": doc})
+    # Reported as tag_rs.sb3's (help() and repr name this module), not as abc's, where type() would put them.
+    return type(name, (_TagOffPolicy, base), {"__doc__": doc, "__module__": __name__, "__qualname__": name})
 
 
 TagSAC = _tag_class(SAC, "TagSAC")
@@ -158,7 +273,7 @@ class TagPPO(_Tag, PPO):
             if policy.squash_output:  # the policy's units are [−1, 1]; the teacher's are the env's
                 agent = policy.unscale_action(agent)
             states = obs.detach().cpu().numpy().astype(np.float64).reshape(n, -1)
-            chosen, guided, _ = self.tag_policy.decide_batch(states, self.tag_kappa, agent)
+            chosen, guided, _ = self.tag_policy.decide_batch(states, self._tag_kappa_now(), agent)
             self._tag_guided = guided
             if guided.any():
                 taught = chosen[guided]
@@ -184,9 +299,14 @@ class TagPPO(_Tag, PPO):
             del policy.forward  # back to the class's forward
 
 
+TagPPO.__doc__ += "\n\n    " + _TEACHER_UNITS
+
+
 class TagEvalCallback(EvalCallback):
     """SB3's ``EvalCallback`` that also sets the learner's κ (``tag_kappa``) to the mean test return after each
-    evaluation: the κ < T_r gate of eq. 16 turns the teacher off once the agent's test return reaches T_r."""
+    evaluation: the κ < T_r gate of eq. 16 turns the teacher off once the agent's test return reaches T_r. SB3's
+    own ``EvalCallback`` sets κ as well (the learner reads its last mean reward); this one sets it at once, also
+    for code that reads ``tag_kappa`` between evaluations and decisions."""
 
     def _on_step(self) -> bool:
         go_on = super()._on_step()

@@ -175,3 +175,88 @@ def test_bad_tag_arguments_raise_value_error(teacher):
         TagPPO("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, t_gp=-1.0)
     with pytest.raises(ValueError, match="c: 1.0; TagPPO takes no shaping"):
         TagPPO("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, c=1.0)
+
+
+def test_the_tag_counts_reach_sb3s_logger_and_are_read_without_reset(teacher, tmp_path):
+    """SB3's progress.csv holds the four tag/* columns at its log interval; tag_stats() reads without resetting,
+    tag_reset_stats() resets."""
+    import csv
+
+    from stable_baselines3.common.logger import configure
+
+    m = TagSAC("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, beta=1.0, t_gp=1e9, t_r=np.inf, seed=0,
+               **settings(learning_starts=20))
+    m.set_logger(configure(str(tmp_path), ["csv"]))
+    m.learn(100, log_interval=1)  # an episode is at most 20 steps: a row per episode
+    rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
+    assert rows, "no row logged"
+    for k in ("tag/guided_ratio", "tag/asked_ratio", "tag/confident_ratio", "tag/kappa"):
+        assert k in rows[-1] and rows[-1][k] != "", (k, rows[-1].keys())
+    assert float(rows[-1]["tag/guided_ratio"]) == 1.0 and float(rows[-1]["tag/asked_ratio"]) == 1.0
+    first, second = m.tag_stats(), m.tag_stats()
+    assert first == second and first["steps"] == 100
+    m.tag_reset_stats()
+    assert m.tag_stats()["steps"] == 0
+
+
+def test_sb3s_own_eval_callback_sets_kappa(teacher):
+    from stable_baselines3.common.callbacks import EvalCallback
+
+    m = TagSAC("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, seed=0, **settings(learning_starts=20))
+    cb = EvalCallback(gym.make(ENV, size=10), eval_freq=40, n_eval_episodes=2, verbose=0)
+    m.learn(100, callback=[cb])
+    assert np.isfinite(cb.last_mean_reward)
+    assert m.tag_kappa == cb.last_mean_reward and m.tag_stats()["kappa"] == cb.last_mean_reward
+
+
+def test_a_finite_t_r_without_an_eval_callback_warns_once(teacher):
+    m = TagSAC("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, seed=0, **settings(learning_starts=20))
+    with pytest.warns(UserWarning, match="no EvalCallback"):
+        m.learn(30)
+    import warnings
+
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        m.learn(10)  # once per model
+        TagSAC("MlpPolicy", gym.make(ENV, size=10), teacher=teacher, t_r=np.inf, seed=0,
+               **settings(learning_starts=20)).learn(10)  # T_r = ∞: nothing to warn about
+    assert not [w for w in seen if "no EvalCallback" in str(w.message)]
+
+
+class _DictObs(gym.ObservationWrapper):
+    def __init__(self, env):
+        super().__init__(env)
+        self.observation_space = gym.spaces.Dict({"s": env.observation_space})
+
+    def observation(self, obs):
+        return {"s": obs}
+
+
+class _DiscreteActions(gym.ActionWrapper):
+    def __init__(self, env):
+        super().__init__(env)
+        self.action_space = gym.spaces.Discrete(4)
+
+    def action(self, a):
+        return np.array([[1, 0], [-1, 0], [0, 1], [0, -1]][a], dtype=np.float32)
+
+
+def test_unsupported_spaces_and_a_teacher_of_other_dimensions_fail_at_construction(teacher):
+    env = gym.make(ENV, size=10)
+    with pytest.raises(ValueError, match="observation space Dict.*Box"):
+        TagSAC("MultiInputPolicy", _DictObs(env), teacher=teacher)
+    with pytest.raises(ValueError, match="action space Discrete.*Box"):
+        TagPPO("MlpPolicy", _DiscreteActions(env), teacher=teacher)
+    rng = np.random.default_rng(0)
+    other_states = tag_rs.GpTeacher.fit(rng.normal(size=(20, 3)), rng.normal(size=(20, 2)))
+    with pytest.raises(ValueError, match="teacher: fitted on 3-dimensional states.*has 4 dimensions"):
+        TagSAC("MlpPolicy", env, teacher=other_states)
+    other_actions = tag_rs.GpTeacher.fit(rng.normal(size=(20, 4)), rng.normal(size=(20, 1)))
+    with pytest.raises(ValueError, match="teacher: fitted on 1-dimensional actions.*has 2 dimensions"):
+        TagPPO("MlpPolicy", env, teacher=other_actions)
+
+
+def test_the_classes_report_their_module():
+    for cls in (TagSAC, TagTD3, TagDDPG, TagPPO, TagEvalCallback):
+        assert cls.__module__ == "tag_rs.sb3", cls
+    assert "env's units" in TagSAC.__doc__ and "env's units" in TagPPO.__doc__
