@@ -215,3 +215,9 @@ impl OffPolicyCore for DdpgCore {
             .adam("adam_critic", &mut self.opt_critic)
     }
 }
+
+impl crate::CheckedConfig for DdpgConfig {
+    fn validate(&self) -> Result<()> {
+        DdpgConfig::validate(self)
+    }
+}

@@ -177,6 +177,13 @@ pub const MAX_HIDDEN_LAYERS: usize = 64;
 /// 1, ensemble methods such as REDQ 20; 10⁹ would run for ever without a word.
 pub const MAX_UPDATES_PER_STEP: usize = 1000;
 
+/// A learner's config whose every field can be checked before any learner is built: a grid checks its cells'
+/// configs as it expands, so a bad value fails before any cell runs rather than when its cell starts.
+pub trait CheckedConfig {
+    /// Every field in range (what the learner's constructor checks first), the error naming the field.
+    fn validate(&self) -> Result<()>;
+}
+
 /// The hyperparameters every learner shares: Adam's learning rate (in (0, [`MAX_LR`]]), γ ∈ [0, 1], at least one
 /// hidden width, each ≥ 1, and an optional gradient-norm clip (finite, > 0).
 pub(crate) fn check_network(

@@ -51,7 +51,8 @@ pub use checkpoint::{
 };
 pub use ddpg::{Ddpg, DdpgConfig, DdpgCore};
 pub use error::{
-    AgentError, MAX_HIDDEN_LAYERS, MAX_HIDDEN_WIDTH, MAX_LR, MAX_UPDATES_PER_STEP, Result,
+    AgentError, CheckedConfig, MAX_HIDDEN_LAYERS, MAX_HIDDEN_WIDTH, MAX_LR, MAX_UPDATES_PER_STEP,
+    Result,
 };
 pub use expert::{PolicyMeta, SacPolicy};
 pub use lfd::{

@@ -279,6 +279,12 @@ fn clip_slope(rho: f32, lo: f32, hi: f32) -> f32 {
     }
 }
 
+impl crate::CheckedConfig for PpoConfig {
+    fn validate(&self) -> Result<()> {
+        <Self as crate::PolicyLoss>::validate(self)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

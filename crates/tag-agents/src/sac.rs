@@ -15,6 +15,13 @@ use crate::nn::{Adam, Mlp};
 use crate::offpolicy::{Acting, OffPolicy, OffPolicyCore, Schedule};
 
 mod host;
+
+impl crate::CheckedConfig for SacConfig {
+    fn validate(&self) -> Result<()> {
+        SacConfig::validate(self)
+    }
+}
+
 #[cfg(test)]
 mod reference;
 

@@ -128,3 +128,9 @@ impl PolicyLoss for VpgConfig {
         ])
     }
 }
+
+impl crate::CheckedConfig for VpgConfig {
+    fn validate(&self) -> Result<()> {
+        <Self as crate::PolicyLoss>::validate(self)
+    }
+}

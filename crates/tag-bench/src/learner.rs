@@ -236,7 +236,7 @@ fn typed<C: DeserializeOwned>(v: &serde_json::Value, b: &BuildInputs) -> Result<
     })
 }
 
-fn resolve<C: Serialize + DeserializeOwned + Default>(
+fn resolve<C: Serialize + DeserializeOwned + Default + tag_agents::CheckedConfig>(
     type_name: &str,
     inputs: &LearnerInputs,
 ) -> Result<serde_json::Value> {
@@ -308,21 +308,10 @@ fn resolve<C: Serialize + DeserializeOwned + Default>(
     if let Some(k) = inputs.fields.keys().find(|k| out.get(k.as_str()).is_none()) {
         return Err(not_a_field(k));
     }
-    // Learning rates checked here, when the grid expands, rather than by the learner when its cell starts.
-    for (k, x) in out.as_object().into_iter().flatten() {
-        if (k == "lr" || k.ends_with("_lr"))
-            && let Some(lr) = x.as_f64()
-            && !(lr > 0.0 && lr <= tag_agents::MAX_LR)
-        {
-            return Err(BenchError::Invalid {
-                file: label.to_string(),
-                message: format!(
-                    "learner field `{k}` = {lr}: a learning rate must lie in (0, {}]; above it Adam's steps \
-                     make the losses overflow (the paper uses 1e-3)",
-                    tag_agents::MAX_LR
-                ),
-            });
-        }
-    }
+    // Every field in range (the learner's own checks), when the grid expands, rather than by the learner when its cell starts.
+    c.validate().map_err(|source| BenchError::Agent {
+        cell: label.to_string(),
+        source,
+    })?;
     Ok(out)
 }

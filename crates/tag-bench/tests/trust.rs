@@ -285,6 +285,18 @@ fn bad_tag_parameters_are_errors_naming_the_field() {
             "warmup_steps = 200\ntau = nan\n\n[learners.ddpg]",
             "learners.sac.tau",
         ),
+        (
+            "updates-per-step",
+            "warmup_steps = 200\n\n[learners.ddpg]",
+            "warmup_steps = 200\nupdates_per_step = 1000000000\n\n[learners.ddpg]",
+            "updates_per_step",
+        ),
+        (
+            "gp-restarts",
+            "demos = \"data/demos/{env}-L{size}.jsonl\"\n",
+            "demos = \"data/demos/{env}-L{size}.jsonl\"\n\n[tag.gp.fit]\nn_restarts = 1000000000000\n",
+            "tag.gp.fit: invalid hyperparameter `n_restarts`",
+        ),
     ] {
         let (root, out) = sandbox(name);
         edit(&root.join("data/experiments/table-1.toml"), |t| {
@@ -307,7 +319,10 @@ fn out_of_range_learner_fields_and_demonstrations_fail_before_any_cell() {
         t.replacen("[learners.ddpg]", "[learners.ddpg]\nlr = 1e6", 1)
     });
     let e = fails_before_any_cell(&root, &out, &[1]);
-    assert!(e.contains("learner field `lr` = 1000000"), "{e}");
+    assert!(
+        e.contains("table-1.toml") && e.contains("DDPG") && e.contains("lr = 1000000"),
+        "{e}"
+    );
 
     let (root, out) = sandbox("demo-huge");
     edit(&root.join("data/demos/sparse-reach-L10.jsonl"), |t| {

@@ -423,3 +423,10 @@ impl OffPolicyCore for AdversarialCore {
         Ok(())
     }
 }
+
+impl crate::CheckedConfig for AdversarialConfig {
+    fn validate(&self) -> Result<()> {
+        self.sac.validate()?;
+        self.disc.validate()
+    }
+}

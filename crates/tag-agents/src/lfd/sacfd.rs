@@ -2,6 +2,12 @@
 //! minibatches with a fixed share of demonstration transitions, and a behaviour-cloning term on the actor gated
 //! by the Q-filter.
 
+impl crate::CheckedConfig for SacFdConfig {
+    fn validate(&self) -> Result<()> {
+        SacFdConfig::validate(self)
+    }
+}
+
 #[cfg(test)]
 use candle_core::Tensor;
 use rand_chacha::ChaCha8Rng;
