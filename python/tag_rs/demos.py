@@ -31,7 +31,8 @@ def record(
     reset with seed ``seed + i``. The last episode is cut at ``pairs`` and then run to its end unrecorded, for its
     full return (``full_return``: the r_max of T_r = 0.8 r_max counts whole episodes), as the Rust recorder does. With
     an SB3 model: ``policy=lambda o: model.predict(o, deterministic=True)[0]``. Writes the file when ``path`` is
-    given; returns the episodes and provenance."""
+    given. Returns what ``load`` returns: ``states`` and ``actions`` over every pair, ``provenance`` and
+    ``episodes``."""
     if pairs < 1:
         raise ValueError(f"pairs: {pairs}; record at least 1 pair")
     def act(obs):
@@ -68,7 +69,10 @@ def record(
             while not (terminated or truncated):
                 obs, reward, terminated, truncated, _ = env.step(act(obs))
                 full += float(reward)
-            episode["full_return"] = full
+        else:
+            full = None
+        episode["full_return"] = full if cut else None
+        episode["return"] = full if cut else float(np.sum(rewards))
         episodes.append(episode)
         i += 1
     spec = getattr(env, "spec", None)
@@ -81,4 +85,10 @@ def record(
     }
     if path is not None:
         save_demonstrations(str(path), episodes, provenance)
-    return {"episodes": episodes, "provenance": provenance}
+        return load(path)  # what was written, read back: the same dict as ``load`` gives
+    return {
+        "states": np.concatenate([e["states"] for e in episodes]),
+        "actions": np.concatenate([e["actions"] for e in episodes]),
+        "provenance": provenance,
+        "episodes": episodes,
+    }

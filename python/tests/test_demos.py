@@ -29,6 +29,23 @@ def test_record_save_load_round_trip(tmp_path):
     assert t.advise(back["states"][0])[1] < 0.04
 
 
+def test_record_returns_what_load_returns(tmp_path):
+    env = SparseReachEnv(size=10)
+
+    def expert(obs):
+        v = obs[:2] - obs[2:]
+        return v / max(np.linalg.norm(v), 1e-12)
+
+    rec = tag_rs.demos.record(env, expert, pairs=30, seed=11)
+    back = tag_rs.demos.record(env, expert, pairs=30, seed=11, path=tmp_path / "d.jsonl")
+    assert rec.keys() == back.keys()
+    assert rec["states"].tolist() == back["states"].tolist() and rec["actions"].tolist() == back["actions"].tolist()
+    assert len(rec["episodes"]) == len(back["episodes"])
+    for a, b in zip(rec["episodes"], back["episodes"]):
+        assert a.keys() == b.keys()
+        assert (a["return"], a["full_return"], a["cut"]) == (b["return"], b["full_return"], b["cut"])
+
+
 def test_a_cut_episode_is_run_to_its_end_for_its_full_return(tmp_path):
     """One pair fewer than the first episode's length cuts it; the file holds those pairs, and the episode's full
     return, of the steps run past the cut, is the one an uncut recording of it gives."""
