@@ -269,19 +269,7 @@ mod tests {
         let out = std::env::temp_dir().join(format!("tag-pool-panic-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&out);
         std::fs::create_dir_all(&out).unwrap();
-        let opts = crate::reproduce::ReproduceOptions {
-            root,
-            out: out.clone(),
-            tables: vec![1],
-            preset: "smoke".into(),
-            jobs: 1,
-            seeds: None,
-            epochs: None,
-            env: None,
-            reading: None,
-            algorithms: None,
-            progress: false,
-        };
+        let opts = crate::reproduce::ReproduceOptions::new(root, &out, &[1], "smoke");
         let cell = crate::reproduce::Plan::load(&opts).unwrap().cells()[0].clone();
         let e = super::run_recorded(&out, &cell, || panic!("cannot sample empty range"))
             .unwrap_err()

@@ -43,6 +43,31 @@ pub struct ReproduceOptions {
     pub progress: bool,
 }
 
+impl ReproduceOptions {
+    /// `tables` of `preset` from the workspace at `root` into `out`, as the spec says: one job, no override, no
+    /// progress bars.
+    pub fn new(
+        root: impl Into<PathBuf>,
+        out: impl Into<PathBuf>,
+        tables: &[u32],
+        preset: &str,
+    ) -> Self {
+        Self {
+            root: root.into(),
+            out: out.into(),
+            tables: tables.to_vec(),
+            preset: preset.into(),
+            jobs: 1,
+            seeds: None,
+            epochs: None,
+            env: None,
+            reading: None,
+            algorithms: None,
+            progress: false,
+        }
+    }
+}
+
 /// Everything a run produced.
 #[derive(Clone, Debug)]
 pub struct ReproduceReport {

@@ -35,19 +35,7 @@ fn workspace() -> PathBuf {
 }
 
 fn opts(root: &Path, out: &Path) -> ReproduceOptions {
-    ReproduceOptions {
-        root: root.to_path_buf(),
-        out: out.to_path_buf(),
-        tables: vec![1],
-        preset: "smoke".into(),
-        jobs: 1,
-        seeds: None,
-        epochs: None,
-        env: None,
-        reading: None,
-        algorithms: None,
-        progress: false,
-    }
+    ReproduceOptions::new(root, out, &[1], "smoke")
 }
 
 /// The numbers of the spec outside comments: (byte range, the key they belong to: the last `key =` before

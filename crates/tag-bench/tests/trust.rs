@@ -29,17 +29,8 @@ fn sandbox(name: &str) -> (PathBuf, PathBuf) {
 
 fn opts(root: &Path, out: &Path, tables: &[u32]) -> ReproduceOptions {
     ReproduceOptions {
-        root: root.to_path_buf(),
-        out: out.to_path_buf(),
-        tables: tables.to_vec(),
-        preset: "smoke".into(),
         jobs: 2,
-        seeds: None,
-        epochs: None,
-        env: None,
-        reading: None,
-        algorithms: None,
-        progress: false,
+        ..ReproduceOptions::new(root, out, tables, "smoke")
     }
 }
 
