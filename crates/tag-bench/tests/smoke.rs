@@ -15,17 +15,13 @@ use tag_bench::{CellStatus, ClaimOutcome};
 
 fn opts(out: &Path) -> ReproduceOptions {
     ReproduceOptions {
-        root: Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."),
-        out: out.to_path_buf(),
-        tables: vec![1, 2, 3, 4],
-        preset: "smoke".into(),
         jobs: 2,
-        seeds: None,
-        epochs: None,
-        env: None,
-        reading: None,
-        algorithms: None,
-        progress: false,
+        ..ReproduceOptions::new(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../.."),
+            out,
+            &[1, 2, 3, 4],
+            "smoke",
+        )
     }
 }
 

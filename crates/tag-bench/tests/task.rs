@@ -18,17 +18,8 @@ fn root() -> PathBuf {
 /// The sparse-reach smoke grid (Tables I–III): seconds in a debug build.
 fn opts(out: &Path) -> ReproduceOptions {
     ReproduceOptions {
-        root: root(),
-        out: out.to_path_buf(),
-        tables: vec![1, 2, 3],
-        preset: "smoke".into(),
         jobs: 2,
-        seeds: None,
-        epochs: None,
-        env: None,
-        reading: None,
-        algorithms: None,
-        progress: false,
+        ..ReproduceOptions::new(root(), out, &[1, 2, 3], "smoke")
     }
 }
 
