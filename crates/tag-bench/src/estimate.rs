@@ -187,6 +187,42 @@ fn mlp_params(inputs: f64, hidden: &[u64], outputs: f64) -> f64 {
     widths.windows(2).map(|w| (w[0] + 1.0) * w[1]).sum()
 }
 
+/// What the estimates read off a cell's config: its env's dimensions, its learner's networks and fields.
+struct Shape<'a> {
+    obs: f64,
+    act: f64,
+    learner: &'a serde_json::Value,
+    /// Every `hidden` list of the learner (the policy's and value networks', a discriminator's).
+    hidden: Vec<Vec<u64>>,
+}
+
+impl<'a> Shape<'a> {
+    /// `None` for a cell without a learner (the GP alone).
+    fn of(cell: &'a Cell) -> Option<Self> {
+        let c = &cell.config;
+        let learner = c.learner.as_ref()?;
+        let (obs, act) = crate::cell_env::env_dims(&c.env, c.size).unwrap_or((1, 1));
+        let mut hidden = Vec::new();
+        hidden_lists(learner, &mut hidden);
+        Some(Self {
+            obs: obs as f64,
+            act: act as f64,
+            learner,
+            hidden,
+        })
+    }
+
+    /// A numeric learner field, wherever it sits.
+    fn num(&self, name: &str) -> Option<f64> {
+        field(self.learner, name).and_then(serde_json::Value::as_f64)
+    }
+
+    /// Parameters of an MLP with these hidden widths from (state, action) to twice the action.
+    fn params(&self, hidden: &[u64]) -> f64 {
+        mlp_params(self.obs + self.act, hidden, 2.0 * self.act)
+    }
+}
+
 /// The cell's peak memory in bytes, reckoned from its config: a base (the binary, candle, MuJoCo), each
 /// network's parameters twenty times over (actor and two critics, their targets, gradients and Adam's two
 /// moments), a batch's activations, the replay buffer at its fullest (capacity or every step of the run),
@@ -196,24 +232,22 @@ fn mlp_params(inputs: f64, hidden: &[u64], outputs: f64) -> f64 {
 pub fn memory_bytes(cell: &Cell) -> u64 {
     const BASE: f64 = 200e6;
     let c = &cell.config;
-    let (obs, act) = crate::cell_env::env_dims(&c.env, c.size).unwrap_or((1, 1));
-    let (obs, act) = (obs as f64, act as f64);
     let steps = c.train.epochs as f64 * c.train.steps_per_epoch as f64;
     let mut bytes = BASE;
-    if let Some(l) = &c.learner {
-        let num = |name: &str| field(l, name).and_then(serde_json::Value::as_f64);
-        let mut lists = Vec::new();
-        hidden_lists(l, &mut lists);
-        let batch = num("batch_size").or(num("minibatch_size")).unwrap_or(64.0);
-        for h in &lists {
-            bytes += 20.0 * 4.0 * mlp_params(obs + act, h, 2.0 * act);
+    if let Some(sh) = Shape::of(cell) {
+        let batch = sh
+            .num("batch_size")
+            .or(sh.num("minibatch_size"))
+            .unwrap_or(64.0);
+        for h in &sh.hidden {
+            bytes += 20.0 * 4.0 * sh.params(h);
             bytes += 15.0 * 4.0 * batch * h.iter().map(|&w| w as f64).sum::<f64>();
         }
-        if let Some(capacity) = num("buffer_capacity") {
-            bytes += capacity.min(steps) * (2.0 * obs + act + 2.0) * 4.0;
+        if let Some(capacity) = sh.num("buffer_capacity") {
+            bytes += capacity.min(steps) * (2.0 * sh.obs + sh.act + 2.0) * 4.0;
         }
-        if num("rollout_steps").is_some() || num("update_epochs").is_some() {
-            bytes += c.train.steps_per_epoch as f64 * (obs + act + 6.0) * 8.0;
+        if sh.num("rollout_steps").is_some() || sh.num("update_epochs").is_some() {
+            bytes += c.train.steps_per_epoch as f64 * (sh.obs + sh.act + 6.0) * 8.0;
         }
     }
     bytes += c.train.eval_episodes as f64 * 64.0;
@@ -227,21 +261,14 @@ pub fn memory_bytes(cell: &Cell) -> u64 {
 /// How much more a step of this cell costs than the committed cells' (whose rates the estimate uses): the
 /// gradient steps per env step, and the networks' parameters beyond 256-256's (the largest committed).
 fn cost_factor(cell: &Cell) -> f64 {
-    let c = &cell.config;
-    let Some(l) = &c.learner else { return 1.0 };
-    let (obs, act) = crate::cell_env::env_dims(&c.env, c.size).unwrap_or((1, 1));
-    let (obs, act) = (obs as f64, act as f64);
-    let num = |name: &str| field(l, name).and_then(serde_json::Value::as_f64);
+    let Some(sh) = Shape::of(cell) else {
+        return 1.0;
+    };
     // `update_every` batches the updates (that many env steps, then that many times `updates_per_step`
     // gradient steps): per env step, `updates_per_step` either way.
-    let updates = num("updates_per_step").unwrap_or(1.0);
-    let mut lists = Vec::new();
-    hidden_lists(l, &mut lists);
-    let reference = mlp_params(obs + act, &[256, 256], 2.0 * act);
-    let widest = lists
-        .iter()
-        .map(|h| mlp_params(obs + act, h, 2.0 * act))
-        .fold(0.0, f64::max);
+    let updates = sh.num("updates_per_step").unwrap_or(1.0);
+    let reference = sh.params(&[256, 256]);
+    let widest = sh.hidden.iter().map(|h| sh.params(h)).fold(0.0, f64::max);
     updates.max(1.0) * (widest / reference).max(1.0)
 }
 
