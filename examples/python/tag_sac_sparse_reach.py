@@ -2,12 +2,12 @@
 
     python examples/python/tag_sac_sparse_reach.py [steps] [size]     # defaults: 1000 steps, L = 10
 
-The teacher is fitted on the repository's 50 demonstration pairs; β, T_gp and T_r are the paper's sparse-reach
+The teacher is fitted on the repository's 50 demonstration pairs (shipped in the package); β, T_gp and T_r are the paper's sparse-reach
 values (Section V-A-2), δ and c ours. The target sits at the centre (SparseReachFixed), the reading under which
 the GP teacher is confident (docs/reproduction.md, "The target: fixed or random?").
 """
 import sys
-from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 from stable_baselines3 import SAC
@@ -18,10 +18,10 @@ from tag_rs.sb3 import TagEvalCallback, TagSAC
 
 steps, size = (int(a) for a in (sys.argv[1:] + ["1000", "10"][len(sys.argv) - 1:])[:2])
 env_id = "tag_rs/SparseReachFixed-v0"
-demos = tag_rs.demos.load(Path(__file__).resolve().parents[2] / f"data/demos/sparse-reach-fixed-L{size}.jsonl")
+demos = tag_rs.demos.load_packaged(f"sparse-reach-fixed-L{size}")
 teacher = tag_rs.GpTeacher.fit(demos["states"], demos["actions"])  # eqs. 13-14
-settings = dict(policy_kwargs=dict(net_arch=[64, 64]), batch_size=64, learning_starts=200, learning_rate=1e-3,
-                gamma=0.99, seed=0)
+settings: dict[str, Any] = dict(policy_kwargs=dict(net_arch=[64, 64]), batch_size=64, learning_starts=200,
+                                learning_rate=1e-3, gamma=0.99, seed=0)
 
 tag = TagSAC("MlpPolicy", gym.make(env_id, size=size), teacher=teacher, beta=0.5, t_gp=0.04, t_r=80.0, delta=0.1,
              c=1.0, **settings)

@@ -1,12 +1,14 @@
-"""Demonstration files (JSON Lines, the format of ``tag_envs::Demonstrations``): read the repository's under
-``data/demos/``, write new ones from any policy, e.g. a Stable-Baselines3 model, that the Rust side and
-``cargo xtask`` read too."""
+"""Demonstration files (JSON Lines, the format of ``tag_envs::Demonstrations``): read any file (``load``), the
+repository's own that ship inside the package (``load_packaged("sparse-reach-L10")``; ``packaged()`` lists them),
+and write new ones from any policy, e.g. a Stable-Baselines3 model, that the Rust side and ``cargo xtask`` read
+too (``record``)."""
 
 from __future__ import annotations
 
 import datetime
 import sys
-from typing import Any, Callable, Dict, List, Optional
+from importlib import resources
+from typing import Any, Callable, Dict, List
 
 import numpy as np
 
@@ -17,6 +19,24 @@ def load(path) -> Dict[str, Any]:
     """A demonstrations file as a dict: ``states`` (n × state_dim) and ``actions`` (n × action_dim) over every
     pair, ``provenance``, and ``episodes`` (one dict per episode)."""
     return load_demonstrations(str(path))
+
+
+def packaged() -> List[str]:
+    """The names of the demonstration files inside the package (the repository's ``data/demos/*.jsonl``, the
+    files the tables' teachers are fitted on): ``sparse-reach-L{10..50}``, ``sparse-reach-fixed-L{10..50}`` and
+    ``delayed-{hopper,walker2d,halfcheetah}-v5``."""
+    return sorted(f.name[: -len(".jsonl")] for f in resources.files(__package__).joinpath("data").iterdir()
+                  if f.name.endswith(".jsonl"))
+
+
+def load_packaged(name: str) -> Dict[str, Any]:
+    """``load`` of the package's demonstration file ``name`` (one of ``packaged()``, e.g. ``"sparse-reach-L10"``:
+    the 50 expert pairs of Table I's L = 10 teacher), from wherever tag_rs is installed."""
+    names = packaged()
+    if name not in names:
+        raise ValueError(f"demonstrations {name!r}: not in the package; the packaged files are {', '.join(names)}")
+    with resources.as_file(resources.files(__package__).joinpath("data", f"{name}.jsonl")) as path:
+        return load(path)
 
 
 def record(

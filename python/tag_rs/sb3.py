@@ -31,6 +31,7 @@ and ``tag/kappa``, counted since learning began (or the last ``tag_reset_stats()
 
 from __future__ import annotations
 
+import inspect
 import warnings
 from typing import Any, Optional
 
@@ -233,21 +234,43 @@ _TEACHER_UNITS = (
 )
 
 
-def _tag_class(base, name: str):
-    doc = (
+def _off_policy_doc(base) -> str:
+    return (
         f"SB3's {base.__name__} with TAG (eqs. 15, 16 and 24): ``teacher`` a fitted ``tag_rs.GpTeacher``; ``beta`` "
         "β ∈ [0, 1]; ``t_gp`` T_gp; ``t_r`` T_r; ``delta`` δ (one or one per action component, in (0, 1)); ``c`` "
         "the bonus of eq. 24 (default 1); ``guide_seed`` the RNG of ξ and of eq. 15's draw; every other argument is "
         f"{base.__name__}'s. The defaults are the paper's sparse-reach setting (β = 0.5, T_gp = 0.04, T_r = 80) and "
         "ours for δ and c. " + _TEACHER_UNITS
     )
-    # Reported as tag_rs.sb3's (help() and repr name this module), not as abc's, where type() would put them.
-    return type(name, (_TagOffPolicy, base), {"__doc__": doc, "__module__": __name__, "__qualname__": name})
 
 
-TagSAC = _tag_class(SAC, "TagSAC")
-TagTD3 = _tag_class(TD3, "TagTD3")
-TagDDPG = _tag_class(DDPG, "TagDDPG")
+def _signature(base) -> inspect.Signature:
+    """TAG's arguments and then the SB3 learner's own, keyword-only (they reach it through ``**kwargs``), so that
+    ``help()`` and ``inspect.signature`` show every argument the class takes with its default."""
+    tag = list(inspect.signature(_Tag.__init__).parameters.values())[1:-1]  # without self and **kwargs
+    taken = {p.name for p in tag}
+    sb3 = [p.replace(kind=inspect.Parameter.KEYWORD_ONLY)
+           for p in list(inspect.signature(base.__init__).parameters.values())[1:]
+           if p.name not in taken and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+    return inspect.Signature(tag + sb3)
+
+
+class TagSAC(_TagOffPolicy, SAC):
+    __doc__ = _off_policy_doc(SAC)
+
+
+class TagTD3(_TagOffPolicy, TD3):
+    __doc__ = _off_policy_doc(TD3)
+
+
+class TagDDPG(_TagOffPolicy, DDPG):
+    __doc__ = _off_policy_doc(DDPG)
+
+
+# help() and inspect.signature show every argument each class takes: TAG's, then its SB3 learner's.
+for _cls, _base in ((TagSAC, SAC), (TagTD3, TD3), (TagDDPG, DDPG)):
+    _cls.__signature__ = _signature(_base)  # type: ignore[attr-defined]
+del _cls, _base
 
 
 class TagPPO(_Tag, PPO):
@@ -300,6 +323,7 @@ class TagPPO(_Tag, PPO):
 
 
 TagPPO.__doc__ += "\n\n    " + _TEACHER_UNITS
+TagPPO.__signature__ = _signature(PPO)  # type: ignore[attr-defined]
 
 
 class TagEvalCallback(EvalCallback):

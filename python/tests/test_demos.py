@@ -70,3 +70,15 @@ def test_bad_files_raise(tmp_path):
     (tmp_path / "bad.jsonl").write_text('{"kind": "pair"}\n')
     with pytest.raises(ValueError, match="line 1"):
         tag_rs.demos.load(tmp_path / "bad.jsonl")
+
+
+def test_the_packaged_demonstrations_are_the_repositorys_files(root):
+    """tag_rs ships data/demos/*.jsonl (its data/ holds links to them, resolved when the wheel is built), so
+    load_packaged gives from any directory what load gives from the repository."""
+    names = tag_rs.demos.packaged()
+    assert names == sorted(p.stem for p in (root / "data/demos").glob("*.jsonl"))
+    for name in names:
+        mine, theirs = tag_rs.demos.load_packaged(name), tag_rs.demos.load(root / f"data/demos/{name}.jsonl")
+        assert mine["states"].tolist() == theirs["states"].tolist() and mine["provenance"] == theirs["provenance"]
+    with pytest.raises(ValueError, match="not in the package; the packaged files are delayed-halfcheetah-v5"):
+        tag_rs.demos.load_packaged("sparse-reach-L11")

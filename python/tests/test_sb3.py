@@ -1,7 +1,9 @@
 """tag_rs.sb3: Stable-Baselines3's SAC, TD3 and DDPG with TAG around them. Skipped where SB3 is not installed,
 except in CI (TAG_RS_REQUIRE_SB3=1), where a missing SB3 is a failure."""
 
+import inspect
 import os
+import pydoc
 
 import gymnasium as gym
 import numpy as np
@@ -13,7 +15,7 @@ else:
     pytest.importorskip("stable_baselines3")
 
 import torch
-from stable_baselines3 import PPO, SAC
+from stable_baselines3 import DDPG, PPO, SAC, TD3
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 
@@ -260,3 +262,15 @@ def test_the_classes_report_their_module():
     for cls in (TagSAC, TagTD3, TagDDPG, TagPPO, TagEvalCallback):
         assert cls.__module__ == "tag_rs.sb3", cls
     assert "env's units" in TagSAC.__doc__ and "env's units" in TagPPO.__doc__
+
+
+@pytest.mark.parametrize("cls,base", [(TagSAC, SAC), (TagTD3, TD3), (TagDDPG, DDPG), (TagPPO, PPO)])
+def test_help_shows_tags_and_the_learners_own_arguments(cls, base):
+    """The SB3 arguments reach the learner through **kwargs; the signature help() prints names each of them."""
+    shown = inspect.signature(cls).parameters
+    own = [p for p in inspect.signature(base.__init__).parameters if p not in ("self", "policy", "env")]
+    assert list(shown)[:3] == ["policy", "env", "teacher"] and {"beta", "t_gp", "t_r", "delta"} <= set(shown)
+    assert set(own) <= set(shown), set(own) - set(shown)
+    assert shown["learning_rate"].default == inspect.signature(base.__init__).parameters["learning_rate"].default
+    arg = "n_steps" if cls is TagPPO else "buffer_size"
+    assert f"{arg}: int = " in pydoc.render_doc(cls)
