@@ -67,6 +67,14 @@ enum Cmd {
     },
     /// Fetch what the optional features need (MuJoCo's library and model files) under `target/`.
     Setup,
+    /// Write the parts of the docs made from the committed runs (docs/results/): the presets' costs (the
+    /// README's and docs/reproduction.md's tables, docs/results/preset-costs.json that --help reads) and the
+    /// README's crop of the paper run's Fig. 5. Run it after committing a run.
+    RenderDocs {
+        /// Write nothing; fail if any of them is not what the committed runs give (the tests run this).
+        #[arg(long)]
+        check: bool,
+    },
     /// Train a MuJoCo expert (SAC on the dense v5 env) into `data/experts/`; resumes a killed run from its
     /// checkpoint under `target/experts/<env>/`. Needs the `mujoco` feature: `cargo xtask-mujoco`.
     TrainExpert {
@@ -242,6 +250,18 @@ fn run(cli: Cli) -> Result<()> {
             out,
         }),
         Cmd::Setup => setup::run(),
+        Cmd::RenderDocs { check } => {
+            let changed = tag_bench::docs::render(&workspace_root(), check)?;
+            match (check, changed.is_empty()) {
+                (_, true) => println!("the generated docs are current"),
+                (true, false) => bail!(
+                    "not what the committed runs give: {}; run `cargo xtask render-docs` and commit the result",
+                    changed.join(", ")
+                ),
+                (false, false) => println!("wrote {}", changed.join(", ")),
+            }
+            Ok(())
+        }
         Cmd::GuidelineDatasetSize {
             env,
             size,

@@ -43,35 +43,18 @@ pub struct GridArgs {
     pub out: Option<PathBuf>,
 }
 
-/// The presets of `data/experiments/`, each with its cost: the committed runs' summed cell wall times
-/// (`docs/results/<preset>/`), on 2 cores. A test checks that the list is the specs' own.
-pub const PRESETS: [(&str, &str); 5] = [
-    (
-        "smoke",
-        "seconds: 1 seed, 2 epochs, L = 10 (plumbing; the tests)",
-    ),
-    (
-        "ci",
-        "CI's regression, 3 seeds, L = 10 and 30: ~2 min on 2 cores, + ~6 min for Table IV's 4 epochs of Hopper",
-    ),
-    (
-        "quick",
-        "every available cell, 1 seed (no intervals): ~3 min on 2 cores, + ~2.9 h for Table IV (MuJoCo)",
-    ),
-    (
-        "standard",
-        "the default: every available cell, 3 seeds (intervals), 80 epochs: Tables I-III ~18 min on 2 cores (0.6 core-hours); Table IV is quick's",
-    ),
-    (
-        "paper",
-        "the paper's protocol, 5 seeds, 100 epochs: Tables I-III ~37 min on 2 cores (1.2 core-hours)",
-    ),
-];
-
+/// The presets of `data/experiments/` (`tag_bench::costs::PRESETS`; a test checks that the list is the specs'
+/// own), each with what it is for and its cost as `cargo xtask render-docs` last measured it from the committed
+/// runs (`docs/results/preset-costs.json`; without that file, no cost).
 fn preset_values() -> clap::builder::PossibleValuesParser {
-    clap::builder::PossibleValuesParser::new(
-        PRESETS.map(|(name, cost)| clap::builder::PossibleValue::new(name).help(cost)),
-    )
+    let costs = tag_bench::costs::committed_costs(&crate::workspace_root()).unwrap_or_default();
+    clap::builder::PossibleValuesParser::new(tag_bench::costs::PRESETS.map(|(name, what)| {
+        let help = match costs.iter().find(|c| c.preset == name) {
+            Some(c) => format!("{what}: {}", tag_bench::costs::help_line(c)),
+            None => what.to_string(),
+        };
+        clap::builder::PossibleValue::new(name).help(help)
+    }))
 }
 
 fn env_values() -> clap::builder::PossibleValuesParser {

@@ -336,3 +336,25 @@ fn write_expected_in_a_build_that_cannot_run_every_cell_is_refused() {
     );
     assert!(!file.exists());
 }
+
+/// The presets' costs in the README, docs/reproduction.md, docs/results/preset-costs.json and the README's Fig. 5
+/// crop are what the committed runs give today (`render-docs --check`), and `--help` shows the same costs.
+#[test]
+fn the_generated_docs_are_what_the_committed_runs_give() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let (ok, text) = xtask(&["render-docs", "--check"]);
+    assert!(ok, "{text}");
+    let costs = tag_bench::costs::committed_costs(&root).expect("docs/results/preset-costs.json");
+    let (_, help) = xtask(&["reproduce-table", "--help"]);
+    let flat = help.split_whitespace().collect::<Vec<_>>().join(" ");
+    for c in &costs {
+        let line = tag_bench::costs::help_line(c);
+        assert!(flat.contains(&line), "--help lacks `{line}`: {help}");
+    }
+    let paper = costs.iter().find(|c| c.preset == "paper").unwrap();
+    assert!(paper.mujoco.estimated_core_hours > 100.0, "{paper:?}");
+    assert_eq!(
+        paper.sparse_reach.measured_cells, paper.sparse_reach.cells,
+        "{paper:?}"
+    );
+}

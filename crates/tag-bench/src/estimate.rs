@@ -35,6 +35,8 @@ pub struct DryCell {
     pub status: DryStatus,
     /// Estimated seconds of one core to run it; `None` when no committed cell is alike enough.
     pub estimate_s: Option<f64>,
+    /// Its own wall time, when it is finished in the results directory (reusable).
+    pub measured_s: Option<f64>,
     /// Estimated peak memory of the process running it ([`memory_bytes`]).
     pub memory_bytes: u64,
 }
@@ -87,17 +89,18 @@ pub fn dry_run(opts: &ReproduceOptions) -> Result<DryRun> {
         .into_iter()
         .map(|cell| {
             // The runner's order: a finished cell is reused whatever this build can run.
-            let status = match (cached(&opts.out, &cell), runnable(&cell.config)) {
-                (Cached::Finished(_), _) => DryStatus::Reusable,
-                (_, Err(e)) => DryStatus::Unavailable(e.to_string()),
-                (Cached::Absent | Cached::Stale(_), Ok(())) => DryStatus::ToRun,
+            let (status, measured_s) = match (cached(&opts.out, &cell), runnable(&cell.config)) {
+                (Cached::Finished(summary), _) => (DryStatus::Reusable, Some(summary.wall_time_s)),
+                (_, Err(e)) => (DryStatus::Unavailable(e.to_string()), None),
+                (Cached::Absent | Cached::Stale(_), Ok(())) => (DryStatus::ToRun, None),
             };
             let memory = memory_bytes(&cell);
-            let estimate_s = rates.estimate(&cell).map(|s| s * cost_factor(&cell));
+            let estimate_s = estimate_s(&rates, &cell);
             DryCell {
                 cell,
                 status,
                 estimate_s,
+                measured_s,
                 memory_bytes: memory,
             }
         })
@@ -106,6 +109,21 @@ pub fn dry_run(opts: &ReproduceOptions) -> Result<DryRun> {
         cells,
         committed_cells: rates.cells,
     })
+}
+
+/// The estimated core-seconds of each of `cells` that has an estimate, by cell id: [`dry_run`]'s estimate, from
+/// the committed runs under `root`.
+pub fn core_seconds(root: &Path, cells: &[&Cell]) -> BTreeMap<String, f64> {
+    let rates = Rates::committed(root);
+    cells
+        .iter()
+        .filter_map(|c| Some((c.id.clone(), estimate_s(&rates, c)?)))
+        .collect()
+}
+
+/// One cell's estimated core-seconds: the committed rate of cells like it, scaled by its cost factor.
+fn estimate_s(rates: &Rates, cell: &Cell) -> Option<f64> {
+    rates.estimate(cell).map(|s| s * cost_factor(cell))
 }
 
 /// Refuses a run whose cost the estimate puts out of reach unless `yes`: a cell to run whose memory estimate

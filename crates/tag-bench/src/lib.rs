@@ -24,6 +24,8 @@ pub mod cell;
 mod cell_config;
 mod cell_env;
 pub mod check;
+pub mod costs;
+pub mod docs;
 mod error;
 pub mod estimate;
 #[cfg(feature = "mujoco")]

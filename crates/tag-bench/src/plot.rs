@@ -147,6 +147,17 @@ const COLORS: [RGBColor; 5] = [
     RGBColor(255, 127, 14),
 ];
 
+/// What a figure tells a reader about the cells it has no curve of, beyond their status: what running them would
+/// cost, and where a committed run draws the same figure.
+#[derive(Clone, Debug, Default)]
+pub struct Unrun {
+    /// Estimated core-seconds of each unfinished cell, by cell id ([`crate::estimate`], from the committed runs'
+    /// rates); a cell without an estimate is absent.
+    pub estimate_s: std::collections::BTreeMap<String, f64>,
+    /// A committed run of this figure to point to (a path relative to the workspace), when this one is not it.
+    pub elsewhere: Option<String>,
+}
+
 /// One method's curve in a panel, with the paper's final mean for that method and row when the paper gives one.
 struct Series {
     color: RGBColor,
@@ -163,7 +174,7 @@ fn paper_final(paper: Option<&PaperTable>, method: &Method, row: &str) -> Option
 
 /// Why a panel of `methods` in `row` has no curve: a cell this build cannot run, failed or unfinished cells, or
 /// none in the run's grid. Empty when a curve was drawn for each.
-fn not_drawn(cells: &[CellOutcome], methods: &[Method], row: &str) -> String {
+fn not_drawn(cells: &[CellOutcome], methods: &[Method], row: &str, unrun: &Unrun) -> String {
     let mine: Vec<&CellOutcome> = cells
         .iter()
         .filter(|o| o.cell.config.row() == row && methods.contains(&o.cell.config.algorithm))
@@ -180,15 +191,92 @@ fn not_drawn(cells: &[CellOutcome], methods: &[Method], row: &str) -> String {
     if failed > 0 {
         format!("not drawn: {failed} cell(s) failed (run.log says why)")
     } else if unfinished > 0 {
+        let cost = unfinished_core_hours(mine.iter().copied(), unrun)
+            .map(|h| {
+                format!(
+                    ", ≈ {} core-hours by the committed runs' rates,",
+                    core_hours(h)
+                )
+            })
+            .unwrap_or_default();
+        let elsewhere = unrun
+            .elsewhere
+            .as_ref()
+            .map(|p| format!(" This figure from a committed run: {p}."))
+            .unwrap_or_default();
         format!(
-            "not run: {unfinished} cell(s) unfinished in this results directory (run the grid, or --collect \
-             once a cluster run is done)"
+            "not run here: {unfinished} cell(s){cost} left for a longer run or a cluster (docs/cluster.md; \
+             --collect draws them once done).{elsewhere}"
         )
     } else if mine.is_empty() {
         "not run: this run's grid has no cell of this panel".into()
     } else {
         String::new()
     }
+}
+
+/// The estimated core-hours of the unfinished ones among `cells`; `None` when there are none or none has an
+/// estimate.
+fn unfinished_core_hours<'a>(
+    cells: impl IntoIterator<Item = &'a CellOutcome>,
+    unrun: &Unrun,
+) -> Option<f64> {
+    let s: Vec<f64> = cells
+        .into_iter()
+        .filter(|o| matches!(o.status, CellStatus::Unfinished(_)))
+        .filter_map(|o| unrun.estimate_s.get(&o.cell.id).copied())
+        .collect();
+    (!s.is_empty()).then(|| s.iter().sum::<f64>() / 3600.0)
+}
+
+/// Core-hours as a reader wants them: two significant figures, whole hours from 10 up.
+fn core_hours(h: f64) -> String {
+    if h >= 10.0 {
+        format!("{h:.0}")
+    } else {
+        format!("{h:.2}")
+    }
+}
+
+/// For each series of a panel, the later series (drawn over it) whose curve is the same, point for point: that
+/// curve hides it, and the legend has to say so (e.g. SAC under TAG-SAC when the teacher never acted).
+fn hidden_under(series: &[Series]) -> Vec<Option<usize>> {
+    (0..series.len())
+        .map(|i| {
+            let d = series[i].data.as_ref()?;
+            (i + 1..series.len())
+                .rev()
+                .find(|&j| series[j].data.as_ref() == Some(d))
+        })
+        .collect()
+}
+
+/// The legend's entries: each name, followed where its curve lies under another's by which and in which
+/// panels (`hidden[k]`: the (panel, method index) pairs where method `k` is hidden).
+fn legend(
+    names: &[String],
+    colors: &[RGBColor],
+    hidden: &[Vec<(String, usize)>],
+) -> Vec<(String, RGBColor)> {
+    names
+        .iter()
+        .zip(colors)
+        .zip(hidden)
+        .map(|((name, color), h)| {
+            if h.is_empty() {
+                return (name.clone(), *color);
+            }
+            let mut by: std::collections::BTreeMap<usize, Vec<&str>> = Default::default();
+            for (panel, j) in h {
+                by.entry(*j).or_default().push(panel);
+            }
+            let under: Vec<String> = by
+                .iter()
+                .map(|(j, panels)| format!("under {} in {}", names[*j], panels.join(", ")))
+                .collect();
+            (format!("{name} ({})", under.join("; ")), *color)
+        })
+        .collect()
 }
 
 /// Draws one panel: each series' band (when it has one: two or more seeds), its mean curve, and the paper's
@@ -345,6 +433,7 @@ fn heading<DB: DrawingBackend>(
     entries: &[(String, RGBColor)],
     drawn: bool,
     banded: bool,
+    unrun_hours: Option<f64>,
 ) -> std::result::Result<(), String> {
     let big = TextStyle::from((FAMILY, 18).into_font()).color(&BLACK);
     area.draw_text(title, &big, (10, 8))
@@ -362,15 +451,27 @@ fn heading<DB: DrawingBackend>(
         x += 28 + 8 * name.chars().count() as i32 + 24;
     }
     let how = if !drawn {
-        "no curve drawn: each panel says why and lists the paper's final means"
+        match unrun_hours {
+            Some(h) => format!(
+                "no curve drawn: not run here (≈ {} core-hours); each panel says why",
+                core_hours(h)
+            ),
+            None => "no curve drawn: each panel says why and lists the paper's final means".into(),
+        }
     } else if banded {
-        "solid: ours, mean over seeds (window 3); shaded: 95 % bootstrap interval of that mean; dashed: the paper's final mean"
+        "solid: ours, mean over seeds (window 3); shaded: 95 % bootstrap interval of that mean; dashed: the paper's final mean".into()
     } else {
-        "solid: ours, one seed per curve (window 3; one seed has no interval); dashed: the paper's final mean"
+        "solid: ours, one seed per curve (window 3; one seed has no interval); dashed: the paper's final mean".into()
     };
     let grey = TextStyle::from((FAMILY, 12).into_font()).color(&RGBColor(90, 90, 90));
-    area.draw_text(how, &grey, (x.max(10) + 10, 38))
-        .map_err(|e| e.to_string())?;
+    // Beside the legend when it fits, else on a line of its own under it.
+    let (w, _) = area.dim_in_pixel();
+    let at = if x + 10 + 6 * how.chars().count() as i32 <= w as i32 {
+        (x + 10, 38)
+    } else {
+        (10, 58)
+    };
+    area.draw_text(&how, &grey, at).map_err(|e| e.to_string())?;
     Ok(())
 }
 
@@ -388,7 +489,7 @@ fn any_band<'a>(series: impl IntoIterator<Item = &'a Series>) -> bool {
     })
 }
 
-const HEADING_PX: u32 = 60;
+const HEADING_PX: u32 = 76;
 
 fn wrap(s: &str, width: usize) -> Vec<String> {
     let mut lines = Vec::new();
@@ -428,8 +529,9 @@ pub fn fig5(
     cells: &[CellOutcome],
     out: &Path,
     paper: Option<&PaperTable>,
+    unrun: &Unrun,
 ) -> Result<()> {
-    atomic_png(path, |tmp| fig5_into(tmp, path, cells, out, paper))
+    atomic_png(path, |tmp| fig5_into(tmp, path, cells, out, paper, unrun))
 }
 
 /// Draws into `<name>.tmp.png` beside `path` (plotters picks the format by the extension) and renames it over
@@ -461,12 +563,13 @@ fn fig5_into(
     cells: &[CellOutcome],
     out: &Path,
     paper: Option<&PaperTable>,
+    unrun: &Unrun,
 ) -> Result<()> {
     register_font()?;
     let panels = panels_of(cells);
     let cols = panels.len();
     let rows = FIG5_LEARNERS.len();
-    let (pw, ph) = (380u32, 270u32);
+    let (pw, ph) = FIG5_PANEL;
     let root = BitMapBackend::new(
         path,
         ((pw * cols as u32).max(1100), ph * rows as u32 + HEADING_PX),
@@ -477,6 +580,7 @@ fn fig5_into(
     let (top, body) = root.split_vertically(HEADING_PX);
     let areas = body.split_evenly((rows, cols));
     let mut all = Vec::new();
+    let mut hidden = vec![Vec::new(); 2];
     for (r, l) in FIG5_LEARNERS.iter().enumerate() {
         let l =
             &Learner::parse(l).ok_or_else(|| err(format!("{l} is not in the learner registry")))?;
@@ -493,11 +597,17 @@ fn fig5_into(
                     })
                 })
                 .collect::<Result<Vec<_>>>()?;
-            let note = not_drawn(cells, &methods, row);
+            let note = not_drawn(cells, &methods, row, unrun);
             let letter = (b'a' + r as u8) as char;
+            let label = format!("({letter}{})", c + 1);
+            for (k, under) in hidden_under(&series).into_iter().enumerate() {
+                if let Some(j) = under {
+                    hidden[k].push((label.clone(), j));
+                }
+            }
             panel(
                 &areas[r * cols + c],
-                &format!("({letter}{}) {} {title}", c + 1, l.name()),
+                &format!("{label} {} {title}", l.name()),
                 &series,
                 &note,
             )
@@ -505,19 +615,61 @@ fn fig5_into(
             all.extend(series);
         }
     }
+    let names = ["the learner alone".to_string(), "with TAG".to_string()];
     heading(
         &top,
         "Fig. 5: test return per epoch, each learner alone and with TAG (ours beside the paper's finals)",
-        &[
-            ("the learner alone".to_string(), COLORS[0]),
-            ("with TAG".to_string(), COLORS[1]),
-        ],
+        &legend(&names, &COLORS[..2], &hidden),
         any_curve(&all),
         any_band(&all),
+        unfinished_core_hours(cells, unrun),
     )
     .map_err(&err)?;
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
+}
+
+/// Fig. 5's panel geometry: width and height of one panel, in pixels.
+const FIG5_PANEL: (u32, u32) = (380, 270);
+
+/// A readable part of a drawn Fig. 5 (`fig`): its heading (title and legend) over the first `panels` panels of
+/// the `learner` row (`"sac"`: the row of TAG-SAC and SAC), at full size, written to `dst` as PNG. The README shows
+/// it, linked to the whole figure, which is too wide to read at a page's width.
+pub fn fig5_crop(fig: &Path, dst: &Path, learner: &str, panels: u32) -> Result<()> {
+    let err = plot_err(fig);
+    let row = FIG5_LEARNERS
+        .iter()
+        .position(|l| *l == learner)
+        .ok_or_else(|| {
+            err(format!(
+                "{learner}: not a row of Fig. 5 ({})",
+                FIG5_LEARNERS.join(", ")
+            ))
+        })? as u32;
+    let img = image::open(fig).map_err(|e| err(e.to_string()))?.to_rgb8();
+    let (pw, ph) = FIG5_PANEL;
+    let (w, h) = (pw * panels, HEADING_PX + ph);
+    let top = HEADING_PX + row * ph;
+    if w > img.width() || top + ph > img.height() {
+        return Err(err(format!(
+            "{}x{} px is smaller than a Fig. 5 with {panels} panels in the {learner} row: draw it again",
+            img.width(),
+            img.height()
+        )));
+    }
+    let mut out = image::RgbImage::new(w, h);
+    image::imageops::replace(
+        &mut out,
+        &image::imageops::crop_imm(&img, 0, 0, w, HEADING_PX).to_image(),
+        0,
+        0,
+    );
+    let panel_row = image::imageops::crop_imm(&img, 0, top, w, ph).to_image();
+    image::imageops::replace(&mut out, &panel_row, 0, i64::from(HEADING_PX));
+    atomic_png(dst, |tmp| {
+        out.save_with_format(tmp, image::ImageFormat::Png)
+            .map_err(|e| plot_err(dst)(e.to_string()))
+    })
 }
 
 /// Fig. 6: one panel per size, TAG-SAC and the Table II methods of the run (mean over seeds, window 3), with
@@ -527,12 +679,14 @@ pub fn fig6(
     cells: &[CellOutcome],
     out: &Path,
     paper: Option<&PaperTable>,
+    unrun: &Unrun,
 ) -> Result<()> {
     methods_figure(
         path,
         cells,
         out,
         paper,
+        unrun,
         "Fig. 6: TAG-SAC and the Table II methods on sparse-reach (ours beside the paper's finals)",
     )
 }
@@ -544,12 +698,14 @@ pub fn fig7(
     cells: &[CellOutcome],
     out: &Path,
     paper: Option<&PaperTable>,
+    unrun: &Unrun,
 ) -> Result<()> {
     methods_figure(
         path,
         cells,
         out,
         paper,
+        unrun,
         "Fig. 7: TAG-SAC and the Table IV methods on delayed MuJoCo (ours beside the paper's finals)",
     )
 }
@@ -561,10 +717,11 @@ fn methods_figure(
     cells: &[CellOutcome],
     out: &Path,
     paper: Option<&PaperTable>,
+    unrun: &Unrun,
     title: &str,
 ) -> Result<()> {
     atomic_png(path, |tmp| {
-        methods_figure_into(tmp, path, cells, out, paper, title)
+        methods_figure_into(tmp, path, cells, out, paper, unrun, title)
     })
 }
 
@@ -574,6 +731,7 @@ fn methods_figure_into(
     cells: &[CellOutcome],
     out: &Path,
     paper: Option<&PaperTable>,
+    unrun: &Unrun,
     title: &str,
 ) -> Result<()> {
     register_font()?;
@@ -591,6 +749,7 @@ fn methods_figure_into(
         .collect::<Result<Vec<_>>>()?;
     let areas = body.split_evenly((1, cols));
     let mut all = Vec::new();
+    let mut hidden = vec![Vec::new(); methods.len()];
     for (c, (row, panel_title)) in panels.iter().enumerate() {
         let mut series = Vec::new();
         let mut missing = Vec::new();
@@ -609,27 +768,92 @@ fn methods_figure_into(
         let note = if missing.is_empty() {
             String::new()
         } else if missing.len() == methods.len() {
-            not_drawn(cells, &methods, row)
+            not_drawn(cells, &methods, row, unrun)
         } else {
             let names: Vec<String> = missing.iter().map(|m| m.name()).collect();
-            format!("{}: {}", names.join(", "), not_drawn(cells, &missing, row))
+            format!(
+                "{}: {}",
+                names.join(", "),
+                not_drawn(cells, &missing, row, unrun)
+            )
         };
-        let letter = (b'a' + c as u8) as char;
-        panel(
-            &areas[c],
-            &format!("({letter}) {panel_title}"),
-            &series,
-            &note,
-        )
-        .map_err(&err)?;
+        let label = format!("({})", (b'a' + c as u8) as char);
+        for (k, under) in hidden_under(&series).into_iter().enumerate() {
+            if let Some(j) = under {
+                hidden[k].push((label.clone(), j));
+            }
+        }
+        panel(&areas[c], &format!("{label} {panel_title}"), &series, &note).map_err(&err)?;
         all.extend(series);
     }
-    let entries: Vec<(String, RGBColor)> = methods
-        .iter()
-        .enumerate()
-        .map(|(k, m)| (m.name(), COLORS[k]))
-        .collect();
-    heading(&top, title, &entries, any_curve(&all), any_band(&all)).map_err(&err)?;
+    let names: Vec<String> = methods.iter().map(|m| m.name()).collect();
+    heading(
+        &top,
+        title,
+        &legend(&names, &COLORS[..methods.len()], &hidden),
+        any_curve(&all),
+        any_band(&all),
+        unfinished_core_hours(cells, unrun),
+    )
+    .map_err(&err)?;
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn series(ys: Option<&[f64]>) -> Series {
+        Series {
+            color: BLACK,
+            data: ys.map(|ys| {
+                ys.iter()
+                    .enumerate()
+                    .map(|(i, &y)| CurvePoint {
+                        env_steps: i as f64,
+                        mean: y,
+                        band: None,
+                    })
+                    .collect()
+            }),
+            paper_final: None,
+        }
+    }
+
+    #[test]
+    fn a_curve_drawn_over_an_identical_one_is_found_and_named_in_the_legend() {
+        // SAC, SACfD, GAIL-SAC, TAG-SAC: SAC's curve is TAG-SAC's (the teacher never acted), GAIL-SAC has none.
+        let panel = [
+            series(Some(&[1.0, 2.0, 3.0])),
+            series(Some(&[1.0, 2.0, 3.5])),
+            series(None),
+            series(Some(&[1.0, 2.0, 3.0])),
+        ];
+        assert_eq!(hidden_under(&panel), vec![Some(3), None, None, None]);
+        let names: Vec<String> = ["SAC", "SACfD", "GAIL-SAC", "TAG-SAC"]
+            .map(String::from)
+            .to_vec();
+        let hidden = vec![vec![("(c)".to_string(), 3)], vec![], vec![], vec![]];
+        let entries = legend(&names, &COLORS[..4], &hidden);
+        assert_eq!(entries[0].0, "SAC (under TAG-SAC in (c))");
+        assert_eq!(entries[1].0, "SACfD");
+        // Two panels with the same cover are listed together.
+        let hidden = vec![
+            vec![("(a)".into(), 3), ("(c)".into(), 3)],
+            vec![],
+            vec![],
+            vec![],
+        ];
+        assert_eq!(
+            legend(&names, &COLORS[..4], &hidden)[0].0,
+            "SAC (under TAG-SAC in (a), (c))"
+        );
+    }
+
+    #[test]
+    fn core_hours_read_as_a_reader_wants_them() {
+        assert_eq!(core_hours(290.4), "290");
+        assert_eq!(core_hours(5.815), "5.82");
+    }
 }

@@ -273,6 +273,48 @@ pub fn collect_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<Rep
     render(opts, &plan, outcomes, &git_commit)
 }
 
+/// The committed runs whose figures a figure with unrun cells points to, smallest budget first.
+const COMMITTED_FIGURE_RUNS: [&str; 2] = ["quick", "standard"];
+
+/// What a figure of `table` says of its unfinished cells: their estimated cost (from the committed runs' rates),
+/// and the first committed run under `docs/results/` (other than this one) whose figure `file` has numbers.
+fn unrun(
+    opts: &ReproduceOptions,
+    cells: &[CellOutcome],
+    table: u32,
+    file: &str,
+) -> crate::plot::Unrun {
+    let unfinished: Vec<&crate::grid::Cell> = cells
+        .iter()
+        .filter(|o| matches!(o.status, CellStatus::Unfinished(_)))
+        .map(|o| &o.cell)
+        .collect();
+    if unfinished.is_empty() {
+        return crate::plot::Unrun::default();
+    }
+    let here = std::fs::canonicalize(&opts.out).ok();
+    let elsewhere = COMMITTED_FIGURE_RUNS.iter().find_map(|run| {
+        let dir = opts.root.join("docs/results").join(run);
+        let has_numbers = std::fs::read_to_string(dir.join("results.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|v| {
+                v["tables"]
+                    .as_array()?
+                    .iter()
+                    .find(|x| x["table"] == table)?["cells_compared"]
+                    .as_u64()
+            })
+            .is_some_and(|n| n > 0);
+        (has_numbers && dir.join(file).is_file() && std::fs::canonicalize(&dir).ok() != here)
+            .then(|| format!("docs/results/{run}/{file}"))
+    });
+    crate::plot::Unrun {
+        estimate_s: crate::estimate::core_seconds(&opts.root, &unfinished),
+        elsewhere,
+    }
+}
+
 /// Writes the tables, figures, `results.json` and README of a run's outcomes.
 fn render(
     opts: &ReproduceOptions,
@@ -318,17 +360,35 @@ fn render(
     let paper_of = |t: u32| plan.tables.iter().find(|p| p.table == t).map(|p| &p.paper);
     if let Some(cells) = per_table.get(&1) {
         let p = opts.out.join("fig-5.png");
-        crate::plot::fig5(&p, cells, &opts.out, paper_of(1))?;
+        crate::plot::fig5(
+            &p,
+            cells,
+            &opts.out,
+            paper_of(1),
+            &unrun(opts, cells, 1, "fig-5.png"),
+        )?;
         figures.push(p);
     }
     if let Some(cells) = per_table.get(&2) {
         let p = opts.out.join("fig-6.png");
-        crate::plot::fig6(&p, cells, &opts.out, paper_of(2))?;
+        crate::plot::fig6(
+            &p,
+            cells,
+            &opts.out,
+            paper_of(2),
+            &unrun(opts, cells, 2, "fig-6.png"),
+        )?;
         figures.push(p);
     }
     if let Some(cells) = per_table.get(&4) {
         let p = opts.out.join("fig-7.png");
-        crate::plot::fig7(&p, cells, &opts.out, paper_of(4))?;
+        crate::plot::fig7(
+            &p,
+            cells,
+            &opts.out,
+            paper_of(4),
+            &unrun(opts, cells, 4, "fig-7.png"),
+        )?;
         figures.push(p);
     }
     let results = RunResults {
