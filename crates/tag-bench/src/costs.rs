@@ -91,7 +91,7 @@ pub fn preset_costs(root: &Path) -> Result<Vec<PresetCost>> {
                 Ok(PartCost {
                     cells: d.cells.len(),
                     measured_cells: measured.len(),
-                    measured_core_hours: round3(measured.iter().sum::<f64>() / 3600.0),
+                    measured_core_hours: round3(measured.iter().fold(0.0, |a, b| a + b) / 3600.0),
                     estimated_core_hours: round3(est / 3600.0),
                     unestimated,
                 })
@@ -105,15 +105,16 @@ pub fn preset_costs(root: &Path) -> Result<Vec<PresetCost>> {
         .collect()
 }
 
-/// Core-hours to 3 decimals: the file and the docs carry no digits that a rerun of the same cells would change.
+/// Core-hours to 3 decimals (and +0, never −0): the file and the docs carry no digits that a rerun of the same
+/// cells would change.
 fn round3(h: f64) -> f64 {
-    (h * 1000.0).round() / 1000.0
+    (h * 1000.0).round() / 1000.0 + 0.0
 }
 
-/// Core-hours as the docs give them.
+/// Core-hours as the docs give them (two significant figures, whole hours from 10 up).
 pub fn hours(h: f64) -> String {
-    if h == 0.0 {
-        "0".into()
+    if h < 0.005 {
+        "< 0.01".into()
     } else if h < 0.1 {
         format!("{h:.2}")
     } else if h < 10.0 {
@@ -130,13 +131,16 @@ pub fn wall_on_2_cores(core_hours: f64) -> String {
         "seconds".into()
     } else if s < 3600.0 {
         format!("≈ {:.0} min", s / 60.0)
-    } else {
+    } else if s < 36_000.0 {
         format!("≈ {:.1} h", s / 3600.0)
+    } else {
+        format!("≈ {:.0} h", s / 3600.0)
     }
 }
 
-/// One part's cost in words: "0.61 core-hours (measured)", "≈ 295 core-hours (estimated)", or both.
-fn part_words(p: &PartCost) -> String {
+/// Where a part's core-hours come from: "(measured)", "(estimated)", "(60 cells measured, 15 estimated)", and
+/// the cells that have neither.
+fn how(p: &PartCost) -> String {
     let how = match (p.measured_cells, p.cells - p.measured_cells) {
         (_, 0) => "measured".to_string(),
         (0, _) => "estimated".to_string(),
@@ -147,22 +151,28 @@ fn part_words(p: &PartCost) -> String {
     } else {
         String::new()
     };
-    format!("{} ({how}{missing})", hours(p.core_hours()))
+    format!("({how}{missing})")
+}
+
+/// One part's cost in words: "0.61 (measured)", "295 (estimated)".
+fn part_words(p: &PartCost) -> String {
+    format!("{} {}", hours(p.core_hours()), how(p))
 }
 
 /// The `--help` line of a preset's cost.
 pub fn help_line(c: &PresetCost) -> String {
-    let mut s = format!(
-        "Tables I-III {} on 2 cores, {} core-hours",
-        wall_on_2_cores(c.sparse_reach.core_hours()),
-        part_words(&c.sparse_reach)
-    );
+    let part = |name: &str, p: &PartCost| {
+        format!(
+            "{name} {} core-hours {}, {} on 2 cores",
+            hours(p.core_hours()),
+            how(p),
+            wall_on_2_cores(p.core_hours())
+        )
+    };
+    let mut s = part("Tables I-III", &c.sparse_reach);
     if c.mujoco.cells > 0 {
-        s.push_str(&format!(
-            "; Table IV {}, {} core-hours",
-            wall_on_2_cores(c.mujoco.core_hours()),
-            part_words(&c.mujoco)
-        ));
+        s.push_str("; ");
+        s.push_str(&part("Table IV", &c.mujoco));
     }
     s
 }
@@ -235,4 +245,35 @@ pub fn replace_block(text: &str, block: &str, what: &str) -> Result<String> {
         });
     }
     Ok(format!("{}{BEGIN}\n{block}{}", &text[..a], &text[b..]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn costs_read_as_the_docs_give_them() {
+        assert_eq!(hours(0.0), "< 0.01");
+        assert_eq!(hours(0.051), "0.05");
+        assert_eq!(hours(5.815), "5.8");
+        assert_eq!(hours(295.2), "295");
+        assert_eq!(wall_on_2_cores(0.01), "seconds");
+        assert_eq!(wall_on_2_cores(0.61), "≈ 18 min");
+        assert_eq!(wall_on_2_cores(5.8), "≈ 2.9 h");
+        assert_eq!(wall_on_2_cores(295.0), "≈ 148 h");
+        assert_eq!(round3(-0.0).to_bits(), 0.0f64.to_bits());
+    }
+
+    #[test]
+    fn a_block_is_replaced_between_its_markers_and_missing_markers_say_what_to_add() {
+        let text = format!("a\n{BEGIN}\nold\n{END}\nb\n");
+        assert_eq!(
+            replace_block(&text, "new\n", "x.md").unwrap(),
+            format!("a\n{BEGIN}\nnew\n{END}\nb\n")
+        );
+        let e = replace_block("a\n", "new\n", "x.md")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("x.md") && e.contains("put the lines"), "{e}");
+    }
 }
