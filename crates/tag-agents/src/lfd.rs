@@ -4,10 +4,10 @@
 //! * [`SacFd`]: SAC from demonstrations, after DQfD (Hester et al. 2018) and Nair et al. 2018: a permanent
 //!   demonstration buffer, minibatches with a fixed share of demonstration transitions, and a behaviour-cloning
 //!   term on the actor gated by the Q-filter;
-//! * [`GailSac`]: GAIL (Ho & Ermon 2016) in the off-policy form of DAC (Kostrikov et al. 2019): a discriminator
+//! * [`AdversarialSac`] with [`Bottleneck::None`], GAIL-SAC: GAIL (Ho & Ermon 2016) in the off-policy form of DAC (Kostrikov et al. 2019): a discriminator
 //!   D(s, a) trained by binary cross-entropy on demonstration pairs against replay samples with a gradient
 //!   penalty, and SAC on the discriminator's reward only;
-//! * [`VailSac`]: VAIL (Peng et al. 2019): the discriminator encodes (s, a) into a Gaussian latent z and
+//! * [`AdversarialSac`] with [`Bottleneck::Variational`], VAIL-SAC: VAIL (Peng et al. 2019): the discriminator encodes (s, a) into a Gaussian latent z and
 //!   classifies z, with the KL to N(0, I) held at I_c by a dual variable β; reward and SAC as in GAIL-SAC.
 //!
 //! `docs/agents.md` lists every choice, its reason and the source's value.
@@ -25,8 +25,8 @@ mod adversarial;
 mod sacfd;
 
 pub use adversarial::{
-    AdversarialConfig, AdversarialCore, Bottleneck, Discriminator, DiscriminatorConfig,
-    DiscriminatorStep, GailSac, VailSac, dual_step,
+    AdversarialConfig, AdversarialCore, AdversarialSac, Bottleneck, Discriminator,
+    DiscriminatorConfig, DiscriminatorStep, dual_step,
 };
 pub use sacfd::{SacFd, SacFdConfig, SacFdCore};
 

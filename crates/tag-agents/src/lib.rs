@@ -56,8 +56,8 @@ pub use error::{
 };
 pub use expert::{PolicyMeta, SacPolicy};
 pub use lfd::{
-    AdversarialConfig, AdversarialCore, Bottleneck, DemoBuffer, Discriminator, DiscriminatorConfig,
-    DiscriminatorStep, GailSac, SacFd, SacFdConfig, SacFdCore, VailSac, dual_step,
+    AdversarialConfig, AdversarialCore, AdversarialSac, Bottleneck, DemoBuffer, Discriminator,
+    DiscriminatorConfig, DiscriminatorStep, SacFd, SacFdConfig, SacFdCore, dual_step,
 };
 pub use offpolicy::{Acting, OffPolicy, OffPolicyCore, Schedule};
 pub use onpolicy::{OnPolicy, OnPolicyCore, PolicyGradient, PolicyLoss};

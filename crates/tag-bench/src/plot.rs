@@ -534,12 +534,14 @@ pub fn fig5(
     atomic_png(path, |tmp| fig5_into(tmp, path, cells, out, paper, unrun))
 }
 
-/// Draws into `<name>.tmp.png` beside `path` (plotters picks the format by the extension) and renames it over
-/// `path` once whole, so that a full disk or a kill leaves the old figure, never part of a new one; the
-/// temporary file goes on an error.
+/// Draws into `<name>.tmp.png` beside `path` (plotters picks the format by the extension), syncs it, and renames
+/// it over `path` (`tag_io::finish_atomic`, which takes a synced file), so that a full disk, a kill or a power cut
+/// leaves the old figure, never part of a new one; the temporary file goes on an error.
 fn atomic_png(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     let tmp = path.with_extension("tmp.png");
+    let sync = |p: &Path| std::fs::File::open(p).and_then(|f| f.sync_all());
     let drawn = draw(&tmp)
+        .and_then(|()| sync(&tmp).map_err(crate::error::io_err(&tmp)))
         .and_then(|()| tag_io::finish_atomic(&tmp, path).map_err(crate::error::io_err(path)));
     if drawn.is_err() {
         let _ = std::fs::remove_file(&tmp);

@@ -17,10 +17,6 @@ use crate::stats::{self, Interval};
 /// The tables this build knows.
 pub const TABLES: [u32; 4] = [1, 2, 3, 4];
 
-/// The tables with an experiment spec (`data/experiments/table-N.toml`); a missing spec of one of them is an
-/// error. Any other would be printed with the paper's numbers only.
-pub const SPEC_TABLES: [u32; 4] = [1, 2, 3, 4];
-
 /// One (algorithm, row) over its seeds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Aggregate {
@@ -161,7 +157,6 @@ pub fn table_report(
     outcomes: &[CellOutcome],
     preset: &str,
     git_commit: &str,
-    no_spec_reason: Option<&str>,
 ) -> TableReport {
     let aggs = aggregate(outcomes);
     let status_of = |alg: &str, row: &str| -> Option<String> {
@@ -200,9 +195,6 @@ pub fn table_report(
          otherwise), averaged over seeds; ± is the std of all last-epoch test episodes pooled over seeds. \
          ⚠ marks our mean outside the paper's mean ± std; n/a: not run (reason below the table).\n"
     );
-    if let Some(r) = no_spec_reason {
-        let _ = writeln!(md, "**Not reproduced yet:** {r}\n");
-    }
     let _ = write!(md, "| {} |", paper.row_header);
     for c in &paper.columns {
         let _ = write!(md, " {} |", c.name);
@@ -229,9 +221,8 @@ pub fn table_report(
                     );
                 }
                 None => {
-                    let why = status_of(&c.algorithm.id(), &r.env)
-                        .or_else(|| no_spec_reason.map(str::to_string))
-                        .unwrap_or_else(|| "not run".into());
+                    let why =
+                        status_of(&c.algorithm.id(), &r.env).unwrap_or_else(|| "not run".into());
                     reasons.entry((ci, why)).or_default().push(r.label.clone());
                     let _ = write!(md, " n/a ({pm:.2} ± {ps:.2}) |");
                 }

@@ -11,9 +11,7 @@ use crate::grid::{GridOverrides, expand};
 use crate::lock::ResultsLock;
 use crate::paper::PaperTable;
 use crate::pool::{CellOutcome, CellStatus, RunOptions, run_grid};
-use crate::report::{
-    RunResults, SPEC_TABLES, TABLES, TableReport, agreement_line, roman, table_report,
-};
+use crate::report::{RunResults, TABLES, TableReport, agreement_line, roman, table_report};
 use crate::spec::ExperimentSpec;
 
 /// What [`reproduce`] should do.
@@ -95,15 +93,15 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<ReproduceReport> {
     reproduce_locked(opts, &lock)
 }
 
-/// One table of a run: the paper's table and, for a table with a spec, the spec and its cells.
+/// One table of a run: the paper's table, its spec and the spec's cells.
 pub struct PlannedTable {
     /// 1 … 4.
     pub table: u32,
     /// The paper's numbers and claims.
     pub paper: PaperTable,
-    /// The spec (`None` for a table without one).
-    pub spec: Option<ExperimentSpec>,
-    /// The spec's grid at the run's preset (empty without a spec).
+    /// The spec (`data/experiments/table-N.toml`).
+    pub spec: ExperimentSpec,
+    /// The spec's grid at the run's preset.
     pub cells: Vec<crate::grid::Cell>,
 }
 
@@ -134,32 +132,27 @@ impl Plan {
                 });
             }
             let paper = PaperTable::load_table(&opts.root, t)?;
-            let (spec, cells) = if SPEC_TABLES.contains(&t) {
-                let spec = ExperimentSpec::load_table(&opts.root, t)?;
-                if spec.table != t {
-                    return Err(BenchError::Invalid {
-                        file: format!("data/experiments/table-{t}.toml"),
-                        message: format!(
-                            "`table = {}` in the spec of table {t}; the field must match the file name",
-                            spec.table
-                        ),
-                    });
-                }
-                let cells = expand(&spec, &opts.preset, &over, &opts.root)?;
-                n_cells += cells.len();
-                if n_cells > crate::grid::MAX_CELLS {
-                    return Err(BenchError::Invalid {
-                        file: "--seeds".into(),
-                        message: format!(
-                            "the tables' grids have more than {} cells; ask for fewer seeds or tables",
-                            crate::grid::MAX_CELLS
-                        ),
-                    });
-                }
-                (Some(spec), cells)
-            } else {
-                (None, Vec::new())
-            };
+            let spec = ExperimentSpec::load_table(&opts.root, t)?;
+            if spec.table != t {
+                return Err(BenchError::Invalid {
+                    file: format!("data/experiments/table-{t}.toml"),
+                    message: format!(
+                        "`table = {}` in the spec of table {t}; the field must match the file name",
+                        spec.table
+                    ),
+                });
+            }
+            let cells = expand(&spec, &opts.preset, &over, &opts.root)?;
+            n_cells += cells.len();
+            if n_cells > crate::grid::MAX_CELLS {
+                return Err(BenchError::Invalid {
+                    file: "--seeds".into(),
+                    message: format!(
+                        "the tables' grids have more than {} cells; ask for fewer seeds or tables",
+                        crate::grid::MAX_CELLS
+                    ),
+                });
+            }
             tables.push(PlannedTable {
                 table: t,
                 paper,
@@ -330,17 +323,14 @@ fn render(
     for PlannedTable {
         table: t,
         paper,
-        spec,
         cells,
+        ..
     } in &plan.tables
     {
         let mine: Vec<CellOutcome> = cells
             .iter()
             .filter_map(|c| by_id.get(c.id.as_str()).map(|o| (*o).clone()))
             .collect();
-        let reason = spec
-            .is_none()
-            .then_some("no experiment spec for this table yet");
         let mut label = match opts.env_override() {
             Some(env) => format!("{}` on `{env}", opts.preset),
             None => opts.preset.clone(),
@@ -348,7 +338,7 @@ fn render(
         if let Some(r) = &opts.reading {
             label.push_str(&format!("`, reading `{r}"));
         }
-        let rep = table_report(paper, &mine, &label, &git_commit, reason);
+        let rep = table_report(paper, &mine, &label, &git_commit);
         write_atomic(
             &opts.out.join(format!("table-{t}.md")),
             rep.markdown.as_bytes(),

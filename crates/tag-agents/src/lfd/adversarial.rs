@@ -302,10 +302,8 @@ fn softplus(x: &Tensor) -> Result<Tensor> {
     Ok((x.relu()? + (x.abs()?.neg()?.exp()? + 1.0)?.log()?)?)
 }
 
-/// GAIL-SAC inside the off-policy shell.
-pub type GailSac = OffPolicy<AdversarialCore>;
-/// VAIL-SAC inside the off-policy shell.
-pub type VailSac = OffPolicy<AdversarialCore>;
+/// GAIL-SAC or VAIL-SAC inside the off-policy shell: one type, the discriminator's [`Bottleneck`] tells them apart.
+pub type AdversarialSac = OffPolicy<AdversarialCore>;
 
 /// SAC on a discriminator's reward.
 pub struct AdversarialCore {
