@@ -93,6 +93,10 @@ def _cpu() -> str:
         return platform.processor() or platform.machine()
 
 
+def _r(v: float) -> str:
+    return f"{v:.1f}" if round(v, 1) != 0 else "0.0"  # no "-0.0" for a car that stood still
+
+
 def table(runs: list[dict[str, Any]]) -> str:
     rows = ["| learner | seeds | test return (mean ± std) | per seed | teacher's share of steps | wall time per seed |",
             "|---|---|---|---|---|---|"]
@@ -103,8 +107,8 @@ def table(runs: list[dict[str, Any]]) -> str:
         final = np.array([r["final"] for r in rs])
         share = (f"{100 * np.mean([r['teacher']['guided_ratio'] for r in rs]):.1f} %" if learner == "TagSAC"
                  else "–")
-        rows.append(f"| {learner} | {len(rs)} | {final.mean():.1f} ± {final.std():.1f} | "
-                    f"{', '.join(f'{v:.1f}' for v in final)} | {share} | {np.mean([r['wall_s'] for r in rs]):.0f} s |")
+        rows.append(f"| {learner} | {len(rs)} | {_r(final.mean())} ± {_r(final.std())} | "
+                    f"{', '.join(_r(v) for v in final)} | {share} | {np.mean([r['wall_s'] for r in rs]):.0f} s |")
     return "\n".join(rows)
 
 
@@ -124,7 +128,7 @@ def plot(runs: list[dict[str, Any]], path: Path) -> None:
         ax.plot(x, y.mean(0), color=colour, label=f"{learner} ({len(rs)} seeds, mean ± std)")
         ax.fill_between(x, y.mean(0) - y.std(0), y.mean(0) + y.std(0), color=colour, alpha=0.2)
     ax.set(xlabel="env steps", ylabel="test return", title=ENV_ID)
-    ax.legend(loc="lower right")
+    ax.legend(loc="center right")
     fig.tight_layout()
     fig.savefig(path)
 
