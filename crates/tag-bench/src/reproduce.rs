@@ -266,6 +266,22 @@ pub fn collect_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<Rep
     render(opts, &plan, outcomes, &git_commit)
 }
 
+/// A figure's drawing function ([`crate::plot::fig5`] and its kin).
+type DrawFigure = fn(
+    &std::path::Path,
+    &[CellOutcome],
+    &std::path::Path,
+    Option<&PaperTable>,
+    &crate::plot::Unrun,
+) -> Result<()>;
+
+/// The paper's figures: the table whose cells each draws, its file, and how.
+const FIGURES: [(u32, &str, DrawFigure); 3] = [
+    (1, "fig-5.png", crate::plot::fig5),
+    (2, "fig-6.png", crate::plot::fig6),
+    (4, "fig-7.png", crate::plot::fig7),
+];
+
 /// The committed runs whose figures a figure with unrun cells points to, smallest budget first.
 const COMMITTED_FIGURE_RUNS: [&str; 2] = ["quick", "standard"];
 
@@ -348,38 +364,18 @@ fn render(
     }
     let mut figures = Vec::new();
     let paper_of = |t: u32| plan.tables.iter().find(|p| p.table == t).map(|p| &p.paper);
-    if let Some(cells) = per_table.get(&1) {
-        let p = opts.out.join("fig-5.png");
-        crate::plot::fig5(
-            &p,
-            cells,
-            &opts.out,
-            paper_of(1),
-            &unrun(opts, cells, 1, "fig-5.png"),
-        )?;
-        figures.push(p);
-    }
-    if let Some(cells) = per_table.get(&2) {
-        let p = opts.out.join("fig-6.png");
-        crate::plot::fig6(
-            &p,
-            cells,
-            &opts.out,
-            paper_of(2),
-            &unrun(opts, cells, 2, "fig-6.png"),
-        )?;
-        figures.push(p);
-    }
-    if let Some(cells) = per_table.get(&4) {
-        let p = opts.out.join("fig-7.png");
-        crate::plot::fig7(
-            &p,
-            cells,
-            &opts.out,
-            paper_of(4),
-            &unrun(opts, cells, 4, "fig-7.png"),
-        )?;
-        figures.push(p);
+    for (t, file, draw) in FIGURES {
+        if let Some(cells) = per_table.get(&t) {
+            let p = opts.out.join(file);
+            draw(
+                &p,
+                cells,
+                &opts.out,
+                paper_of(t),
+                &unrun(opts, cells, t, file),
+            )?;
+            figures.push(p);
+        }
     }
     let results = RunResults {
         preset: opts.preset.clone(),
