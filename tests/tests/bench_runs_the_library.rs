@@ -33,7 +33,7 @@ fn a_bench_cell_equals_the_library_run_of_its_config() {
     let cells = tag_bench::expand(&spec, "smoke", &Default::default(), &root).unwrap();
     let cell = cells
         .iter()
-        .find(|c| c.config.algorithm == "sacfd")
+        .find(|c| c.config.algorithm.id() == "sacfd")
         .unwrap();
     let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("bench-runs-the-library");
     let _ = std::fs::remove_dir_all(&out);

@@ -416,7 +416,7 @@ fn a_slurm_run_equals_a_local_run_and_a_killed_task_resumes_from_its_checkpoint(
         .filter(|&i| {
             plan.cells()
                 .iter()
-                .any(|c| c.id == cells[i] && c.config.algorithm != "gp")
+                .any(|c| c.id == cells[i] && c.config.algorithm.id() != "gp")
         })
         .collect();
     assert!(learners.len() >= 2, "{learners:?}");

@@ -46,7 +46,7 @@ fn main() -> Res<()> {
     for algorithm in ["sac", "tag-sac"] {
         let cell = cells
             .iter()
-            .find(|c| c.config.algorithm == algorithm && c.config.env == "delayed-hopper")
+            .find(|c| c.config.algorithm.id() == algorithm && c.config.env == "delayed-hopper")
             .ok_or("table-4.toml has no such cell")?;
         let mut config = cell.config.clone();
         config.train.epochs = epochs;

@@ -249,7 +249,7 @@ fn holds_beyond_bands(
     rows: &std::collections::BTreeMap<String, String>,
 ) -> bool {
     use crate::paper::ClaimKind;
-    let band = |alg: &str, row: &str| {
+    let band = |alg: crate::spec::Method, row: &str| {
         values
             .iter()
             .find(|((a, r), _)| *a == alg && r == row)
@@ -266,19 +266,18 @@ fn holds_beyond_bands(
         let Some(row) = rows.get(label).map(String::as_str) else {
             return false;
         };
-        let Some((a_lo, _)) = band(&claim.a, row) else {
+        let Some((a_lo, _)) = band(claim.a, row) else {
             return false;
         };
         match claim.kind {
             ClaimKind::Greater => claim
                 .b
-                .as_deref()
                 .and_then(|b| band(b, row))
                 .is_some_and(|(_, b_hi)| a_lo > b_hi),
             ClaimKind::Best => values
                 .iter()
                 .filter(|((alg, r), _)| r == row && *alg != claim.a)
-                .all(|((alg, _), _)| band(&alg.id(), row).is_some_and(|(_, hi)| a_lo > hi)),
+                .all(|((alg, _), _)| band(*alg, row).is_some_and(|(_, hi)| a_lo > hi)),
             ClaimKind::Decreasing => false,
         }
     })
@@ -452,8 +451,8 @@ mod tests {
         Claim {
             text: format!("{a} > {b} at L = 10"),
             kind: ClaimKind::Greater,
-            a: a.into(),
-            b: Some(b.into()),
+            a: m(a),
+            b: Some(m(b)),
             row: Some("SR-S10".into()),
             rows: vec![],
         }
@@ -482,7 +481,7 @@ mod tests {
         let best = Claim {
             kind: ClaimKind::Best,
             b: None,
-            ..greater("tag-sac", "")
+            ..greater("tag-sac", "sac")
         };
         assert!(!holds_beyond_bands(&best, &values, &rows));
         let values = &values[..2];

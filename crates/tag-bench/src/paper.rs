@@ -66,11 +66,11 @@ pub struct Claim {
     pub text: String,
     /// How to check it.
     pub kind: ClaimKind,
-    /// The algorithm the claim is about.
-    pub a: String,
-    /// The algorithm it is compared with (`greater` only).
+    /// The method the claim is about (its algorithm id in the file, checked when it is read).
+    pub a: Method,
+    /// The method it is compared with (`greater` only).
     #[serde(default)]
-    pub b: Option<String>,
+    pub b: Option<Method>,
     /// One row label (shorthand for `rows = [row]`).
     #[serde(default)]
     pub row: Option<String>,
@@ -166,7 +166,7 @@ impl PaperTable {
             }
         }
         for c in &self.claims {
-            if self.column(&c.a).is_none() {
+            if self.column(c.a).is_none() {
                 return Err(bad(format!(
                     "claim `{}`: no column with algorithm `{}`",
                     c.text, c.a
@@ -176,7 +176,7 @@ impl PaperTable {
                 (ClaimKind::Greater, None) => {
                     return Err(bad(format!("claim `{}`: kind greater needs `b`", c.text)));
                 }
-                (ClaimKind::Greater, Some(b)) if self.column(b).is_none() => {
+                (ClaimKind::Greater, Some(b)) if self.column(*b).is_none() => {
                     return Err(bad(format!(
                         "claim `{}`: no column with algorithm `{b}`",
                         c.text
@@ -197,7 +197,7 @@ impl PaperTable {
     }
 
     /// The index of the column of `algorithm`.
-    pub fn column(&self, algorithm: &str) -> Option<usize> {
+    pub fn column(&self, algorithm: Method) -> Option<usize> {
         self.columns.iter().position(|c| c.algorithm == algorithm)
     }
 
@@ -207,7 +207,7 @@ impl PaperTable {
     }
 
     /// The paper's (mean, std) for `algorithm` in row `label`.
-    pub fn value(&self, algorithm: &str, label: &str) -> Option<(f64, f64)> {
+    pub fn value(&self, algorithm: Method, label: &str) -> Option<(f64, f64)> {
         let (c, r) = (self.column(algorithm)?, self.row(label)?);
         Some((self.rows[r].mean[c], self.rows[r].std[c]))
     }
@@ -258,14 +258,14 @@ impl ClaimOutcome {
 pub enum Evidence<'a> {
     /// One number per (algorithm, row label), as the paper prints its means: "X > Y" holds when x > y and fails
     /// when x < y.
-    Means(&'a dyn Fn(&str, &str) -> Option<f64>),
+    Means(&'a dyn Fn(Method, &str) -> Option<f64>),
     /// The seeds' final returns per (algorithm, row label): "X > Y" holds when the percentile-bootstrap interval
     /// of mean(X) − mean(Y) ([`stats::difference_ci`], the two resampled apart) lies above 0, fails when it lies
     /// below 0, and is inconclusive when it holds 0 or a side has fewer than two seeds (one seed has no
     /// interval: a point comparison would pass the noise of one run off as evidence).
     Seeds {
         /// The finals.
-        finals: &'a dyn Fn(&str, &str) -> Option<Vec<f64>>,
+        finals: &'a dyn Fn(Method, &str) -> Option<Vec<f64>>,
         /// How the intervals are drawn.
         bootstrap: Bootstrap,
     },
@@ -284,7 +284,7 @@ struct Comparison {
 }
 
 /// The scores of `algorithm` at a row: one mean, or the seeds' finals.
-fn scores(evidence: &Evidence, algorithm: &str, label: &str) -> Option<Vec<f64>> {
+fn scores(evidence: &Evidence, algorithm: Method, label: &str) -> Option<Vec<f64>> {
     match evidence {
         Evidence::Means(value) => value(algorithm, label).map(|m| vec![m]),
         Evidence::Seeds { finals, .. } => finals(algorithm, label).filter(|v| !v.is_empty()),
@@ -293,7 +293,7 @@ fn scores(evidence: &Evidence, algorithm: &str, label: &str) -> Option<Vec<f64>>
 
 impl Comparison {
     /// `a` against `b` at `label` (`None` when either has no value).
-    fn of(evidence: &Evidence, a: &str, b: &str, label: &str) -> Option<Self> {
+    fn of(evidence: &Evidence, a: Method, b: Method, label: &str) -> Option<Self> {
         Some(Self::between(
             evidence,
             &scores(evidence, a, label)?,
@@ -377,11 +377,13 @@ fn combine(verdicts: &[Verdict], detail: String) -> ClaimOutcome {
 pub fn check_claim(table: &PaperTable, claim: &Claim, evidence: &Evidence) -> ClaimOutcome {
     match claim.kind {
         ClaimKind::Greater => {
-            let b = claim.b.as_deref().unwrap_or_default();
+            let Some(b) = claim.b else {
+                return ClaimOutcome::NotAvailable(format!("claim `{}` names no `b`", claim.text));
+            };
             let mut parts = Vec::new();
             let mut verdicts = Vec::new();
             for l in claim.row_labels() {
-                let Some(c) = Comparison::of(evidence, &claim.a, b, &l) else {
+                let Some(c) = Comparison::of(evidence, claim.a, b, &l) else {
                     return ClaimOutcome::NotAvailable(format!(
                         "no value for {} or {b} at {l}",
                         claim.a
@@ -401,13 +403,13 @@ pub fn check_claim(table: &PaperTable, claim: &Claim, evidence: &Evidence) -> Cl
                     .iter()
                     .filter(|c| c.algorithm != claim.a)
                     .filter_map(|c| {
-                        Comparison::of(evidence, &claim.a, &c.algorithm.id(), &l)
+                        Comparison::of(evidence, claim.a, c.algorithm, &l)
                             .map(|x| (c.name.as_str(), x))
                     })
                     .collect();
                 if others.is_empty() {
                     return ClaimOutcome::NotAvailable(
-                        if scores(evidence, &claim.a, &l).is_none() {
+                        if scores(evidence, claim.a, &l).is_none() {
                             format!("no value for {} at {l}", claim.a)
                         } else {
                             format!("no other method has a value at {l}")
@@ -431,7 +433,7 @@ pub fn check_claim(table: &PaperTable, claim: &Claim, evidence: &Evidence) -> Cl
         ClaimKind::Decreasing => {
             let mut rows = Vec::new();
             for r in &table.rows {
-                let Some(xs) = scores(evidence, &claim.a, &r.label) else {
+                let Some(xs) = scores(evidence, claim.a, &r.label) else {
                     return ClaimOutcome::NotAvailable(format!(
                         "no value for {} at {}",
                         claim.a, r.label
@@ -498,8 +500,8 @@ mod tests {
         Claim {
             text: "c".into(),
             kind,
-            a: "sac".into(),
-            b: b.map(str::to_string),
+            a: Method::parse("sac").unwrap(),
+            b: b.map(|b| Method::parse(b).unwrap()),
             row: None,
             rows: rows.iter().map(|r| r.to_string()).collect(),
         }
@@ -507,9 +509,9 @@ mod tests {
 
     /// Checks `c` on seeds given per (algorithm, row label).
     fn on_seeds(c: &Claim, data: &[(&str, &str, &[f64])]) -> ClaimOutcome {
-        let finals = |a: &str, l: &str| {
+        let finals = |a: Method, l: &str| {
             data.iter()
-                .find(|(da, dl, _)| *da == a && *dl == l)
+                .find(|(da, dl, _)| a.id() == *da && *dl == l)
                 .map(|d| d.2.to_vec())
         };
         check_claim(
@@ -609,7 +611,7 @@ mod tests {
         let o = on_seeds(&d, &[("sac", "A", mid), ("sac", "B", high)]);
         assert!(matches!(o, ClaimOutcome::Failed(_)), "{o:?}");
         // On means, as the paper's own numbers are checked: a tie of "X > Y" decides nothing.
-        let means = |_: &str, _: &str| Some(1.0);
+        let means = |_: Method, _: &str| Some(1.0);
         let g = claim(ClaimKind::Greater, Some("ddpg"), &["A"]);
         let o = check_claim(&table(), &g, &Evidence::Means(&means));
         assert!(matches!(o, ClaimOutcome::Inconclusive(_)), "{o:?}");

@@ -61,7 +61,7 @@ pub struct CurvePoint {
 pub fn curve(
     cells: &[CellOutcome],
     out: &Path,
-    algorithm: &str,
+    algorithm: Method,
     row: &str,
 ) -> Result<Option<Vec<CurvePoint>>> {
     let mut runs = Vec::new();
@@ -594,7 +594,7 @@ fn fig5_into(
                 .map(|(k, m)| {
                     Ok(Series {
                         color: COLORS[k],
-                        data: curve(cells, out, &m.id(), row)?,
+                        data: curve(cells, out, *m, row)?,
                         paper_final: paper_final(paper, m, row),
                     })
                 })
@@ -756,7 +756,7 @@ fn methods_figure_into(
         let mut series = Vec::new();
         let mut missing = Vec::new();
         for (k, m) in methods.iter().enumerate() {
-            let data = curve(cells, out, &m.id(), row)?;
+            let data = curve(cells, out, *m, row)?;
             if data.is_none() {
                 missing.push(*m);
             }

@@ -159,7 +159,7 @@ pub fn table_report(
     git_commit: &str,
 ) -> TableReport {
     let aggs = aggregate(outcomes);
-    let status_of = |alg: &str, row: &str| -> Option<String> {
+    let status_of = |alg: Method, row: &str| -> Option<String> {
         let mine: Vec<&CellOutcome> = outcomes
             .iter()
             .filter(|o| o.cell.config.algorithm == alg && o.cell.config.row() == row)
@@ -174,16 +174,15 @@ pub fn table_report(
             _ => None,
         })
     };
-    let finals = |alg: &str, label: &str| -> Option<Vec<f64>> {
+    let finals = |alg: Method, label: &str| -> Option<Vec<f64>> {
         let r = paper.rows.iter().find(|r| r.label == label)?;
-        aggs.get(&(Method::parse(alg).ok()?, r.env.clone()))
-            .map(|a| a.finals.clone())
+        aggs.get(&(alg, r.env.clone())).map(|a| a.finals.clone())
     };
     let ours_evidence = Evidence::Seeds {
         finals: &finals,
         bootstrap: CELL_BOOTSTRAP,
     };
-    let paper_value = |alg: &str, label: &str| paper.value(alg, label).map(|(m, _)| m);
+    let paper_value = |alg: Method, label: &str| paper.value(alg, label).map(|(m, _)| m);
 
     let mut md = String::new();
     let _ = writeln!(md, "# Table {} — {}\n", roman(paper.table), paper.title);
@@ -221,8 +220,7 @@ pub fn table_report(
                     );
                 }
                 None => {
-                    let why =
-                        status_of(&c.algorithm.id(), &r.env).unwrap_or_else(|| "not run".into());
+                    let why = status_of(c.algorithm, &r.env).unwrap_or_else(|| "not run".into());
                     reasons.entry((ci, why)).or_default().push(r.label.clone());
                     let _ = write!(md, " n/a ({pm:.2} ± {ps:.2}) |");
                 }

@@ -170,25 +170,6 @@ impl std::fmt::Display for Method {
     }
 }
 
-/// A method equals the algorithm id that names it (`Method::parse("sac") == "sac"`).
-impl PartialEq<str> for Method {
-    fn eq(&self, id: &str) -> bool {
-        Method::parse(id).is_ok_and(|m| m == *self)
-    }
-}
-
-impl PartialEq<&str> for Method {
-    fn eq(&self, id: &&str) -> bool {
-        *self == **id
-    }
-}
-
-impl PartialEq<String> for Method {
-    fn eq(&self, id: &String) -> bool {
-        *self == **id
-    }
-}
-
 /// Which teacher a method uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -106,7 +106,7 @@ fn every_damaged_checkpoint_or_record_file_restarts_its_cell_and_the_records_equ
     let cells = Plan::load(&opts(&straight)).unwrap().cells();
     let learners: Vec<String> = cells
         .iter()
-        .filter(|c| c.config.algorithm != "gp")
+        .filter(|c| c.config.algorithm.id() != "gp")
         .map(|c| c.id.clone())
         .collect();
     let (a, b) = (learners[0].clone(), learners[1].clone());
@@ -409,7 +409,7 @@ fn status_reads_a_read_only_results_directory() {
     let cells = Plan::load(&opts(&base)).unwrap().cells();
     let learners: Vec<String> = cells
         .iter()
-        .filter(|c| c.config.algorithm != "gp")
+        .filter(|c| c.config.algorithm.id() != "gp")
         .map(|c| c.id.clone())
         .collect();
     let (a, b) = (&learners[0], &learners[1]);

@@ -3,6 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use tag_agents::TrainConfig;
+use tag_bench::Method;
 use tag_bench::grid::{CellConfig, TeacherConfig};
 use tag_bench::paper::{Evidence, check_claim};
 use tag_bench::spec::TeacherKind;
@@ -203,14 +204,14 @@ fn specs_expand_into_the_expected_cells() {
     // Shared cells have the same id in every table, so they run once.
     let ids1: Vec<&str> = ci1
         .iter()
-        .filter(|c| c.config.algorithm == "sac" || c.config.algorithm == "tag-sac")
+        .filter(|c| c.config.algorithm.id() == "sac" || c.config.algorithm.id() == "tag-sac")
         .map(|c| c.id.as_str())
         .collect();
     for t in [&t2, &t3] {
         let cells = expand(t, "ci", &none, &r).unwrap();
         for c in cells
             .iter()
-            .filter(|c| c.config.algorithm == "sac" || c.config.algorithm == "tag-sac")
+            .filter(|c| c.config.algorithm.id() == "sac" || c.config.algorithm.id() == "tag-sac")
         {
             assert!(ids1.contains(&c.id.as_str()), "{} differs", c.label());
         }
@@ -219,10 +220,13 @@ fn specs_expand_into_the_expected_cells() {
     let ci3 = expand(&t3, "ci", &none, &r).unwrap();
     let tag = ci3
         .iter()
-        .find(|c| c.config.algorithm == "tag-sac")
+        .find(|c| c.config.algorithm.id() == "tag-sac")
         .unwrap();
     assert_eq!(tag.config.train.shaping, Some(RewardShaping { c: 1.0 }));
-    let gp = ci3.iter().find(|c| c.config.algorithm == "gp").unwrap();
+    let gp = ci3
+        .iter()
+        .find(|c| c.config.algorithm.id() == "gp")
+        .unwrap();
     assert_eq!(
         (gp.config.train.epochs, gp.config.learner.is_none()),
         (0, true)
@@ -238,7 +242,7 @@ fn specs_expand_into_the_expected_cells() {
     );
     let tae = ci3
         .iter()
-        .find(|c| c.config.algorithm == "tae-sac")
+        .find(|c| c.config.algorithm.id() == "tae-sac")
         .unwrap();
     assert_eq!(
         tae.config.teacher.as_ref().unwrap().kind,
@@ -285,7 +289,7 @@ fn paper_tables_load_and_every_claim_holds_on_the_papers_own_numbers() {
         let t = PaperTable::load_table(&r, n).unwrap();
         assert_eq!(t.table, n);
         assert!(!t.rows.is_empty() && !t.claims.is_empty());
-        let v = |a: &str, l: &str| t.value(a, l).map(|(m, _)| m);
+        let v = |a: Method, l: &str| t.value(a, l).map(|(m, _)| m);
         for c in &t.claims {
             let o = check_claim(&t, c, &Evidence::Means(&v));
             assert!(
@@ -297,13 +301,14 @@ fn paper_tables_load_and_every_claim_holds_on_the_papers_own_numbers() {
     }
     // Spot checks of the transcription.
     let t1 = PaperTable::load_table(&r, 1).unwrap();
-    assert_eq!(t1.value("tag-sac", "SR-S50"), Some((87.38, 10.38)));
-    assert_eq!(t1.value("ddpg", "SR-S40"), Some((-26.09, 16.02)));
+    let m = |id: &str| Method::parse(id).unwrap();
+    assert_eq!(t1.value(m("tag-sac"), "SR-S50"), Some((87.38, 10.38)));
+    assert_eq!(t1.value(m("ddpg"), "SR-S40"), Some((-26.09, 16.02)));
     let t3 = PaperTable::load_table(&r, 3).unwrap();
-    assert_eq!(t3.value("gp", "3"), Some((45.44, 49.86)));
+    assert_eq!(t3.value(m("gp"), "3"), Some((45.44, 49.86)));
     let t4 = PaperTable::load_table(&r, 4).unwrap();
     assert_eq!(
-        t4.value("tag-sac", "Delayed-HalfCheetah"),
+        t4.value(m("tag-sac"), "Delayed-HalfCheetah"),
         Some((9441.17, 456.89))
     );
 }
@@ -333,7 +338,7 @@ fn the_table_of_named_envs_expands_by_env_with_t_r_from_each_robots_demonstratio
             assert_eq!(t.t_r, 0.8 * demos.max_return().unwrap());
             assert_eq!((t.beta, t.t_gp), (0.5, 0.0025));
         }
-        if cfg.algorithm == "sacfd" {
+        if cfg.algorithm.id() == "sacfd" {
             assert_eq!(cfg.demos.as_ref().unwrap().path, path);
         }
         let l = cfg.learner.as_ref().unwrap();
@@ -420,7 +425,7 @@ fn a_reading_changes_every_method_it_touches_alike_and_bad_readings_are_refused(
     let learner = |cells: &[tag_bench::Cell], alg: &str| {
         cells
             .iter()
-            .find(|c| c.config.algorithm == alg)
+            .find(|c| c.config.algorithm.id() == alg)
             .unwrap()
             .config
             .learner

@@ -66,18 +66,18 @@ fn smoke_end_to_end_writes_tables_figures_and_parseable_records() {
         "vpg", "tag-vpg", "ppo", "tag-ppo", "sac", "tag-sac", "ddpg", "tag-ddpg", "tae-sac", "gp",
         "sacfd", "gail-sac", "vail-sac",
     ] {
-        assert!(ran.iter().any(|m| *m == a), "{a} did not run: {ran:?}");
+        assert!(ran.iter().any(|m| m.id() == a), "{a} did not run: {ran:?}");
     }
     // The learning-from-demonstration baselines learn from the same demonstrations as TAG, by content.
     let sacfd = rep
         .outcomes
         .iter()
-        .find(|o| o.cell.config.algorithm == "sacfd")
+        .find(|o| o.cell.config.algorithm.id() == "sacfd")
         .unwrap();
     let tag = rep
         .outcomes
         .iter()
-        .find(|o| o.cell.config.algorithm == "tag-sac")
+        .find(|o| o.cell.config.algorithm.id() == "tag-sac")
         .unwrap();
     let d = sacfd.cell.config.demos.as_ref().unwrap();
     let t = tag.cell.config.teacher.as_ref().unwrap();
@@ -133,7 +133,7 @@ fn smoke_end_to_end_writes_tables_figures_and_parseable_records() {
                 rep.outcomes
                     .iter()
                     .any(|o| o.cell.config.env == "delayed-hopper"
-                        && o.cell.config.algorithm == a
+                        && o.cell.config.algorithm.id() == a
                         && matches!(o.status, CellStatus::Ran(_))),
                 "{a} on delayed-hopper did not run"
             );
@@ -215,7 +215,7 @@ fn a_rerun_runs_no_finished_cell_and_a_killed_cell_resumes() {
     let victim = first
         .outcomes
         .iter()
-        .find(|o| o.cell.config.algorithm == "tag-sac")
+        .find(|o| o.cell.config.algorithm.id() == "tag-sac")
         .unwrap();
     std::fs::remove_file(cell_dir(&out, &victim.cell.id).join("summary.json")).unwrap();
     let third = reproduce(&opts(&out)).unwrap();
@@ -327,7 +327,10 @@ fn a_learner_field_the_config_lacks_is_an_error_naming_it_before_any_cell_runs()
     // A cell whose config does not fit its method is an error that says so, not a number.
     let spec = tag_bench::ExperimentSpec::load_table(&root, 1).unwrap();
     let cells = tag_bench::expand(&spec, "smoke", &Default::default(), &root).unwrap();
-    let sac = cells.iter().find(|c| c.config.algorithm == "sac").unwrap();
+    let sac = cells
+        .iter()
+        .find(|c| c.config.algorithm.id() == "sac")
+        .unwrap();
     let mut cfg = sac.config.clone();
     cfg.algorithm = tag_bench::Method::parse("gail-sac").unwrap();
     let opts = tag_bench::pool::RunOptions {

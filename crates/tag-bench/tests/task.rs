@@ -140,7 +140,7 @@ fn a_stopped_task_checkpoints_and_the_next_one_resumes_it_to_the_same_records() 
     let cells = Plan::load(&opts(&tasks)).unwrap().cells();
     let cell = cells
         .iter()
-        .find(|c| c.config.algorithm == "tag-sac")
+        .find(|c| c.config.algorithm.id() == "tag-sac")
         .unwrap();
     assert!(cell.config.train.epochs >= 2);
     // SIGTERM before the first epoch ends: the cell stops after it, checkpointed.

@@ -87,7 +87,7 @@ fn changed_demonstrations_rerun_the_teacher_cells_and_only_them() {
     let ids = |r: &tag_bench::reproduce::ReproduceReport, a: &str| {
         r.outcomes
             .iter()
-            .find(|o| o.cell.config.algorithm == a)
+            .find(|o| o.cell.config.algorithm.id() == a)
             .unwrap()
             .cell
             .id
@@ -105,7 +105,7 @@ fn doctored_or_damaged_cell_files_are_rerun_with_the_reason() {
         first
             .outcomes
             .iter()
-            .find(|o| o.cell.config.algorithm == a)
+            .find(|o| o.cell.config.algorithm.id() == a)
             .unwrap()
             .cell
             .id
@@ -135,7 +135,7 @@ fn doctored_or_damaged_cell_files_are_rerun_with_the_reason() {
         second
             .outcomes
             .iter()
-            .find(|o| o.cell.config.algorithm == a)
+            .find(|o| o.cell.config.algorithm.id() == a)
             .and_then(|o| {
                 assert!(matches!(o.status, CellStatus::Ran(_)), "{a} was reused");
                 o.rerun_because.clone()
