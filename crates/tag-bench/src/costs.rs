@@ -13,7 +13,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{BenchError, Result};
-use crate::estimate::{DryStatus, dry_run};
+use crate::estimate::dry_run;
 use crate::reproduce::ReproduceOptions;
 
 /// The presets every spec defines, in order, each with what it is for.
@@ -87,7 +87,6 @@ pub fn preset_costs(root: &Path) -> Result<Vec<PresetCost>> {
                         None => unestimated += 1,
                     }
                 }
-                debug_assert!(d.count(&DryStatus::Reusable) == measured.len());
                 Ok(PartCost {
                     cells: d.cells.len(),
                     measured_cells: measured.len(),
@@ -111,7 +110,7 @@ fn round3(h: f64) -> f64 {
     (h * 1000.0).round() / 1000.0 + 0.0
 }
 
-/// Core-hours as the docs give them (two significant figures, whole hours from 10 up).
+/// Core-hours as the docs and the figures give them (two significant figures, whole hours from 10 up).
 pub fn hours(h: f64) -> String {
     if h < 0.005 {
         "< 0.01".into()

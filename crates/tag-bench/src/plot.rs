@@ -195,7 +195,7 @@ fn not_drawn(cells: &[CellOutcome], methods: &[Method], row: &str, unrun: &Unrun
             .map(|h| {
                 format!(
                     ", ≈ {} core-hours by the committed runs' rates,",
-                    core_hours(h)
+                    crate::costs::hours(h)
                 )
             })
             .unwrap_or_default();
@@ -227,15 +227,6 @@ fn unfinished_core_hours<'a>(
         .filter_map(|o| unrun.estimate_s.get(&o.cell.id).copied())
         .collect();
     (!s.is_empty()).then(|| s.iter().sum::<f64>() / 3600.0)
-}
-
-/// Core-hours as a reader wants them: two significant figures, whole hours from 10 up.
-fn core_hours(h: f64) -> String {
-    if h >= 10.0 {
-        format!("{h:.0}")
-    } else {
-        format!("{h:.2}")
-    }
 }
 
 /// For each series of a panel, the later series (drawn over it) whose curve is the same, point for point: that
@@ -454,7 +445,7 @@ fn heading<DB: DrawingBackend>(
         match unrun_hours {
             Some(h) => format!(
                 "no curve drawn: not run here (≈ {} core-hours); each panel says why",
-                core_hours(h)
+                crate::costs::hours(h)
             ),
             None => "no curve drawn: each panel says why and lists the paper's final means".into(),
         }
@@ -851,11 +842,5 @@ mod tests {
             legend(&names, &COLORS[..4], &hidden)[0].0,
             "SAC (under TAG-SAC in (a), (c))"
         );
-    }
-
-    #[test]
-    fn core_hours_read_as_a_reader_wants_them() {
-        assert_eq!(core_hours(290.4), "290");
-        assert_eq!(core_hours(5.815), "5.82");
     }
 }
