@@ -20,7 +20,7 @@ pub enum GpError {
         /// The size it had.
         got: usize,
     },
-    /// More training points than an exact GP takes ([`crate::gp::MAX_EXACT_POINTS`]).
+    /// More training points than an exact GP takes ([`crate::options::MAX_EXACT_POINTS`]).
     #[error(
         "{n} training points, but an exact GP takes at most {max}: its n x n matrices would need {} MB and each \
          fit iteration O(n^3) time; use the local GP (a teacher's `local` config, tag_gp::LocalGp; docs/gp.md) \

@@ -17,18 +17,19 @@ mod error;
 mod gp;
 mod io;
 mod kernel;
+mod lml;
 mod local;
 mod multi;
 mod optimize;
+mod options;
 mod points;
 pub mod simd;
 
 pub use error::{GpError, Result};
-pub use gp::{
-    ExactGp, FitOptions, GpParams, MAX_EXACT_POINTS, MAX_ITERS, MAX_N_RESTARTS, Noise, Workspace,
-};
+pub use gp::{ExactGp, GpParams, Workspace};
 pub use kernel::{DEFAULT_BOUNDS, Family, Kernel, Param, StationaryKernel};
 pub use local::{LocalConfig, LocalGp};
 pub use multi::{Advice, MultiOutputGp, OutputMode, Sigma2Reading, TeacherWorkspace};
 pub use optimize::FitReport;
+pub use options::{FitOptions, MAX_EXACT_POINTS, MAX_ITERS, MAX_N_RESTARTS, Noise};
 pub use points::Points;

@@ -25,9 +25,10 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{GpError, Result};
-use crate::gp::{ExactGp, GpParams, Noise};
+use crate::gp::{ExactGp, GpParams};
 use crate::kernel::StationaryKernel;
 use crate::multi::{MultiOutputGp, OutputMode, TeacherWorkspace};
+use crate::options::Noise;
 use crate::points::Points;
 
 /// How a [`LocalGp`] partitions the demonstrations and fits its hyperparameters.
@@ -72,7 +73,7 @@ impl LocalConfig {
                 });
             }
             // Each leaf and the hyperparameter fit are exact GPs.
-            if v > crate::gp::MAX_EXACT_POINTS {
+            if v > crate::options::MAX_EXACT_POINTS {
                 return Err(GpError::InvalidHyperparameter {
                     name: name.into(),
                     value: v as f64,
@@ -345,7 +346,7 @@ fn inverse_scales(model: &MultiOutputGp<StationaryKernel>, dim: usize) -> Vec<f6
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gp::FitOptions;
+    use crate::options::FitOptions;
 
     fn data(n: usize, seed: u64) -> (DMatrix<f64>, DMatrix<f64>) {
         use rand::Rng;

@@ -12,8 +12,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{GpError, Result};
-use crate::gp::{FitOptions, Noise, Scratch, Want, evaluate};
 use crate::kernel::Kernel;
+use crate::lml::{Scratch, Want, evaluate};
+use crate::options::{FitOptions, Noise};
 use crate::points::Points;
 
 /// What the hyperparameter optimiser did.
