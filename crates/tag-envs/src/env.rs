@@ -2,7 +2,6 @@
 
 use crate::error::Result;
 use crate::space::BoxSpace;
-use crate::wrappers::EpisodeStats;
 
 /// What one step reports besides observation, reward and flags.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -18,6 +17,23 @@ pub struct Info {
     pub dense_reward: Option<f64>,
     /// Set by [`crate::EpisodeStatistics`] on the last step of an episode.
     pub episode: Option<EpisodeStats>,
+}
+
+/// Statistics of one finished episode (set in [`Info::episode`] by [`crate::EpisodeStatistics`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeStats {
+    /// Sum of the rewards paid (delayed, when a delay wrapper sits inside).
+    pub ret: f64,
+    /// Sum of the undelayed rewards: the ordinary episode return, used for evaluation.
+    pub dense_return: f64,
+    /// Number of steps.
+    pub length: usize,
+    /// Whether the last step terminated.
+    pub terminated: bool,
+    /// Whether the last step was truncated.
+    pub truncated: bool,
+    /// Whether any step reported success.
+    pub success: bool,
 }
 
 impl Info {

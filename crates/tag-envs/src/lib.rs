@@ -23,7 +23,7 @@ pub mod sparse_reach;
 pub mod wrappers;
 
 pub use demos::{DemoEpisode, Demonstrations, Expert, Provenance};
-pub use env::{Env, Info, StepResult};
+pub use env::{Env, EpisodeStats, Info, StepResult};
 pub use error::{EnvError, Result};
 pub use pendulum::{Pendulum, pendulum};
 pub use space::{ActionBox, BoxSpace};
@@ -31,4 +31,4 @@ pub use sparse_reach::{
     Observation, SparseReach, SparseReachExpert, SparseReachFamily, SparseReachOptions,
     sparse_reach,
 };
-pub use wrappers::{DelayedReward, EpisodeStatistics, EpisodeStats, TimeLimit};
+pub use wrappers::{DelayedReward, EpisodeStatistics, TimeLimit};

@@ -3,7 +3,7 @@
 //! Stack them as `EpisodeStatistics<DelayedReward<TimeLimit<E>>>`: the delay must sit outside the time limit
 //! so that it sees truncation and pays out what it holds at the end of the episode.
 
-use crate::env::{Env, Phase, StepResult};
+use crate::env::{Env, EpisodeStats, Phase, StepResult};
 use crate::error::{EnvError, Result};
 use crate::space::BoxSpace;
 
@@ -195,23 +195,6 @@ impl<E: Env> Env for DelayedReward<E> {
         (self.steps, self.held) = (steps, held);
         Ok(())
     }
-}
-
-/// Statistics of one finished episode.
-#[derive(Debug, Clone, PartialEq)]
-pub struct EpisodeStats {
-    /// Sum of the rewards paid (delayed, when a delay wrapper sits inside).
-    pub ret: f64,
-    /// Sum of the undelayed rewards: the ordinary episode return, used for evaluation.
-    pub dense_return: f64,
-    /// Number of steps.
-    pub length: usize,
-    /// Whether the last step terminated.
-    pub terminated: bool,
-    /// Whether the last step was truncated.
-    pub truncated: bool,
-    /// Whether any step reported success.
-    pub success: bool,
 }
 
 /// Records episode returns and lengths (Gymnasium's `RecordEpisodeStatistics`): on the last step of an
