@@ -1,5 +1,6 @@
 //! Expert demonstrations: state–action pairs with episode boundaries, returns and provenance, and their
 //! recording. Their file format is in `demos/jsonl.rs`.
+
 use serde::{Deserialize, Serialize};
 
 use crate::env::Env;
