@@ -13,7 +13,7 @@ or of the Hopper run end to end (the example's commands are in its doc comment):
         -o perf.data target/release/examples/hopper_sac_throughput 1000 2500
 
 A sample is put in a group by its own symbol, or for the element-wise loops (which run inside the dispatch of
-`host::simd`) by the closure of host.rs, adam.rs or nn.rs on its inlined call chain, or by the function of ours
+`kernels::simd`) by the closure of host.rs, kernels.rs, adam.rs or nn.rs on its inlined call chain, or by the function of ours
 that calls it where the chain has no inlined frames; MuJoCo's functions are one group.
 """
 import collections

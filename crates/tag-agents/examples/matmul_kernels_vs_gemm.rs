@@ -1,5 +1,5 @@
 //! A measurement, not a path any learner takes: the host path's product (`tag_agents::kernels::matmul`, which
-//! runs the register-blocked kernel of `host/blocked.rs` where it takes the product, gemm elsewhere) and a simple
+//! runs the register-blocked kernel of `kernels/blocked.rs` where it takes the product, gemm elsewhere) and a simple
 //! kernel of our own against `gemm` alone, on the products of the sparse-reach SAC step (at batch 64 and 256) and
 //! of the paper-size and Hopper networks (batch 256), for `docs/performance.md`. Each computes every element as
 //! gemm's packed microkernels do (a chain of fused multiply-adds from +0 over p = 0..k, in order), so each is

@@ -17,12 +17,10 @@
 
 use std::ops::Range;
 
-mod blocked;
-
-pub use blocked::takes as blocked_takes;
-
+use crate::error::{AgentError, Result};
+use crate::kernels::{Epilogue, matmul, matmul_then, simd};
+use crate::nn::Mlp;
 use candle_core::{CpuStorage, Storage, StorageRef};
-use gemm::{Parallelism, gemm};
 
 /// One MLP's parameters read in place from the storage of its candle `Var`s (no copy): layer `l` maps
 /// `sizes[l]` inputs to `sizes[l + 1]` outputs, with W_l of shape `[out, in]` (row-major, as in
@@ -86,134 +84,29 @@ impl Acts {
     }
 }
 
-/// Runs `f` compiled for the best instruction set of this CPU (AVX-512, AVX2 or the x86-64 baseline), so that
-/// the element-wise loops written inside it vectorise. Only element-wise arithmetic goes through here, and Rust
-/// never fuses a multiply and an add on its own, so every instruction set gives the same bits.
-#[inline(always)]
-pub(crate) fn simd<R>(f: impl FnOnce() -> R) -> R {
-    pulp::Arch::new().dispatch(f)
-}
-
-/// What a layer's forward does to its product before the next layer reads it: z + b (b one value per output
-/// column), then ReLU when `relu` (`v < 0 → 0`, so a NaN stays a NaN and is reported as a non-finite loss).
-#[derive(Clone, Copy, Debug)]
-pub struct Epilogue<'a> {
-    pub bias: &'a [f32],
-    pub relu: bool,
-}
-
-impl Epilogue<'_> {
-    /// The epilogue as one pass over a stored product `z` (rows of `bias.len()` values).
-    fn apply(self, z: &mut [f32]) {
-        let Epilogue { bias, relu } = self;
-        simd(
-            #[inline(always)]
-            || {
-                for row in z.chunks_exact_mut(bias.len()) {
-                    for (v, &bj) in row.iter_mut().zip(bias) {
-                        let y = *v + bj;
-                        *v = if relu && y < 0.0 { 0.0 } else { y };
-                    }
+impl Mlp {
+    /// The parameters read in place for the host kernels of `host.rs` (no copy): a read lock on each, held
+    /// until the view is dropped. `Err` unless every parameter is contiguous `f32` on the CPU.
+    pub(crate) fn host(&self) -> Result<HostNet<'_>> {
+        let mut params = Vec::with_capacity(2 * self.layers.len());
+        for var in self.layers.iter().flat_map(|l| [&l.weight, &l.bias]) {
+            let (st, layout) = var.as_tensor().storage_and_layout();
+            let range = match (&*st, layout.contiguous_offsets()) {
+                (Storage::Cpu(CpuStorage::F32(_)), Some((a, b))) => a..b,
+                _ => {
+                    return Err(AgentError::InvalidConfig {
+                        name: "network parameters",
+                        value: format!("{:?} {:?}", var.dtype(), var.device()),
+                        hint: "the host kernels need contiguous f32 parameters on the CPU",
+                    });
                 }
-            },
-        );
-    }
-}
-
-/// `dst = A · B` for `dst` of `m × n` (row-major, overwritten), A of `m × k` with A(i, p) = `a[i·a_rs + p·a_cs]`
-/// and B of `k × n` with B(p, j) = `b[p·b_rs + j·b_cs]`: transposed operands are strides, never copies.
-/// Single-threaded (`Parallelism::None`): at these sizes a second thread costs more than it brings, and the
-/// result cannot depend on the thread count. Shallow products (k ≤ 64: the sparse-reach networks', the first
-/// layers' and the heads') go to a register-blocked kernel of ours on AVX2 CPUs (`host/blocked.rs`), with
-/// gemm's bits.
-///
-/// # Panics
-/// On an empty or undersized operand (every caller sizes them from the network's shapes).
-pub fn matmul(
-    shape: (usize, usize, usize),
-    dst: &mut [f32],
-    a: &[f32],
-    a_strides: (usize, usize),
-    b: &[f32],
-    b_strides: (usize, usize),
-) {
-    matmul_then(shape, dst, a, a_strides, b, b_strides, None);
-}
-
-/// [`matmul`], then the epilogue `epi` on dst: inside the blocked kernel's tiles where it runs (no second pass
-/// over dst, the same bits), else as a pass after gemm.
-#[allow(clippy::too_many_arguments)]
-pub fn matmul_then(
-    (m, n, k): (usize, usize, usize),
-    dst: &mut [f32],
-    a: &[f32],
-    (a_rs, a_cs): (usize, usize),
-    b: &[f32],
-    (b_rs, b_cs): (usize, usize),
-    epi: Option<Epilogue>,
-) {
-    let last = |rows: usize, cols: usize, rs: usize, cs: usize| (rows - 1) * rs + (cols - 1) * cs;
-    assert!(m > 0 && n > 0 && k > 0, "matmul: empty operand");
-    assert_eq!(dst.len(), m * n, "matmul: destination size");
-    assert!(
-        a.len() > last(m, k, a_rs, a_cs),
-        "matmul: left operand size"
-    );
-    assert!(
-        b.len() > last(k, n, b_rs, b_cs),
-        "matmul: right operand size"
-    );
-    if let Some(e) = epi {
-        assert_eq!(e.bias.len(), n, "matmul: one bias per output column");
-    }
-    if blocked::takes((m, n, k), a_cs, b_rs) {
-        // SAFETY: `takes` checked the CPU, the asserts above the operands' extents.
-        unsafe { blocked::matmul((m, n, k), dst, a, (a_rs, a_cs), b, (b_rs, b_cs), epi) };
-    } else {
-        // SAFETY: as the asserts above.
-        unsafe { gemm_product((m, n, k), dst, a, (a_rs, a_cs), b, (b_rs, b_cs)) };
-        if let Some(e) = epi {
-            e.apply(dst);
+            };
+            params.push((st, range));
         }
-    }
-}
-
-/// The product of [`matmul`] on gemm.
-///
-/// # Safety
-/// Every index the strides address in A (m × k), B (k × n) and dst (m × n contiguous rows) is inside its
-/// slice ([`matmul`]'s asserts); `dst` is borrowed mutably, so it aliases neither operand.
-pub unsafe fn gemm_product(
-    (m, n, k): (usize, usize, usize),
-    dst: &mut [f32],
-    a: &[f32],
-    (a_rs, a_cs): (usize, usize),
-    b: &[f32],
-    (b_rs, b_cs): (usize, usize),
-) {
-    // SAFETY: this function's contract.
-    unsafe {
-        gemm(
-            m,
-            n,
-            k,
-            dst.as_mut_ptr(),
-            1,
-            n as isize,
-            false,
-            a.as_ptr(),
-            a_cs as isize,
-            a_rs as isize,
-            b.as_ptr(),
-            b_cs as isize,
-            b_rs as isize,
-            0.0,
-            1.0,
-            false,
-            false,
-            false,
-            Parallelism::None,
-        );
+        Ok(HostNet {
+            sizes: self.sizes(),
+            params,
+        })
     }
 }
 
@@ -443,23 +336,6 @@ fn zeroed(v: &mut Vec<f32>, len: usize) -> &mut [f32] {
     v
 }
 
-/// Scales every gradient by `max_norm / (norm + 1e-6)` when their global L2 norm exceeds `max_norm`, as
-/// [`clip_grad_norm`](crate::nn::clip_grad_norm) does on candle's gradients. Returns the norm before clipping.
-pub(crate) fn clip_host(grads: &mut [&mut [f32]], max_norm: f64) -> f64 {
-    let sq: f64 = grads
-        .iter()
-        .map(|g| g.iter().map(|&x| x * x).sum::<f32>() as f64)
-        .sum();
-    let norm = sq.sqrt();
-    if norm > max_norm && norm.is_finite() {
-        let scale = (max_norm / (norm + 1e-6)) as f32;
-        for g in grads.iter_mut() {
-            g.iter_mut().for_each(|x| *x *= scale);
-        }
-    }
-    norm
-}
-
 /// Writes the rows `[a | b]` (`rows × (wa + wb)`) into `dst`: a critic's input [s, a].
 pub(crate) fn concat_rows(dst: &mut [f32], a: &[f32], wa: usize, b: &[f32], wb: usize) {
     for ((d, ra), rb) in dst
@@ -485,255 +361,4 @@ pub(crate) fn min_split(q1: f32, q2: f32) -> (f32, f32) {
 }
 
 #[cfg(test)]
-pub(crate) mod tests {
-    use super::*;
-    use crate::nn::Mlp;
-    use candle_core::{Device, Tensor};
-    use rand::{Rng, SeedableRng};
-    use rand_chacha::ChaCha8Rng;
-
-    /// One network's parameter and input gradients for L = Σ c ⊙ f(x), against candle's autograd through
-    /// candle's own ops, on random sizes and batches.
-    #[test]
-    fn mlp_gradients_equal_candle_autograd() {
-        let dev = Device::Cpu;
-        let mut rng = ChaCha8Rng::seed_from_u64(5);
-        for (sizes, rows) in [
-            (vec![4, 64, 64, 1], 64),
-            (vec![6, 32, 17, 5], 7),
-            (vec![23, 256, 256, 12], 256),
-            (vec![3, 2], 1),
-        ] {
-            let net = Mlp::new(&sizes, &mut rng, &dev).unwrap();
-            let (fin, fout) = (sizes[0], *sizes.last().unwrap());
-            let x = uniform(rows * fin, &mut rng);
-            let c = uniform(rows * fout, &mut rng);
-
-            // candle: L = sum(c ⊙ f(x)), gradients to the parameters and to x.
-            let xv = candle_core::Var::from_vec(x.clone(), (rows, fin), &dev).unwrap();
-            let ct = Tensor::from_vec(c.clone(), (rows, fout), &dev).unwrap();
-            let out = net.forward(xv.as_tensor()).unwrap();
-            let loss = (out.clone() * &ct).unwrap().sum_all().unwrap();
-            let store = loss.backward().unwrap();
-
-            let host = net.host().unwrap();
-            let mut acts = Acts::default();
-            acts.input_mut(rows, fin).copy_from_slice(&x);
-            host.forward(&mut acts);
-            let want_out = out.flatten_all().unwrap().to_vec1::<f32>().unwrap();
-            assert_close(acts.output(), &want_out, "output");
-            let (mut g, mut tmp, mut grads) =
-                (c.clone(), BackwardBufs::default(), NetGrads::default());
-            host.backward(&acts, &mut g, &mut tmp, Some(&mut grads), Some(0..fin));
-            let want_dx = store.get(xv.as_tensor()).unwrap();
-            assert_close(&g, &want_dx.flatten_all().unwrap().to_vec1().unwrap(), "dx");
-            assert_grads_close(net.vars(), grads.slices(), &store, "param");
-        }
-    }
-
-    /// The input gradient of a subset of rows, or of some input columns, has the bits of the same rows and
-    /// columns of the whole backward (each element is the same chain of products), for subsets of two rows
-    /// or more, at the sparse-reach and the paper's sizes.
-    #[test]
-    fn input_gradient_of_some_rows_and_columns_keeps_the_bits() {
-        let dev = Device::Cpu;
-        let mut rng = ChaCha8Rng::seed_from_u64(11);
-        for (sizes, rows) in [
-            (vec![6, 64, 64, 1], 64),
-            (vec![14, 256, 256, 1], 256),
-            (vec![5, 9, 3], 7),
-        ] {
-            let net = Mlp::new(&sizes, &mut rng, &dev).unwrap();
-            let host = net.host().unwrap();
-            let (fin, fout) = (sizes[0], *sizes.last().unwrap());
-            let mut acts = Acts::default();
-            for x in acts.input_mut(rows, fin) {
-                *x = rng.random_range(-2.0f32..2.0);
-            }
-            host.forward(&mut acts);
-            let c: Vec<f32> = (0..rows * fout)
-                .map(|_| rng.random_range(-1.0f32..1.0))
-                .collect();
-            let (mut whole, mut tmp) = (c.clone(), BackwardBufs::default());
-            host.backward(&acts, &mut whole, &mut tmp, None, Some(0..fin));
-            let cols = fin - 2..fin;
-            let mut some_cols = c.clone();
-            host.backward(&acts, &mut some_cols, &mut tmp, None, Some(cols.clone()));
-            for (i, got) in some_cols.chunks_exact(cols.len()).enumerate() {
-                let want = &whole[i * fin + cols.start..i * fin + cols.end];
-                assert!(bits_equal(got, want), "columns {cols:?} of row {i}");
-            }
-            for take in [2, 3, rows / 2 + 1, rows] {
-                // A random subset of `take` rows, in order.
-                let mut sel: Vec<usize> = (0..rows).collect();
-                while sel.len() > take {
-                    sel.remove(rng.random_range(0..sel.len()));
-                }
-                let mut g: Vec<f32> = sel
-                    .iter()
-                    .flat_map(|&i| c[i * fout..(i + 1) * fout].iter().copied())
-                    .collect();
-                host.input_grad_rows(&acts, &sel, &mut g, &mut tmp, cols.clone());
-                assert_eq!(g.len(), sel.len() * cols.len());
-                for (&i, got) in sel.iter().zip(g.chunks_exact(cols.len())) {
-                    let want = &whole[i * fin + cols.start..i * fin + cols.end];
-                    assert!(
-                        bits_equal(got, want),
-                        "row {i} of {take} rows, sizes {sizes:?}"
-                    );
-                }
-            }
-        }
-    }
-
-    /// The products `matmul` runs (gemm, or the register-blocked kernel where it takes them) have gemm's bits,
-    /// on the shapes and layouts of the sparse-reach and paper-size steps; and the kernel, wherever the CPU
-    /// can run it, equals the chain of fused multiply-adds from +0 that defines it.
-    #[test]
-    fn every_product_has_gemm_bits() {
-        let mut rng = ChaCha8Rng::seed_from_u64(17);
-        // (fan_in, fan_out, rows): the layers of the sparse-reach and the paper's networks, and odd sizes.
-        let layers = [
-            (4, 64, 64),
-            (6, 64, 64),
-            (64, 64, 64),
-            (64, 4, 64),
-            (64, 1, 64),
-            (6, 64, 32),
-            (64, 64, 31),
-            (64, 64, 2),
-            (17, 256, 256),
-            (256, 256, 256),
-            (14, 256, 256),
-            (256, 6, 256),
-            (64, 64, 256),
-            (6, 64, 256),
-            (5, 48, 7),
-            (20, 32, 16),
-        ];
-        let mut taken = 0;
-        for (fan_in, fan_out, rows) in layers {
-            // The forward x Wᵀ, ∂W = gᵀ h and ∂x = g W, as `HostNet` calls them.
-            for (m, n, k, sa, sb) in [
-                (rows, fan_out, fan_in, (fan_in, 1), (1, fan_in)),
-                (fan_out, fan_in, rows, (1, fan_out), (fan_in, 1)),
-                (rows, fan_in, fan_out, (fan_out, 1), (fan_in, 1)),
-            ] {
-                let (a, b) = (uniform(m * k, &mut rng), uniform(k * n, &mut rng));
-                let mut got = vec![f32::NAN; m * n];
-                matmul((m, n, k), &mut got, &a, sa, &b, sb);
-                let mut want = vec![f32::NAN; m * n];
-                // SAFETY: the operands hold what the strides address (the same call as `matmul`'s).
-                unsafe { gemm_product((m, n, k), &mut want, &a, sa, &b, sb) };
-                assert!(bits_equal(&got, &want), "{m} × {n} × {k}: not gemm's bits");
-                taken += usize::from(blocked::takes((m, n, k), sa.1, sb.0));
-                #[cfg(target_arch = "x86_64")]
-                if n % 16 == 0
-                    && is_x86_feature_detected!("avx2")
-                    && is_x86_feature_detected!("fma")
-                {
-                    let chain: Vec<f32> = (0..m * n)
-                        .map(|e| {
-                            let (i, j) = (e / n, e % n);
-                            (0..k).fold(0.0f32, |s, p| {
-                                a[i * sa.0 + p * sa.1].mul_add(b[p * sb.0 + j * sb.1], s)
-                            })
-                        })
-                        .collect();
-                    got.fill(f32::NAN);
-                    // SAFETY: AVX2 and FMA were detected; the operands hold what the strides address.
-                    unsafe { blocked::matmul((m, n, k), &mut got, &a, sa, &b, sb, None) };
-                    assert!(
-                        bits_equal(&got, &chain),
-                        "{m} × {n} × {k}: the kernel is not the chain"
-                    );
-                }
-            }
-        }
-        // On a CPU where the kernel runs, it ran on the 64-wide products.
-        if blocked::takes((64, 64, 64), 1, 64) {
-            assert!(taken >= 8, "the kernel took only {taken} products");
-        }
-    }
-
-    /// A forward's product with its epilogue (bias and ReLU inside the blocked kernel's tiles, or a pass after
-    /// gemm) has the bits of gemm's product followed by the epilogue's own pass, NaN rows included.
-    #[test]
-    fn the_epilogue_keeps_the_bits() {
-        let mut rng = ChaCha8Rng::seed_from_u64(23);
-        for (fan_in, fan_out, rows) in [
-            (4, 64, 64),
-            (64, 64, 64),
-            (64, 64, 31),
-            (6, 48, 7),
-            (64, 4, 64),
-            (17, 256, 256),
-        ] {
-            let (m, n, k, sa, sb) = (rows, fan_out, fan_in, (fan_in, 1), (1, fan_in));
-            let mut a = uniform(m * k, &mut rng);
-            a[k] = f32::NAN;
-            let b = uniform(k * n, &mut rng);
-            let bias: Vec<f32> = (0..n).map(|_| rng.random_range(-3.0f32..3.0)).collect();
-            for relu in [true, false] {
-                let epi = Epilogue { bias: &bias, relu };
-                let mut got = vec![f32::NAN; m * n];
-                matmul_then((m, n, k), &mut got, &a, sa, &b, sb, Some(epi));
-                let mut want = vec![f32::NAN; m * n];
-                // SAFETY: the operands hold what the strides address (the same call as `matmul`'s).
-                unsafe { gemm_product((m, n, k), &mut want, &a, sa, &b, sb) };
-                epi.apply(&mut want);
-                assert!(
-                    bits_equal(&got, &want),
-                    "{m} × {n} × {k}, relu {relu}: not the epilogue's bits"
-                );
-                assert!(
-                    got[n..2 * n].iter().all(|v| v.is_nan()),
-                    "a NaN row stays NaN"
-                );
-                if relu {
-                    assert!(got.contains(&0.0), "ReLU cut nothing");
-                }
-            }
-        }
-    }
-
-    /// `n` values drawn uniformly from [−2, 2).
-    fn uniform(n: usize, rng: &mut ChaCha8Rng) -> Vec<f32> {
-        (0..n).map(|_| rng.random_range(-2.0f32..2.0)).collect()
-    }
-
-    fn bits_equal(a: &[f32], b: &[f32]) -> bool {
-        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
-    }
-
-    /// Each host gradient in `got` against candle's gradient of the matching parameter in `store`.
-    pub(crate) fn assert_grads_close<'a>(
-        vars: impl IntoIterator<Item = candle_core::Var>,
-        got: impl Iterator<Item = &'a [f32]>,
-        store: &candle_core::backprop::GradStore,
-        what: &str,
-    ) {
-        let mut n = 0;
-        for (var, got) in vars.into_iter().zip(got) {
-            let want = store
-                .get(var.as_tensor())
-                .expect("candle has a gradient for it");
-            assert_close(got, &want.flatten_all().unwrap().to_vec1().unwrap(), what);
-            n += 1;
-        }
-        assert!(n > 0, "{what}: no gradients compared");
-    }
-
-    /// |got − want| ≤ 1e-4 · (1 + max |want|) element by element (f32 products of up to 256 terms summed in
-    /// another order).
-    pub(crate) fn assert_close(got: &[f32], want: &[f32], what: &str) {
-        assert_eq!(got.len(), want.len(), "{what}: lengths");
-        let scale = 1.0 + want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-        for (i, (a, b)) in got.iter().zip(want).enumerate() {
-            assert!(
-                (a - b).abs() <= 1e-4 * scale,
-                "{what}[{i}]: host {a} vs candle {b} (scale {scale})"
-            );
-        }
-    }
-}
+pub(crate) mod tests;

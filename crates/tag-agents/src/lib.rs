@@ -31,6 +31,9 @@ mod ddpg;
 mod error;
 mod expert;
 mod host;
+/// The host path's matrix products, public only for the measurements that time them: not a stable API.
+#[doc(hidden)]
+pub mod kernels;
 mod lfd;
 pub mod nn;
 mod offpolicy;
@@ -40,6 +43,8 @@ mod ppo;
 mod rollout;
 mod sac;
 mod sink;
+#[cfg(test)]
+mod testing;
 mod train;
 mod vpg;
 
@@ -70,10 +75,3 @@ pub use train::{
     EpochHook, EpochRecord, Guide, RecordSink, TrainConfig, TrainOptions, evaluate, mean_std, train,
 };
 pub use vpg::{Vpg, VpgConfig, VpgCore};
-
-/// The host path's matrix products, public only for the measurements that time them (the bench's matmul floor
-/// in `benches/sac_update.rs`, `examples/matmul_kernels_vs_gemm.rs`): not a stable API.
-#[doc(hidden)]
-pub mod kernels {
-    pub use crate::host::{Epilogue, blocked_takes, gemm_product, matmul, matmul_then};
-}

@@ -10,7 +10,7 @@
 //! averaging are single host-side loops over the `f32` storage, in place (`docs/performance.md`, "tag-agents:
 //! SAC update").
 
-use candle_core::{CpuStorage, DType, Device, InplaceOp2, Layout, Storage, Tensor, Var};
+use candle_core::{CpuStorage, DType, Device, InplaceOp2, Layout, Tensor, Var};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
@@ -84,7 +84,7 @@ fn cpu_f32<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]> 
 /// A multilayer perceptron with ReLU between layers and a linear output.
 #[derive(Debug)]
 pub struct Mlp {
-    layers: Vec<Linear>,
+    pub(crate) layers: Vec<Linear>,
 }
 
 impl Mlp {
@@ -175,30 +175,6 @@ impl Mlp {
             g = (g * m)?.matmul(l.weight.as_tensor())?;
         }
         Ok(g)
-    }
-
-    /// The parameters read in place for the host kernels of `host.rs` (no copy): a read lock on each, held
-    /// until the view is dropped. `Err` unless every parameter is contiguous `f32` on the CPU.
-    pub(crate) fn host(&self) -> Result<crate::host::HostNet<'_>> {
-        let mut params = Vec::with_capacity(2 * self.layers.len());
-        for var in self.layers.iter().flat_map(|l| [&l.weight, &l.bias]) {
-            let (st, layout) = var.as_tensor().storage_and_layout();
-            let range = match (&*st, layout.contiguous_offsets()) {
-                (Storage::Cpu(CpuStorage::F32(_)), Some((a, b))) => a..b,
-                _ => {
-                    return Err(AgentError::InvalidConfig {
-                        name: "network parameters",
-                        value: format!("{:?} {:?}", var.dtype(), var.device()),
-                        hint: "the host kernels need contiguous f32 parameters on the CPU",
-                    });
-                }
-            };
-            params.push((st, range));
-        }
-        Ok(crate::host::HostNet {
-            sizes: self.sizes(),
-            params,
-        })
     }
 
     /// The layer widths `[in, hidden…, out]`.
@@ -313,7 +289,7 @@ impl InplaceOp2 for Polyak {
             candle_core::bail!("polyak: {} vs {} elements", t.len(), o.len());
         }
         let k = *self;
-        crate::host::simd(
+        crate::kernels::simd(
             #[inline(always)]
             || {
                 for (t, &o) in t.iter_mut().zip(o) {

@@ -336,7 +336,7 @@ mod tests {
             inside > n / 5 && inside < n * 4 / 5,
             "ratios on both sides of the range: {inside}"
         );
-        crate::host::tests::assert_close(&got, &want, "dL/dlog pi");
+        crate::testing::assert_close(&got, &want, "dL/dlog pi");
         let want_loss = loss.to_scalar::<f32>().unwrap();
         assert!(
             (-sum / n as f32 - want_loss).abs() < 1e-5,

@@ -136,9 +136,9 @@ mod tests {
 
     use super::*;
     use crate::ddpg::{Ddpg, DdpgConfig};
-    use crate::host::tests::{assert_close, assert_grads_close};
     use crate::nn::Mlp;
     use crate::offpolicy::batch_tensors;
+    use crate::testing::{assert_close, assert_grads_close};
 
     // The reference: DDPG's losses on candle's graph (the critic frozen where only ∂Q/∂a is used).
     fn mu(net: &Mlp, obs: &Tensor, frozen: bool) -> Tensor {

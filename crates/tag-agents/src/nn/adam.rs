@@ -84,7 +84,7 @@ impl AdamStep {
         let (theta, m, v, g) = (&mut theta[..n], &mut m[..n], &mut v[..n], &g[..n]);
         let k = *self;
         match target {
-            None => crate::host::simd(
+            None => crate::kernels::simd(
                 #[inline(always)]
                 || {
                     for i in 0..n {
@@ -97,7 +97,7 @@ impl AdamStep {
                     candle_core::bail!("polyak: {} vs {n} elements", t.len());
                 }
                 let t = &mut t[..n];
-                crate::host::simd(
+                crate::kernels::simd(
                     #[inline(always)]
                     || {
                         for i in 0..n {
@@ -318,14 +318,14 @@ impl Adam {
     }
 
     /// One step from host gradients (one per parameter, in this optimiser's order), their global L2 norm
-    /// clipped to `clip` first when set (`host::clip_host`): the one clip-then-step of every host step.
+    /// clipped to `clip` first when set ([`clip_host`]): the one clip-then-step of every host step.
     pub(crate) fn step_clipped(
         &mut self,
         mut grads: Vec<&mut [f32]>,
         clip: Option<f64>,
     ) -> Result<()> {
         if let Some(c) = clip {
-            crate::host::clip_host(&mut grads, c);
+            clip_host(&mut grads, c);
         }
         self.step_host(grads.into_iter().map(|g| &*g), None)
     }
@@ -343,7 +343,7 @@ impl Adam {
         tau: f64,
     ) -> Result<()> {
         if let Some(c) = clip {
-            crate::host::clip_host(&mut grads, c);
+            clip_host(&mut grads, c);
         }
         let polyak = Polyak::new(tau);
         self.step_host(grads.into_iter().map(|g| &*g), Some((targets, polyak)))
@@ -400,6 +400,23 @@ impl Adam {
         self.t = t;
         Ok(())
     }
+}
+
+/// Scales every gradient by `max_norm / (norm + 1e-6)` when their global L2 norm exceeds `max_norm`, as
+/// [`clip_grad_norm`](crate::nn::clip_grad_norm) does on candle's gradients. Returns the norm before clipping.
+pub(crate) fn clip_host(grads: &mut [&mut [f32]], max_norm: f64) -> f64 {
+    let sq: f64 = grads
+        .iter()
+        .map(|g| g.iter().map(|&x| x * x).sum::<f32>() as f64)
+        .sum();
+    let norm = sq.sqrt();
+    if norm > max_norm && norm.is_finite() {
+        let scale = (max_norm / (norm + 1e-6)) as f32;
+        for g in grads.iter_mut() {
+            g.iter_mut().for_each(|x| *x *= scale);
+        }
+    }
+    norm
 }
 
 #[cfg(test)]

@@ -124,7 +124,7 @@ impl CustomOp3 for LinearOp {
 mod tests {
     use super::super::Mlp;
     use super::*;
-    use crate::host::tests::assert_close;
+    use crate::testing::assert_close;
     use candle_core::backprop::GradStore;
     use candle_core::{Device, Var};
     use rand::Rng;

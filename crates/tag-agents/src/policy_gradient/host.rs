@@ -160,7 +160,7 @@ impl GaussianActorCritic {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::host::tests::{assert_close, assert_grads_close};
+    use crate::testing::{assert_close, assert_grads_close};
     use candle_core::{Device, Tensor};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;

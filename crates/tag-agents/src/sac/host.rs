@@ -407,9 +407,9 @@ mod tests {
     use rand::SeedableRng;
 
     use super::*;
-    use crate::host::tests::{assert_close, assert_grads_close};
     use crate::offpolicy::batch_tensors;
     use crate::sac::SacConfig;
+    use crate::testing::{assert_close, assert_grads_close};
 
     fn batch(rows: usize, o: usize, m: usize, rng: &mut ChaCha8Rng) -> Batch {
         Batch::random(rows, o, m, 5, rng)
