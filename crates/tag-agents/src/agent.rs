@@ -1,7 +1,7 @@
 //! Small Acme-style learner traits.
 
-use crate::checkpoint::AgentState;
 use crate::error::{AgentError, Result};
+use crate::state::AgentState;
 
 /// One environment transition as the learner sees it (after reward shaping, eq. 24, when it applies).
 #[derive(Clone, Debug, PartialEq)]

@@ -204,7 +204,7 @@ impl ReplayBuffer {
     pub(crate) fn load(
         &mut self,
         prefix: &str,
-        map: &crate::nn::TensorMap,
+        map: &crate::state::TensorMap,
         (len, next): (usize, usize),
     ) -> Result<()> {
         if len > self.capacity

@@ -9,10 +9,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::agent::Losses;
 use crate::buffer::Batch;
-use crate::checkpoint::Parts;
 use crate::error::{AgentError, Result, check_network, check_spaces};
 use crate::nn::{Adam, Mlp};
 use crate::offpolicy::{Acting, OffPolicy, OffPolicyCore, Schedule};
+use crate::state::Parts;
 
 mod host;
 

@@ -16,8 +16,9 @@ use tag_envs::ActionBox;
 
 use crate::checkpoint::{read_tensors, write_tensors};
 use crate::error::{AgentError, Result, check_finite, check_len};
-use crate::nn::{Mlp, TensorMap};
+use crate::nn::Mlp;
 use crate::sac::Sac;
+use crate::state::TensorMap;
 
 /// What `<name>.json` holds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

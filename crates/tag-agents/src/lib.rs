@@ -43,16 +43,18 @@ mod ppo;
 mod rollout;
 mod sac;
 mod sink;
+mod state;
 #[cfg(test)]
 mod testing;
 mod train;
+mod train_config;
 mod vpg;
 
 pub use agent::{Agent, LearnerKind, Losses, Transition};
 pub use buffer::{Batch, ReplayBuffer};
 pub use checkpoint::{
-    AgentState, CheckpointConfig, CheckpointInfo, Parts, StopFlag, checkpoint_epochs,
-    inspect_checkpoint, peek_checkpoint,
+    CheckpointConfig, CheckpointInfo, StopFlag, checkpoint_epochs, inspect_checkpoint,
+    peek_checkpoint,
 };
 pub use ddpg::{Ddpg, DdpgConfig, DdpgCore};
 pub use error::{
@@ -70,8 +72,11 @@ pub use policy_gradient::{Common, GaussianActorCritic, gae};
 pub use ppo::{Ppo, PpoConfig, PpoCore};
 pub use rollout::{Rollout, RolloutTensors};
 pub use sac::{Sac, SacConfig, SacCore};
-pub use sink::{CSV_HEADER, RECORDS_CSV, RECORDS_JSONL, RecordFiles, records_sha256};
-pub use train::{
-    EpochHook, EpochRecord, Guide, RecordSink, TrainConfig, TrainOptions, evaluate, mean_std, train,
+pub use sink::{
+    CSV_HEADER, EpochRecord, RECORDS_CSV, RECORDS_JSONL, RecordFiles, RecordSink, mean_std,
+    records_sha256,
 };
+pub use state::{AgentState, Parts, TensorMap};
+pub use train::{EpochHook, Guide, TrainOptions, evaluate, train};
+pub use train_config::TrainConfig;
 pub use vpg::{Vpg, VpgConfig, VpgCore};

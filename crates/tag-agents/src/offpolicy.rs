@@ -10,8 +10,8 @@ use serde::{Serialize, de::DeserializeOwned};
 
 use crate::agent::{Agent, LearnerKind, Losses, Transition};
 use crate::buffer::{Batch, ReplayBuffer};
-use crate::checkpoint::{AgentState, Parts};
 use crate::error::{AgentError, Result, check_finite, check_len};
+use crate::state::{AgentState, Parts};
 use tag_envs::ActionBox;
 
 /// When and how much an off-policy learner learns.
@@ -344,7 +344,7 @@ impl OffPolicyMemory {
     /// Restores what [`OffPolicyMemory::save`] wrote.
     pub(crate) fn load(
         &mut self,
-        map: &crate::nn::TensorMap,
+        map: &crate::state::TensorMap,
         meta: &serde_json::Value,
     ) -> Result<()> {
         let field = |k: &str| {

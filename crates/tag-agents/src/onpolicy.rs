@@ -13,10 +13,10 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Serialize, de::DeserializeOwned};
 
 use crate::agent::{Agent, LearnerKind, Losses, Transition};
-use crate::checkpoint::{AgentState, Parts};
 use crate::error::{Result, check_finite, check_len, check_spaces};
 use crate::policy_gradient::{Common, GaussianActorCritic};
 use crate::rollout::Rollout;
+use crate::state::{AgentState, Parts};
 use tag_envs::ActionBox;
 
 /// What an on-policy learner supplies to [`OnPolicy`]. Actions are in [−1, 1]^m; the shell maps them to the

@@ -7,10 +7,10 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
-use crate::checkpoint::Parts;
 use crate::error::{AgentError, Result, check_finite, check_len, check_network};
 use crate::nn::{Adam, Mlp};
 use crate::rollout::Rollout;
+use crate::state::Parts;
 
 mod host;
 
@@ -241,7 +241,7 @@ impl GaussianActorCritic {
             e => e,
         })?;
         if normalize && n > 1 {
-            let (m, s) = crate::train::mean_std(&adv);
+            let (m, s) = crate::sink::mean_std(&adv);
             for a in &mut adv {
                 *a = (*a - m) / (s + 1e-8);
             }

@@ -1,4 +1,5 @@
-//! The records of a run, in one format: a directory holding `records.csv` (one row per epoch, the columns of
+//! The records of a run: what one epoch did ([`EpochRecord`]), where records go ([`RecordSink`]), and their
+//! files, in one format: a directory holding `records.csv` (one row per epoch, the columns of
 //! [`CSV_HEADER`], for spreadsheets and plots) and `records.jsonl` (each [`EpochRecord`] whole, as JSON, with
 //! every evaluation return and loss). [`RecordFiles`] writes both, flushed after every record, and continues
 //! them after a resume from a checkpoint.
@@ -9,7 +10,59 @@ use std::path::{Path, PathBuf};
 
 use crate::checkpoint::CheckpointInfo;
 use crate::error::{AgentError, Result};
-use crate::train::{EpochRecord, RecordSink};
+use serde::{Deserialize, Serialize};
+
+/// What one epoch did.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpochRecord {
+    /// 0-based epoch.
+    pub epoch: usize,
+    /// Env steps taken since the start of the run.
+    pub env_steps: usize,
+    /// Undelayed returns of the evaluation episodes (deterministic policy, test env).
+    pub eval_returns: Vec<f64>,
+    /// Their mean: κ(π_θ) for the T_r gate of the next epoch.
+    pub eval_mean: f64,
+    /// Their population standard deviation.
+    pub eval_std: f64,
+    /// Undelayed, unshaped returns of the training episodes that ended in this epoch.
+    pub train_returns: Vec<f64>,
+    /// Share of this epoch's steps whose action came from the teacher (0 without a guide).
+    pub guided_ratio: f64,
+    /// Under a guide: this epoch's steps on which the teacher was asked for σ²(s) (ξ < β and κ < T_r, eq. 16);
+    /// σ²(s) < T_gp held on `guided_ratio × steps` of them. `None` without a guide (and in records written
+    /// before it was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub teacher_asked: Option<u64>,
+    /// Mean of each loss over this epoch's updates (empty when none ran).
+    pub losses: Vec<(String, f64)>,
+    /// Seconds this epoch took (training and evaluation).
+    pub wall_time_s: f64,
+}
+
+/// Where epoch records go.
+pub trait RecordSink {
+    /// Takes one record.
+    fn record(&mut self, r: &EpochRecord) -> Result<()>;
+}
+
+impl RecordSink for Vec<EpochRecord> {
+    fn record(&mut self, r: &EpochRecord) -> Result<()> {
+        self.push(r.clone());
+        Ok(())
+    }
+}
+
+/// Mean and population standard deviation (0, 0 for an empty slice).
+pub fn mean_std(xs: &[f64]) -> (f64, f64) {
+    if xs.is_empty() {
+        return (0.0, 0.0);
+    }
+    let n = xs.len() as f64;
+    let m = xs.iter().sum::<f64>() / n;
+    let v = xs.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n;
+    (m, v.sqrt())
+}
 
 /// The header of `records.csv`. `train_episodes` counts the training episodes that ended in the epoch,
 /// `train_return_mean` is their mean return.
@@ -211,7 +264,7 @@ impl RecordFiles {
 
     /// One record as a `records.csv` row (without the newline).
     pub fn csv_row(r: &EpochRecord) -> String {
-        let (train_mean, _) = crate::train::mean_std(&r.train_returns);
+        let (train_mean, _) = mean_std(&r.train_returns);
         format!(
             "{},{},{},{},{},{},{},{}",
             r.epoch,

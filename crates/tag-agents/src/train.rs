@@ -3,13 +3,14 @@
 use std::time::Instant;
 
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
 use tag_envs::Env;
-use tag_policy::{Advice, GuidedPolicy, GuidedStats, RewardShaping, Teacher};
+use tag_policy::{Advice, GuidedPolicy, GuidedStats, Teacher};
 
 use crate::agent::{Agent, LearnerKind, Transition};
 use crate::checkpoint::{self, CheckpointConfig, LoopState};
 use crate::error::{AgentError, Result};
+use crate::sink::{EpochRecord, RecordSink, mean_std};
+use crate::train_config::TrainConfig;
 
 /// The guided policy π_θ^h of eq. 16 as the loop sees it: object-safe, so the loop need not name the teacher.
 pub trait Guide {
@@ -72,92 +73,6 @@ fn check_lemma1<A: Agent + ?Sized>(
         );
     }
     Ok(!holds)
-}
-
-/// Loop settings.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct TrainConfig {
-    /// Epochs to run.
-    pub epochs: usize,
-    /// Env steps per epoch N (paper: 10 × the max episode length on sparse-reach; 5000 on MuJoCo).
-    pub steps_per_epoch: usize,
-    /// Evaluation episodes after each epoch (paper protocol, Fig. 5: 10).
-    pub eval_episodes: usize,
-    /// Seed of the training env's first reset (later resets continue its stream).
-    pub train_seed: u64,
-    /// Evaluation episode i of every epoch is reset with `eval_seed + i` (the same starts every epoch).
-    pub eval_seed: u64,
-    /// Guard against test envs without a time limit.
-    pub max_eval_episode_steps: usize,
-    /// Eq. 24 bonus c, applied only for value-based learners and only when a guide is given.
-    pub shaping: Option<RewardShaping>,
-}
-
-impl Default for TrainConfig {
-    fn default() -> Self {
-        Self {
-            epochs: 10,
-            steps_per_epoch: 1000,
-            eval_episodes: 10,
-            train_seed: 0,
-            eval_seed: 1_000_000_000,
-            max_eval_episode_steps: 100_000,
-            shaping: None,
-        }
-    }
-}
-
-/// What one epoch did.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct EpochRecord {
-    /// 0-based epoch.
-    pub epoch: usize,
-    /// Env steps taken since the start of the run.
-    pub env_steps: usize,
-    /// Undelayed returns of the evaluation episodes (deterministic policy, test env).
-    pub eval_returns: Vec<f64>,
-    /// Their mean: κ(π_θ) for the T_r gate of the next epoch.
-    pub eval_mean: f64,
-    /// Their population standard deviation.
-    pub eval_std: f64,
-    /// Undelayed, unshaped returns of the training episodes that ended in this epoch.
-    pub train_returns: Vec<f64>,
-    /// Share of this epoch's steps whose action came from the teacher (0 without a guide).
-    pub guided_ratio: f64,
-    /// Under a guide: this epoch's steps on which the teacher was asked for σ²(s) (ξ < β and κ < T_r, eq. 16);
-    /// σ²(s) < T_gp held on `guided_ratio × steps` of them. `None` without a guide (and in records written
-    /// before it was recorded).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub teacher_asked: Option<u64>,
-    /// Mean of each loss over this epoch's updates (empty when none ran).
-    pub losses: Vec<(String, f64)>,
-    /// Seconds this epoch took (training and evaluation).
-    pub wall_time_s: f64,
-}
-
-/// Where epoch records go.
-pub trait RecordSink {
-    /// Takes one record.
-    fn record(&mut self, r: &EpochRecord) -> Result<()>;
-}
-
-impl RecordSink for Vec<EpochRecord> {
-    fn record(&mut self, r: &EpochRecord) -> Result<()> {
-        self.push(r.clone());
-        Ok(())
-    }
-}
-
-/// Mean and population standard deviation (0, 0 for an empty slice).
-pub fn mean_std(xs: &[f64]) -> (f64, f64) {
-    if xs.is_empty() {
-        return (0.0, 0.0);
-    }
-    let n = xs.len() as f64;
-    let m = xs.iter().sum::<f64>() / n;
-    let v = xs.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n;
-    (m, v.sqrt())
 }
 
 /// Runs `episodes` deterministic episodes of `agent` on `env` (episode i reset with `seed + i`) and returns

@@ -11,11 +11,11 @@ use tag_envs::Demonstrations;
 use super::{DemoBuffer, bad};
 use crate::agent::Losses;
 use crate::buffer::Batch;
-use crate::checkpoint::Parts;
 use crate::error::{AgentError, Result, check_spaces};
 use crate::nn::{Adam, Mlp};
 use crate::offpolicy::{Acting, OffPolicy, OffPolicyCore, Schedule, batch_tensors, finite_loss};
 use crate::sac::{SacConfig, SacCore};
+use crate::state::Parts;
 
 /// The discriminator's settings, shared by GAIL-SAC and VAIL-SAC.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

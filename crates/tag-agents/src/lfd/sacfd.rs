@@ -17,10 +17,10 @@ use tag_envs::Demonstrations;
 use super::{DemoBuffer, append, bad};
 use crate::agent::Losses;
 use crate::buffer::Batch;
-use crate::checkpoint::Parts;
 use crate::error::{Result, check_spaces};
 use crate::offpolicy::{Acting, OffPolicy, OffPolicyCore, Schedule};
 use crate::sac::{SacConfig, SacCore};
+use crate::state::Parts;
 
 /// SACfD's hyperparameters: SAC's, and the demonstration share and behaviour-cloning weight.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

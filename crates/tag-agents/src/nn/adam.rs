@@ -5,7 +5,7 @@ use std::cell::RefCell;
 use candle_core::backprop::GradStore;
 use candle_core::{CpuStorage, InplaceOp2, Layout, Tensor, Var};
 
-use super::{Polyak, TensorMap, check_targets, cpu_f32, cpu_f32_mut};
+use super::{Polyak, check_targets, cpu_f32, cpu_f32_mut};
 use crate::error::{AgentError, Result};
 
 /// Gradient-norm clipping (the only one in the crate): when the global L2 norm of the gradients of `vars`
@@ -40,10 +40,10 @@ pub fn clip_grad_norm(grads: &mut GradStore, vars: &[Var], max_norm: f64) -> Res
 /// v in place (the arithmetic of the formula above, in `f32`, element by element).
 #[derive(Debug)]
 pub struct Adam {
-    vars: Vec<Var>,
-    m: Vec<Vec<f32>>,
-    v: Vec<Vec<f32>>,
-    t: u64,
+    pub(crate) vars: Vec<Var>,
+    pub(crate) m: Vec<Vec<f32>>,
+    pub(crate) v: Vec<Vec<f32>>,
+    pub(crate) t: u64,
     lr: f64,
     beta1: f64,
     beta2: f64,
@@ -363,42 +363,6 @@ impl Adam {
     /// Steps taken.
     pub fn steps(&self) -> u64 {
         self.t
-    }
-
-    /// The moments as named tensors `{prefix}.m.{i}`, `{prefix}.v.{i}` (each shaped like its parameter), for
-    /// a checkpoint.
-    pub fn named_moments(&self, prefix: &str, out: &mut Vec<(String, Tensor)>) {
-        for (i, ((m, v), var)) in self.m.iter().zip(&self.v).zip(&self.vars).enumerate() {
-            let t = |x: &[f32]| {
-                Tensor::from_slice(x, var.shape(), var.device())
-                    .expect("moments are sized like their parameter")
-            };
-            out.push((format!("{prefix}.m.{i}"), t(m)));
-            out.push((format!("{prefix}.v.{i}"), t(v)));
-        }
-    }
-
-    /// Restores moments saved by [`Adam::named_moments`] and the step count `t`.
-    pub fn load_moments(&mut self, prefix: &str, map: &TensorMap, t: u64) -> Result<()> {
-        for (i, ((m, v), var)) in self
-            .m
-            .iter_mut()
-            .zip(&mut self.v)
-            .zip(&self.vars)
-            .enumerate()
-        {
-            let like = var.as_tensor();
-            *m = map
-                .get_like(&format!("{prefix}.m.{i}"), like)?
-                .flatten_all()?
-                .to_vec1::<f32>()?;
-            *v = map
-                .get_like(&format!("{prefix}.v.{i}"), like)?
-                .flatten_all()?
-                .to_vec1::<f32>()?;
-        }
-        self.t = t;
-        Ok(())
     }
 }
 
