@@ -19,9 +19,10 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use serde_json::Value;
 use tag_bench::cell::{CellSummary, RecordsSummary, cell_dir, write_summary};
-use tag_bench::grid::{Cell, sha256_hex};
-use tag_bench::reproduce::{Plan, ReproduceOptions};
+use tag_bench::cell_config::Cell;
+use tag_bench::plan::{Plan, ReproduceOptions};
 use tag_bench::{Cached, ResultsLock};
+use tag_io::sha256_hex;
 
 /// The options of the subcommand.
 pub struct Args {
@@ -37,7 +38,7 @@ pub fn run(a: Args) -> Result<()> {
     let opts = ReproduceOptions {
         root: root.clone(),
         out: a.out.clone(),
-        tables: tag_bench::report::TABLES.to_vec(),
+        tables: tag_bench::paper::TABLES.to_vec(),
         preset: a.preset.clone(),
         jobs: 1,
         seeds: a.seeds,

@@ -5,10 +5,10 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use tag_bench::ResultsLock;
 use tag_bench::check::{Expected, check};
+use tag_bench::plan::ReproduceOptions;
+use tag_bench::render::{ReproduceReport, unavailable_summary};
 use tag_bench::report::load_results;
-use tag_bench::reproduce::{
-    ReproduceOptions, ReproduceReport, collect_locked, reproduce_locked, unavailable_summary,
-};
+use tag_bench::reproduce::{collect_locked, reproduce_locked};
 
 /// The grid of a run: which tables, at which preset, with which overrides, into which directory. The same for
 /// `reproduce-table` and a cluster task's `run-cell`, so that a task expands the grid its submission did.
@@ -224,7 +224,7 @@ pub struct Args {
 
 fn tables(s: &str) -> Result<Vec<u32>> {
     if s == "all" {
-        return Ok(tag_bench::report::TABLES.to_vec());
+        return Ok(tag_bench::paper::TABLES.to_vec());
     }
     s.split(',')
         .map(|t| match t.trim() {
@@ -251,7 +251,7 @@ fn overrides(a: &Args) -> Result<Vec<String>> {
     let mut asked = tables(&g.table)?;
     asked.sort_unstable();
     asked.dedup();
-    if asked != tag_bench::report::TABLES {
+    if asked != tag_bench::paper::TABLES {
         v.push(format!("--table {}", g.table));
     }
     if let Some(env) = g.env.as_deref().filter(|e| *e != "sparse-reach") {
@@ -361,7 +361,7 @@ pub fn run(a: Args) -> Result<()> {
     // The grid expanded once before anything is created: a preset, reading, env or count that does not exist
     // is an error here, not after a results directory, its lock and its log were made (`--preset ../x` would
     // make them outside results/).
-    let plan = tag_bench::reproduce::Plan::load(&opts)?;
+    let plan = tag_bench::plan::Plan::load(&opts)?;
     // Bands written without the cells this build cannot run would drop them from every later check.
     if a.write_expected
         && let Some((cell, why)) = plan.unavailable().into_iter().next()
@@ -447,7 +447,7 @@ fn submit(
 ) -> Result<Option<ResultsLock>> {
     use tag_bench::slurm;
     let slurm = slurm::Slurm::find()?;
-    let plan = tag_bench::reproduce::Plan::load(opts)?;
+    let plan = tag_bench::plan::Plan::load(opts)?;
     let cells = plan.cells();
     let out = opts.out.clone();
     let git_commit = tag_bench::runner::git_commit(root);
@@ -510,7 +510,7 @@ fn submit(
 fn status(a: &Args, root: &Path) -> Result<()> {
     use tag_bench::slurm::{self, CellState};
     let opts = a.grid.options(root, 1, false)?;
-    let cells = tag_bench::reproduce::Plan::load(&opts)?.cells();
+    let cells = tag_bench::plan::Plan::load(&opts)?.cells();
     // Without Slurm here (or with its controller down) the status is the results directory's alone.
     let (queue, no_queue) = match slurm::Slurm::find() {
         Ok(s) => match s.queue() {

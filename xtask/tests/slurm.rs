@@ -398,7 +398,7 @@ fn a_slurm_run_equals_a_local_run_and_a_killed_task_resumes_from_its_checkpoint(
         }
     };
     // Learner cells only: the GP cell (the teacher alone) writes no checkpoint.
-    let plan = tag_bench::reproduce::Plan::load(&tag_bench::reproduce::ReproduceOptions {
+    let plan = tag_bench::plan::Plan::load(&tag_bench::plan::ReproduceOptions {
         root: Path::new(env!("CARGO_MANIFEST_DIR")).join(".."),
         out: on_slurm.clone(),
         tables: vec![3],

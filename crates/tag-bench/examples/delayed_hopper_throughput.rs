@@ -17,7 +17,7 @@
 
 use std::sync::Mutex;
 
-use tag_bench::grid::Cell;
+use tag_bench::cell_config::Cell;
 use tag_bench::{ExperimentSpec, GridOverrides, RunOptions, expand};
 
 type Res<T> = Result<T, Box<dyn std::error::Error>>;

@@ -7,9 +7,10 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use tag_agents::{EpochRecord, RecordFiles, RecordSink};
 
+use crate::cell_config::{Cell, CellConfig};
 use crate::error::{BenchError, Result, io_err, write_atomic};
-use crate::grid::{Cell, CellConfig, sha256_hex};
 use crate::spec::Method;
+use tag_io::sha256_hex;
 
 /// What a finished cell wrote to `summary.json`. (No `deny_unknown_fields`: serde does not combine it with
 /// `flatten`; a summary of another schema fails on its `config`, which denies them.)

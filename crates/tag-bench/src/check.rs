@@ -13,7 +13,7 @@ use crate::report::RunResults;
 pub struct ExpectedCell {
     /// Algorithm id.
     pub algorithm: crate::spec::Method,
-    /// The row ([`crate::grid::CellConfig::row`]: `sparse-reach-10`, `delayed-hopper`).
+    /// The row ([`crate::cell_config::CellConfig::row`]: `sparse-reach-10`, `delayed-hopper`).
     pub row: String,
     /// Seeds of the committed run.
     pub seeds: usize,

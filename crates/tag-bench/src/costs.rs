@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{BenchError, Result};
 use crate::estimate::dry_run;
-use crate::reproduce::ReproduceOptions;
+use crate::plan::ReproduceOptions;
 
 /// The presets every spec defines, in order, each with what it is for.
 pub const PRESETS: [(&str, &str); 5] = [

@@ -10,10 +10,10 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use crate::cell::{Cached, cached};
+use crate::cell_config::Cell;
 use crate::cell_env::runnable;
 use crate::error::{BenchError, Result};
-use crate::grid::Cell;
-use crate::reproduce::{Plan, ReproduceOptions};
+use crate::plan::{Plan, ReproduceOptions};
 
 /// Where one cell of a dry run stands.
 #[derive(Clone, Debug, PartialEq)]

@@ -12,12 +12,8 @@ use tag_policy::RewardShaping;
 use crate::error::{BenchError, Result, io_err};
 use crate::spec::{ExperimentSpec, MAX_EPOCHS, MAX_SEEDS, Method, TeacherKind};
 
-use crate::cell_config::row_label;
-pub use crate::cell_config::{Cell, CellConfig, DemoFile, TeacherConfig, row_of};
-#[cfg(not(feature = "mujoco"))]
-pub use crate::cell_env::NO_MUJOCO;
-use crate::cell_env::env_dims;
-pub use crate::cell_env::{make_env, max_episode_steps, runnable};
+use crate::cell_config::{Cell, CellConfig, DemoFile, TeacherConfig, row_label, row_of};
+use crate::cell_env::{env_dims, make_env, max_episode_steps};
 
 /// Options that change a grid without a spec edit.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -375,7 +371,7 @@ impl DemoDigests {
         }
         let d = DemoDigest {
             path: path.to_string(),
-            sha256: sha256_hex(&bytes),
+            sha256: tag_io::sha256_hex(&bytes),
             r_max: demos.max_return(),
             pairs: demos.len(),
         };
@@ -383,5 +379,3 @@ impl DemoDigests {
         Ok(d)
     }
 }
-
-pub use tag_io::sha256_hex;

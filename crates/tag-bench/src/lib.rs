@@ -21,8 +21,8 @@
 //! `cargo xtask reproduce-table` is the command line; `docs/reproduction.md` the budgets and findings.
 
 pub mod cell;
-mod cell_config;
-mod cell_env;
+pub mod cell_config;
+pub mod cell_env;
 pub mod check;
 pub mod costs;
 pub mod docs;
@@ -35,9 +35,11 @@ pub mod guidelines;
 pub mod learner;
 pub mod lock;
 pub mod paper;
+pub mod plan;
 pub mod plot;
 pub mod pool;
 pub mod provenance;
+pub mod render;
 pub mod report;
 pub mod reproduce;
 pub mod runner;
@@ -48,8 +50,9 @@ pub mod task;
 mod task_record;
 
 pub use cell::{Cached, CellSummary};
+pub use cell_config::{Cell, CellConfig};
 pub use error::{BenchError, Result};
-pub use grid::{Cell, CellConfig, GridOverrides, expand};
+pub use grid::{GridOverrides, expand};
 pub use lock::ResultsLock;
 pub use paper::{Claim, ClaimOutcome, PaperTable};
 pub use pool::{CellOutcome, CellStatus, RunOptions, run_grid};

@@ -9,6 +9,9 @@ use crate::error::{BenchError, Result, read_toml};
 use crate::spec::Method;
 use crate::stats::{self, Bootstrap, Interval, Verdict};
 
+/// The paper's tables, which this build reproduces.
+pub const TABLES: [u32; 4] = [1, 2, 3, 4];
+
 /// One column of a paper table: the name the paper prints and our algorithm id.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -56,7 +56,7 @@ pub struct CurvePoint {
     pub band: Option<Interval>,
 }
 
-/// The learning curve of `algorithm` in `row` ([`crate::grid::CellConfig::row`]) over the epochs every seed has:
+/// The learning curve of `algorithm` in `row` ([`crate::cell_config::CellConfig::row`]) over the epochs every seed has:
 /// the mean over seeds and its 95 % bootstrap band, each smoothed with a window of 3. `None` when no seed finished.
 pub fn curve(
     cells: &[CellOutcome],

@@ -10,8 +10,8 @@ use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use tag_agents::EpochRecord;
 
 use crate::cell::CellSummary;
+use crate::cell_config::Cell;
 use crate::error::{BenchError, Result};
-use crate::grid::Cell;
 pub use crate::runner::RunOptions;
 use crate::runner::{Prepared, prepare, run_cell};
 
@@ -269,8 +269,8 @@ mod tests {
         let out = std::env::temp_dir().join(format!("tag-pool-panic-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&out);
         std::fs::create_dir_all(&out).unwrap();
-        let opts = crate::reproduce::ReproduceOptions::new(root, &out, &[1], "smoke");
-        let cell = crate::reproduce::Plan::load(&opts).unwrap().cells()[0].clone();
+        let opts = crate::plan::ReproduceOptions::new(root, &out, &[1], "smoke");
+        let cell = crate::plan::Plan::load(&opts).unwrap().cells()[0].clone();
         let e = super::run_recorded(&out, &cell, || panic!("cannot sample empty range"))
             .unwrap_err()
             .to_string();

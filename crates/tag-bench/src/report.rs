@@ -14,9 +14,6 @@ use crate::pool::{CellOutcome, CellStatus};
 use crate::spec::Method;
 use crate::stats::{self, Interval};
 
-/// The tables this build knows.
-pub const TABLES: [u32; 4] = [1, 2, 3, 4];
-
 /// One (algorithm, row) over its seeds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Aggregate {
@@ -51,7 +48,7 @@ pub struct Aggregate {
 pub use crate::stats::CELL_BOOTSTRAP;
 
 /// Averages the finished cells' finals per (algorithm id, row): the row as the paper's table files key theirs
-/// ([`crate::grid::CellConfig::row`]: `sparse-reach-10`, `delayed-hopper`).
+/// ([`crate::cell_config::CellConfig::row`]: `sparse-reach-10`, `delayed-hopper`).
 pub fn aggregate(outcomes: &[CellOutcome]) -> BTreeMap<(Method, String), Aggregate> {
     let mut by: BTreeMap<(Method, String), Vec<&crate::cell::CellSummary>> = BTreeMap::new();
     for o in outcomes {

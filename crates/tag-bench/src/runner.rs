@@ -11,9 +11,10 @@ use tag_policy::{EuclideanTeacher, GpTeacher, GuidedParams, GuidedPolicy, Teache
 use crate::cell::{
     Cached, CellSink, CellSummary, RecordsSummary, cached, cell_dir, parse_records, write_summary,
 };
+use crate::cell_config::{Cell, CellConfig, TeacherConfig};
 use crate::error::{BenchError, Result, io_err};
-use crate::grid::{Cell, CellConfig, TeacherConfig, sha256_hex};
 use crate::spec::Method;
+use tag_io::sha256_hex;
 
 /// What a cell's files on disk leave to do ([`prepare`]).
 pub(crate) enum Prepared {
@@ -308,8 +309,8 @@ pub fn run_cell(
         cell: label.clone(),
         source: e,
     };
-    let mut env = crate::grid::make_env(&cfg.env, cfg.size, cfg.env_options.as_ref())?;
-    let mut test_env = crate::grid::make_env(&cfg.env, cfg.size, cfg.env_options.as_ref())?;
+    let mut env = crate::cell_env::make_env(&cfg.env, cfg.size, cfg.env_options.as_ref())?;
+    let mut test_env = crate::cell_env::make_env(&cfg.env, cfg.size, cfg.env_options.as_ref())?;
     let space = env.action_space().clone();
     let obs_dim = env.observation_space().dim();
     let dir = cell_dir(out, &cell.id);

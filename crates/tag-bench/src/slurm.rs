@@ -16,8 +16,8 @@ use std::process::Command;
 use serde::{Deserialize, Serialize};
 
 use crate::cell::{Cached, cached, cell_dir};
+use crate::cell_config::Cell;
 use crate::error::{BenchError, Result, io_err, write_atomic};
-use crate::grid::Cell;
 use crate::lock::{CellLock, ResultsLock, unix_now};
 use crate::task::{TaskRecord, TaskState};
 
@@ -452,7 +452,9 @@ pub fn status(out: &Path, cells: &[Cell], queue: Option<&[Queued]>) -> Result<Ve
             if matches!(cached(out, c), Cached::Finished(_)) {
                 return Ok(CellState::Finished);
             }
-            if let Err(BenchError::NotAvailable { reason, .. }) = crate::grid::runnable(&c.config) {
+            if let Err(BenchError::NotAvailable { reason, .. }) =
+                crate::cell_env::runnable(&c.config)
+            {
                 return Ok(CellState::Unavailable(reason));
             }
             if CellLock::is_held(out, &c.id)? {
@@ -634,7 +636,7 @@ pub fn submit(
 /// Copies the binary to `bin/xtask-<first 16 hex of its SHA-256>` (once per content) and returns the copy.
 fn install_binary(exe: &Path, bin: &Path) -> Result<PathBuf> {
     let bytes = std::fs::read(exe).map_err(io_err(exe))?;
-    let digest = crate::grid::sha256_hex(&bytes);
+    let digest = tag_io::sha256_hex(&bytes);
     let dest = bin.join(format!("xtask-{}", &digest[..16]));
     if !dest.is_file() {
         write_atomic(&dest, &bytes)?;

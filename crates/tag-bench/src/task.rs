@@ -16,7 +16,7 @@ use tag_agents::{AgentError, StopFlag};
 use crate::cell::CellSummary;
 use crate::error::{BenchError, Result};
 use crate::lock::{CellLock, ResultsLock, TASKS_DIR, host_name, unix_now};
-use crate::reproduce::{Plan, ReproduceOptions};
+use crate::plan::{Plan, ReproduceOptions};
 use crate::runner::{Prepared, RunOptions, prepare};
 pub use crate::task_record::{TaskRecord, TaskState};
 
@@ -117,7 +117,7 @@ fn run_locked(opts: &TaskOptions, id: &str, record: &mut TaskRecord) -> Result<T
         })?;
     record.label = cell.label();
     record.save(&r.out)?;
-    crate::grid::runnable(&cell.config)?;
+    crate::cell_env::runnable(&cell.config)?;
     let here = crate::runner::git_commit(&r.root);
     if here != opts.git_commit {
         tracing::warn!(

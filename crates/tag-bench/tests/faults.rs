@@ -14,7 +14,8 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use tag_bench::cell::cell_dir;
-use tag_bench::reproduce::{Plan, ReproduceOptions, reproduce};
+use tag_bench::plan::{Plan, ReproduceOptions};
+use tag_bench::reproduce::reproduce;
 use tag_bench::slurm::{CellState, status};
 use tag_bench::task::{TaskOptions, TaskOutcome, TaskRecord, TaskState, run_task};
 

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use tag_agents::TrainConfig;
 use tag_bench::Method;
-use tag_bench::grid::{CellConfig, TeacherConfig};
+use tag_bench::cell_config::{CellConfig, TeacherConfig};
 use tag_bench::paper::{Evidence, check_claim};
 use tag_bench::spec::TeacherKind;
 use tag_bench::{ExperimentSpec, GridOverrides, PaperTable, expand};

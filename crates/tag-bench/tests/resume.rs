@@ -11,7 +11,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use tag_bench::reproduce::{ReproduceOptions, reproduce};
+use tag_bench::plan::ReproduceOptions;
+use tag_bench::reproduce::reproduce;
 
 /// Tells the child where to run: the sandbox root.
 const CHILD_ROOT: &str = "TAG_RESUME_TEST_ROOT";

@@ -9,8 +9,10 @@ use std::sync::OnceLock;
 use tag_agents::CSV_HEADER;
 use tag_bench::cell::{CellSummary, cell_dir, load_records};
 use tag_bench::check::{Expected, check};
+use tag_bench::plan::ReproduceOptions;
+use tag_bench::render::ReproduceReport;
 use tag_bench::report::load_results;
-use tag_bench::reproduce::{ReproduceOptions, ReproduceReport, reproduce};
+use tag_bench::reproduce::reproduce;
 use tag_bench::{CellStatus, ClaimOutcome};
 
 fn opts(out: &Path) -> ReproduceOptions {
@@ -342,8 +344,12 @@ fn a_learner_field_the_config_lacks_is_an_error_naming_it_before_any_cell_runs()
         checkpoint_every_s: tag_bench::runner::DEFAULT_CHECKPOINT_EVERY_S,
         stop: Default::default(),
     };
-    let e = tag_bench::runner::run_cell(&tag_bench::grid::Cell::new(cfg).unwrap(), &opts, &|_| {})
-        .unwrap_err()
-        .to_string();
+    let e = tag_bench::runner::run_cell(
+        &tag_bench::cell_config::Cell::new(cfg).unwrap(),
+        &opts,
+        &|_| {},
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("needs demonstrations"), "{e}");
 }

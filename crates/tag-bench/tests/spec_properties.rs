@@ -10,7 +10,8 @@ use common::copy_dir;
 use std::path::{Path, PathBuf};
 
 use proptest::prelude::*;
-use tag_bench::reproduce::{Plan, ReproduceOptions, reproduce};
+use tag_bench::plan::{Plan, ReproduceOptions};
+use tag_bench::reproduce::reproduce;
 
 /// The cap on this test binary's address space: far above what a smoke grid needs, far below the machine.
 const ADDRESS_SPACE_BYTES: u64 = 16 << 30;

@@ -6,7 +6,8 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use tag_bench::reproduce::{Plan, ReproduceOptions, collect_locked, reproduce};
+use tag_bench::plan::{Plan, ReproduceOptions};
+use tag_bench::reproduce::{collect_locked, reproduce};
 use tag_bench::slurm::{CellState, status};
 use tag_bench::task::{TaskOptions, TaskOutcome, TaskRecord, TaskState, run_task};
 use tag_bench::{CellStatus, ResultsLock};

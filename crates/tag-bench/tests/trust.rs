@@ -9,7 +9,8 @@ use common::copy_dir;
 use std::path::{Path, PathBuf};
 
 use tag_bench::cell::cell_dir;
-use tag_bench::reproduce::{ReproduceOptions, reproduce};
+use tag_bench::plan::ReproduceOptions;
+use tag_bench::reproduce::reproduce;
 use tag_bench::{BenchError, CellStatus, ResultsLock};
 
 fn workspace() -> PathBuf {
@@ -51,7 +52,7 @@ fn fails_before_any_cell(root: &Path, out: &Path, tables: &[u32]) -> String {
     e
 }
 
-fn ran(rep: &tag_bench::reproduce::ReproduceReport) -> Vec<String> {
+fn ran(rep: &tag_bench::render::ReproduceReport) -> Vec<String> {
     rep.outcomes
         .iter()
         .filter(|o| matches!(o.status, CellStatus::Ran(_)))
@@ -84,7 +85,7 @@ fn changed_demonstrations_rerun_the_teacher_cells_and_only_them() {
     want.sort();
     assert_eq!(again, want, "exactly the cells with a teacher rerun");
     // New content, new ids: the old cells stay on disk under their ids, the tables use the new ones.
-    let ids = |r: &tag_bench::reproduce::ReproduceReport, a: &str| {
+    let ids = |r: &tag_bench::render::ReproduceReport, a: &str| {
         r.outcomes
             .iter()
             .find(|o| o.cell.config.algorithm.id() == a)
@@ -367,7 +368,7 @@ fn more_pairs_than_an_exact_gp_takes_fail_before_any_cell() {
 #[test]
 fn a_gp_config_in_the_spec_reaches_the_cells_and_their_ids() {
     let (root, out) = sandbox("gp-config");
-    let plain = tag_bench::reproduce::Plan::load(&opts(&root, &out, &[3])).unwrap();
+    let plain = tag_bench::plan::Plan::load(&opts(&root, &out, &[3])).unwrap();
     edit(&root.join("data/experiments/table-3.toml"), |t| {
         t.replacen(
             "[network]",
@@ -375,10 +376,10 @@ fn a_gp_config_in_the_spec_reaches_the_cells_and_their_ids() {
             1,
         )
     });
-    let tuned = tag_bench::reproduce::Plan::load(&opts(&root, &out, &[3])).unwrap();
-    let cells = |p: &tag_bench::reproduce::Plan| p.tables[0].cells.clone();
+    let tuned = tag_bench::plan::Plan::load(&opts(&root, &out, &[3])).unwrap();
+    let cells = |p: &tag_bench::plan::Plan| p.tables[0].cells.clone();
     for (a, b) in cells(&plain).iter().zip(cells(&tuned).iter()) {
-        let gp = |c: &tag_bench::grid::Cell| {
+        let gp = |c: &tag_bench::cell_config::Cell| {
             c.config
                 .teacher
                 .as_ref()
@@ -446,7 +447,7 @@ fn every_committed_run_is_reusable_under_todays_grid() {
         ),
     ] {
         let out = root.join("docs/results").join(dir);
-        let plan = tag_bench::reproduce::Plan::load(&ReproduceOptions {
+        let plan = tag_bench::plan::Plan::load(&ReproduceOptions {
             seeds,
             env: env.map(str::to_string),
             reading: reading.map(str::to_string),
@@ -454,7 +455,7 @@ fn every_committed_run_is_reusable_under_todays_grid() {
             ..opts(&root, &out, &[1, 2, 3, 4])
         })
         .unwrap();
-        let grid: std::collections::BTreeMap<&str, &tag_bench::grid::Cell> = plan
+        let grid: std::collections::BTreeMap<&str, &tag_bench::cell_config::Cell> = plan
             .tables
             .iter()
             .flat_map(|t| &t.cells)

@@ -20,7 +20,7 @@ use std::cell::RefCell;
 use super::Epilogue;
 
 /// Whether `blocked::matmul` computes dst = A · B (`m × n` from `m × k` and `k × n`, strides as in
-/// `host::matmul`) in place of gemm: a width divisible by 16, m and n up to 256, a depth k up to 64, and up to 32
+/// `kernels::matmul`) in place of gemm: a width divisible by 16, m and n up to 256, a depth k up to 64, and up to 32
 /// when n > 64 (gemm's depth blocks are at least 512 deep, so its chain over k is one, as here; a 16-column strip
 /// of B, k cache lines at a stride of n values, then stays in a 32 KiB 8-way L1 between the tiles that reuse it),
 /// shapes gemm sends through its packed microkernels (m, n ≥ 2, k ≥ 3, not its horizontal kernels'
@@ -57,7 +57,7 @@ thread_local! {
 ///
 /// # Safety
 /// The CPU has AVX2 and FMA ([`takes`] checked it), and the caller checked that A, B and dst hold every
-/// element the strides address (`host::matmul`'s asserts).
+/// element the strides address (`kernels::matmul`'s asserts).
 #[cfg(target_arch = "x86_64")]
 pub(super) unsafe fn matmul(
     (m, n, k): (usize, usize, usize),
