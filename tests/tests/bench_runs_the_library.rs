@@ -37,7 +37,7 @@ fn a_bench_cell_equals_the_library_run_of_its_config() {
         .unwrap();
     let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("bench-runs-the-library");
     let _ = std::fs::remove_dir_all(&out);
-    let opts = tag_bench::pool::RunOptions {
+    let opts = tag_bench::runner::RunOptions {
         root: root.clone(),
         out: out.clone(),
         jobs: 1,

@@ -381,7 +381,7 @@ fn train_expert(
         out: out.clone(),
         work,
         checkpoint_every_s: checkpoint_every,
-        git_commit: tag_bench::runner::git_commit(&root),
+        git_commit: tag_bench::provenance::git_commit(&root),
         command: format!(
             "cargo xtask-mujoco train-expert --env {name} --steps {steps} --seed {seed}"
         ),

@@ -351,7 +351,7 @@ pub fn run(a: Args) -> Result<()> {
     if a.dry_run {
         return dry_run(&opts);
     }
-    let commit = tag_bench::runner::git_commit(&root);
+    let commit = tag_bench::provenance::git_commit(&root);
     if tag_bench::provenance::is_dirty(&commit) && !a.status {
         eprintln!(
             "warning: the working tree has uncommitted changes; the cells record commit {commit} (the digest \
@@ -450,7 +450,7 @@ fn submit(
     let plan = tag_bench::plan::Plan::load(opts)?;
     let cells = plan.cells();
     let out = opts.out.clone();
-    let git_commit = tag_bench::runner::git_commit(root);
+    let git_commit = tag_bench::provenance::git_commit(root);
     let mut task_args = vec!["run-cell".to_string()];
     task_args.extend(a.grid.to_args(&out));
     task_args.extend(["--commit".into(), git_commit.clone()]);
@@ -710,7 +710,7 @@ pub fn run_cell(
     };
     let opts = tag_bench::task::TaskOptions {
         reproduce: grid.options(&root, 1, false)?,
-        git_commit: commit.unwrap_or_else(|| tag_bench::runner::git_commit(&root)),
+        git_commit: commit.unwrap_or_else(|| tag_bench::provenance::git_commit(&root)),
         stop,
         job,
         log: None,

@@ -9,7 +9,7 @@ use tag_agents::{EpochRecord, RecordFiles, RecordSink};
 
 use crate::cell_config::{Cell, CellConfig};
 use crate::error::{BenchError, Result, io_err, write_atomic};
-use crate::spec::Method;
+use crate::method::Method;
 use tag_io::sha256_hex;
 
 /// What a finished cell wrote to `summary.json`. (No `deny_unknown_fields`: serde does not combine it with

@@ -7,7 +7,7 @@ use tag_envs::SparseReachOptions;
 use tag_policy::GpTeacherConfig;
 
 use crate::error::{BenchError, Result, check_finite};
-use crate::spec::{Method, TeacherKind};
+use crate::method::{Method, TeacherKind};
 use tag_io::sha256_hex;
 
 /// The teacher part of a cell's config.

@@ -12,7 +12,7 @@ use crate::report::RunResults;
 #[serde(deny_unknown_fields)]
 pub struct ExpectedCell {
     /// Algorithm id.
-    pub algorithm: crate::spec::Method,
+    pub algorithm: crate::method::Method,
     /// The row ([`crate::cell_config::CellConfig::row`]: `sparse-reach-10`, `delayed-hopper`).
     pub row: String,
     /// Seeds of the committed run.
@@ -245,11 +245,11 @@ impl Expected {
 /// of `values` (`sparse-reach-10`).
 fn holds_beyond_bands(
     claim: &crate::paper::Claim,
-    values: &[((crate::spec::Method, String), crate::report::Aggregate)],
+    values: &[((crate::method::Method, String), crate::report::Aggregate)],
     rows: &std::collections::BTreeMap<String, String>,
 ) -> bool {
     use crate::paper::ClaimKind;
-    let band = |alg: crate::spec::Method, row: &str| {
+    let band = |alg: crate::method::Method, row: &str| {
         values
             .iter()
             .find(|((a, r), _)| *a == alg && r == row)
@@ -443,8 +443,8 @@ mod tests {
         }
     }
 
-    fn m(id: &str) -> crate::spec::Method {
-        crate::spec::Method::parse(id).unwrap()
+    fn m(id: &str) -> crate::method::Method {
+        crate::method::Method::parse(id).unwrap()
     }
 
     fn greater(a: &str, b: &str) -> Claim {

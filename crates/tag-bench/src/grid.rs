@@ -10,7 +10,8 @@ use tag_envs::Demonstrations;
 use tag_policy::RewardShaping;
 
 use crate::error::{BenchError, Result, io_err};
-use crate::spec::{ExperimentSpec, MAX_EPOCHS, MAX_SEEDS, Method, TeacherKind};
+use crate::method::{Method, TeacherKind};
+use crate::spec::{ExperimentSpec, MAX_EPOCHS, MAX_SEEDS};
 
 use crate::cell_config::{Cell, CellConfig, DemoFile, TeacherConfig, row_label, row_of};
 use crate::cell_env::{env_dims, make_env, max_episode_steps};
@@ -25,7 +26,7 @@ pub struct GridOverrides {
     /// Replaces the spec's env family (`sparse-reach-fixed`: the fixed-target reading; changes the cell ids and,
     /// through `{env}` in `tag.demos`, the demonstrations).
     pub env: Option<String>,
-    /// A reading of the paper's setup ([`crate::spec::Reading`], `data/readings/<name>.toml`): its learner
+    /// A reading of the paper's setup ([`crate::reading::Reading`], `data/readings/<name>.toml`): its learner
     /// fields go over the spec's and the preset's, for every method (changes the cell ids of the learners it
     /// touches).
     pub reading: Option<String>,
@@ -102,7 +103,7 @@ pub fn expand(
     let reading = over
         .reading
         .as_deref()
-        .map(|name| crate::spec::Reading::load(root, name))
+        .map(|name| crate::reading::Reading::load(root, name))
         .transpose()?;
     let no_fields = BTreeMap::new();
     let reading_fields = reading.as_ref().map_or(&no_fields, |r| &r.learners);

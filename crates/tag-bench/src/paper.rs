@@ -6,7 +6,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{BenchError, Result, read_toml};
-use crate::spec::Method;
+use crate::method::Method;
 use crate::stats::{self, Bootstrap, Interval, Verdict};
 
 /// The paper's tables, which this build reproduces.

@@ -10,9 +10,9 @@ use plotters::prelude::*;
 
 use crate::cell::load_records;
 use crate::error::{BenchError, Result};
+use crate::method::{Learner, Method};
 use crate::paper::PaperTable;
 use crate::pool::{CellOutcome, CellStatus};
-use crate::spec::{Learner, Method};
 use crate::stats::{self, Interval};
 
 /// DejaVu Sans (Bitstream Vera / DejaVu licence, `assets/DejaVuSans-LICENSE.txt`).

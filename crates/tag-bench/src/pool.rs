@@ -12,7 +12,7 @@ use tag_agents::EpochRecord;
 use crate::cell::CellSummary;
 use crate::cell_config::Cell;
 use crate::error::{BenchError, Result};
-pub use crate::runner::RunOptions;
+use crate::runner::RunOptions;
 use crate::runner::{Prepared, prepare, run_cell};
 
 /// How a cell of a run ended.

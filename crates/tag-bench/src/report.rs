@@ -9,9 +9,9 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{BenchError, Result};
+use crate::method::Method;
 use crate::paper::{Claim, ClaimOutcome, Evidence, PaperTable, check_claim};
 use crate::pool::{CellOutcome, CellStatus};
-use crate::spec::Method;
 use crate::stats::{self, Interval};
 
 /// One (algorithm, row) over its seeds.
@@ -45,7 +45,7 @@ pub struct Aggregate {
     pub confident_share: Option<f64>,
 }
 
-pub use crate::stats::CELL_BOOTSTRAP;
+use crate::stats::CELL_BOOTSTRAP;
 
 /// Averages the finished cells' finals per (algorithm id, row): the row as the paper's table files key theirs
 /// ([`crate::cell_config::CellConfig::row`]: `sparse-reach-10`, `delayed-hopper`).

@@ -5,8 +5,9 @@
 use crate::error::{BenchError, Result};
 use crate::lock::ResultsLock;
 use crate::plan::{Plan, ReproduceOptions};
-use crate::pool::{CellOutcome, CellStatus, RunOptions, run_grid};
+use crate::pool::{CellOutcome, CellStatus, run_grid};
 use crate::render::{ReproduceReport, render};
+use crate::runner::RunOptions;
 
 /// Runs the tables' grids at a preset and writes tables, figures, `results.json` and `README.md` under
 /// `opts.out`, holding the results directory's lock for the whole run ([`reproduce_locked`]).
@@ -17,7 +18,7 @@ pub fn reproduce(opts: &ReproduceOptions) -> Result<ReproduceReport> {
 
 /// [`reproduce`] under a lock the caller already holds on `opts.out`.
 pub fn reproduce_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<ReproduceReport> {
-    let git_commit = crate::runner::git_commit(&opts.root);
+    let git_commit = crate::provenance::git_commit(&opts.root);
     let checkpoint_every_s = crate::runner::checkpoint_every_s()?;
     let plan = Plan::load(opts)?;
     std::fs::create_dir_all(&opts.out).map_err(crate::error::io_err(&opts.out))?;
@@ -61,7 +62,7 @@ pub fn reproduce_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<R
 /// [`CellStatus::Unavailable`] when this build could not run it either), and its table entries say so.
 pub fn collect_locked(opts: &ReproduceOptions, lock: &ResultsLock) -> Result<ReproduceReport> {
     lock.guards(&opts.out)?;
-    let git_commit = crate::runner::git_commit(&opts.root);
+    let git_commit = crate::provenance::git_commit(&opts.root);
     let plan = Plan::load(opts)?;
     let outcomes = plan
         .cells()

@@ -13,7 +13,7 @@ use crate::cell::{
 };
 use crate::cell_config::{Cell, CellConfig, TeacherConfig};
 use crate::error::{BenchError, Result, io_err};
-use crate::spec::Method;
+use crate::method::Method;
 use tag_io::sha256_hex;
 
 /// What a cell's files on disk leave to do ([`prepare`]).
@@ -86,8 +86,6 @@ fn teacher_json(t: &GpTeacher) -> serde_json::Value {
         .collect();
     serde_json::json!({ "kind": "gp", "outputs": outputs })
 }
-
-pub use crate::provenance::git_commit;
 
 /// The teacher's demonstrations of a cell ([`load_demo_file`]), in the cell env's observation units.
 fn load_demos(

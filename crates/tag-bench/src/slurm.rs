@@ -19,7 +19,7 @@ use crate::cell::{Cached, cached, cell_dir};
 use crate::cell_config::Cell;
 use crate::error::{BenchError, Result, io_err, write_atomic};
 use crate::lock::{CellLock, ResultsLock, unix_now};
-use crate::task::{TaskRecord, TaskState};
+use crate::task_record::{TaskRecord, TaskState};
 
 /// The directory of the submissions inside a results directory.
 pub const SLURM_DIR: &str = "slurm";

@@ -18,7 +18,7 @@ use crate::error::{BenchError, Result};
 use crate::lock::{CellLock, ResultsLock, TASKS_DIR, host_name, unix_now};
 use crate::plan::{Plan, ReproduceOptions};
 use crate::runner::{Prepared, RunOptions, prepare};
-pub use crate::task_record::{TaskRecord, TaskState};
+use crate::task_record::{TaskRecord, TaskState};
 
 /// How long a task waits for an exclusive holder of the results directory to let go: the submitting command
 /// holds it while it writes the submission, a moment before the scheduler may start the first task.
@@ -118,7 +118,7 @@ fn run_locked(opts: &TaskOptions, id: &str, record: &mut TaskRecord) -> Result<T
     record.label = cell.label();
     record.save(&r.out)?;
     crate::cell_env::runnable(&cell.config)?;
-    let here = crate::runner::git_commit(&r.root);
+    let here = crate::provenance::git_commit(&r.root);
     if here != opts.git_commit {
         tracing::warn!(
             "the checkout is at {here}, the task runs the build submitted at {}; its summary records the latter",

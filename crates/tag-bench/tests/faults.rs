@@ -17,7 +17,8 @@ use tag_bench::cell::cell_dir;
 use tag_bench::plan::{Plan, ReproduceOptions};
 use tag_bench::reproduce::reproduce;
 use tag_bench::slurm::{CellState, status};
-use tag_bench::task::{TaskOptions, TaskOutcome, TaskRecord, TaskState, run_task};
+use tag_bench::task::{TaskOptions, TaskOutcome, run_task};
+use tag_bench::task_record::{TaskRecord, TaskState};
 
 /// Epochs per cell: enough that a checkpoint of 2 epochs is mid-run.
 const EPOCHS: usize = 5;
@@ -75,7 +76,7 @@ fn stop_after_one_more_epoch(out: &Path, id: &str) {
     stop.raise();
     let t = TaskOptions {
         reproduce: opts(out),
-        git_commit: tag_bench::runner::git_commit(&root()),
+        git_commit: tag_bench::provenance::git_commit(&root()),
         stop,
         job: None,
         log: None,

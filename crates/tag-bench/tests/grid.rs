@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use tag_agents::TrainConfig;
 use tag_bench::Method;
 use tag_bench::cell_config::{CellConfig, TeacherConfig};
+use tag_bench::method::TeacherKind;
 use tag_bench::paper::{Evidence, check_claim};
-use tag_bench::spec::TeacherKind;
 use tag_bench::{ExperimentSpec, GridOverrides, PaperTable, expand};
 use tag_policy::{GpTeacherConfig, RewardShaping};
 
@@ -453,7 +453,7 @@ fn a_reading_changes_every_method_it_touches_alike_and_bad_readings_are_refused(
     .unwrap_err()
     .to_string();
     assert!(e.contains("spinning-up"), "{e}");
-    let e = tag_bench::spec::Reading::load(&r, "../etc")
+    let e = tag_bench::reading::Reading::load(&r, "../etc")
         .unwrap_err()
         .to_string();
     assert!(e.contains("lowercase"), "{e}");
@@ -491,7 +491,7 @@ impl RootWithReading {
 
     /// The error of loading the reading.
     fn load_error(&self, name: &str) -> String {
-        tag_bench::spec::Reading::load(&self.0, name)
+        tag_bench::reading::Reading::load(&self.0, name)
             .unwrap_err()
             .to_string()
     }

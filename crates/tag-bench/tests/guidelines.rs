@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use tag_bench::guidelines::{DatasetSizeTable, TgpTable, load, table_path};
-use tag_bench::spec::Reading;
+use tag_bench::reading::Reading;
 use tag_envs::Demonstrations;
 
 fn root() -> PathBuf {

@@ -335,7 +335,7 @@ fn a_learner_field_the_config_lacks_is_an_error_naming_it_before_any_cell_runs()
         .unwrap();
     let mut cfg = sac.config.clone();
     cfg.algorithm = tag_bench::Method::parse("gail-sac").unwrap();
-    let opts = tag_bench::pool::RunOptions {
+    let opts = tag_bench::runner::RunOptions {
         root: root.clone(),
         out: dir.clone(),
         jobs: 1,

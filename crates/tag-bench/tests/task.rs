@@ -9,7 +9,8 @@ use std::time::Duration;
 use tag_bench::plan::{Plan, ReproduceOptions};
 use tag_bench::reproduce::{collect_locked, reproduce};
 use tag_bench::slurm::{CellState, status};
-use tag_bench::task::{TaskOptions, TaskOutcome, TaskRecord, TaskState, run_task};
+use tag_bench::task::{TaskOptions, TaskOutcome, run_task};
+use tag_bench::task_record::{TaskRecord, TaskState};
 use tag_bench::{CellStatus, ResultsLock};
 
 fn root() -> PathBuf {
@@ -27,7 +28,7 @@ fn opts(out: &Path) -> ReproduceOptions {
 fn task(out: &Path) -> TaskOptions {
     TaskOptions {
         reproduce: opts(out),
-        git_commit: tag_bench::runner::git_commit(&root()),
+        git_commit: tag_bench::provenance::git_commit(&root()),
         stop: Default::default(),
         job: None,
         log: None,
