@@ -17,6 +17,20 @@ impl Learner {
         crate::learner::entry(id).map(Learner)
     }
 
+    /// The learner of registry id `id`, found at compile time: for the ids this crate names itself (a figure's
+    /// rows); an id the registry lacks fails the build. Input goes through [`Learner::parse`].
+    pub(crate) const fn of(id: &str) -> Self {
+        let all = crate::learner::LEARNERS;
+        let mut i = 0;
+        while i < all.len() {
+            if bytes_eq(all[i].id.as_bytes(), id.as_bytes()) {
+                return Learner(&all[i]);
+            }
+            i += 1;
+        }
+        panic!("not a learner of the registry")
+    }
+
     /// The id used in specs: `vpg`, `ppo`, `ddpg`, `sac`, `sacfd`, ….
     pub fn id(self) -> &'static str {
         self.0.id
@@ -31,6 +45,21 @@ impl Learner {
     pub fn entry(self) -> &'static LearnerEntry {
         self.0
     }
+}
+
+/// `a == b`, in a const fn.
+const fn bytes_eq(a: &[u8], b: &[u8]) -> bool {
+    if a.len() != b.len() {
+        return false;
+    }
+    let mut i = 0;
+    while i < a.len() {
+        if a[i] != b[i] {
+            return false;
+        }
+        i += 1;
+    }
+    true
 }
 
 impl PartialEq for Learner {
