@@ -35,7 +35,7 @@ pub struct ExpectedClaim {
     pub table: u32,
     /// The claim's text (as in `data/paper/table-N.toml`).
     pub text: String,
-    /// Whether it held: the rule of the tables ([`crate::paper::Evidence::Seeds`]), the bootstrap interval over
+    /// Whether it held: the rule of the tables ([`crate::verdict::Evidence::Seeds`]), the bootstrap interval over
     /// seeds of each difference above 0.
     pub held: bool,
     /// Whether `--check` holds a later run to it: only a claim that held by more than the noise, i.e. still
@@ -208,7 +208,7 @@ impl Expected {
                 });
             }
             for c in &t.claims {
-                if let crate::paper::ClaimOutcome::NotAvailable(_) = c.ours {
+                if let crate::verdict::ClaimOutcome::NotAvailable(_) = c.ours {
                     continue;
                 }
                 let held = c.ours.held();

@@ -50,6 +50,7 @@ pub mod spec;
 pub mod stats;
 pub mod task;
 pub mod task_record;
+pub mod verdict;
 
 pub use cell::{Cached, CellSummary};
 pub use cell_config::{Cell, CellConfig};
@@ -57,7 +58,8 @@ pub use error::{BenchError, Result};
 pub use grid::{GridOverrides, expand};
 pub use lock::ResultsLock;
 pub use method::{Learner, Method};
-pub use paper::{Claim, ClaimOutcome, PaperTable};
+pub use paper::{Claim, PaperTable};
 pub use pool::{CellOutcome, CellStatus, run_grid};
 pub use runner::RunOptions;
 pub use spec::ExperimentSpec;
+pub use verdict::ClaimOutcome;

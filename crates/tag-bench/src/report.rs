@@ -10,9 +10,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{BenchError, Result};
 use crate::method::Method;
-use crate::paper::{Claim, ClaimOutcome, Evidence, PaperTable, check_claim};
+use crate::paper::{Claim, PaperTable};
 use crate::pool::{CellOutcome, CellStatus};
 use crate::stats::{self, Interval};
+use crate::verdict::{ClaimOutcome, Evidence, check_claim};
 
 /// One (algorithm, row) over its seeds.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -6,7 +6,7 @@ use tag_agents::TrainConfig;
 use tag_bench::Method;
 use tag_bench::cell_config::{CellConfig, TeacherConfig};
 use tag_bench::method::TeacherKind;
-use tag_bench::paper::{Evidence, check_claim};
+use tag_bench::verdict::{Evidence, check_claim};
 use tag_bench::{ExperimentSpec, GridOverrides, PaperTable, expand};
 use tag_policy::{GpTeacherConfig, RewardShaping};
 
