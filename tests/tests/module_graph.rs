@@ -221,7 +221,11 @@ fn no_cycle_between_the_modules_of_a_crate() {
 }
 
 /// The source files allowed over 600 lines, each with the one concern it holds.
-const LONG_FILES: &[(&str, &str)] = &[];
+const LONG_FILES: &[(&str, &str)] = &[(
+    "crates/tag-gp/src/kernel.rs",
+    "the kernels of eqs. 7–8: the Kernel trait and the stationary family that implements it, with its \
+     hyperparameters in log space and their gradients",
+)];
 
 #[test]
 fn no_long_file_with_several_concerns() {
