@@ -18,9 +18,6 @@ use tag_envs::Demonstrations;
 use crate::buffer::{Batch, ReplayBuffer};
 use crate::error::{AgentError, Result};
 
-// ---------------------------------------------------------------------------------------------------------
-// Demonstrations as transitions.
-
 mod adversarial;
 mod sacfd;
 
@@ -166,20 +163,16 @@ pub(super) fn bad(name: &'static str, value: f64, hint: &'static str) -> AgentEr
     }
 }
 
-// ---------------------------------------------------------------------------------------------------------
-// SACfD.
-
 #[cfg(test)]
-mod tests {
-    use candle_core::{Device, Tensor};
+pub(super) mod tests {
+
     use rand::{Rng, SeedableRng};
 
     use super::*;
-    use crate::nn::Mlp;
-    use crate::offpolicy::{OffPolicyCore, batch_tensors};
+
     use crate::sac::SacConfig;
 
-    fn toy_demos(n: usize) -> Demonstrations {
+    pub(crate) fn toy_demos(n: usize) -> Demonstrations {
         // One terminated episode of n pairs on a 2-D state, the expert's action a = s (inside the box).
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let states: Vec<Vec<f64>> = (0..n)
@@ -209,7 +202,7 @@ mod tests {
         }
     }
 
-    fn small_sac() -> SacConfig {
+    pub(crate) fn small_sac() -> SacConfig {
         SacConfig {
             hidden: vec![16, 16],
             batch_size: 16,
@@ -237,290 +230,5 @@ mod tests {
             .unwrap()
             .to_string();
         assert!(e.contains("demonstrations"), "{e}");
-    }
-
-    #[test]
-    fn a_sacfd_minibatch_has_the_configured_demonstration_share() {
-        let cfg = SacFdConfig {
-            sac: small_sac(),
-            demo_share: 0.25,
-            ..SacFdConfig::default()
-        };
-        let agent = SacFd::new(2, &[-1.0; 2], &[1.0; 2], cfg, &toy_demos(10)).unwrap();
-        let core = agent.core();
-        let s = core.schedule();
-        assert_eq!((s.batch_size, s.replay_batch), (16, 12));
-        // Replay rows are marked by an impossible state (5, 5); the demonstration rows are the demos'.
-        let replay = Batch {
-            len: 12,
-            obs: vec![5.0; 24],
-            action: vec![0.0; 24],
-            reward: vec![0.0; 12],
-            next_obs: vec![5.0; 24],
-            terminated: vec![0.0; 12],
-        };
-        let mut rng = ChaCha8Rng::seed_from_u64(2);
-        let b = core.mix(&replay, &mut rng).unwrap();
-        assert_eq!(b.len, 16);
-        let demo_rows = b.obs.chunks(2).filter(|r| r[0] != 5.0).count();
-        assert_eq!(demo_rows, 4, "round(0.25 × 16) demonstration rows");
-        assert!(b.obs[..24].iter().all(|&x| x == 5.0), "replay rows first");
-        // Bad shares are errors naming the field.
-        for share in [0.0, 1.0, 0.01, f64::NAN] {
-            let cfg = SacFdConfig {
-                sac: small_sac(),
-                demo_share: share,
-                ..SacFdConfig::default()
-            };
-            let e = SacFd::new(2, &[-1.0; 2], &[1.0; 2], cfg, &toy_demos(10))
-                .err()
-                .unwrap()
-                .to_string();
-            assert!(e.contains("demo_share"), "{share}: {e}");
-        }
-    }
-
-    /// SACfD's host step (behaviour cloning on the host) against the reference on candle's autograd (the BC term as
-    /// a candle tensor added to SAC's actor loss on candle's autograd): the same losses, step after step, with
-    /// and without the Q-filter.
-    #[test]
-    fn the_host_sacfd_step_matches_the_candle_step() {
-        for q_filter in [true, false] {
-            let cfg = SacFdConfig {
-                sac: small_sac(),
-                q_filter,
-                bc_weight: 2.0,
-                ..SacFdConfig::default()
-            };
-            let mk = || SacFd::new(2, &[-1.0; 2], &[1.0; 2], cfg.clone(), &toy_demos(10)).unwrap();
-            let (mut host, mut cand) = (mk(), mk());
-            let mut data = ChaCha8Rng::seed_from_u64(8);
-            let mut v = |n: usize| -> Vec<f32> {
-                (0..n).map(|_| data.random_range(-1.0f32..1.0)).collect()
-            };
-            let replay = Batch {
-                len: 12,
-                obs: v(24),
-                action: v(24),
-                reward: v(12),
-                next_obs: v(24),
-                terminated: vec![0.0; 12],
-            };
-            let (mut rng_h, mut rng_c) =
-                (ChaCha8Rng::seed_from_u64(1), ChaCha8Rng::seed_from_u64(1));
-            let dev = Device::Cpu;
-            for step in 0..3 {
-                let h = host.core.gradient_step(&replay, &mut rng_h).unwrap();
-                let core = &mut cand.core;
-                let batch = core.mix(&replay, &mut rng_c).unwrap();
-                let t = batch_tensors(&batch, &dev).unwrap();
-                let (n, k) = (batch.len, core.cfg.demo_rows());
-                let bc = core
-                    .bc_term(
-                        &t[0].narrow(0, n - k, k).unwrap(),
-                        &t[1].narrow(0, n - k, k).unwrap(),
-                    )
-                    .unwrap();
-                let c = core
-                    .sac
-                    .step_reference("SACfD", t, &mut rng_c, Some(("bc", bc)))
-                    .unwrap();
-                assert_eq!(h.len(), c.len());
-                for ((name, a), (name_c, b)) in h.iter().zip(&c) {
-                    assert_eq!(name, name_c);
-                    assert!(
-                        (a - b).abs() <= 1e-3 * (1.0 + b.abs()),
-                        "q_filter {q_filter}, step {step}, {name}: host {a} vs candle {b}"
-                    );
-                }
-            }
-        }
-    }
-
-    #[test]
-    fn the_bc_term_is_zero_where_the_q_filter_rejects() {
-        let mk = |q_filter| {
-            let cfg = SacFdConfig {
-                sac: small_sac(),
-                q_filter,
-                bc_weight: 2.0,
-                ..SacFdConfig::default()
-            };
-            SacFd::new(2, &[-1.0; 2], &[1.0; 2], cfg, &toy_demos(10)).unwrap()
-        };
-        let (on, off) = (mk(true), mk(false));
-        let core = on.core();
-        let dev = Device::Cpu;
-        // For each state, the worse of two candidate actions under the (random) critics, and one worse than
-        // the policy's own action: every row is rejected by the Q-filter.
-        let mut obs = Vec::new();
-        let mut act = Vec::new();
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        while obs.len() < 2 * 8 {
-            let s = [
-                rng.random_range(-1.0f32..1.0),
-                rng.random_range(-1.0f32..1.0),
-            ];
-            let a = [
-                rng.random_range(-1.0f32..1.0),
-                rng.random_range(-1.0f32..1.0),
-            ];
-            let st = Tensor::from_slice(&s, (1, 2), &dev).unwrap();
-            let at = Tensor::from_slice(&a, (1, 2), &dev).unwrap();
-            let pi = core.sac.mean_action(&st).unwrap().detach();
-            let q = |t: &Tensor| {
-                core.sac
-                    .q_min_frozen(&st, t)
-                    .unwrap()
-                    .to_vec2::<f32>()
-                    .unwrap()[0][0]
-            };
-            if q(&at) < q(&pi) {
-                obs.extend(s);
-                act.extend(a);
-            }
-        }
-        let o = Tensor::from_slice(&obs, (8, 2), &dev).unwrap();
-        let a = Tensor::from_slice(&act, (8, 2), &dev).unwrap();
-        let filtered = on
-            .core()
-            .bc_term(&o, &a)
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
-        assert_eq!(filtered, 0.0);
-        // Without the filter the same rows are cloned (the two learners share their seed, so their nets).
-        let plain = off
-            .core()
-            .bc_term(&o, &a)
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap();
-        assert!(plain > 0.0, "{plain}");
-    }
-
-    fn toy_pairs(n: usize, expert: bool, rng: &mut ChaCha8Rng) -> Tensor {
-        // Expert: a = s; random: a uniform on the box.
-        let mut v = Vec::with_capacity(4 * n);
-        for _ in 0..n {
-            let s = [
-                rng.random_range(-0.9f32..0.9),
-                rng.random_range(-0.9f32..0.9),
-            ];
-            let a = if expert {
-                s
-            } else {
-                [
-                    rng.random_range(-1.0f32..1.0),
-                    rng.random_range(-1.0f32..1.0),
-                ]
-            };
-            v.extend(s);
-            v.extend(a);
-        }
-        Tensor::from_vec(v, (n, 4), &Device::Cpu).unwrap()
-    }
-
-    fn held_out_accuracy(d: &Discriminator, rng: &mut ChaCha8Rng) -> f64 {
-        let e = d
-            .reward(&toy_pairs(500, true, rng))
-            .unwrap()
-            .flatten_all()
-            .unwrap();
-        let p = d
-            .reward(&toy_pairs(500, false, rng))
-            .unwrap()
-            .flatten_all()
-            .unwrap();
-        let e = e.to_vec1::<f32>().unwrap();
-        let p = p.to_vec1::<f32>().unwrap();
-        (e.iter().filter(|&&x| x > 0.0).count() + p.iter().filter(|&&x| x < 0.0).count()) as f64
-            / 1000.0
-    }
-
-    #[test]
-    fn the_discriminators_separate_expert_from_random_pairs() {
-        for kind in [Bottleneck::None, Bottleneck::Variational] {
-            let mut rng = ChaCha8Rng::seed_from_u64(4);
-            let cfg = DiscriminatorConfig {
-                hidden: vec![32, 32],
-                ..DiscriminatorConfig::default()
-            };
-            let mut d = Discriminator::new(4, cfg, kind, &mut rng, &Device::Cpu).unwrap();
-            let before = held_out_accuracy(&d, &mut rng);
-            // GAIL's gradient penalty (λ = 10) holds its slope near 1, so it separates more slowly than
-            // VAIL's: 2000 steps of 64 + 64 rows (measured: 0.89 held-out after 2000, 0.99 for VAIL).
-            for _ in 0..2000 {
-                let e = toy_pairs(64, true, &mut rng);
-                let p = toy_pairs(64, false, &mut rng);
-                d.step(&e, &p, &mut rng).unwrap();
-            }
-            let after = held_out_accuracy(&d, &mut rng);
-            assert!(
-                after >= 0.85,
-                "{kind:?}: held-out accuracy {before} → {after}"
-            );
-        }
-    }
-
-    #[test]
-    fn the_gradient_penalty_uses_the_exact_input_gradient() {
-        let mut rng = ChaCha8Rng::seed_from_u64(5);
-        let net = Mlp::new(&[3, 8, 8, 1], &mut rng, &Device::Cpu).unwrap();
-        let x = [0.3f32, -0.2, 0.7];
-        let g = net
-            .input_gradient(&Tensor::from_slice(&x, (1, 3), &Device::Cpu).unwrap())
-            .unwrap()
-            .to_vec2::<f32>()
-            .unwrap();
-        let f = |x: &[f32]| {
-            let t = Tensor::from_slice(x, (1, 3), &Device::Cpu).unwrap();
-            net.forward(&t).unwrap().to_vec2::<f32>().unwrap()[0][0] as f64
-        };
-        for i in 0..3 {
-            let h = 1e-2f32;
-            let (mut up, mut dn) = (x, x);
-            up[i] += h;
-            dn[i] -= h;
-            let fd = (f(&up) - f(&dn)) / (2.0 * h as f64);
-            assert!(
-                (fd - g[0][i] as f64).abs() < 1e-3,
-                "dim {i}: {fd} vs {}",
-                g[0][i]
-            );
-        }
-    }
-
-    #[test]
-    fn beta_rises_while_the_kl_exceeds_i_c_and_falls_back_to_zero_below_it() {
-        let (lr, i_c) = (1e-5, 0.5);
-        let mut beta = 0.0;
-        let mut last = beta;
-        for _ in 0..100 {
-            beta = dual_step(beta, lr, 1.5, i_c);
-            assert!(beta > last);
-            last = beta;
-        }
-        assert!((beta - 100.0 * lr).abs() < 1e-12, "{beta}");
-        for _ in 0..300 {
-            beta = dual_step(beta, lr, 0.1, i_c);
-            assert!(beta <= last);
-            last = beta;
-        }
-        assert_eq!(beta, 0.0, "held at 0 once the constraint is slack");
-        // The discriminator applies it to its own KL: a fresh encoder's KL is far above 0.5 at first.
-        let mut rng = ChaCha8Rng::seed_from_u64(6);
-        let cfg = DiscriminatorConfig {
-            hidden: vec![16],
-            beta_lr: 1e-2,
-            ..DiscriminatorConfig::default()
-        };
-        let mut d =
-            Discriminator::new(4, cfg, Bottleneck::Variational, &mut rng, &Device::Cpu).unwrap();
-        let e = toy_pairs(32, true, &mut rng);
-        let p = toy_pairs(32, false, &mut rng);
-        let s = d.step(&e, &p, &mut rng).unwrap();
-        assert_eq!(s.beta, dual_step(0.0, 1e-2, s.kl, 0.5));
-        assert_eq!(s.beta > 0.0, s.kl > 0.5, "kl {}", s.kl);
     }
 }

@@ -428,3 +428,138 @@ impl crate::CheckedConfig for AdversarialConfig {
         self.disc.validate()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use candle_core::{Device, Tensor};
+    use rand::{Rng, SeedableRng};
+
+    use super::*;
+
+    use crate::nn::Mlp;
+
+    fn toy_pairs(n: usize, expert: bool, rng: &mut ChaCha8Rng) -> Tensor {
+        // Expert: a = s; random: a uniform on the box.
+        let mut v = Vec::with_capacity(4 * n);
+        for _ in 0..n {
+            let s = [
+                rng.random_range(-0.9f32..0.9),
+                rng.random_range(-0.9f32..0.9),
+            ];
+            let a = if expert {
+                s
+            } else {
+                [
+                    rng.random_range(-1.0f32..1.0),
+                    rng.random_range(-1.0f32..1.0),
+                ]
+            };
+            v.extend(s);
+            v.extend(a);
+        }
+        Tensor::from_vec(v, (n, 4), &Device::Cpu).unwrap()
+    }
+
+    fn held_out_accuracy(d: &Discriminator, rng: &mut ChaCha8Rng) -> f64 {
+        let e = d
+            .reward(&toy_pairs(500, true, rng))
+            .unwrap()
+            .flatten_all()
+            .unwrap();
+        let p = d
+            .reward(&toy_pairs(500, false, rng))
+            .unwrap()
+            .flatten_all()
+            .unwrap();
+        let e = e.to_vec1::<f32>().unwrap();
+        let p = p.to_vec1::<f32>().unwrap();
+        (e.iter().filter(|&&x| x > 0.0).count() + p.iter().filter(|&&x| x < 0.0).count()) as f64
+            / 1000.0
+    }
+
+    #[test]
+    fn the_discriminators_separate_expert_from_random_pairs() {
+        for kind in [Bottleneck::None, Bottleneck::Variational] {
+            let mut rng = ChaCha8Rng::seed_from_u64(4);
+            let cfg = DiscriminatorConfig {
+                hidden: vec![32, 32],
+                ..DiscriminatorConfig::default()
+            };
+            let mut d = Discriminator::new(4, cfg, kind, &mut rng, &Device::Cpu).unwrap();
+            let before = held_out_accuracy(&d, &mut rng);
+            // GAIL's gradient penalty (λ = 10) holds its slope near 1, so it separates more slowly than
+            // VAIL's: 2000 steps of 64 + 64 rows (measured: 0.89 held-out after 2000, 0.99 for VAIL).
+            for _ in 0..2000 {
+                let e = toy_pairs(64, true, &mut rng);
+                let p = toy_pairs(64, false, &mut rng);
+                d.step(&e, &p, &mut rng).unwrap();
+            }
+            let after = held_out_accuracy(&d, &mut rng);
+            assert!(
+                after >= 0.85,
+                "{kind:?}: held-out accuracy {before} → {after}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_gradient_penalty_uses_the_exact_input_gradient() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let net = Mlp::new(&[3, 8, 8, 1], &mut rng, &Device::Cpu).unwrap();
+        let x = [0.3f32, -0.2, 0.7];
+        let g = net
+            .input_gradient(&Tensor::from_slice(&x, (1, 3), &Device::Cpu).unwrap())
+            .unwrap()
+            .to_vec2::<f32>()
+            .unwrap();
+        let f = |x: &[f32]| {
+            let t = Tensor::from_slice(x, (1, 3), &Device::Cpu).unwrap();
+            net.forward(&t).unwrap().to_vec2::<f32>().unwrap()[0][0] as f64
+        };
+        for i in 0..3 {
+            let h = 1e-2f32;
+            let (mut up, mut dn) = (x, x);
+            up[i] += h;
+            dn[i] -= h;
+            let fd = (f(&up) - f(&dn)) / (2.0 * h as f64);
+            assert!(
+                (fd - g[0][i] as f64).abs() < 1e-3,
+                "dim {i}: {fd} vs {}",
+                g[0][i]
+            );
+        }
+    }
+
+    #[test]
+    fn beta_rises_while_the_kl_exceeds_i_c_and_falls_back_to_zero_below_it() {
+        let (lr, i_c) = (1e-5, 0.5);
+        let mut beta = 0.0;
+        let mut last = beta;
+        for _ in 0..100 {
+            beta = dual_step(beta, lr, 1.5, i_c);
+            assert!(beta > last);
+            last = beta;
+        }
+        assert!((beta - 100.0 * lr).abs() < 1e-12, "{beta}");
+        for _ in 0..300 {
+            beta = dual_step(beta, lr, 0.1, i_c);
+            assert!(beta <= last);
+            last = beta;
+        }
+        assert_eq!(beta, 0.0, "held at 0 once the constraint is slack");
+        // The discriminator applies it to its own KL: a fresh encoder's KL is far above 0.5 at first.
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let cfg = DiscriminatorConfig {
+            hidden: vec![16],
+            beta_lr: 1e-2,
+            ..DiscriminatorConfig::default()
+        };
+        let mut d =
+            Discriminator::new(4, cfg, Bottleneck::Variational, &mut rng, &Device::Cpu).unwrap();
+        let e = toy_pairs(32, true, &mut rng);
+        let p = toy_pairs(32, false, &mut rng);
+        let s = d.step(&e, &p, &mut rng).unwrap();
+        assert_eq!(s.beta, dual_step(0.0, 1e-2, s.kl, 0.5));
+        assert_eq!(s.beta > 0.0, s.kl > 0.5, "kl {}", s.kl);
+    }
+}
