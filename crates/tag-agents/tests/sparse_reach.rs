@@ -1,0 +1,153 @@
+//! Each learner of Table I on sparse-reach with and without TAG (the GP teacher fitted on the committed
+//! demonstrations): learning thresholds, eq. 16's T_r gate, the paper's DDPG failure mode, and determinism.
+//! The setup is `common/mod.rs`; `examples/sparse_reach_curves.rs` prints the curves of any of these runs.
+
+mod common;
+
+use common::{Learner, key, run, show};
+use tag_agents::EpochRecord;
+
+/// Epochs of 10 × 20 = 200 env steps: VPG makes one policy-gradient step per epoch (Algorithm 1), so it
+/// needs many more epochs than PPO, which makes 10 passes of 64-sample minibatches per epoch.
+const VPG_EPOCHS: usize = 300;
+const PPO_EPOCHS: usize = 100;
+
+fn check_tag_run(rs: &[EpochRecord]) {
+    let last = rs.last().unwrap().eval_mean;
+    assert!(last >= 80.0, "last eval mean {last} (threshold 80)");
+    assert!(rs[0].eval_mean < 50.0, "epoch 0 should not have solved it");
+    // The teacher was followed in epoch 0 (κ = −∞) ...
+    assert!(rs[0].guided_ratio > 0.0);
+    // ... and never in an epoch that follows an evaluation with κ ≥ T_r = 80 (eq. 16's gate).
+    for w in rs.windows(2) {
+        if w[0].eval_mean >= 80.0 {
+            assert_eq!(w[1].guided_ratio, 0.0, "epoch {}", w[1].epoch);
+        }
+    }
+}
+
+/// Budget: 300 epochs of 200 steps (60 000 env steps, 300 policy steps), VPG 64-64, λ = 0.97, 80 critic
+/// steps per epoch, δ = 0.1. Threshold: the last evaluation (10 episodes) ≥ 80. Measured (seed 0): first ≥ 80 at
+/// epoch 201, ≥ 80 from epoch 216 on, 98 at the end; ≈ 45 s alone. See `docs/agents.md`.
+#[test]
+fn tag_vpg_reaches_80_on_sparse_reach_10() {
+    let rs = run(Learner::Vpg, 10, 0, true, VPG_EPOCHS);
+    show("TAG-VPG", &rs);
+    check_tag_run(&rs);
+}
+
+/// Budget: 100 epochs of 200 steps (20 000 env steps), PPO 64-64, ε = 0.2, λ = 0.95, 10 passes of
+/// minibatches of 64, gradient norm ≤ 0.5, δ = 0.1. Threshold: the last evaluation ≥ 80. Measured (seed 0):
+/// first ≥ 80 at epoch 36, ≥ 80 from epoch 40 on, 98 at the end; ≈ 10 s. See `docs/agents.md`.
+#[test]
+fn tag_ppo_reaches_80_on_sparse_reach_10() {
+    let rs = run(Learner::Ppo, 10, 0, true, PPO_EPOCHS);
+    show("TAG-PPO", &rs);
+    check_tag_run(&rs);
+}
+
+/// PPO's budget without a teacher: twice TAG-PPO's. Seed 0 learns L = 10 at a different epoch on each kind of
+/// CPU (gemm's AVX-512 and AVX2 kernels round differently, and learning amplifies it): ≥ 80 from epoch ≈ 68 on
+/// the AVX-512 Xeon, first ≥ 80 at epoch 111 on an AVX2 AMD EPYC (57 at epoch 100). On the AVX2 machine seeds
+/// 0–3 first reach 80 at epochs 111, 51, 78, 58 and all end at 97.8 after 200 epochs (`docs/agents.md`).
+const PPO_EPOCHS_NO_TEACHER: usize = 200;
+
+/// VPG and PPO without a teacher, same seed as the TAG tests; VPG with TAG-VPG's budget, PPO with
+/// [`PPO_EPOCHS_NO_TEACHER`]. The paper's Table I has VPG 97.7 ± 1.0 and PPO 48 ± 50 at L = 10 (last epoch):
+/// without TAG they still learn L = 10. Asserted: no guided step and the last evaluation ≥ 80 for both (what
+/// seed 0 does here on both kinds of CPU; see `docs/agents.md` for the numbers). Nothing is asserted about which
+/// learns faster: one seed cannot say.
+#[test]
+fn vpg_and_ppo_without_teacher_sparse_reach_10() {
+    for (l, epochs) in [
+        (Learner::Vpg, VPG_EPOCHS),
+        (Learner::Ppo, PPO_EPOCHS_NO_TEACHER),
+    ] {
+        let rs = run(l, 10, 0, false, epochs);
+        show(&format!("{l:?} (no teacher)"), &rs);
+        assert!(rs.iter().all(|r| r.guided_ratio == 0.0));
+        let last = rs.last().unwrap().eval_mean;
+        assert!(last >= 80.0, "{l:?} without teacher: last eval mean {last}");
+    }
+}
+
+/// Two 3-epoch TAG runs of each learner with seed 1 are bit-identical (evaluation returns, guided ratios, loss
+/// means), the teacher acted and the learner updated; seed 2 gives another run. ≈ 10 s.
+#[test]
+fn the_same_seed_gives_the_same_run() {
+    for l in Learner::ALL {
+        let (a, b) = (run(l, 10, 1, true, 3), run(l, 10, 1, true, 3));
+        assert_eq!(key(&a), key(&b), "{l:?}");
+        assert!(a.iter().any(|r| r.guided_ratio > 0.0), "{l:?}");
+        // A policy-based learner updates every epoch; a value-based one once its warm-up (200 steps) is over.
+        let updated = |r: &EpochRecord| !r.losses.is_empty();
+        if l.value_based() {
+            assert!(a.iter().skip(1).all(updated), "{l:?}");
+        } else {
+            assert!(a.iter().all(updated), "{l:?}");
+        }
+        let c = run(l, 10, 2, true, 3);
+        assert_ne!(key(&a), key(&c), "{l:?}: seeds 1 and 2 gave the same run");
+    }
+}
+
+/// TAG-DDPG on L = 10. Budget: 30 epochs of 200 steps, DDPG 64-64, batch 64, warm-up 200, exploration σ 0.1,
+/// δ = 0.1, c = 1. Threshold: the last evaluation ≥ 80. Measured (seed 0): −1 after epoch 0, 97–98 from epoch
+/// 27 on (unguided DDPG on the same budget ends at 46).
+#[test]
+fn tag_ddpg_reaches_80_on_sparse_reach_10() {
+    let rs = run(Learner::Ddpg, 10, 0, true, 30);
+    show("DDPG", &rs);
+    let last = rs.last().unwrap().eval_mean;
+    assert!(last >= 80.0, "last eval mean {last} (threshold 80)");
+    assert!(rs[0].eval_mean < 50.0, "epoch 0 should not have solved it");
+}
+
+/// The paper's failure mode (Table I, Fig. 5(c2)): without a teacher DDPG on L = 20 learns to take tiny steps
+/// to avoid the step penalty, and neither reaches the target nor moves at full speed. Budget: 20 epochs of
+/// 400 steps. Threshold: every evaluation of the last 10 epochs lies in [−10, 20) (reaching the target pays
+/// +100; 40 full steps without reaching cost −20). Measured (seed 0): between −9 and 8 throughout 30 epochs.
+#[test]
+fn without_teacher_ddpg_takes_tiny_steps_on_sparse_reach_20() {
+    let rs = run(Learner::Ddpg, 20, 0, false, 20);
+    show("DDPG", &rs);
+    for r in &rs[10..] {
+        assert!(
+            (-10.0..20.0).contains(&r.eval_mean),
+            "epoch {}: eval mean {} outside [-10, 20)",
+            r.epoch,
+            r.eval_mean
+        );
+    }
+}
+
+/// Budget: 30 epochs of 10 × 20 = 200 steps (6000 env steps), SAC 64-64, batch 64, warm-up 200, δ = 0.1,
+/// c = 1. Threshold: some evaluation (10 episodes) within the budget ≥ 80 ("reaches": the target set for this test).
+/// Measured (seed 0, our Adam, 2026-12-13): 9 after epoch 0, 98 in epochs 19–23, then a decline to 56 at
+/// epoch 29 once the T_r gate has switched the teacher off (reported in `docs/agents.md`, not tuned away;
+/// unguided SAC declines the same way, as the paper describes for SAC in Fig. 6). ≈ 20–50 s.
+#[test]
+fn tag_sac_reaches_80_on_sparse_reach_10() {
+    let rs = run(Learner::Sac, 10, 0, true, 30);
+    println!(
+        "eval {:?} guided % {:?}",
+        rs.iter().map(|r| r.eval_mean.round()).collect::<Vec<_>>(),
+        rs.iter()
+            .map(|r| (r.guided_ratio * 100.0).round())
+            .collect::<Vec<_>>(),
+    );
+    let best = rs
+        .iter()
+        .map(|r| r.eval_mean)
+        .fold(f64::NEG_INFINITY, f64::max);
+    assert!(best >= 80.0, "best eval mean {best} (threshold 80)");
+    assert!(rs[0].eval_mean < 50.0, "epoch 0 should not have solved it");
+    // The teacher was followed in epoch 0 (κ = −∞) ...
+    assert!(rs[0].guided_ratio > 0.0);
+    // ... and never in an epoch that follows an evaluation with κ ≥ T_r = 80 (eq. 16's gate).
+    for w in rs.windows(2) {
+        if w[0].eval_mean >= 80.0 {
+            assert_eq!(w[1].guided_ratio, 0.0, "epoch {}", w[1].epoch);
+        }
+    }
+}
