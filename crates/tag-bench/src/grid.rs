@@ -30,9 +30,9 @@ pub struct GridOverrides {
     /// fields go over the spec's and the preset's, for every method (changes the cell ids of the learners it
     /// touches).
     pub reading: Option<String>,
-    /// Only these methods of the preset's list (ids as in the spec, e.g. `sac`, `tag-sac`): a run of part of a
-    /// table. The cells and their ids are the full grid's.
-    pub algorithms: Option<Vec<String>>,
+    /// Only these methods of the preset's list: a run of part of a table. The cells and their ids are the full
+    /// grid's.
+    pub algorithms: Option<Vec<Method>>,
 }
 
 /// The most cells one grid may have: the `paper` preset of all tables is a few hundred; far more is almost surely
@@ -49,23 +49,21 @@ pub fn expand(
 ) -> Result<Vec<Cell>> {
     let p = spec.preset(preset)?;
     let all = p.algorithms.as_ref().unwrap_or(&spec.algorithms);
-    let algorithms: Vec<&String> = match &over.algorithms {
-        None => all.iter().collect(),
+    let algorithms: Vec<Method> = match &over.algorithms {
+        None => all.clone(),
         Some(only) => {
-            // Each name must be a method; a table keeps those of its own list (a run of several tables
-            // takes each table's part), and one that keeps none is an error.
-            for a in only {
-                Method::parse(a)?;
-            }
-            let kept: Vec<&String> = all.iter().filter(|a| only.contains(a)).collect();
+            // A table keeps those of its own list (a run of several tables takes each table's part), and one
+            // that keeps none is an error.
+            let kept: Vec<Method> = all.iter().copied().filter(|a| only.contains(a)).collect();
             if kept.is_empty() {
+                let ids = |ms: &[Method]| ms.iter().map(|m| m.id()).collect::<Vec<_>>().join(", ");
                 return Err(BenchError::Invalid {
                     file: "--algorithms".into(),
                     message: format!(
                         "none of {} is a method of table {} at preset `{preset}`; its methods are: {}",
-                        only.join(", "),
+                        ids(only),
                         spec.table,
-                        all.join(", ")
+                        ids(all)
                     ),
                 });
             }
@@ -109,8 +107,7 @@ pub fn expand(
     let reading_fields = reading.as_ref().map_or(&no_fields, |r| &r.learners);
     let mut demos = DemoDigests::default();
     let mut cells = Vec::with_capacity(n_cells);
-    for a in algorithms {
-        let method = Method::parse(a)?;
+    for method in algorithms {
         let teacher_only = method == Method::TeacherOnly;
         let learner = method.trained();
         // The fields of the learner's spec tables (a SAC-based baseline: `sac`'s, then its own): spec, then

@@ -32,6 +32,7 @@ pub mod estimate;
 pub mod expert;
 pub mod grid;
 pub mod guidelines;
+mod job;
 pub mod learner;
 pub mod lock;
 pub mod method;

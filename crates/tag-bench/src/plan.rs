@@ -30,7 +30,7 @@ pub struct ReproduceOptions {
     /// A reading of the paper's setup ([`GridOverrides::reading`]).
     pub reading: Option<String>,
     /// Only these methods of each table ([`GridOverrides::algorithms`]).
-    pub algorithms: Option<Vec<String>>,
+    pub algorithms: Option<Vec<crate::method::Method>>,
     /// Draw progress bars.
     pub progress: bool,
 }

@@ -184,7 +184,8 @@ fn render_readme(
         args.push_str(&format!(" --epochs {n}"));
     }
     if let Some(a) = &opts.algorithms {
-        args.push_str(&format!(" --algorithms {}", a.join(",")));
+        let ids: Vec<String> = a.iter().map(|m| m.id()).collect();
+        args.push_str(&format!(" --algorithms {}", ids.join(",")));
     }
     if let Some(r) = &opts.reading {
         args.push_str(&format!(" --reading {r}"));

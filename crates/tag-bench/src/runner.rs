@@ -13,7 +13,7 @@ use crate::cell::{
 };
 use crate::cell_config::{Cell, CellConfig, TeacherConfig};
 use crate::error::{BenchError, Result, io_err};
-use crate::method::Method;
+use crate::job::{Job, TeacherJob};
 use tag_io::sha256_hex;
 
 /// What a cell's files on disk leave to do ([`prepare`]).
@@ -137,14 +137,6 @@ fn load_demo_file(root: &Path, rel: &str, sha256: &str, label: &str) -> Result<D
     Demonstrations::parse(&text, &path.display().to_string()).map_err(|e| BenchError::Env {
         cell: label.to_string(),
         source: e,
-    })
-}
-
-/// The GP teacher's config of a GP cell.
-fn gp_config<'a>(t: &'a TeacherConfig, label: &str) -> Result<&'a tag_policy::GpTeacherConfig> {
-    t.gp.as_ref().ok_or_else(|| BenchError::Invalid {
-        file: label.to_string(),
-        message: "a GP teacher cell needs `teacher.gp`".into(),
     })
 }
 
@@ -293,7 +285,7 @@ pub fn run_cell(
     );
     let cfg = &cell.config;
     let label = format!("{} ({})", cell.label(), cell.id);
-    let method = cfg.method();
+    let job = Job::of(cfg, &label)?;
     let started_unix_s = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_secs())
@@ -319,9 +311,9 @@ pub fn run_cell(
         stop: opts.stop.clone(),
         owner: Some(cell.id.clone()),
     };
-    let resume_from = match method {
-        Method::TeacherOnly => None,
-        _ => resumable(&ckpt.dir, &cell.id, &dir).unwrap_or_else(|why| {
+    let resume_from = match job {
+        Job::TeacherAlone { .. } => None,
+        Job::Learner { .. } => resumable(&ckpt.dir, &cell.id, &dir).unwrap_or_else(|why| {
             // Never a partial resume: a checkpoint that cannot be trusted, or records that are not its own,
             // and the cell starts again from epoch 0 (its records files are replaced).
             tracing::warn!(cell = %cell.id, "{label}: starting afresh, not resuming: {why}");
@@ -335,50 +327,27 @@ pub fn run_cell(
     }
     let mut sink = CellSink::open(&dir, resume_from.as_ref(), on_epoch)?;
     let mut teacher_info = None;
-    match method {
-        Method::TeacherOnly => {
-            let t = cfg.teacher.as_ref().ok_or_else(|| BenchError::Invalid {
-                file: label.clone(),
-                message: "the teacher alone needs a teacher config".into(),
-            })?;
-            let demos = load_demos(root, cfg, t, &label)?;
-            let mut teacher = GpTeacher::fit(&demos, gp_config(t, &label)?).map_err(policy_err)?;
+    match job {
+        Job::TeacherAlone { teacher, gp } => {
+            let demos = load_demos(root, cfg, teacher, &label)?;
+            let mut teacher = GpTeacher::fit(&demos, gp).map_err(policy_err)?;
             teacher_info = Some(teacher_json(&teacher));
             let r = evaluate_teacher(&mut teacher, &mut test_env, cfg, &label)?;
             sink.record(&r).map_err(agent_err)?;
         }
-        _ => {
-            let entry = method.trained().ok_or_else(|| BenchError::Invalid {
-                file: label.clone(),
-                message: format!("{} trains no learner", method.name()),
-            })?;
-            let learner_cfg = cfg.learner.as_ref().ok_or_else(|| BenchError::Invalid {
-                file: label.clone(),
-                message: "a learner cell needs a learner config".into(),
-            })?;
-            let own_demos = match (&cfg.demos, entry.uses_demos) {
-                (Some(d), true) => Some(in_env_units(
-                    cfg,
-                    load_demo_file(root, &d.path, &d.sha256, &label)?,
-                )),
-                (None, false) => None,
-                _ => {
-                    return Err(BenchError::Invalid {
-                        file: label.clone(),
-                        message: format!(
-                            "{} {} demonstrations of its own",
-                            entry.name,
-                            if entry.uses_demos {
-                                "needs"
-                            } else {
-                                "takes no"
-                            }
-                        ),
-                    });
-                }
-            };
+        Job::Learner {
+            entry,
+            config,
+            own_demos,
+            teacher,
+        } => {
+            let own_demos = own_demos
+                .map(|d| {
+                    load_demo_file(root, &d.path, &d.sha256, &label).map(|x| in_env_units(cfg, x))
+                })
+                .transpose()?;
             let mut agent = entry.build(
-                learner_cfg,
+                config,
                 &crate::learner::BuildInputs {
                     obs_dim,
                     low: space.low(),
@@ -387,36 +356,26 @@ pub fn run_cell(
                     label: &label,
                 },
             )?;
-            let mut gp_guide;
-            let mut eu_guide;
-            let guide: Option<&mut dyn Guide> = match (method, &cfg.teacher) {
-                (Method::Tag(_), Some(t)) => {
-                    let demos = load_demos(root, cfg, t, &label)?;
-                    let teacher =
-                        GpTeacher::fit(&demos, gp_config(t, &label)?).map_err(policy_err)?;
+            let (mut gp_guide, mut eu_guide);
+            let teacher = match teacher {
+                Some(t) => Some((t.kind, t.config, load_demos(root, cfg, t.config, &label)?)),
+                None => None,
+            };
+            let guide: Option<&mut dyn Guide> = match teacher {
+                None => None,
+                Some((TeacherJob::Gp(gp), t, demos)) => {
+                    let teacher = GpTeacher::fit(&demos, gp).map_err(policy_err)?;
                     teacher_info = Some(teacher_json(&teacher));
                     gp_guide = guided(teacher, t, space.low(), space.high(), cfg.seed, &label)?;
                     Some(&mut gp_guide)
                 }
-                (Method::Tae(_), Some(t)) => {
-                    let demos = load_demos(root, cfg, t, &label)?;
-                    let t_eu = t.t_eu.ok_or_else(|| BenchError::Invalid {
-                        file: label.clone(),
-                        message: "TAE needs t_eu".into(),
-                    })?;
+                Some((TeacherJob::Euclidean { t_eu }, t, demos)) => {
                     // T_eu is a distance between observations: the same neighbourhood in the env's units.
                     let t_eu = t_eu * observation_scale(cfg);
                     let teacher = EuclideanTeacher::new(&demos, t_eu).map_err(policy_err)?;
                     eu_guide = guided(teacher, t, space.low(), space.high(), cfg.seed, &label)?;
                     Some(&mut eu_guide)
                 }
-                (Method::Tag(_) | Method::Tae(_), None) => {
-                    return Err(BenchError::Invalid {
-                        file: label.clone(),
-                        message: "a TAG or TAE cell needs a teacher config".into(),
-                    });
-                }
-                _ => None,
             };
             tag_agents::train(
                 &mut *agent,

@@ -67,9 +67,9 @@ pub struct PresetSpec {
     /// A subset of the spec's envs (default: all).
     #[serde(default)]
     pub envs: Option<Vec<String>>,
-    /// A subset of the spec's algorithms (default: all).
+    /// A subset of the spec's methods (default: all).
     #[serde(default)]
-    pub algorithms: Option<Vec<String>>,
+    pub algorithms: Option<Vec<Method>>,
     /// Replaces the spec's network sizes.
     #[serde(default)]
     pub network: Option<NetworkSpec>,
@@ -94,8 +94,8 @@ pub struct ExperimentSpec {
     /// What it is.
     #[serde(default)]
     pub description: String,
-    /// Algorithm ids (see [`Method::parse`]).
-    pub algorithms: Vec<String>,
+    /// The methods, by algorithm id (see [`Method::parse`]; an unknown id is an error when the file is read).
+    pub algorithms: Vec<Method>,
     /// Environment family of a table whose rows are sizes: `sparse-reach` (random target) or
     /// `sparse-reach-fixed` (target at the centre). Empty for a table of `envs`.
     #[serde(default)]
@@ -191,9 +191,6 @@ impl ExperimentSpec {
         }
         if self.algorithms.is_empty() {
             return Err(bad("`algorithms` is empty; list at least one".into()));
-        }
-        for a in &self.algorithms {
-            Method::parse(a).map_err(|e| bad(e.to_string()))?;
         }
         let t = &self.tag;
         if !(0.0..=1.0).contains(&t.beta) {
@@ -312,9 +309,9 @@ impl ExperimentSpec {
             if let Some(algs) = &p.algorithms
                 && let Some(a) = algs.iter().find(|a| !self.algorithms.contains(a))
             {
+                let ids: Vec<String> = self.algorithms.iter().map(|m| m.id()).collect();
                 return Err(bad(format!(
-                    "algorithm `{a}` is not among the spec's algorithms {:?}",
-                    self.algorithms
+                    "algorithm `{a}` is not among the spec's algorithms {ids:?}"
                 )));
             }
             if let Some(n) = &p.network {

@@ -714,7 +714,11 @@ fn algorithms_keep_part_of_a_grid_with_the_full_grids_ids() {
     let spec = ExperimentSpec::load_table(&r, 4).unwrap();
     let full = expand(&spec, "quick", &GridOverrides::default(), &r).unwrap();
     let over = GridOverrides {
-        algorithms: Some(vec!["tag-sac".into(), "sac".into()]),
+        algorithms: Some(
+            ["tag-sac", "sac"]
+                .map(|id| tag_bench::Method::parse(id).unwrap())
+                .to_vec(),
+        ),
         ..GridOverrides::default()
     };
     let part = expand(&spec, "quick", &over, &r).unwrap();
@@ -723,15 +727,14 @@ fn algorithms_keep_part_of_a_grid_with_the_full_grids_ids() {
         assert!(full.iter().any(|f| f.id == c.id));
         assert!(["sac", "tag-sac"].contains(&c.config.algorithm.id().as_str()));
     }
-    for (bad, needle) in [
-        (vec!["tag-sacc".to_string()], "tag-sacc"),
-        (vec!["ppo".into()], "none of ppo"),
-    ] {
-        let over = GridOverrides {
-            algorithms: Some(bad),
-            ..GridOverrides::default()
-        };
-        let e = expand(&spec, "quick", &over, &r).unwrap_err().to_string();
-        assert!(e.contains(needle), "{e}");
-    }
+    let e = tag_bench::Method::parse("tag-sacc")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("tag-sacc"), "{e}");
+    let over = GridOverrides {
+        algorithms: Some(vec![tag_bench::Method::parse("ppo").unwrap()]),
+        ..GridOverrides::default()
+    };
+    let e = expand(&spec, "quick", &over, &r).unwrap_err().to_string();
+    assert!(e.contains("none of ppo"), "{e}");
 }

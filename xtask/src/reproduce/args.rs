@@ -31,8 +31,8 @@ pub struct GridArgs {
     pub reading: Option<String>,
     /// Only these methods of each table, comma-separated (e.g. sac,tag-sac): part of a grid, the same cells
     /// and ids as the full grid's.
-    #[arg(long, value_delimiter = ',')]
-    pub algorithms: Option<Vec<String>>,
+    #[arg(long, value_delimiter = ',', value_parser = parse_method)]
+    pub algorithms: Option<Vec<tag_bench::Method>>,
     /// Output directory (default: results/<preset>/, or results/<preset>-<env>/ with --env).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -77,6 +77,10 @@ fn reading_values() -> clap::builder::PossibleValuesParser {
 }
 
 /// `--table`: checked when the command line is parsed, kept as given (a cluster task is handed the same string).
+fn parse_method(s: &str) -> std::result::Result<tag_bench::Method, String> {
+    tag_bench::Method::parse(s).map_err(|e| e.to_string())
+}
+
 fn parse_table_arg(s: &str) -> std::result::Result<String, String> {
     tables(s).map(|_| s.to_string()).map_err(|e| e.to_string())
 }
@@ -131,7 +135,8 @@ impl GridArgs {
             v.extend(["--env".into(), env.clone()]);
         }
         if let Some(a) = &self.algorithms {
-            v.extend(["--algorithms".into(), a.join(",")]);
+            let ids: Vec<String> = a.iter().map(|m| m.id()).collect();
+            v.extend(["--algorithms".into(), ids.join(",")]);
         }
         if let Some(r) = &self.reading {
             v.extend(["--reading".into(), r.clone()]);
