@@ -12,7 +12,7 @@
 //!
 //! The gradients equal candle's autograd over candle's own ops (matmul, bias, ReLU: code we did not write) on
 //! the same losses, to round-off: tests here (one network) and in `sac/host.rs`, `ddpg/host.rs`,
-//! `policy_gradient/host.rs` and `lfd.rs` (whole updates, against reference losses on candle that exist only
+//! `policy_gradient/host.rs` and `lfd/sacfd.rs` (whole updates, against reference losses on candle that exist only
 //! under `#[cfg(test)]`).
 
 use std::ops::Range;
