@@ -15,6 +15,8 @@ use crate::offpolicy::{Acting, OffPolicy, OffPolicyCore, Schedule};
 use crate::state::Parts;
 
 mod host;
+#[cfg(test)]
+mod reference;
 
 /// DDPG hyperparameters. The paper fixes Adam lr 1e-3 and γ = 0.99; the rest are ours (`docs/agents.md`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

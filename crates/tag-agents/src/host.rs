@@ -348,6 +348,18 @@ pub(crate) fn concat_rows(dst: &mut [f32], a: &[f32], wa: usize, b: &[f32], wb: 
     }
 }
 
+/// ∂ clamp(x, lo, hi)/∂x as candle's `maximum`/`minimum` backward gives it: 1 inside, 0 outside, ½ on a bound
+/// (PPO's clipped ratio, SAC's clamped log σ).
+pub(crate) fn clamp_slope(x: f32, lo: f32, hi: f32) -> f32 {
+    if x > lo && x < hi {
+        1.0
+    } else if x == lo || x == hi {
+        0.5
+    } else {
+        0.0
+    }
+}
+
 /// The weight of min(q1, q2)'s gradient on each side, as candle's `minimum` backward gives it: 1 to the
 /// smaller, 0 to the larger, ½ to each on a tie.
 pub(crate) fn min_split(q1: f32, q2: f32) -> (f32, f32) {

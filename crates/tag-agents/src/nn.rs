@@ -10,7 +10,7 @@
 //! averaging are single host-side loops over the `f32` storage, in place (`docs/performance.md`, "tag-agents:
 //! SAC update").
 
-use candle_core::{CpuStorage, DType, Device, InplaceOp2, Layout, Tensor, Var};
+use candle_core::{CpuStorage, DType, Device, Layout, Tensor, Var};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
@@ -213,9 +213,11 @@ impl Mlp {
         Ok(Self { layers })
     }
 
-    /// Polyak averaging θ_target ← (1 − τ) θ_target + τ θ (`self` is the target), in place. The host steps
-    /// fuse it into the online network's Adam pass instead (`Adam::step_clipped_polyak`).
-    pub fn polyak_from(&self, online: &Mlp, tau: f64) -> Result<()> {
+    /// Polyak averaging θ_target ← (1 − τ) θ_target + τ θ (`self` is the target), in place, on its own: the
+    /// reference that the host steps' fused form (`Adam::step_clipped_polyak`, in the online network's Adam
+    /// pass) is tested against. Test code only.
+    #[cfg(test)]
+    pub(crate) fn polyak_from(&self, online: &Mlp, tau: f64) -> Result<()> {
         let k = Polyak::new(tau);
         let targets = self.vars();
         check_targets(&online.vars(), &targets)?;
@@ -271,7 +273,8 @@ fn cpu_f32_mut<'a>(s: &'a mut CpuStorage, l: &Layout) -> candle_core::Result<&'a
     }
 }
 
-impl InplaceOp2 for Polyak {
+#[cfg(test)]
+impl candle_core::InplaceOp2 for Polyak {
     fn name(&self) -> &'static str {
         "tag-polyak"
     }
@@ -298,5 +301,31 @@ impl InplaceOp2 for Polyak {
             },
         );
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::SeedableRng;
+
+    use super::*;
+
+    #[test]
+    fn polyak_moves_target_by_tau() {
+        let dev = Device::Cpu;
+        let online = Mlp::new(&[2, 2], &mut ChaCha8Rng::seed_from_u64(1), &dev).unwrap();
+        let target = Mlp::new(&[2, 2], &mut ChaCha8Rng::seed_from_u64(2), &dev).unwrap();
+        let before: Vec<f32> = target.vars()[0].flatten_all().unwrap().to_vec1().unwrap();
+        let on: Vec<f32> = online.vars()[0].flatten_all().unwrap().to_vec1().unwrap();
+        target.polyak_from(&online, 0.25).unwrap();
+        let after: Vec<f32> = target.vars()[0].flatten_all().unwrap().to_vec1().unwrap();
+        for i in 0..4 {
+            assert!((after[i] - (0.75 * before[i] + 0.25 * on[i])).abs() < 1e-6);
+        }
+        // deep_clone owns its storage.
+        let copy = online.deep_clone().unwrap();
+        online.polyak_from(&target, 1.0).unwrap();
+        let c: Vec<f32> = copy.vars()[0].flatten_all().unwrap().to_vec1().unwrap();
+        assert_eq!(c, on);
     }
 }

@@ -2,7 +2,7 @@
 //! and [`GaussianActorCritic`], a diagonal Gaussian policy on [−1, 1]^m with a state-value network. The
 //! rollout, the action map and checkpointing are the on-policy shell's (`crate::onpolicy`).
 
-use candle_core::{D, Device, Tensor, Var};
+use candle_core::{Device, Tensor, Var};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -13,6 +13,8 @@ use crate::rollout::Rollout;
 use crate::state::Parts;
 
 mod host;
+#[cfg(test)]
+mod reference;
 
 /// Generalised advantage estimation (Schulman et al. 2016) over one rollout in time order.
 ///
@@ -201,11 +203,6 @@ impl GaussianActorCritic {
             .collect())
     }
 
-    /// V(s) for a batch, shape `[n]`.
-    pub fn v(&self, obs: &Tensor) -> Result<Tensor> {
-        Ok(self.value.forward(obs)?.squeeze(1)?)
-    }
-
     /// GAE advantages (normalised to mean 0, std 1 over the rollout when `normalize`) and value targets, in
     /// `f32` as the losses use them; V(s) and V(s′) on the host.
     pub(crate) fn advantages(
@@ -250,19 +247,6 @@ impl GaussianActorCritic {
         Ok((f32s(adv), f32s(ret)))
     }
 
-    /// log π_θ(a|s) of a batch of [−1, 1] actions, shape `[n]`:
-    /// Σ_i [−½ ((a_i − μ_i)/σ_i)² − log σ_i − ½ log 2π].
-    pub fn log_prob(&self, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
-        let mu = self.mean.forward(obs)?;
-        let log_std = self.log_std.as_tensor();
-        let z = (act - mu)?.broadcast_div(&log_std.exp()?)?;
-        let half_log_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
-        Ok((z.sqr()? * -0.5)?
-            .broadcast_sub(log_std)?
-            .affine(1.0, -half_log_2pi)?
-            .sum(D::Minus1)?)
-    }
-
     /// The policy's entropy Σ_i (½ + ½ log 2π + log σ_i) (a scalar; the same at every state).
     pub fn entropy(&self) -> Result<Tensor> {
         let c = 0.5 + 0.5 * (2.0 * std::f64::consts::PI).ln();
@@ -276,11 +260,6 @@ impl GaussianActorCritic {
     /// The entropy as a number (the loss reports it).
     pub(crate) fn entropy_value(&self) -> Result<f64> {
         Ok(f64::from(self.entropy()?.to_scalar::<f32>()?))
-    }
-
-    /// mean(V(s) − R)² over `obs`, `ret`.
-    pub fn value_loss(&self, obs: &Tensor, ret: &Tensor) -> Result<Tensor> {
-        Ok((self.v(obs)? - ret)?.sqr()?.mean_all()?)
     }
 
     /// The current log σ, per action component (in [−1, 1] units).

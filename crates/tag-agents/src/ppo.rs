@@ -264,19 +264,8 @@ fn clipped_surrogate(logp: f32, old: f32, adv: f32, lo: f32, hi: f32) -> (f32, f
     let rho = (logp - old).exp();
     let (plain, clipped) = (rho * adv, rho.max(lo).min(hi) * adv);
     let (w_plain, w_clip) = crate::host::min_split(plain, clipped);
-    let d = adv * (w_plain + w_clip * clip_slope(rho, lo, hi)) * rho;
+    let d = adv * (w_plain + w_clip * crate::host::clamp_slope(rho, lo, hi)) * rho;
     (plain.min(clipped), rho, d)
-}
-
-/// ∂ clip(ρ, lo, hi)/∂ρ as candle's `maximum`/`minimum` backward gives it: 1 inside, 0 outside, ½ on a bound.
-fn clip_slope(rho: f32, lo: f32, hi: f32) -> f32 {
-    if rho > lo && rho < hi {
-        1.0
-    } else if rho == lo || rho == hi {
-        0.5
-    } else {
-        0.0
-    }
 }
 
 impl crate::CheckedConfig for PpoConfig {
@@ -343,8 +332,8 @@ mod tests {
             "{} vs {want_loss}",
             -sum / n as f32
         );
-        assert_eq!(clip_slope(lo, lo, hi), 0.5);
-        assert_eq!(clip_slope(1.0, lo, hi), 1.0);
-        assert_eq!(clip_slope(2.0, lo, hi), 0.0);
+        assert_eq!(crate::host::clamp_slope(lo, lo, hi), 0.5);
+        assert_eq!(crate::host::clamp_slope(1.0, lo, hi), 1.0);
+        assert_eq!(crate::host::clamp_slope(2.0, lo, hi), 0.0);
     }
 }

@@ -35,25 +35,6 @@ fn mlp_same_seed_same_output() {
 }
 
 #[test]
-fn polyak_moves_target_by_tau() {
-    let dev = Device::Cpu;
-    let online = Mlp::new(&[2, 2], &mut ChaCha8Rng::seed_from_u64(1), &dev).unwrap();
-    let target = Mlp::new(&[2, 2], &mut ChaCha8Rng::seed_from_u64(2), &dev).unwrap();
-    let before: Vec<f32> = target.vars()[0].flatten_all().unwrap().to_vec1().unwrap();
-    let on: Vec<f32> = online.vars()[0].flatten_all().unwrap().to_vec1().unwrap();
-    target.polyak_from(&online, 0.25).unwrap();
-    let after: Vec<f32> = target.vars()[0].flatten_all().unwrap().to_vec1().unwrap();
-    for i in 0..4 {
-        assert!((after[i] - (0.75 * before[i] + 0.25 * on[i])).abs() < 1e-6);
-    }
-    // deep_clone owns its storage.
-    let copy = online.deep_clone().unwrap();
-    online.polyak_from(&target, 1.0).unwrap();
-    let c: Vec<f32> = copy.vars()[0].flatten_all().unwrap().to_vec1().unwrap();
-    assert_eq!(c, on);
-}
-
-#[test]
 fn clip_grad_norm_scales_to_max_norm() {
     let dev = Device::Cpu;
     let m = Mlp::new(&[3, 4, 1], &mut ChaCha8Rng::seed_from_u64(0), &dev).unwrap();

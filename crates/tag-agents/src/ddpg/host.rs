@@ -136,29 +136,8 @@ mod tests {
 
     use super::*;
     use crate::ddpg::{Ddpg, DdpgConfig};
-    use crate::nn::Mlp;
     use crate::offpolicy::batch_tensors;
     use crate::testing::{assert_close, assert_grads_close};
-
-    // The reference: DDPG's losses on candle's graph (the critic frozen where only ∂Q/∂a is used).
-    fn mu(net: &Mlp, obs: &Tensor, frozen: bool) -> Tensor {
-        let z = if frozen {
-            net.forward_frozen(obs)
-        } else {
-            net.forward(obs)
-        };
-        z.unwrap().tanh().unwrap()
-    }
-
-    fn q(net: &Mlp, obs: &Tensor, act: &Tensor, frozen: bool) -> Tensor {
-        let x = Tensor::cat(&[obs, act], 1).unwrap();
-        if frozen {
-            net.forward_frozen(&x)
-        } else {
-            net.forward(&x)
-        }
-        .unwrap()
-    }
 
     /// The host step's critic and actor gradients equal candle's autograd on DDPG's losses built from candle
     /// ops, from the same parameters, at two sizes.
@@ -177,28 +156,11 @@ mod tests {
             let [obs, act, rew, next, term] = batch_tensors(&b, &dev).unwrap();
 
             // candle's graph of the same losses.
-            let q_next = q(
-                &core.critic_target,
-                &next,
-                &mu(&core.actor_target, &next, true),
-                true,
-            );
-            let y = (rew
-                + (q_next * term.affine(-1.0, 1.0).unwrap())
-                    .unwrap()
-                    .affine(0.99, 0.0)
-                    .unwrap())
-            .unwrap()
-            .detach();
-            let critic_loss = (q(&core.critic, &obs, &act, false) - y)
-                .unwrap()
-                .sqr()
-                .unwrap()
-                .mean_all()
+            let critic_loss = core
+                .critic_loss(&[obs.clone(), act, rew, next, term])
                 .unwrap();
             let critic_store = critic_loss.backward().unwrap();
-            let mu = mu(&core.actor, &obs, false);
-            let actor_loss = (q(&core.critic, &obs, &mu, true).mean_all().unwrap() * -1.0).unwrap();
+            let actor_loss = core.actor_loss(&obs).unwrap();
             let actor_store = actor_loss.backward().unwrap();
 
             let mut s = Scratch::default();

@@ -8,8 +8,9 @@ use candle_core::{CpuStorage, InplaceOp2, Layout, Tensor, Var};
 use super::{Polyak, check_targets, cpu_f32, cpu_f32_mut};
 use crate::error::{AgentError, Result};
 
-/// Gradient-norm clipping (the only one in the crate): when the global L2 norm of the gradients of `vars`
-/// exceeds `max_norm`, every gradient is scaled by `max_norm / norm`. Returns the norm before clipping.
+/// Gradient-norm clipping of candle's gradients (the discriminators' losses on autograd; the host steps clip
+/// their own gradients with [`clip_host`], the same rule): when the global L2 norm of the gradients of `vars`
+/// exceeds `max_norm`, every gradient is scaled by `max_norm / (norm + 1e-6)`. Returns the norm before clipping.
 pub fn clip_grad_norm(grads: &mut GradStore, vars: &[Var], max_norm: f64) -> Result<f64> {
     let mut sq = 0.0f64;
     for v in vars {
@@ -350,8 +351,8 @@ impl Adam {
     }
 
     /// One step on `loss`: its gradients, their global norm over this optimiser's parameters clipped to
-    /// `clip` when set ([`clip_grad_norm`]), then the Adam update. The one backward/clip/step sequence of every
-    /// learner.
+    /// `clip` when set ([`clip_grad_norm`]), then the Adam update: the step of a loss on candle's autograd (the
+    /// discriminators'); the learners' host steps call [`Adam::step_clipped`].
     pub fn minimize(&mut self, loss: &Tensor, clip: Option<f64>) -> Result<()> {
         let mut grads = loss.backward()?;
         if let Some(c) = clip {

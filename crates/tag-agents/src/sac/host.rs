@@ -11,7 +11,7 @@ use super::SacCore;
 use crate::agent::Losses;
 use crate::buffer::Batch;
 use crate::error::Result;
-use crate::host::{Acts, BackwardBufs, HostNet, NetGrads, concat_rows, min_split};
+use crate::host::{Acts, BackwardBufs, HostNet, NetGrads, clamp_slope, concat_rows, min_split};
 use crate::offpolicy::finite_value;
 
 /// The host step's buffers, reused from one step to the next.
@@ -79,13 +79,7 @@ impl Squashed {
                 let k = i * m + j;
                 let raw = row[m + j];
                 let log_std = raw.max(lo).min(hi);
-                self.clamp_w[k] = if raw > lo && raw < hi {
-                    1.0
-                } else if raw == lo || raw == hi {
-                    0.5
-                } else {
-                    0.0
-                };
+                self.clamp_w[k] = clamp_slope(raw, lo, hi);
                 let (std, eps) = (log_std.exp(), self.eps[k]);
                 self.std[k] = std;
                 let a = (row[j] + std * eps).tanh();
