@@ -12,9 +12,16 @@ use tag_agents::EpochRecord;
 const VPG_EPOCHS: usize = 300;
 const PPO_EPOCHS: usize = 100;
 
+/// A TAG run that ends at ≥ 80, with the teacher gated as eq. 16 says ([`check_gate`]).
 fn check_tag_run(rs: &[EpochRecord]) {
     let last = rs.last().unwrap().eval_mean;
     assert!(last >= 80.0, "last eval mean {last} (threshold 80)");
+    check_gate(rs);
+}
+
+/// Epoch 0 has not solved it; the teacher was followed in epoch 0 (κ = −∞) and never in an epoch that follows
+/// an evaluation with κ ≥ T_r = 80 (eq. 16's gate).
+fn check_gate(rs: &[EpochRecord]) {
     assert!(rs[0].eval_mean < 50.0, "epoch 0 should not have solved it");
     // The teacher was followed in epoch 0 (κ = −∞) ...
     assert!(rs[0].guided_ratio > 0.0);
@@ -129,25 +136,11 @@ fn without_teacher_ddpg_takes_tiny_steps_on_sparse_reach_20() {
 #[test]
 fn tag_sac_reaches_80_on_sparse_reach_10() {
     let rs = run(Learner::Sac, 10, 0, true, 30);
-    println!(
-        "eval {:?} guided % {:?}",
-        rs.iter().map(|r| r.eval_mean.round()).collect::<Vec<_>>(),
-        rs.iter()
-            .map(|r| (r.guided_ratio * 100.0).round())
-            .collect::<Vec<_>>(),
-    );
+    show("TAG-SAC", &rs);
     let best = rs
         .iter()
         .map(|r| r.eval_mean)
         .fold(f64::NEG_INFINITY, f64::max);
     assert!(best >= 80.0, "best eval mean {best} (threshold 80)");
-    assert!(rs[0].eval_mean < 50.0, "epoch 0 should not have solved it");
-    // The teacher was followed in epoch 0 (κ = −∞) ...
-    assert!(rs[0].guided_ratio > 0.0);
-    // ... and never in an epoch that follows an evaluation with κ ≥ T_r = 80 (eq. 16's gate).
-    for w in rs.windows(2) {
-        if w[0].eval_mean >= 80.0 {
-            assert_eq!(w[1].guided_ratio, 0.0, "epoch {}", w[1].epoch);
-        }
-    }
+    check_gate(&rs);
 }
