@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use tag_agents::{EpochRecord, SacFd, SacFdConfig, TrainOptions, train};
+use tag_agents::{EpochRecord, SacFd, TrainOptions, train};
 use tag_bench::cell::load_records;
 use tag_bench::runner::run_cell;
 use tag_envs::{Demonstrations, Env};
@@ -51,7 +51,9 @@ fn a_bench_cell_equals_the_library_run_of_its_config() {
 
     // The same run from the libraries alone.
     let c = &cell.config;
-    let cfg: SacFdConfig = serde_json::from_value(c.learner.clone().unwrap()).unwrap();
+    let Some(tag_bench::learner::LearnerConfig::SacFd(cfg)) = c.learner.clone() else {
+        panic!("a SACfD cell has a SACfD config: {:?}", c.learner)
+    };
     let d = c.demos.as_ref().unwrap();
     let demos = Demonstrations::load(&root.join(&d.path)).unwrap();
     let fam = tag_envs::SparseReachFamily::parse(&c.env).unwrap();

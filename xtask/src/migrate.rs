@@ -148,7 +148,7 @@ fn migrate_cell(
     )?;
     same(
         field(&old, "learner_config"),
-        k.learner.clone().unwrap_or(Value::Null),
+        serde_json::to_value(&k.learner)?,
         "the resolved learner config",
     )?;
     let ot = &c["teacher"];

@@ -52,8 +52,8 @@ fn main() -> Res<()> {
         config.train.epochs = epochs;
         config.train.steps_per_epoch = 1000;
         config.train.eval_episodes = 1;
-        if let Some(l) = config.learner.as_mut() {
-            l["warmup_steps"] = serde_json::json!(1000);
+        if let Some(tag_bench::learner::LearnerConfig::Sac(l)) = config.learner.as_mut() {
+            l.warmup_steps = 1000;
         }
         let cell = Cell::new(config)?;
         let walls = Mutex::new(Vec::new());

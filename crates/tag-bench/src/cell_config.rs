@@ -7,6 +7,7 @@ use tag_envs::SparseReachOptions;
 use tag_policy::GpTeacherConfig;
 
 use crate::error::{BenchError, Result, check_finite};
+use crate::learner::LearnerConfig;
 use crate::method::{Method, TeacherKind};
 use tag_io::sha256_hex;
 
@@ -38,7 +39,7 @@ pub struct TeacherConfig {
 /// Everything that determines a cell's result, resolved: defaults filled in, input files by content. Its
 /// canonical JSON is hashed into the cell id, so a cell on disk is reused only when all of it is unchanged.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, try_from = "StoredCellConfig")]
 pub struct CellConfig {
     /// The method, serialised as its algorithm id (e.g. `tag-sac`).
     pub algorithm: Method,
@@ -53,9 +54,9 @@ pub struct CellConfig {
     /// The training loop's config as run, every field (`epochs = 0` for the teacher alone, which only
     /// evaluates: it uses `eval_episodes` and `eval_seed`). Eq. 24's c is `train.shaping`.
     pub train: TrainConfig,
-    /// The learner's config as built, defaults included ([`crate::learner::resolve_config`]); none for the
-    /// teacher alone.
-    pub learner: Option<serde_json::Value>,
+    /// The learner's config as built, defaults included ([`crate::learner::LearnerEntry::resolve_config`]);
+    /// none for the teacher alone.
+    pub learner: Option<LearnerConfig>,
     /// The teacher, when the method has one.
     pub teacher: Option<TeacherConfig>,
     /// The demonstrations a learning-from-demonstration learner learns from (absent, and so outside the
@@ -66,6 +67,52 @@ pub struct CellConfig {
     /// hash, for the tables' env.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub env_options: Option<SparseReachOptions>,
+}
+
+/// A [`CellConfig`] as a `summary.json` stores it: the learner's config is read by the entry of the cell's
+/// algorithm, which knows its type.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StoredCellConfig {
+    algorithm: Method,
+    env: String,
+    #[serde(default)]
+    size: u32,
+    seed: u64,
+    train: TrainConfig,
+    learner: Option<serde_json::Value>,
+    teacher: Option<TeacherConfig>,
+    #[serde(default)]
+    demos: Option<DemoFile>,
+    #[serde(default)]
+    env_options: Option<SparseReachOptions>,
+}
+
+impl TryFrom<StoredCellConfig> for CellConfig {
+    type Error = String;
+
+    fn try_from(c: StoredCellConfig) -> std::result::Result<Self, String> {
+        let learner = match (c.learner, c.algorithm.trained()) {
+            (None, _) => None,
+            (Some(v), Some(entry)) => Some(
+                entry
+                    .read_config(v)
+                    .map_err(|e| format!("the learner's config is not {}'s: {e}", entry.name))?,
+            ),
+            (Some(_), None) => return Err(format!("{} trains no learner", c.algorithm.name())),
+        };
+        Ok(CellConfig {
+            algorithm: c.algorithm,
+            env: c.env,
+            size: c.size,
+            seed: c.seed,
+            train: c.train,
+            learner,
+            teacher: c.teacher,
+            demos: c.demos,
+            env_options: c.env_options,
+        })
+    }
 }
 
 /// A demonstrations file, by path and content.

@@ -206,22 +206,23 @@ fn mlp_params(inputs: f64, hidden: &[u64], outputs: f64) -> f64 {
 }
 
 /// What the estimates read off a cell's config: its env's dimensions, its learner's networks and fields.
-struct Shape<'a> {
+struct Shape {
     obs: f64,
     act: f64,
-    learner: &'a serde_json::Value,
+    /// The learner's config as its fields (read by name: the estimates span every learner's type).
+    learner: serde_json::Value,
     /// Every `hidden` list of the learner (the policy's and value networks', a discriminator's).
     hidden: Vec<Vec<u64>>,
 }
 
-impl<'a> Shape<'a> {
+impl Shape {
     /// `None` for a cell without a learner (the GP alone).
-    fn of(cell: &'a Cell) -> Option<Self> {
+    fn of(cell: &Cell) -> Option<Self> {
         let c = &cell.config;
-        let learner = c.learner.as_ref()?;
+        let learner = serde_json::to_value(c.learner.as_ref()?).ok()?;
         let (obs, act) = crate::cell_env::env_dims(&c.env, c.size).unwrap_or((1, 1));
         let mut hidden = Vec::new();
-        hidden_lists(learner, &mut hidden);
+        hidden_lists(&learner, &mut hidden);
         Some(Self {
             obs: obs as f64,
             act: act as f64,
@@ -232,7 +233,7 @@ impl<'a> Shape<'a> {
 
     /// A numeric learner field, wherever it sits.
     fn num(&self, name: &str) -> Option<f64> {
-        field(self.learner, name).and_then(serde_json::Value::as_f64)
+        field(&self.learner, name).and_then(serde_json::Value::as_f64)
     }
 
     /// Parameters of an MLP with these hidden widths from (state, action) to twice the action.

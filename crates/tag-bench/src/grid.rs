@@ -112,17 +112,11 @@ pub fn expand(
         let learner = method.trained();
         // The fields of the learner's spec tables (a SAC-based baseline: `sac`'s, then its own): spec, then
         // preset, then the reading.
-        let mut fields: BTreeMap<String, serde_json::Value> = BTreeMap::new();
+        let mut fields = toml::Table::new();
         if let Some(l) = learner {
             for source in [&spec.learners, &p.learners, reading_fields] {
                 for table in l.tables.iter().filter_map(|t| source.get(*t)) {
-                    for (k, v) in table {
-                        let v = serde_json::to_value(v).map_err(|source| BenchError::Json {
-                            what: format!("learners.{}.{k}", l.id),
-                            source,
-                        })?;
-                        fields.insert(k.clone(), v);
-                    }
+                    fields.extend(table.iter().map(|(k, v)| (k.clone(), v.clone())));
                 }
             }
         }

@@ -8,7 +8,7 @@ use tag_policy::GpTeacherConfig;
 
 use crate::cell_config::{CellConfig, DemoFile, TeacherConfig};
 use crate::error::{BenchError, Result};
-use crate::learner::LearnerEntry;
+use crate::learner::{LearnerConfig, LearnerEntry};
 use crate::method::{Method, TeacherKind};
 
 /// Which teacher guides a learner, with what only that teacher needs.
@@ -39,7 +39,7 @@ pub(crate) enum Job<'a> {
     Learner {
         entry: &'static LearnerEntry,
         /// The learner's resolved config (the registry entry's builder reads it).
-        config: &'a serde_json::Value,
+        config: &'a LearnerConfig,
         /// The learner's own demonstrations (SACfD, GAIL-SAC, VAIL-SAC), apart from any teacher's.
         own_demos: Option<&'a DemoFile>,
         teacher: Option<Teaching<'a>>,

@@ -3,8 +3,6 @@
 //! agent is built from that config (what a cell runs). Adding a learner to the grid is one entry here and its
 //! experiment fields: `spec::Method` makes it a method alone, with TAG and with TAE.
 
-use std::collections::BTreeMap;
-
 use serde::{Deserialize, Serialize, de::DeserializeOwned};
 use tag_agents::{
     AdversarialConfig, AdversarialCore, Agent, Bottleneck, Ddpg, DdpgConfig, LearnerKind, Ppo,
@@ -13,6 +11,25 @@ use tag_agents::{
 use tag_envs::Demonstrations;
 
 use crate::error::{BenchError, Result};
+
+/// The config of variant `$variant` of a resolved config, cloned for the learner to own; another variant is an
+/// error (a registry entry whose resolve and build disagree).
+macro_rules! typed {
+    ($v:expr, $b:expr, $variant:ident) => {
+        match $v {
+            LearnerConfig::$variant(c) => c.clone(),
+            other => {
+                return Err(BenchError::Invalid {
+                    file: $b.label.to_string(),
+                    message: format!(
+                        "the learner's config is not a {} config: {other:?}",
+                        stringify!($variant)
+                    ),
+                });
+            }
+        }
+    };
+}
 
 /// Network sizes shared by every learner of a table (Section V-A-3: the same hidden layers).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -34,8 +51,9 @@ pub struct LearnerInputs<'a> {
     pub seed: u64,
     /// Env steps per epoch: on-policy learners collect one epoch per update (the paper's protocol).
     pub rollout_steps: usize,
-    /// The fields of the entry's spec tables ([`LearnerEntry::tables`]), spec then preset, merged.
-    pub fields: &'a BTreeMap<String, serde_json::Value>,
+    /// The fields of the entry's spec tables ([`LearnerEntry::tables`]), spec then preset, merged, as the
+    /// spec's TOML gives them.
+    pub fields: &'a toml::Table,
     /// Names the cell in error messages.
     pub label: &'a str,
 }
@@ -54,8 +72,29 @@ pub struct BuildInputs<'a> {
     pub label: &'a str,
 }
 
-type Resolve = fn(&LearnerInputs) -> Result<serde_json::Value>;
-type Build = fn(&serde_json::Value, &BuildInputs) -> Result<Box<dyn Agent + Send>>;
+/// A learner's resolved config, typed: what a cell id hashes and what its agent is built from. It serialises as
+/// the config itself (untagged), the JSON a cell id has always hashed; a stored cell's config is read back
+/// through its learner's entry ([`LearnerEntry::read_config`]), which knows the variant.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum LearnerConfig {
+    /// VPG's.
+    Vpg(VpgConfig),
+    /// PPO's.
+    Ppo(PpoConfig),
+    /// DDPG's.
+    Ddpg(DdpgConfig),
+    /// SAC's.
+    Sac(SacConfig),
+    /// SACfD's.
+    SacFd(SacFdConfig),
+    /// GAIL-SAC's and VAIL-SAC's.
+    Adversarial(AdversarialConfig),
+}
+
+type Resolve = fn(&LearnerInputs) -> Result<LearnerConfig>;
+type Read = fn(serde_json::Value) -> std::result::Result<LearnerConfig, serde_json::Error>;
+type Build = fn(&LearnerConfig, &BuildInputs) -> Result<Box<dyn Agent + Send>>;
 
 /// One learner.
 pub struct LearnerEntry {
@@ -72,21 +111,30 @@ pub struct LearnerEntry {
     /// built agent's `kind()` when a cell runs.
     pub kind: LearnerKind,
     resolve: Resolve,
+    read: Read,
     build: Build,
 }
 
 impl LearnerEntry {
-    /// The learner's full config as JSON: its `Default`, then the network sizes and seed (for the fields the
-    /// config has), then the spec's fields (each must be a field of the config), normalised by a round trip
-    /// through the typed config, so that two specs that mean the same config give the same JSON.
-    pub fn resolve_config(&self, inputs: &LearnerInputs) -> Result<serde_json::Value> {
+    /// The learner's full config: its `Default`, then the network sizes and seed (for the fields the config
+    /// has), then the spec's fields (each must be a field of the config), in one conversion from the spec's
+    /// TOML to the typed config, checked by the learner's own `validate`.
+    pub fn resolve_config(&self, inputs: &LearnerInputs) -> Result<LearnerConfig> {
         (self.resolve)(inputs)
+    }
+
+    /// A stored cell's config (its `summary.json`), read back as this learner's.
+    pub fn read_config(
+        &self,
+        v: serde_json::Value,
+    ) -> std::result::Result<LearnerConfig, serde_json::Error> {
+        (self.read)(v)
     }
 
     /// The agent of a resolved config.
     pub fn build(
         &self,
-        config: &serde_json::Value,
+        config: &LearnerConfig,
         inputs: &BuildInputs,
     ) -> Result<Box<dyn Agent + Send>> {
         let agent = (self.build)(config, inputs)?;
@@ -115,10 +163,11 @@ pub const LEARNERS: &[LearnerEntry] = &[
         tables: &["vpg"],
         uses_demos: false,
         kind: LearnerKind::PolicyBased,
-        resolve: |i| resolve::<VpgConfig>("VpgConfig", i),
+        resolve: |i| resolve::<VpgConfig>("VpgConfig", i).map(LearnerConfig::Vpg),
+        read: |v| serde_json::from_value(v).map(LearnerConfig::Vpg),
         build: |v, b| {
             Ok(Box::new(
-                Vpg::new(b.obs_dim, b.low, b.high, typed(v, b)?).map_err(agent(b))?,
+                Vpg::new(b.obs_dim, b.low, b.high, typed!(v, b, Vpg)).map_err(agent(b))?,
             ))
         },
     },
@@ -128,10 +177,11 @@ pub const LEARNERS: &[LearnerEntry] = &[
         tables: &["ppo"],
         uses_demos: false,
         kind: LearnerKind::PolicyBased,
-        resolve: |i| resolve::<PpoConfig>("PpoConfig", i),
+        resolve: |i| resolve::<PpoConfig>("PpoConfig", i).map(LearnerConfig::Ppo),
+        read: |v| serde_json::from_value(v).map(LearnerConfig::Ppo),
         build: |v, b| {
             Ok(Box::new(
-                Ppo::new(b.obs_dim, b.low, b.high, typed(v, b)?).map_err(agent(b))?,
+                Ppo::new(b.obs_dim, b.low, b.high, typed!(v, b, Ppo)).map_err(agent(b))?,
             ))
         },
     },
@@ -141,10 +191,11 @@ pub const LEARNERS: &[LearnerEntry] = &[
         tables: &["ddpg"],
         uses_demos: false,
         kind: LearnerKind::ValueBased,
-        resolve: |i| resolve::<DdpgConfig>("DdpgConfig", i),
+        resolve: |i| resolve::<DdpgConfig>("DdpgConfig", i).map(LearnerConfig::Ddpg),
+        read: |v| serde_json::from_value(v).map(LearnerConfig::Ddpg),
         build: |v, b| {
             Ok(Box::new(
-                Ddpg::new(b.obs_dim, b.low, b.high, typed(v, b)?).map_err(agent(b))?,
+                Ddpg::new(b.obs_dim, b.low, b.high, typed!(v, b, Ddpg)).map_err(agent(b))?,
             ))
         },
     },
@@ -154,10 +205,11 @@ pub const LEARNERS: &[LearnerEntry] = &[
         tables: &["sac"],
         uses_demos: false,
         kind: LearnerKind::ValueBased,
-        resolve: |i| resolve::<SacConfig>("SacConfig", i),
+        resolve: |i| resolve::<SacConfig>("SacConfig", i).map(LearnerConfig::Sac),
+        read: |v| serde_json::from_value(v).map(LearnerConfig::Sac),
         build: |v, b| {
             Ok(Box::new(
-                Sac::new(b.obs_dim, b.low, b.high, typed(v, b)?).map_err(agent(b))?,
+                Sac::new(b.obs_dim, b.low, b.high, typed!(v, b, Sac)).map_err(agent(b))?,
             ))
         },
     },
@@ -167,11 +219,12 @@ pub const LEARNERS: &[LearnerEntry] = &[
         tables: &["sac", "sacfd"],
         uses_demos: true,
         kind: LearnerKind::ValueBased,
-        resolve: |i| resolve::<SacFdConfig>("SacFdConfig", i),
+        resolve: |i| resolve::<SacFdConfig>("SacFdConfig", i).map(LearnerConfig::SacFd),
+        read: |v| serde_json::from_value(v).map(LearnerConfig::SacFd),
         build: |v, b| {
             let d = demos(b)?;
             Ok(Box::new(
-                SacFd::new(b.obs_dim, b.low, b.high, typed(v, b)?, d).map_err(agent(b))?,
+                SacFd::new(b.obs_dim, b.low, b.high, typed!(v, b, SacFd), d).map_err(agent(b))?,
             ))
         },
     },
@@ -181,7 +234,10 @@ pub const LEARNERS: &[LearnerEntry] = &[
         tables: &["sac", "gail-sac"],
         uses_demos: true,
         kind: LearnerKind::ValueBased,
-        resolve: |i| resolve::<AdversarialConfig>("AdversarialConfig", i),
+        resolve: |i| {
+            resolve::<AdversarialConfig>("AdversarialConfig", i).map(LearnerConfig::Adversarial)
+        },
+        read: |v| serde_json::from_value(v).map(LearnerConfig::Adversarial),
         build: |v, b| adversarial(Bottleneck::None, v, b),
     },
     LearnerEntry {
@@ -190,7 +246,10 @@ pub const LEARNERS: &[LearnerEntry] = &[
         tables: &["sac", "vail-sac"],
         uses_demos: true,
         kind: LearnerKind::ValueBased,
-        resolve: |i| resolve::<AdversarialConfig>("AdversarialConfig", i),
+        resolve: |i| {
+            resolve::<AdversarialConfig>("AdversarialConfig", i).map(LearnerConfig::Adversarial)
+        },
+        read: |v| serde_json::from_value(v).map(LearnerConfig::Adversarial),
         build: |v, b| adversarial(Bottleneck::Variational, v, b),
     },
 ];
@@ -207,12 +266,12 @@ pub fn ids() -> String {
 
 fn adversarial(
     kind: Bottleneck,
-    v: &serde_json::Value,
+    v: &LearnerConfig,
     b: &BuildInputs,
 ) -> Result<Box<dyn Agent + Send>> {
     let d = demos(b)?;
     Ok(Box::new(
-        AdversarialCore::learner(kind, b.obs_dim, b.low, b.high, typed(v, b)?, d)
+        AdversarialCore::learner(kind, b.obs_dim, b.low, b.high, typed!(v, b, Adversarial), d)
             .map_err(agent(b))?,
     ))
 }
@@ -229,41 +288,34 @@ fn agent(b: &BuildInputs) -> impl FnOnce(tag_agents::AgentError) -> BenchError {
     move |source| BenchError::Agent { cell, source }
 }
 
-fn typed<C: DeserializeOwned>(v: &serde_json::Value, b: &BuildInputs) -> Result<C> {
-    serde_json::from_value(v.clone()).map_err(|source| BenchError::Json {
-        what: format!("{}: the learner's config", b.label),
-        source,
-    })
-}
-
 fn resolve<C: Serialize + DeserializeOwned + Default + tag_agents::CheckedConfig>(
     type_name: &str,
     inputs: &LearnerInputs,
-) -> Result<serde_json::Value> {
+) -> Result<C> {
     let label = inputs.label;
-    let json_err = |source| BenchError::Json {
-        what: format!("{label}: {type_name}"),
-        source,
-    };
-    let mut v = serde_json::to_value(C::default()).map_err(json_err)?;
-    let obj = v.as_object_mut().ok_or_else(|| BenchError::Invalid {
+    let toml_err = |e: toml::ser::Error| BenchError::Invalid {
         file: label.to_string(),
-        message: format!("{type_name} does not serialize to an object"),
-    })?;
-    let mut set = |k: &str, x: serde_json::Value| {
-        if obj.contains_key(k) {
-            obj.insert(k.to_string(), x);
+        message: format!("{type_name} does not serialise to a TOML table: {e}"),
+    };
+    // The default as a table: its keys are the config's fields (an optional one, `None` by default, is left out
+    // and is still a field: the config must take it and give it back).
+    let mut table = toml::Table::try_from(C::default()).map_err(toml_err)?;
+    let mut set = |k: &str, x: toml::Value| {
+        if let Some(v) = table.get_mut(k) {
+            *v = x;
         }
     };
     let n = inputs.network;
-    set("hidden", serde_json::json!(n.hidden));
-    set("lr", serde_json::json!(n.lr));
-    set("gamma", serde_json::json!(n.gamma));
-    set("seed", serde_json::json!(inputs.seed));
-    set("rollout_steps", serde_json::json!(inputs.rollout_steps));
-    // A field the default leaves out (an optional one, `None` by default) is still a field: the config must
-    // take it and give it back.
-    let defaults: Vec<String> = obj.keys().cloned().collect();
+    let int = |x: usize| toml::Value::Integer(x as i64);
+    set(
+        "hidden",
+        toml::Value::Array(n.hidden.iter().map(|&h| int(h)).collect()),
+    );
+    set("lr", toml::Value::Float(n.lr));
+    set("gamma", toml::Value::Float(n.gamma));
+    set("seed", toml::Value::Integer(inputs.seed as i64));
+    set("rollout_steps", int(inputs.rollout_steps));
+    let defaults: Vec<String> = table.keys().cloned().collect();
     let not_a_field = |k: &str| BenchError::Invalid {
         file: label.to_string(),
         message: format!(
@@ -272,23 +324,21 @@ fn resolve<C: Serialize + DeserializeOwned + Default + tag_agents::CheckedConfig
             defaults.join(", ")
         ),
     };
-    let base = serde_json::Value::Object(obj.clone());
+    let base = table.clone();
     for (k, x) in inputs.fields {
-        obj.insert(k.clone(), x.clone());
+        table.insert(k.clone(), x.clone());
     }
-    let c: C = serde_json::from_value(v).map_err(|e| {
+    let c = C::deserialize(toml::Value::Table(table)).map_err(|e| {
         if let Some(k) = inputs.fields.keys().find(|k| !defaults.contains(k))
             && e.to_string().contains("unknown field")
         {
             return not_a_field(k);
         }
         // serde's message names the value, not the field: the field is the one that fails on its own.
-        let alone = |k: &String, x: &serde_json::Value| {
+        let alone = |k: &String, x: &toml::Value| {
             let mut one = base.clone();
-            if let Some(o) = one.as_object_mut() {
-                o.insert(k.clone(), x.clone());
-            }
-            serde_json::from_value::<C>(one).err()
+            one.insert(k.clone(), x.clone());
+            C::deserialize(toml::Value::Table(one)).err()
         };
         match inputs
             .fields
@@ -301,11 +351,15 @@ fn resolve<C: Serialize + DeserializeOwned + Default + tag_agents::CheckedConfig
                     "learner field `{k}` = {x}: {e}; give a value of {type_name}'s type for it"
                 ),
             },
-            None => json_err(e),
+            None => BenchError::Invalid {
+                file: label.to_string(),
+                message: format!("{type_name}: {e}"),
+            },
         }
     })?;
-    let out = serde_json::to_value(&c).map_err(json_err)?;
-    if let Some(k) = inputs.fields.keys().find(|k| out.get(k.as_str()).is_none()) {
+    // A field the config read without keeping (one a flattened part ignores) is not one of its fields.
+    let out = toml::Table::try_from(&c).map_err(toml_err)?;
+    if let Some(k) = inputs.fields.keys().find(|k| !out.contains_key(k.as_str())) {
         return Err(not_a_field(k));
     }
     // Every field in range (the learner's own checks), when the grid expands, rather than by the learner when its cell starts.
@@ -313,5 +367,5 @@ fn resolve<C: Serialize + DeserializeOwned + Default + tag_agents::CheckedConfig
         cell: label.to_string(),
         source,
     })?;
-    Ok(out)
+    Ok(c)
 }

@@ -5,10 +5,16 @@ use std::path::{Path, PathBuf};
 use tag_agents::TrainConfig;
 use tag_bench::Method;
 use tag_bench::cell_config::{CellConfig, TeacherConfig};
+use tag_bench::learner::LearnerConfig;
 use tag_bench::method::TeacherKind;
 use tag_bench::verdict::{Evidence, check_claim};
 use tag_bench::{ExperimentSpec, GridOverrides, PaperTable, expand};
 use tag_policy::{GpTeacherConfig, RewardShaping};
+
+/// A learner's config as JSON, to read its fields by name.
+fn json(l: &LearnerConfig) -> serde_json::Value {
+    serde_json::to_value(l).unwrap()
+}
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -38,9 +44,12 @@ fn config() -> CellConfig {
             shaping: Some(RewardShaping { c: 1.0 }),
             ..TrainConfig::default()
         },
-        learner: Some(
-            serde_json::json!({"batch_size": 64, "warmup_steps": 200, "hidden": [64, 64]}),
-        ),
+        learner: Some(LearnerConfig::Sac(tag_agents::SacConfig {
+            batch_size: 64,
+            warmup_steps: 200,
+            hidden: vec![64, 64],
+            ..tag_agents::SacConfig::default()
+        })),
         teacher: Some(TeacherConfig {
             kind: TeacherKind::Gp,
             demos: "data/demos/sparse-reach-L10.jsonl".into(),
@@ -61,8 +70,9 @@ fn config() -> CellConfig {
 fn cell_id_is_stable() {
     let c = config();
     // Literal: changing the canonical form or the hash changes every cell id, and every results directory
-    // must then be rerun or migrated (`cargo xtask migrate-results`).
-    assert_eq!(c.id().unwrap(), "0ba2bc5184f1cdf8");
+    // must then be rerun or migrated (`cargo xtask migrate-results`). (`tests/cell_ids.rs` pins the ids of
+    // every committed grid.)
+    assert_eq!(c.id().unwrap(), "f79359934060ef8c");
     assert_eq!(c.id().unwrap(), c.clone().id().unwrap());
     assert_eq!(c.id().unwrap().len(), 16);
     assert!(
@@ -96,9 +106,15 @@ fn cell_id_changes_with_every_field() {
     v(&|c| c.train.shaping = Some(RewardShaping { c: 0.5 }));
     v(&|c| c.train.shaping = None);
     v(&|c| c.learner = None);
-    v(&|c| c.learner.as_mut().unwrap()["hidden"] = serde_json::json!([64, 32]));
-    v(&|c| c.learner.as_mut().unwrap()["batch_size"] = serde_json::json!(128));
-    v(&|c| c.learner.as_mut().unwrap()["tau"] = serde_json::json!(0.01));
+    fn sac(c: &mut CellConfig) -> &mut tag_agents::SacConfig {
+        match c.learner.as_mut() {
+            Some(LearnerConfig::Sac(s)) => s,
+            other => panic!("the base config is SAC's: {other:?}"),
+        }
+    }
+    v(&|c| sac(c).hidden = vec![64, 32]);
+    v(&|c| sac(c).batch_size = 128);
+    v(&|c| sac(c).tau = 0.01);
     v(&|c| c.teacher = None);
     v(&|c| c.teacher.as_mut().unwrap().kind = TeacherKind::Euclidean);
     v(&|c| c.teacher.as_mut().unwrap().demos = "x".into());
@@ -232,7 +248,7 @@ fn specs_expand_into_the_expected_cells() {
         (0, true)
     );
     // The learner's config is resolved: defaults, the spec's network and fields, the cell's seed.
-    let l = tag.config.learner.as_ref().unwrap();
+    let l = json(tag.config.learner.as_ref().unwrap());
     assert_eq!(l["batch_size"], serde_json::json!(64));
     assert_eq!(l["hidden"], serde_json::json!([64, 64]));
     assert_eq!(l["seed"], serde_json::json!(tag.config.seed));
@@ -341,7 +357,7 @@ fn the_table_of_named_envs_expands_by_env_with_t_r_from_each_robots_demonstratio
         if cfg.algorithm.id() == "sacfd" {
             assert_eq!(cfg.demos.as_ref().unwrap().path, path);
         }
-        let l = cfg.learner.as_ref().unwrap();
+        let l = json(cfg.learner.as_ref().unwrap());
         assert_eq!(l["hidden"], serde_json::json!([256, 256]));
         assert_eq!(l["warmup_steps"], serde_json::json!(10000));
     }
@@ -429,7 +445,8 @@ fn a_reading_changes_every_method_it_touches_alike_and_bad_readings_are_refused(
             .unwrap()
             .config
             .learner
-            .clone()
+            .as_ref()
+            .map(json)
             .unwrap()
     };
     let (sac, tag_sac) = (learner(&read, "sac"), learner(&read, "tag-sac"));
@@ -599,7 +616,8 @@ fn the_updates_per_epoch_reading_splits_the_on_policy_rollouts_only_and_a_bad_co
         c.config
             .learner
             .as_ref()
-            .and_then(|l| l.get("rollout_steps"))
+            .map(json)
+            .and_then(|l| l.get("rollout_steps").cloned())
             .and_then(|v| v.as_u64())
     };
     let mut on_policy = 0;
