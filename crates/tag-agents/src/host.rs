@@ -350,6 +350,7 @@ pub(crate) fn concat_rows(dst: &mut [f32], a: &[f32], wa: usize, b: &[f32], wb: 
 
 /// ∂ clamp(x, lo, hi)/∂x as candle's `maximum`/`minimum` backward gives it: 1 inside, 0 outside, ½ on a bound
 /// (PPO's clipped ratio, SAC's clamped log σ).
+#[inline]
 pub(crate) fn clamp_slope(x: f32, lo: f32, hi: f32) -> f32 {
     if x > lo && x < hi {
         1.0
@@ -362,6 +363,7 @@ pub(crate) fn clamp_slope(x: f32, lo: f32, hi: f32) -> f32 {
 
 /// The weight of min(q1, q2)'s gradient on each side, as candle's `minimum` backward gives it: 1 to the
 /// smaller, 0 to the larger, ½ to each on a tie.
+#[inline]
 pub(crate) fn min_split(q1: f32, q2: f32) -> (f32, f32) {
     if q1 < q2 {
         (1.0, 0.0)
