@@ -14,7 +14,7 @@ pub use blocked::takes as blocked_takes;
 /// the element-wise loops written inside it vectorise. Only element-wise arithmetic goes through here, and Rust
 /// never fuses a multiply and an add on its own, so every instruction set gives the same bits.
 #[inline(always)]
-pub fn simd<R>(f: impl FnOnce() -> R) -> R {
+pub(crate) fn simd<R>(f: impl FnOnce() -> R) -> R {
     pulp::Arch::new().dispatch(f)
 }
 
