@@ -152,10 +152,6 @@ impl DdpgCore {
 }
 
 impl Acting for DdpgCore {
-    fn random_action(&self, act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
-        (0..act_dim).map(|_| rng.random_range(-1.0..1.0)).collect()
-    }
-
     /// μ(s) plus N(0, σ²) noise per component, clipped to [−1, 1].
     fn explore(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
         let mu = Self::mu_frozen(&self.actor, obs)?

@@ -296,6 +296,123 @@ impl HostNet<'_> {
     }
 }
 
+/// The input gradient ∇ₓf of a one-output network at each forward row, with the layers' masked gradients
+/// that its own backward reads: a gradient penalty on ‖∇ₓf‖ is a loss on it, whose gradient to the weights is a
+/// second backward (GAIL's discriminator, `lfd/adversarial/host.rs`).
+#[derive(Debug, Default)]
+pub(crate) struct InputGrad {
+    /// s_l = ∂f/∂(layer l's output) after its ReLU mask, `rows × out_l` (the output layer's: ones).
+    s: Vec<Vec<f32>>,
+    /// ∇ₓf, `rows × in`.
+    pub(crate) g: Vec<f32>,
+}
+
+impl HostNet<'_> {
+    /// ∇ₓf per row of the forward that filled `acts`, for a network with one output: from s = 1 at the output,
+    /// g ← s_l W_l layer by layer down, masked by each hidden layer's output > 0. The ReLU masks are constants of
+    /// x almost everywhere, so g is linear in every W_l and constant in every b_l.
+    pub(crate) fn input_gradient(&self, acts: &Acts, ig: &mut InputGrad) {
+        let (rows, depth) = (acts.rows, self.depth());
+        debug_assert_eq!(self.sizes[depth], 1, "one output");
+        ig.s.resize_with(depth, Vec::new);
+        zeroed(&mut ig.s[depth - 1], rows).fill(1.0);
+        for l in (0..depth).rev() {
+            let fan_in = self.sizes[l];
+            let fan_out = self.sizes[l + 1];
+            // t = s_l W_l (`rows × in_l`), W_l(p, j) = w[p·in + j].
+            let (below, above) = ig.s.split_at_mut(l);
+            let t = if l == 0 { &mut ig.g } else { &mut below[l - 1] };
+            t.resize(rows * fan_in, 0.0);
+            matmul(
+                (rows, fan_in, fan_out),
+                t,
+                &above[0],
+                (fan_out, 1),
+                self.w(l),
+                (fan_in, 1),
+            );
+            if l > 0 {
+                let y = &acts.h[l];
+                simd(
+                    #[inline(always)]
+                    || {
+                        t.iter_mut()
+                            .zip(y)
+                            .for_each(|(t, &y)| *t = if y > 0.0 { *t } else { 0.0 })
+                    },
+                );
+            }
+        }
+    }
+
+    /// The gradient of a loss on ∇ₓf to the weights, from `g_bar` = ∂L/∂(∇ₓf) (`rows × in`) and the
+    /// [`input_gradient`](Self::input_gradient) `ig` it was taken from: with u_0 = ḡ, ∂W_l = s_lᵀ u_l and
+    /// u_{l+1} = (u_l W_lᵀ) masked by layer l's output > 0, layer by layer up. Written into `grads` (not
+    /// accumulated); every ∂b is 0.
+    pub(crate) fn input_gradient_backward(
+        &self,
+        acts: &Acts,
+        ig: &InputGrad,
+        g_bar: &[f32],
+        bufs: &mut BackwardBufs,
+        grads: &mut NetGrads,
+    ) {
+        let (rows, depth) = (acts.rows, self.depth());
+        grads.w.resize_with(depth, Vec::new);
+        grads.b.resize_with(depth, Vec::new);
+        let BackwardBufs { pre, post } = bufs;
+        let u = sized(pre, g_bar.len());
+        u.copy_from_slice(g_bar);
+        for l in 0..depth {
+            let (fan_in, fan_out) = (self.sizes[l], self.sizes[l + 1]);
+            let u: &[f32] = if l % 2 == 0 {
+                &pre[..rows * fan_in]
+            } else {
+                &post[..rows * fan_in]
+            };
+            // ∂W_l = s_lᵀ u_l: s_lᵀ(i, p) = s_l[p·out + i].
+            let dw = &mut grads.w[l];
+            dw.resize(fan_out * fan_in, 0.0);
+            matmul(
+                (fan_out, fan_in, rows),
+                dw,
+                &ig.s[l],
+                (1, fan_out),
+                u,
+                (fan_in, 1),
+            );
+            zeroed(&mut grads.b[l], fan_out);
+            if l + 1 == depth {
+                break;
+            }
+            // u_{l+1} = (u_l W_lᵀ) ⊙ 1{h_{l+1} > 0}: W_lᵀ(p, j) = w[j·in + p].
+            let (src, dst) = if l % 2 == 0 {
+                (&pre[..], &mut *post)
+            } else {
+                (&post[..], &mut *pre)
+            };
+            let next = sized(dst, rows * fan_out);
+            matmul(
+                (rows, fan_out, fan_in),
+                next,
+                &src[..rows * fan_in],
+                (fan_in, 1),
+                self.w(l),
+                (1, fan_in),
+            );
+            let y = &acts.h[l + 1];
+            simd(
+                #[inline(always)]
+                || {
+                    next.iter_mut()
+                        .zip(y)
+                        .for_each(|(t, &y)| *t = if y > 0.0 { *t } else { 0.0 })
+                },
+            );
+        }
+    }
+}
+
 /// A backward pass's two work buffers: a layer's gradient before its ReLU mask and after it. Each keeps its
 /// largest size from one pass to the next and is overwritten, never zero-filled: a buffer that shrank and
 /// grew again would be zeroed each time, a memset of a whole 256 × 256 layer per backward of the Hopper step.

@@ -3,24 +3,21 @@
 //! candle's CPU RNG cannot be seeded, so every weight here is drawn from a [`ChaCha8Rng`] on the host and
 //! copied into a [`Var`].
 //!
-//! A layer's forward on candle is candle's own ops (matmul, bias, ReLU): inference runs on it, and so do the
-//! candle reference losses that the host steps of `host.rs` are tested against. The discriminators' losses
-//! (whose gradient penalty needs autograd) run on the fused layer of `nn/fused.rs`, kept for their committed
-//! runs. Every learner's gradient step runs on the host kernels of `host.rs`. Adam (`nn/adam.rs`) and Polyak
+//! A layer's forward on candle is candle's own ops (matmul, bias, ReLU): acting runs on it, and so do the
+//! candle reference losses that the host steps of `host.rs` are tested against. Every gradient step (the
+//! learners' and the discriminators') runs on the host kernels of `host.rs`. Adam (`nn/adam.rs`) and Polyak
 //! averaging are single host-side loops over the `f32` storage, in place (`docs/performance.md`, "tag-agents:
 //! SAC update").
 
-use candle_core::{CpuStorage, DType, Device, Layout, Tensor, Var};
+use candle_core::{CpuStorage, Device, Layout, Tensor, Var};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{AgentError, Result};
 
 mod adam;
-mod fused;
 
 pub use adam::{Adam, clip_grad_norm};
-use fused::LinearOp;
 
 /// `n` draws from PyTorch's default `nn.Linear` initialisation, U(−1/√fan_in, 1/√fan_in), from `rng`.
 pub fn uniform_fan_in(rng: &mut ChaCha8Rng, fan_in: usize, n: usize) -> Vec<f32> {
@@ -52,28 +49,25 @@ impl Linear {
 
     /// x Wᵀ + b for `x` of shape `[batch, in]`.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        self.apply(x, false, false, false)
+        self.apply(x, false, false)
     }
 
     /// x Wᵀ + b, then ReLU when `relu`; with `frozen` the parameters enter detached (gradients flow to `x`
-    /// only). On candle's own ops (the matmul reads W transposed as a view, no copy), or with `fused` on
-    /// [`LinearOp`] (the discriminators).
-    fn apply(&self, x: &Tensor, relu: bool, frozen: bool, fused: bool) -> Result<Tensor> {
+    /// only). On candle's own ops (the matmul reads W transposed as a view, no copy).
+    fn apply(&self, x: &Tensor, relu: bool, frozen: bool) -> Result<Tensor> {
         let (w, b) = (self.weight.as_tensor(), self.bias.as_tensor());
         let (w, b) = if frozen {
             (w.detach(), b.detach())
         } else {
             (w.clone(), b.clone())
         };
-        if fused {
-            return Ok(x.apply_op3(&w, &b, LinearOp { relu })?);
-        }
         let y = x.matmul(&w.t()?)?.broadcast_add(&b)?;
         Ok(if relu { y.relu()? } else { y })
     }
 }
 
 /// The contiguous `f32` data of a CPU storage under `l`.
+#[cfg(test)]
 fn cpu_f32<'a>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [f32]> {
     match l.contiguous_offsets() {
         Some((a, b)) => Ok(&s.as_slice::<f32>()?[a..b]),
@@ -120,61 +114,23 @@ impl Mlp {
 
     /// The output for `x` of shape `[batch, in]`.
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        self.run(x, false, false)
+        self.run(x, false)
     }
 
     /// The same output with the parameters detached: a gradient reaches `x` but none of the parameters
     /// (target networks, inference, and the critics inside the actor's loss, whose parameter gradients
     /// would be thrown away).
     pub fn forward_frozen(&self, x: &Tensor) -> Result<Tensor> {
-        self.run(x, true, false)
+        self.run(x, true)
     }
 
-    /// The output on [`LinearOp`], the discriminators' layers (see there why); `frozen` as in
-    /// [`Mlp::forward_frozen`].
-    pub(crate) fn forward_fused(&self, x: &Tensor, frozen: bool) -> Result<Tensor> {
-        self.run(x, frozen, true)
-    }
-
-    fn run(&self, x: &Tensor, frozen: bool, fused: bool) -> Result<Tensor> {
+    fn run(&self, x: &Tensor, frozen: bool) -> Result<Tensor> {
         let mut h = x.clone();
         let last = self.layers.len() - 1;
         for (i, l) in self.layers.iter().enumerate() {
-            h = l.apply(&h, i < last, frozen, fused)?;
+            h = l.apply(&h, i < last, frozen)?;
         }
         Ok(h)
-    }
-
-    /// ∂f/∂x per row for a network with one output: row i is the gradient of f(x_i) with respect to x_i, built
-    /// from candle ops so that it is itself differentiable in the parameters (for a gradient penalty). The
-    /// ReLU masks 1{z > 0} are held constant, as the exact derivative of a ReLU network is almost everywhere.
-    pub fn input_gradient(&self, x: &Tensor) -> Result<Tensor> {
-        let last = self.layers.len() - 1;
-        if self.layers[last].weight.dims()[0] != 1 {
-            return Err(AgentError::InvalidConfig {
-                name: "input_gradient",
-                value: format!("{} outputs", self.layers[last].weight.dims()[0]),
-                hint: "the input gradient is defined here for a network with one output",
-            });
-        }
-        // Forward, keeping the masks of the hidden layers.
-        let mut h = x.clone();
-        let mut masks = Vec::with_capacity(last);
-        for l in &self.layers[..last] {
-            let z = h
-                .matmul(&l.weight.as_tensor().t()?)?
-                .broadcast_add(l.bias.as_tensor())?;
-            masks.push(z.gt(0f64)?.to_dtype(DType::F32)?.detach());
-            h = z.relu()?;
-        }
-        // Backward by hand: g ← (g ⊙ mask_l) W_l from the output layer down.
-        let n = x.dims()[0];
-        let mut g = Tensor::ones((n, 1), DType::F32, x.device())?
-            .matmul(self.layers[last].weight.as_tensor())?;
-        for (l, m) in self.layers[..last].iter().zip(&masks).rev() {
-            g = (g * m)?.matmul(l.weight.as_tensor())?;
-        }
-        Ok(g)
     }
 
     /// The layer widths `[in, hidden…, out]`.

@@ -4,7 +4,7 @@
 //! built on SAC) supplies only its networks, its actions and one gradient step.
 
 use candle_core::{Device, Tensor};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Serialize, de::DeserializeOwned};
 
@@ -69,12 +69,18 @@ pub(crate) fn check_update_every(
 /// DDPG's deterministic actor with noise) and lent by the learners that act through one
 /// ([`OffPolicyCore::acting`]).
 pub trait Acting {
-    /// A uniform action during the warm-up.
-    fn random_action(&self, act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<f64>;
     /// An exploration action for a 1 × obs_dim observation.
     fn explore(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>>;
     /// The deterministic action for a 1 × obs_dim observation (evaluation).
     fn deterministic(&self, obs: &Tensor) -> Result<Vec<f64>>;
+}
+
+/// A warm-up action, uniform on [−1, 1)^m, one `f32` draw per component: the precision of the actions the
+/// learners' networks give, so every off-policy learner draws its warm-up the same way.
+fn warmup_action(act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
+    (0..act_dim)
+        .map(|_| rng.random_range(-1.0f32..1.0) as f64)
+        .collect()
 }
 
 /// What an off-policy learner supplies to [`OffPolicy`]. Actions are in [−1, 1]^m; the shell maps them to the
@@ -186,9 +192,7 @@ impl<C: OffPolicyCore> Agent for OffPolicy<C> {
     fn select_action(&mut self, obs: &[f64]) -> Result<Vec<f64>> {
         let x = self.obs_tensor(obs)?;
         let a = if self.mem.warming_up(self.core.schedule().warmup_steps) {
-            self.core
-                .acting()
-                .random_action(self.mem.act_dim(), &mut self.rng)
+            warmup_action(self.mem.act_dim(), &mut self.rng)
         } else {
             self.core.acting().explore(&x, &mut self.rng)?
         };
@@ -363,6 +367,7 @@ impl OffPolicyMemory {
 }
 
 /// The value of a scalar loss, or `NonFiniteLoss` naming the learner and the loss.
+#[cfg(test)]
 pub(crate) fn finite_loss(learner: &'static str, loss: &'static str, t: &Tensor) -> Result<f64> {
     finite_value(learner, loss, t.to_scalar::<f32>()? as f64)
 }
@@ -381,6 +386,7 @@ pub(crate) fn finite_value(learner: &'static str, loss: &'static str, v: f64) ->
 }
 
 /// The five tensors of a minibatch: obs, action, reward (n × 1), next obs, terminated (n × 1).
+#[cfg(test)]
 pub(crate) fn batch_tensors(b: &Batch, dev: &Device) -> Result<[Tensor; 5]> {
     let n = b.len;
     let o = b.obs.len() / n.max(1);

@@ -330,11 +330,6 @@ impl SacCore {
     pub(crate) fn actor_sizes(&self) -> Vec<usize> {
         self.actor.sizes()
     }
-
-    /// The device of its tensors.
-    pub(crate) fn device(&self) -> &Device {
-        &self.dev
-    }
 }
 
 /// A tensor's values as f64.
@@ -347,13 +342,6 @@ pub(crate) fn to_f64(t: &Tensor) -> Result<Vec<f64>> {
 }
 
 impl Acting for SacCore {
-    /// A uniform warm-up action (drawn in f32: runs recorded before the off-policy shell keep their numbers).
-    fn random_action(&self, act_dim: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
-        (0..act_dim)
-            .map(|_| rng.random_range(-1.0f32..1.0) as f64)
-            .collect()
-    }
-
     /// A sampled action for one state.
     fn explore(&self, obs: &Tensor, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
         let (a, _) = self.sample_squashed(obs, true, rng)?;

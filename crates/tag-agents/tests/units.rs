@@ -36,29 +36,21 @@ fn mlp_same_seed_same_output() {
 
 #[test]
 fn clip_grad_norm_scales_to_max_norm() {
-    let dev = Device::Cpu;
-    let m = Mlp::new(&[3, 4, 1], &mut ChaCha8Rng::seed_from_u64(0), &dev).unwrap();
-    let x = Tensor::from_vec(vec![10.0f32, -20.0, 30.0], (1, 3), &dev).unwrap();
-    let loss = m.forward(&x).unwrap().sqr().unwrap().sum_all().unwrap();
-    let mut grads = loss.backward().unwrap();
-    let vars = m.vars();
-    let norm = clip_grad_norm(&mut grads, &vars, 0.5).unwrap();
-    assert!(norm > 0.5, "test needs a large gradient, got {norm}");
-    let mut sq = 0.0f64;
-    for v in &vars {
-        let g = grads.get(v.as_tensor()).unwrap();
-        sq += g
-            .sqr()
-            .unwrap()
-            .sum_all()
-            .unwrap()
-            .to_scalar::<f32>()
-            .unwrap() as f64;
-    }
-    assert!((sq.sqrt() - 0.5).abs() < 1e-4, "clipped norm {}", sq.sqrt());
+    let (mut w, mut b) = (vec![3.0f32, -4.0], vec![12.0f32]);
+    let norm = clip_grad_norm(&mut [&mut w, &mut b], 0.5);
+    assert!((norm - 13.0).abs() < 1e-9, "norm before clipping {norm}");
+    let scale = (0.5 / (13.0 + 1e-6)) as f32;
+    assert_eq!(
+        (w.clone(), b.clone()),
+        (vec![3.0 * scale, -4.0 * scale], vec![12.0 * scale])
+    );
+    let sq: f32 = w.iter().chain(&b).map(|x| x * x).sum();
+    assert!((sq.sqrt() - 0.5).abs() < 1e-6, "clipped norm {}", sq.sqrt());
     // Under the limit: unchanged.
-    let again = clip_grad_norm(&mut grads, &vars, 10.0).unwrap();
-    assert!((again - 0.5).abs() < 1e-4);
+    let before = (w.clone(), b.clone());
+    let again = clip_grad_norm(&mut [&mut w, &mut b], 10.0);
+    assert!((again - 0.5).abs() < 1e-6);
+    assert_eq!((w, b), before);
 }
 
 #[test]

@@ -1,10 +1,8 @@
 //! GAIL-SAC and VAIL-SAC: a discriminator between demonstration pairs and replay samples (VAIL's with a
 //! variational bottleneck held at I_c by a dual variable β), and SAC on its reward.
 
-use candle_core::{D, Device, Tensor};
-use rand::Rng;
+use candle_core::Device;
 use rand_chacha::ChaCha8Rng;
-use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 use tag_envs::Demonstrations;
 
@@ -12,10 +10,15 @@ use super::{DemoBuffer, bad};
 use crate::agent::Losses;
 use crate::buffer::Batch;
 use crate::error::{AgentError, Result, check_spaces};
+use crate::host::concat_rows;
 use crate::nn::{Adam, Mlp};
-use crate::offpolicy::{Acting, OffPolicy, OffPolicyCore, Schedule, batch_tensors, finite_loss};
+use crate::offpolicy::{Acting, OffPolicy, OffPolicyCore, Schedule};
 use crate::sac::{SacConfig, SacCore};
 use crate::state::Parts;
+
+mod host;
+#[cfg(test)]
+mod reference;
 
 /// The discriminator's settings, shared by GAIL-SAC and VAIL-SAC.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -108,7 +111,8 @@ pub enum Bottleneck {
 }
 
 /// A discriminator between demonstration pairs (label 1) and replay samples (label 0), whose logit is the
-/// policy's reward: log D − log(1 − D), DAC's form, which for D = σ(l) is the logit l itself.
+/// policy's reward: log D − log(1 − D), DAC's form, which for D = σ(l) is the logit l itself. Its step runs on
+/// the host kernels (`adversarial/host.rs`).
 pub struct Discriminator {
     pub(super) cfg: DiscriminatorConfig,
     pub(super) kind: Bottleneck,
@@ -119,7 +123,7 @@ pub struct Discriminator {
     pub(super) opt: Adam,
     /// VAIL's dual variable.
     pub(super) beta: f64,
-    pub(super) dev: Device,
+    scratch: host::Scratch,
 }
 
 /// What one discriminator step measured.
@@ -167,119 +171,13 @@ impl Discriminator {
             kind,
             net,
             head,
-            dev: dev.clone(),
+            scratch: host::Scratch::default(),
         })
     }
 
     /// VAIL's current β.
     pub fn beta(&self) -> f64 {
         self.beta
-    }
-
-    /// (μ, log σ) of VAIL's latent.
-    fn encode(&self, x: &Tensor, frozen: bool) -> Result<(Tensor, Tensor)> {
-        let out = self.net.forward_fused(x, frozen)?;
-        let k = self.cfg.latent_dim;
-        Ok((
-            out.narrow(1, 0, k)?,
-            out.narrow(1, k, k)?.clamp(-10f32, 5f32)?,
-        ))
-    }
-
-    /// The logits of rows `x` = [s, a]; VAIL samples z (training) or takes z = μ (`rng` = None).
-    fn logits(
-        &self,
-        x: &Tensor,
-        frozen: bool,
-        rng: Option<&mut ChaCha8Rng>,
-    ) -> Result<(Tensor, Option<Tensor>)> {
-        match (self.kind, &self.head) {
-            (Bottleneck::Variational, Some(head)) => {
-                let (mu, log_std) = self.encode(x, frozen)?;
-                let z = match rng {
-                    Some(rng) => {
-                        let n = mu.elem_count();
-                        let eps: Vec<f32> = (0..n)
-                            .map(|_| rng.sample::<f32, _>(StandardNormal))
-                            .collect();
-                        let eps = Tensor::from_vec(eps, mu.shape(), &self.dev)?;
-                        (&mu + (log_std.exp()? * eps)?)?
-                    }
-                    None => mu.clone(),
-                };
-                // KL(N(μ, σ²) ‖ N(0, I)) per row = ½ Σ (μ² + σ² − 1 − 2 log σ).
-                let kl = ((mu.sqr()? + (log_std.affine(2.0, 0.0)?.exp()?))?
-                    - log_std.affine(2.0, 1.0)?)?
-                .sum_keepdim(D::Minus1)?
-                .affine(0.5, 0.0)?;
-                let l = head.forward_fused(&z, frozen)?;
-                Ok((l, Some(kl)))
-            }
-            _ => {
-                let l = self.net.forward_fused(x, frozen)?;
-                Ok((l, None))
-            }
-        }
-    }
-
-    /// The policy's reward for rows `x` = [s, a]: the logit (VAIL at z = μ), no gradient.
-    pub fn reward(&self, x: &Tensor) -> Result<Tensor> {
-        Ok(self.logits(x, true, None)?.0.detach())
-    }
-
-    /// One step on demonstration rows `expert` against replay rows `policy` (both [s, a], the same number
-    /// of rows): BCE + λ · gradient penalty (+ β (KL − I_c) for VAIL), then VAIL's dual step
-    /// β ← max(0, β + α_β (KL − I_c)).
-    pub fn step(
-        &mut self,
-        expert: &Tensor,
-        policy: &Tensor,
-        rng: &mut ChaCha8Rng,
-    ) -> Result<DiscriminatorStep> {
-        let n = expert.dims()[0];
-        let x = Tensor::cat(&[expert, policy], 0)?;
-        let (l, kl) = self.logits(&x, false, Some(&mut *rng))?;
-        let l_e = l.narrow(0, 0, n)?;
-        let l_p = l.narrow(0, n, policy.dims()[0])?;
-        // BCE with logits: −log σ(l_e) − log(1 − σ(l_p)) = softplus(−l_e) + softplus(l_p).
-        let bce = (softplus(&l_e.neg()?)?.mean_all()? + softplus(&l_p)?.mean_all()?)?;
-        let mut loss = bce.clone();
-        let mut gp_value = 0.0;
-        if self.cfg.grad_penalty > 0.0 && self.kind == Bottleneck::None {
-            let eps: Vec<f32> = (0..n).map(|_| rng.random_range(0.0f32..1.0)).collect();
-            let eps = Tensor::from_vec(eps, (n, 1), &self.dev)?;
-            let mix =
-                (expert.broadcast_mul(&eps)? + policy.broadcast_mul(&eps.affine(-1.0, 1.0)?)?)?;
-            let g = self.net.input_gradient(&mix)?;
-            let norm = (g.sqr()?.sum_keepdim(D::Minus1)? + 1e-12)?.sqrt()?;
-            let gp = (norm - 1.0)?.sqr()?.mean_all()?;
-            gp_value = finite_loss("discriminator", "grad_penalty", &gp)?;
-            loss = (loss + (gp * self.cfg.grad_penalty)?)?;
-        }
-        let mut kl_value = 0.0;
-        if let Some(kl) = kl {
-            let kl_mean = kl.mean_all()?;
-            kl_value = finite_loss("discriminator", "kl", &kl_mean)?;
-            loss = (loss + kl_mean.affine(self.beta, -self.beta * self.cfg.i_c)?)?;
-        }
-        let bce_value = finite_loss("discriminator", "bce", &bce)?;
-        finite_loss("discriminator", "loss", &loss)?;
-        self.opt.minimize(&loss, None)?;
-        if self.kind == Bottleneck::Variational {
-            self.beta = dual_step(self.beta, self.cfg.beta_lr, kl_value, self.cfg.i_c);
-        }
-        let correct = |t: &Tensor, sign: f32| -> Result<f64> {
-            let v = t.flatten_all()?.to_vec1::<f32>()?;
-            Ok(v.iter().filter(|&&x| x * sign > 0.0).count() as f64)
-        };
-        let accuracy = (correct(&l_e, 1.0)? + correct(&l_p, -1.0)?) / (n + policy.dims()[0]) as f64;
-        Ok(DiscriminatorStep {
-            bce: bce_value,
-            accuracy,
-            grad_penalty: gp_value,
-            kl: kl_value,
-            beta: self.beta,
-        })
     }
 
     fn parts<'a>(&'a mut self, p: Parts<'a>) -> Parts<'a> {
@@ -295,11 +193,6 @@ impl Discriminator {
 /// VAIL's dual update β ← max(0, β + α_β (KL − I_c)).
 pub fn dual_step(beta: f64, beta_lr: f64, kl: f64, i_c: f64) -> f64 {
     (beta + beta_lr * (kl - i_c)).max(0.0)
-}
-
-/// softplus(x) = log(1 + eˣ), computed as max(x, 0) + log(1 + e^{−|x|}).
-fn softplus(x: &Tensor) -> Result<Tensor> {
-    Ok((x.relu()? + (x.abs()?.neg()?.exp()? + 1.0)?.log()?)?)
 }
 
 /// GAIL-SAC or VAIL-SAC inside the off-policy shell: one type, the discriminator's [`Bottleneck`] tells them apart.
@@ -375,16 +268,21 @@ impl OffPolicyCore for AdversarialCore {
     /// A discriminator step on demonstration pairs against the replay minibatch's first rows, then SAC's
     /// step on the minibatch with its rewards replaced by the discriminator's (the env's reward is not used).
     fn gradient_step(&mut self, replay: &Batch, rng: &mut ChaCha8Rng) -> Result<Losses> {
-        let [obs, act, ..] = batch_tensors(replay, self.sac.device())?;
         let k = self.cfg.disc.batch_size.min(replay.len);
         let expert = self.demos.sample(k, rng)?;
-        let [e_obs, e_act, ..] = batch_tensors(&expert, self.sac.device())?;
-        let e = Tensor::cat(&[e_obs, e_act], 1)?;
-        let p = Tensor::cat(&[obs.narrow(0, 0, k)?, act.narrow(0, 0, k)?], 1)?;
-        let d = self.disc.step(&e, &p, rng)?;
-        let reward = self.disc.reward(&Tensor::cat(&[&obs, &act], 1)?)?;
+        let (o, m) = (
+            replay.obs.len() / replay.len,
+            replay.action.len() / replay.len,
+        );
+        let pairs = |b: &Batch, rows: usize| {
+            let mut x = vec![0.0; rows * (o + m)];
+            concat_rows(&mut x, &b.obs[..rows * o], o, &b.action[..rows * m], m);
+            x
+        };
+        let d = self.disc.step(&pairs(&expert, k), &pairs(replay, k), rng)?;
+        let reward = self.disc.reward(&pairs(replay, replay.len))?;
         let batch = Batch {
-            reward: reward.flatten_all()?.to_vec1::<f32>()?,
+            reward,
             ..replay.clone()
         };
         let mut losses = self.sac.step_host(self.name, &batch, rng)?;
@@ -431,14 +329,11 @@ impl crate::CheckedConfig for AdversarialConfig {
 
 #[cfg(test)]
 mod tests {
-    use candle_core::{Device, Tensor};
     use rand::{Rng, SeedableRng};
 
     use super::*;
 
-    use crate::nn::Mlp;
-
-    fn toy_pairs(n: usize, expert: bool, rng: &mut ChaCha8Rng) -> Tensor {
+    fn toy_pairs(n: usize, expert: bool, rng: &mut ChaCha8Rng) -> Vec<f32> {
         // Expert: a = s; random: a uniform on the box.
         let mut v = Vec::with_capacity(4 * n);
         for _ in 0..n {
@@ -457,22 +352,12 @@ mod tests {
             v.extend(s);
             v.extend(a);
         }
-        Tensor::from_vec(v, (n, 4), &Device::Cpu).unwrap()
+        v
     }
 
-    fn held_out_accuracy(d: &Discriminator, rng: &mut ChaCha8Rng) -> f64 {
-        let e = d
-            .reward(&toy_pairs(500, true, rng))
-            .unwrap()
-            .flatten_all()
-            .unwrap();
-        let p = d
-            .reward(&toy_pairs(500, false, rng))
-            .unwrap()
-            .flatten_all()
-            .unwrap();
-        let e = e.to_vec1::<f32>().unwrap();
-        let p = p.to_vec1::<f32>().unwrap();
+    fn held_out_accuracy(d: &mut Discriminator, rng: &mut ChaCha8Rng) -> f64 {
+        let e = d.reward(&toy_pairs(500, true, rng)).unwrap();
+        let p = d.reward(&toy_pairs(500, false, rng)).unwrap();
         (e.iter().filter(|&&x| x > 0.0).count() + p.iter().filter(|&&x| x < 0.0).count()) as f64
             / 1000.0
     }
@@ -486,7 +371,7 @@ mod tests {
                 ..DiscriminatorConfig::default()
             };
             let mut d = Discriminator::new(4, cfg, kind, &mut rng, &Device::Cpu).unwrap();
-            let before = held_out_accuracy(&d, &mut rng);
+            let before = held_out_accuracy(&mut d, &mut rng);
             // GAIL's gradient penalty (λ = 10) holds its slope near 1, so it separates more slowly than
             // VAIL's: 2000 steps of 64 + 64 rows (measured: 0.89 held-out after 2000, 0.99 for VAIL).
             for _ in 0..2000 {
@@ -494,38 +379,10 @@ mod tests {
                 let p = toy_pairs(64, false, &mut rng);
                 d.step(&e, &p, &mut rng).unwrap();
             }
-            let after = held_out_accuracy(&d, &mut rng);
+            let after = held_out_accuracy(&mut d, &mut rng);
             assert!(
                 after >= 0.85,
                 "{kind:?}: held-out accuracy {before} → {after}"
-            );
-        }
-    }
-
-    #[test]
-    fn the_gradient_penalty_uses_the_exact_input_gradient() {
-        let mut rng = ChaCha8Rng::seed_from_u64(5);
-        let net = Mlp::new(&[3, 8, 8, 1], &mut rng, &Device::Cpu).unwrap();
-        let x = [0.3f32, -0.2, 0.7];
-        let g = net
-            .input_gradient(&Tensor::from_slice(&x, (1, 3), &Device::Cpu).unwrap())
-            .unwrap()
-            .to_vec2::<f32>()
-            .unwrap();
-        let f = |x: &[f32]| {
-            let t = Tensor::from_slice(x, (1, 3), &Device::Cpu).unwrap();
-            net.forward(&t).unwrap().to_vec2::<f32>().unwrap()[0][0] as f64
-        };
-        for i in 0..3 {
-            let h = 1e-2f32;
-            let (mut up, mut dn) = (x, x);
-            up[i] += h;
-            dn[i] -= h;
-            let fd = (f(&up) - f(&dn)) / (2.0 * h as f64);
-            assert!(
-                (fd - g[0][i] as f64).abs() < 1e-3,
-                "dim {i}: {fd} vs {}",
-                g[0][i]
             );
         }
     }

@@ -2,34 +2,10 @@
 
 use std::cell::RefCell;
 
-use candle_core::backprop::GradStore;
-use candle_core::{CpuStorage, InplaceOp2, Layout, Tensor, Var};
+use candle_core::{CpuStorage, Layout, Var};
 
-use super::{Polyak, check_targets, cpu_f32, cpu_f32_mut};
+use super::{Polyak, check_targets, cpu_f32_mut};
 use crate::error::{AgentError, Result};
-
-/// Gradient-norm clipping of candle's gradients (the discriminators' losses on autograd; the host steps clip
-/// their own gradients with [`clip_host`], the same rule): when the global L2 norm of the gradients of `vars`
-/// exceeds `max_norm`, every gradient is scaled by `max_norm / (norm + 1e-6)`. Returns the norm before clipping.
-pub fn clip_grad_norm(grads: &mut GradStore, vars: &[Var], max_norm: f64) -> Result<f64> {
-    let mut sq = 0.0f64;
-    for v in vars {
-        if let Some(g) = grads.get(v.as_tensor()) {
-            sq += g.sqr()?.sum_all()?.to_scalar::<f32>()? as f64;
-        }
-    }
-    let norm = sq.sqrt();
-    if norm > max_norm && norm.is_finite() {
-        let scale = max_norm / (norm + 1e-6);
-        for v in vars {
-            if let Some(g) = grads.get(v.as_tensor()) {
-                let scaled = (g * scale)?;
-                grads.insert(v.as_tensor(), scaled);
-            }
-        }
-    }
-    Ok(norm)
-}
 
 /// Adam (Kingma & Ba 2015, PyTorch's default form without weight decay) whose moments can be saved and
 /// restored (candle's `AdamW` keeps them private, so a checkpoint could not resume it exactly):
@@ -134,34 +110,14 @@ impl AdamStep {
     }
 }
 
-/// One Adam update of a parameter from its gradient, with the moments borrowed from [`Adam`]; the gradient
-/// is a candle tensor (the op's second input) or, with `host`, a host slice.
+/// One Adam update of a parameter from its host gradient `g`, with the moments borrowed from [`Adam`].
 struct AdamKernel<'a> {
     m: RefCell<&'a mut [f32]>,
     v: RefCell<&'a mut [f32]>,
-    host: Option<&'a [f32]>,
+    g: &'a [f32],
     k: AdamStep,
-    /// A target parameter averaged toward this one in the same pass (host gradients only).
+    /// A target parameter averaged toward this one in the same pass.
     target: Option<(&'a Var, Polyak)>,
-}
-
-impl InplaceOp2 for AdamKernel<'_> {
-    fn name(&self) -> &'static str {
-        "tag-adam"
-    }
-
-    fn cpu_fwd(
-        &self,
-        s1: &mut CpuStorage,
-        l1: &Layout,
-        s2: &CpuStorage,
-        l2: &Layout,
-    ) -> candle_core::Result<()> {
-        let theta = cpu_f32_mut(s1, l1)?;
-        let g = cpu_f32(s2, l2)?;
-        let (mut m, mut v) = (self.m.borrow_mut(), self.v.borrow_mut());
-        self.k.apply(theta, g, &mut m, &mut v, None)
-    }
 }
 
 impl candle_core::InplaceOp1 for AdamKernel<'_> {
@@ -171,9 +127,7 @@ impl candle_core::InplaceOp1 for AdamKernel<'_> {
 
     fn cpu_fwd(&self, s1: &mut CpuStorage, l1: &Layout) -> candle_core::Result<()> {
         let theta = cpu_f32_mut(s1, l1)?;
-        let Some(g) = self.host else {
-            candle_core::bail!("adam: no host gradient")
-        };
+        let g = self.g;
         let (mut m, mut v) = (self.m.borrow_mut(), self.v.borrow_mut());
         match self.target {
             None => self.k.apply(theta, g, &mut m, &mut v, None),
@@ -257,28 +211,7 @@ impl Adam {
         }
     }
 
-    /// One step from `grads` (a variable without a gradient is left alone, its moments too).
-    pub fn step(&mut self, grads: &GradStore) -> Result<()> {
-        let k = self.next_step();
-        for ((var, m), v) in self.vars.iter().zip(&mut self.m).zip(&mut self.v) {
-            let Some(g) = grads.get(var.as_tensor()) else {
-                continue;
-            };
-            let g = g.contiguous()?;
-            let op = AdamKernel {
-                m: RefCell::new(m),
-                v: RefCell::new(v),
-                host: None,
-                k,
-                target: None,
-            };
-            var.as_tensor().inplace_op2(&g, &op)?;
-        }
-        Ok(())
-    }
-
-    /// One step from host gradients, one per parameter in this optimiser's order (the host path of
-    /// `host.rs`); the same arithmetic as [`Adam::step`]. With `targets` (one per parameter, same order), each
+    /// One step from host gradients, one per parameter in this optimiser's order. With `targets` (one per parameter, same order), each
     /// target is averaged toward its updated parameter in the same pass.
     fn step_host<'g>(
         &mut self,
@@ -301,7 +234,7 @@ impl Adam {
             let op = AdamKernel {
                 m: RefCell::new(m),
                 v: RefCell::new(v),
-                host: Some(g),
+                g,
                 k,
                 target: targets.map(|(t, polyak)| (&t[i], polyak)),
             };
@@ -319,14 +252,14 @@ impl Adam {
     }
 
     /// One step from host gradients (one per parameter, in this optimiser's order), their global L2 norm
-    /// clipped to `clip` first when set ([`clip_host`]): the one clip-then-step of every host step.
+    /// clipped to `clip` first when set ([`clip_grad_norm`]): the one clip-then-step of every gradient step.
     pub(crate) fn step_clipped(
         &mut self,
         mut grads: Vec<&mut [f32]>,
         clip: Option<f64>,
     ) -> Result<()> {
         if let Some(c) = clip {
-            clip_host(&mut grads, c);
+            clip_grad_norm(&mut grads, c);
         }
         self.step_host(grads.into_iter().map(|g| &*g), None)
     }
@@ -344,21 +277,24 @@ impl Adam {
         tau: f64,
     ) -> Result<()> {
         if let Some(c) = clip {
-            clip_host(&mut grads, c);
+            clip_grad_norm(&mut grads, c);
         }
         let polyak = Polyak::new(tau);
         self.step_host(grads.into_iter().map(|g| &*g), Some((targets, polyak)))
     }
 
-    /// One step on `loss`: its gradients, their global norm over this optimiser's parameters clipped to
-    /// `clip` when set ([`clip_grad_norm`]), then the Adam update: the step of a loss on candle's autograd (the
-    /// discriminators'); the learners' host steps call [`Adam::step_clipped`].
-    pub fn minimize(&mut self, loss: &Tensor, clip: Option<f64>) -> Result<()> {
-        let mut grads = loss.backward()?;
-        if let Some(c) = clip {
-            clip_grad_norm(&mut grads, &self.vars, c)?;
-        }
-        self.step(&grads)
+    /// One step on `loss` on candle's autograd: its gradients (zero for a parameter it does not reach), then
+    /// [`Adam::step_clipped`]. The candle references' step (`*/reference.rs`); test code only.
+    #[cfg(test)]
+    pub(crate) fn minimize(&mut self, loss: &candle_core::Tensor, clip: Option<f64>) -> Result<()> {
+        let store = loss.backward()?;
+        let mut grads = (self.vars.iter())
+            .map(|v| match store.get(v.as_tensor()) {
+                Some(g) => g.flatten_all()?.to_vec1::<f32>(),
+                None => Ok(vec![0.0; v.elem_count()]),
+            })
+            .collect::<candle_core::Result<Vec<_>>>()?;
+        self.step_clipped(grads.iter_mut().map(|g| g.as_mut_slice()).collect(), clip)
     }
 
     /// Steps taken.
@@ -367,9 +303,9 @@ impl Adam {
     }
 }
 
-/// Scales every gradient by `max_norm / (norm + 1e-6)` when their global L2 norm exceeds `max_norm`, as
-/// [`clip_grad_norm`](crate::nn::clip_grad_norm) does on candle's gradients. Returns the norm before clipping.
-pub(crate) fn clip_host(grads: &mut [&mut [f32]], max_norm: f64) -> f64 {
+/// Gradient-norm clipping, PyTorch's `clip_grad_norm_`: when the global L2 norm of `grads` exceeds `max_norm`,
+/// every gradient is scaled by `max_norm / (norm + 1e-6)`. Returns the norm before clipping.
+pub fn clip_grad_norm(grads: &mut [&mut [f32]], max_norm: f64) -> f64 {
     let sq: f64 = grads
         .iter()
         .map(|g| g.iter().map(|&x| x * x).sum::<f32>() as f64)
