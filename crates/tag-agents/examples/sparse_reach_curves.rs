@@ -17,7 +17,7 @@ use common::{Learner, run, show};
 fn main() {
     let mut args = std::env::args().skip(1);
     let (mut learner, mut size, mut seed, mut epochs, mut guided) = (Learner::Sac, 10, 0, 30, true);
-    let usage = "usage: sparse_reach_curves [--learner vpg|ppo|ddpg|sac] [--size L] [--seed N] [--epochs N] \
+    let usage = "usage: sparse_reach_curves [--learner vpg|ppo|ddpg|sac|td3] [--size L] [--seed N] [--epochs N] \
                  [--no-teacher]";
     while let Some(a) = args.next() {
         let mut value = || {

@@ -78,15 +78,34 @@ impl Default for DdpgConfig {
 /// both with Polyak-averaged targets.
 pub type Ddpg = OffPolicy<DdpgCore>;
 
-/// DDPG's networks and its gradient step.
+/// TD3's three changes to DDPG (Fujimoto et al. 2018): a second critic (the target takes the smaller of the two
+/// target critics), target policy smoothing, and the actor and the targets updated every `policy_delay`-th step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Td3Changes {
+    /// The actor and every target are updated on every `policy_delay`-th gradient step.
+    pub(crate) policy_delay: usize,
+    /// σ̃ of the target action's noise, in units of half the action range.
+    pub(crate) target_noise: f32,
+    /// The noise is clipped to [−c, c].
+    pub(crate) noise_clip: f32,
+}
+
+/// DDPG's networks and its gradient step; with [`Td3Changes`], TD3's (as in Stable-Baselines3, where DDPG is TD3
+/// with one critic, no target smoothing and no delay).
 pub struct DdpgCore {
+    name: &'static str,
     cfg: DdpgConfig,
+    td3: Option<Td3Changes>,
     actor: Mlp,
-    critic: Mlp,
+    /// Q (DDPG) or Q₁, Q₂ (TD3).
+    critics: Vec<Mlp>,
     actor_target: Mlp,
-    critic_target: Mlp,
+    critic_targets: Vec<Mlp>,
     opt_actor: Adam,
+    /// One Adam over every critic's parameters, as Stable-Baselines3's TD3.
     opt_critic: Adam,
+    /// The actor's loss at its last update (TD3 skips it between delayed steps).
+    pub(crate) last_actor: f64,
     /// The host step's reused buffers (no state: rebuilt from the parameters at every step).
     scratch: host::Scratch,
 }
@@ -128,23 +147,42 @@ impl Ddpg {
         let act_dim = check_spaces("DDPG", obs_dim, low, high)?;
         let (seed, capacity) = (cfg.seed, cfg.buffer_capacity);
         OffPolicy::build(obs_dim, low, high, seed, capacity, |rng, dev| {
-            let actor = Mlp::layered(obs_dim, &cfg.hidden, act_dim, rng, dev)?;
-            let critic = Mlp::layered(obs_dim + act_dim, &cfg.hidden, 1, rng, dev)?;
-            Ok(DdpgCore {
-                opt_actor: Adam::new(actor.vars(), cfg.lr)?,
-                opt_critic: Adam::new(critic.vars(), cfg.lr)?,
-                actor_target: actor.deep_clone()?,
-                critic_target: critic.deep_clone()?,
-                cfg,
-                actor,
-                critic,
-                scratch: host::Scratch::default(),
-            })
+            DdpgCore::new("DDPG", obs_dim, act_dim, cfg, None, rng, dev)
         })
     }
 }
 
 impl DdpgCore {
+    /// The actor, then each critic, initialised from `rng` in that order; targets are copies.
+    pub(crate) fn new(
+        name: &'static str,
+        obs_dim: usize,
+        act_dim: usize,
+        cfg: DdpgConfig,
+        td3: Option<Td3Changes>,
+        rng: &mut ChaCha8Rng,
+        dev: &candle_core::Device,
+    ) -> Result<Self> {
+        let actor = Mlp::layered(obs_dim, &cfg.hidden, act_dim, rng, dev)?;
+        let critics = (0..if td3.is_some() { 2 } else { 1 })
+            .map(|_| Mlp::layered(obs_dim + act_dim, &cfg.hidden, 1, rng, dev))
+            .collect::<Result<Vec<_>>>()?;
+        let critic_vars = critics.iter().flat_map(Mlp::vars).collect();
+        Ok(DdpgCore {
+            name,
+            opt_actor: Adam::new(actor.vars(), cfg.lr)?,
+            opt_critic: Adam::new(critic_vars, cfg.lr)?,
+            actor_target: actor.deep_clone()?,
+            critic_targets: critics.iter().map(Mlp::deep_clone).collect::<Result<_>>()?,
+            cfg,
+            td3,
+            actor,
+            critics,
+            last_actor: 0.0,
+            scratch: host::Scratch::default(),
+        })
+    }
+
     /// μ(s) with the parameters detached (acting).
     fn mu_frozen(net: &Mlp, obs: &Tensor) -> Result<Tensor> {
         Ok(net.forward_frozen(obs)?.tanh()?)
@@ -175,7 +213,7 @@ impl OffPolicyCore for DdpgCore {
     type Config = DdpgConfig;
 
     fn name(&self) -> &'static str {
-        "DDPG"
+        self.name
     }
 
     fn config(&self) -> &DdpgConfig {
@@ -199,17 +237,21 @@ impl OffPolicyCore for DdpgCore {
 
     /// One gradient step on the host (`ddpg/host.rs`): critic on y = r + γ (1 − terminated) Q̄(s′, μ̄(s′))
     /// with L_Q = mean (Q(s, a) − y)², actor on L_μ = −mean Q(s, μ(s)) (eq. 23), then Polyak on both targets.
-    fn gradient_step(&mut self, b: &Batch, _rng: &mut ChaCha8Rng) -> Result<Losses> {
-        self.step_host(b)
+    fn gradient_step(&mut self, b: &Batch, rng: &mut ChaCha8Rng) -> Result<Losses> {
+        self.step_host(b, rng)
     }
 
     fn parts(&mut self) -> Parts<'_> {
-        Parts::new()
-            .net("actor", &self.actor)
-            .net("critic", &self.critic)
-            .net("actor_target", &self.actor_target)
-            .net("critic_target", &self.critic_target)
-            .adam("adam_actor", &mut self.opt_actor)
+        // Q₁'s names are DDPG's critic's; TD3's Q₂ is `critic2`.
+        let mut p = Parts::new().net("actor", &self.actor);
+        for (q, name) in self.critics.iter().zip(["critic", "critic2"]) {
+            p = p.net(name, q);
+        }
+        p = p.net("actor_target", &self.actor_target);
+        for (t, name) in (self.critic_targets.iter()).zip(["critic_target", "critic2_target"]) {
+            p = p.net(name, t);
+        }
+        p.adam("adam_actor", &mut self.opt_actor)
             .adam("adam_critic", &mut self.opt_critic)
     }
 }

@@ -4,7 +4,8 @@
 //!
 //! * [`Agent`]: `select_action` (stochastic, training), `act_deterministic` (evaluation), `observe` a
 //!   [`Transition`] (terminated and truncated kept apart), `update`;
-//! * [`Ddpg`]: deterministic actor with Gaussian exploration noise, critic, Polyak targets;
+//! * [`Ddpg`]: deterministic actor with Gaussian exploration noise, critic, Polyak targets; [`Td3`]: DDPG with
+//!   twin critics, target policy smoothing and delayed actor updates (not in the paper);
 //! * [`Sac`]: soft actor-critic with a tanh-squashed Gaussian actor, twin critics with Polyak targets and a
 //!   learned temperature; [`ReplayBuffer`] with seeded sampling;
 //! * [`Vpg`] and [`Ppo`]: policy-gradient learners ([`GaussianActorCritic`]: diagonal Gaussian policy with a
@@ -12,7 +13,7 @@
 //!   importance weights (eq. 22);
 //! * two shells own collection, replay or rollout, the action box and checkpoints, so a learner writes only
 //!   its networks and its gradient steps: [`OnPolicy`] ([`OnPolicyCore`]: VPG, PPO) and [`OffPolicy`]
-//!   ([`OffPolicyCore`]: DDPG, SAC and the learning-from-demonstration baselines);
+//!   ([`OffPolicyCore`]: DDPG, TD3, SAC and the learning-from-demonstration baselines);
 //! * [`train`]: epochs of N env steps, an optional [`Guide`] (`tag_policy::GuidedPolicy`, eq. 16), reward
 //!   shaping (eq. 24) for value-based learners, deterministic evaluation after every epoch (κ for the T_r gate),
 //!   one [`EpochRecord`] per epoch to a [`RecordSink`], all set in one [`TrainOptions`];
@@ -44,6 +45,7 @@ mod rollout;
 mod sac;
 mod sink;
 mod state;
+mod td3;
 #[cfg(test)]
 mod testing;
 mod train;
@@ -77,6 +79,7 @@ pub use sink::{
     records_sha256,
 };
 pub use state::{AgentState, Parts, TensorMap};
+pub use td3::{Td3, Td3Config, Td3Core};
 pub use train::{EpochHook, Guide, TrainOptions, evaluate, train};
 pub use train_config::TrainConfig;
 pub use vpg::{Vpg, VpgConfig, VpgCore};

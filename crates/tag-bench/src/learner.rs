@@ -6,7 +6,7 @@
 use serde::{Deserialize, Serialize, de::DeserializeOwned};
 use tag_agents::{
     AdversarialConfig, AdversarialCore, Agent, Bottleneck, Ddpg, DdpgConfig, LearnerKind, Ppo,
-    PpoConfig, Sac, SacConfig, SacFd, SacFdConfig, Vpg, VpgConfig,
+    PpoConfig, Sac, SacConfig, SacFd, SacFdConfig, Td3, Td3Config, Vpg, VpgConfig,
 };
 use tag_envs::Demonstrations;
 
@@ -84,6 +84,8 @@ pub enum LearnerConfig {
     Ppo(PpoConfig),
     /// DDPG's.
     Ddpg(DdpgConfig),
+    /// TD3's.
+    Td3(Td3Config),
     /// SAC's.
     Sac(SacConfig),
     /// SACfD's.
@@ -155,7 +157,7 @@ impl LearnerEntry {
     }
 }
 
-/// Every learner, in the paper's order.
+/// Every learner, in the paper's order (TD3, which the paper does not have, beside DDPG).
 pub const LEARNERS: &[LearnerEntry] = &[
     LearnerEntry {
         id: "vpg",
@@ -196,6 +198,20 @@ pub const LEARNERS: &[LearnerEntry] = &[
         build: |v, b| {
             Ok(Box::new(
                 Ddpg::new(b.obs_dim, b.low, b.high, typed!(v, b, Ddpg)).map_err(agent(b))?,
+            ))
+        },
+    },
+    LearnerEntry {
+        id: "td3",
+        name: "TD3",
+        tables: &["ddpg", "td3"],
+        uses_demos: false,
+        kind: LearnerKind::ValueBased,
+        resolve: |i| resolve::<Td3Config>("Td3Config", i).map(LearnerConfig::Td3),
+        read: |v| serde_json::from_value(v).map(LearnerConfig::Td3),
+        build: |v, b| {
+            Ok(Box::new(
+                Td3::new(b.obs_dim, b.low, b.high, typed!(v, b, Td3)).map_err(agent(b))?,
             ))
         },
     },

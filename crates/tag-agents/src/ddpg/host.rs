@@ -1,5 +1,9 @@
-//! DDPG's gradient step on the host (`crate::host`): critic, then actor against the updated critic, then
-//! Polyak (fused into each Adam pass), with the gradients written out.
+//! DDPG's and TD3's gradient step on the host (`crate::host`): critics, then (TD3: every `policy_delay`-th
+//! step) the actor against the updated Q₁, with Polyak fused into each Adam pass, the gradients written out.
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
 
 use super::DdpgCore;
 use crate::agent::Losses;
@@ -14,7 +18,8 @@ pub(crate) struct Scratch {
     actor_acts: Acts,
     critic_acts: Acts,
     actor_grads: NetGrads,
-    critic_grads: NetGrads,
+    /// One per critic.
+    critic_grads: Vec<NetGrads>,
     a: Vec<f32>,
     y: Vec<f32>,
     g: Vec<f32>,
@@ -22,83 +27,112 @@ pub(crate) struct Scratch {
 }
 
 impl DdpgCore {
-    /// One gradient step: critic on y = r + γ (1 − terminated) Q̄(s′, μ̄(s′)) with L_Q = mean (Q(s, a) − y)²,
-    /// actor on L_μ = −mean Q(s, μ(s)) (eq. 23), then Polyak on both targets.
-    pub(crate) fn step_host(&mut self, b: &Batch) -> Result<Losses> {
+    /// One gradient step: the critics on y = r + γ (1 − terminated) min_j Q̄_j(s′, ã′) with
+    /// L_Q = Σ_j mean (Q_j(s, a) − y)², then the actor on L_μ = −mean Q₁(s, μ(s)) (eq. 23) and Polyak on every
+    /// target: on every step for DDPG, on every `policy_delay`-th for TD3 (whose other steps report the actor's
+    /// last loss).
+    pub(crate) fn step_host(&mut self, b: &Batch, rng: &mut ChaCha8Rng) -> Result<Losses> {
         let mut s = std::mem::take(&mut self.scratch);
-        let out = self.step_host_in(&mut s, b);
+        let out = self.step_host_in(&mut s, b, rng);
         self.scratch = s;
         out
     }
 
-    fn step_host_in(&mut self, s: &mut Scratch, b: &Batch) -> Result<Losses> {
-        let clip = self.cfg.max_grad_norm;
-        let critic = finite_value("DDPG", "critic", self.critic_grads(s, b)? as f64)?;
-        // Each Adam step averages its target network toward the updated one in the same pass (nothing reads
-        // either target again in this step).
-        let tau = self.cfg.tau;
-        let grads = s.critic_grads.slices_mut().collect();
-        (self.opt_critic).step_clipped_polyak(grads, clip, &self.critic_target.vars(), tau)?;
+    fn step_host_in(&mut self, s: &mut Scratch, b: &Batch, rng: &mut ChaCha8Rng) -> Result<Losses> {
+        let (clip, tau, name) = (self.cfg.max_grad_norm, self.cfg.tau, self.name);
+        let critic = finite_value(name, "critic", self.critic_grads(s, b, rng)? as f64)?;
+        // Stable-Baselines3's count: the n-th gradient step (from 1) updates the actor when n % delay = 0.
+        let delay = self.td3.map_or(1, |t| t.policy_delay) as u64;
+        let grads = s
+            .critic_grads
+            .iter_mut()
+            .flat_map(NetGrads::slices_mut)
+            .collect();
+        if !(self.opt_critic.steps() + 1).is_multiple_of(delay) {
+            self.opt_critic.step_clipped(grads, clip)?;
+            return Ok(vec![("critic", critic), ("actor", self.last_actor)]);
+        }
+        // Each Adam step averages its target networks toward the updated ones in the same pass (nothing reads
+        // a target again in this step).
+        let targets: Vec<_> = self.critic_targets.iter().flat_map(|t| t.vars()).collect();
+        (self.opt_critic).step_clipped_polyak(grads, clip, &targets, tau)?;
 
-        let actor = finite_value("DDPG", "actor", self.actor_grads(s, b)? as f64)?;
+        self.last_actor = finite_value(name, "actor", self.actor_grads(s, b)? as f64)?;
         let grads = s.actor_grads.slices_mut().collect();
         (self.opt_actor).step_clipped_polyak(grads, clip, &self.actor_target.vars(), tau)?;
-        Ok(vec![("critic", critic), ("actor", actor)])
+        Ok(vec![("critic", critic), ("actor", self.last_actor)])
     }
 
-    /// L_Q, its gradient to the critic's parameters into `s.critic_grads`.
-    pub(super) fn critic_grads(&self, s: &mut Scratch, b: &Batch) -> Result<f32> {
+    /// L_Q, its gradient to each critic's parameters into `s.critic_grads`. The target action is μ̄(s′) =
+    /// tanh of the target actor's output; TD3 adds clip(σ̃ ε, −c, c), ε ~ N(0, 1) one `f32` draw per component
+    /// row by row, and clips the sum to [−1, 1].
+    pub(super) fn critic_grads(
+        &self,
+        s: &mut Scratch,
+        b: &Batch,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<f32> {
         let n = b.len;
         let o = b.obs.len() / n;
         let m = b.action.len() / n;
-        let (actor_target, critic_target) = (self.actor_target.host()?, self.critic_target.host()?);
-        let critic = self.critic.host()?;
 
-        // The target (no gradient): μ̄(s′) = tanh of the target actor's output.
+        // The target (no gradient).
+        let actor_target = self.actor_target.host()?;
         s.actor_acts.input_mut(n, o).copy_from_slice(&b.next_obs);
         actor_target.forward(&mut s.actor_acts);
         s.a.clear();
         s.a.extend(s.actor_acts.output().iter().map(|z| z.tanh()));
-        concat_rows(s.critic_acts.input_mut(n, o + m), &b.next_obs, o, &s.a, m);
-        critic_target.forward(&mut s.critic_acts);
-        let gamma = self.cfg.gamma as f32;
-        s.y.clear();
-        s.y.extend(
-            s.critic_acts
-                .output()
-                .iter()
-                .enumerate()
-                .map(|(i, &q)| b.reward[i] + q * (1.0 - b.terminated[i]) * gamma),
-        );
-
-        // ∂L_Q/∂Q(s_i, a_i) = 2 (Q − y_i) / n.
-        concat_rows(s.critic_acts.input_mut(n, o + m), &b.obs, o, &b.action, m);
-        critic.forward(&mut s.critic_acts);
-        let inv_n = 1.0 / n as f32;
-        let mut sq = 0.0f32;
-        s.g.clear();
-        for (&q, &y) in s.critic_acts.output().iter().zip(&s.y) {
-            let d = q - y;
-            sq += d * d;
-            s.g.push(2.0 * d * inv_n);
+        if let Some(t) = self.td3 {
+            for a in &mut s.a {
+                let e = rng.sample::<f32, _>(StandardNormal) * t.target_noise;
+                *a = (*a + e.clamp(-t.noise_clip, t.noise_clip)).clamp(-1.0, 1.0);
+            }
         }
-        critic.backward(
-            &s.critic_acts,
-            &mut s.g,
-            &mut s.tmp,
-            Some(&mut s.critic_grads),
-            None,
-        );
-        Ok(sq * inv_n)
+        concat_rows(s.critic_acts.input_mut(n, o + m), &b.next_obs, o, &s.a, m);
+        s.y.clear();
+        for target in &self.critic_targets {
+            target.host()?.forward(&mut s.critic_acts);
+            let q = s.critic_acts.output();
+            if s.y.is_empty() {
+                s.y.extend_from_slice(q);
+            } else {
+                s.y.iter_mut().zip(q).for_each(|(y, &q)| *y = y.min(q));
+            }
+        }
+        let gamma = self.cfg.gamma as f32;
+        for (i, y) in s.y.iter_mut().enumerate() {
+            *y = b.reward[i] + *y * (1.0 - b.terminated[i]) * gamma;
+        }
+
+        // ∂L_Q/∂Q_j(s_i, a_i) = 2 (Q_j − y_i) / n.
+        concat_rows(s.critic_acts.input_mut(n, o + m), &b.obs, o, &b.action, m);
+        s.critic_grads
+            .resize_with(self.critics.len(), NetGrads::default);
+        let inv_n = 1.0 / n as f32;
+        let mut loss = 0.0f32;
+        for (critic, grads) in self.critics.iter().zip(&mut s.critic_grads) {
+            let critic = critic.host()?;
+            critic.forward(&mut s.critic_acts);
+            let mut sq = 0.0f32;
+            s.g.clear();
+            for (&q, &y) in s.critic_acts.output().iter().zip(&s.y) {
+                let d = q - y;
+                sq += d * d;
+                s.g.push(2.0 * d * inv_n);
+            }
+            critic.backward(&s.critic_acts, &mut s.g, &mut s.tmp, Some(grads), None);
+            loss += sq * inv_n;
+        }
+        Ok(loss)
     }
 
-    /// L_μ against the critic as it is now, its gradient to the actor's parameters into `s.actor_grads`:
+    /// L_μ against Q₁ as it is now, its gradient to the actor's parameters into `s.actor_grads`:
     /// ∂L/∂Q = −1/n, back through the critic to its action columns, then through tanh (1 − a²).
     pub(super) fn actor_grads(&self, s: &mut Scratch, b: &Batch) -> Result<f32> {
         let n = b.len;
         let o = b.obs.len() / n;
         let m = b.action.len() / n;
-        let (actor, critic) = (self.actor.host()?, self.critic.host()?);
+        let (actor, critic) = (self.actor.host()?, self.critics[0].host()?);
         s.actor_acts.input_mut(n, o).copy_from_slice(&b.obs);
         actor.forward(&mut s.actor_acts);
         s.a.clear();
@@ -137,10 +171,11 @@ mod tests {
     use super::*;
     use crate::ddpg::{Ddpg, DdpgConfig};
     use crate::offpolicy::batch_tensors;
+    use crate::td3::{Td3, Td3Config};
     use crate::testing::{assert_close, assert_grads_close};
 
-    /// The host step's critic and actor gradients equal candle's autograd on DDPG's losses built from candle
-    /// ops, from the same parameters, at two sizes.
+    /// The host step's critic and actor gradients equal candle's autograd on DDPG's and TD3's losses built from
+    /// candle ops (`reference.rs`, with the same draws), from the same parameters, at two sizes.
     #[test]
     fn host_gradients_equal_candle_autograd() {
         let dev = Device::Cpu;
@@ -149,39 +184,83 @@ mod tests {
                 hidden: vec![hidden, hidden],
                 ..DdpgConfig::default()
             };
-            let d = Ddpg::new(o, &vec![-1.0; m], &vec![1.0; m], cfg).unwrap();
-            let core = &d.core;
-            let mut rng = ChaCha8Rng::seed_from_u64(4);
-            let b = Batch::random(rows, o, m, 3, &mut rng);
-            let [obs, act, rew, next, term] = batch_tensors(&b, &dev).unwrap();
+            let (low, high) = (vec![-1.0; m], vec![1.0; m]);
+            let ddpg = Ddpg::new(o, &low, &high, cfg.clone()).unwrap();
+            let td3 = Td3Config {
+                ddpg: cfg,
+                ..Td3Config::default()
+            };
+            let td3 = Td3::new(o, &low, &high, td3).unwrap();
+            for core in [&ddpg.core, &td3.core.ddpg] {
+                let mut rng = ChaCha8Rng::seed_from_u64(4);
+                let b = Batch::random(rows, o, m, 3, &mut rng);
+                let [obs, act, rew, next, term] = batch_tensors(&b, &dev).unwrap();
 
-            // candle's graph of the same losses.
-            let critic_loss = core
-                .critic_loss(&[obs.clone(), act, rew, next, term])
-                .unwrap();
-            let critic_store = critic_loss.backward().unwrap();
-            let actor_loss = core.actor_loss(&obs).unwrap();
-            let actor_store = actor_loss.backward().unwrap();
+                // candle's graph of the same losses.
+                let t = [obs.clone(), act, rew, next, term];
+                let critic_loss = core.critic_loss(&t, &mut rng.clone()).unwrap();
+                let critic_store = critic_loss.backward().unwrap();
+                let actor_loss = core.actor_loss(&obs).unwrap();
+                let actor_store = actor_loss.backward().unwrap();
 
-            let mut s = Scratch::default();
-            let critic = core.critic_grads(&mut s, &b).unwrap();
-            let actor = core.actor_grads(&mut s, &b).unwrap();
-            let scalar = |t: &Tensor| t.to_scalar::<f32>().unwrap();
-            assert_close(&[critic], &[scalar(&critic_loss)], "critic loss");
-            assert_close(&[actor], &[scalar(&actor_loss)], "actor loss");
-            let critic_grads = s.critic_grads.slices();
-            assert_grads_close(
-                core.critic.vars(),
-                critic_grads,
-                &critic_store,
-                "critic grad",
-            );
-            assert_grads_close(
-                core.actor.vars(),
-                s.actor_grads.slices(),
-                &actor_store,
-                "actor grad",
-            );
+                let mut s = Scratch::default();
+                let critic = core.critic_grads(&mut s, &b, &mut rng.clone()).unwrap();
+                let actor = core.actor_grads(&mut s, &b).unwrap();
+                let scalar = |t: &Tensor| t.to_scalar::<f32>().unwrap();
+                assert_close(&[critic], &[scalar(&critic_loss)], "critic loss");
+                assert_close(&[actor], &[scalar(&actor_loss)], "actor loss");
+                let critic_vars = core.critics.iter().flat_map(|c| c.vars());
+                let critic_grads = s.critic_grads.iter().flat_map(|g| g.slices());
+                assert_grads_close(critic_vars, critic_grads, &critic_store, "critic grad");
+                assert_grads_close(
+                    core.actor.vars(),
+                    s.actor_grads.slices(),
+                    &actor_store,
+                    "actor grad",
+                );
+            }
+        }
+    }
+
+    /// TD3 updates its actor and its targets on every second step only; DDPG on every step.
+    #[test]
+    fn td3_delays_the_actor_and_the_targets() {
+        let (o, m) = (3, 2);
+        let (low, high) = (vec![-1.0; m], vec![1.0; m]);
+        let cfg = DdpgConfig {
+            hidden: vec![16, 16],
+            ..DdpgConfig::default()
+        };
+        let mut ddpg = Ddpg::new(o, &low, &high, cfg.clone()).unwrap();
+        let td3 = Td3Config {
+            ddpg: cfg,
+            ..Td3Config::default()
+        };
+        let mut td3 = Td3::new(o, &low, &high, td3).unwrap();
+        let bits = |net: &crate::nn::Mlp| -> Vec<u32> {
+            (net.vars().iter())
+                .flat_map(|v| v.flatten_all().unwrap().to_vec1::<f32>().unwrap())
+                .map(f32::to_bits)
+                .collect()
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for step in 1..=4u64 {
+            let b = Batch::random(8, o, m, 3, &mut rng);
+            for (core, delay) in [(&mut ddpg.core, 1), (&mut td3.core.ddpg, 2)] {
+                let before = (bits(&core.actor), bits(&core.actor_target));
+                let targets: Vec<_> = core.critic_targets.iter().map(bits).collect();
+                core.step_host(&b, &mut rng).unwrap();
+                let moved = step % delay == 0;
+                assert_eq!(bits(&core.actor) != before.0, moved, "step {step}: actor");
+                assert_eq!(
+                    bits(&core.actor_target) != before.1,
+                    moved,
+                    "step {step}: μ̄"
+                );
+                for (t, was) in core.critic_targets.iter().zip(&targets) {
+                    assert_eq!(&bits(t) != was, moved, "step {step}: Q̄");
+                }
+            }
         }
     }
 }

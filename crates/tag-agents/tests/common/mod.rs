@@ -7,8 +7,8 @@
 use std::path::Path;
 
 use tag_agents::{
-    Agent, Ddpg, DdpgConfig, EpochRecord, Guide, Ppo, PpoConfig, Sac, SacConfig, TrainConfig,
-    TrainOptions, Vpg, VpgConfig, train,
+    Agent, Ddpg, DdpgConfig, EpochRecord, Guide, Ppo, PpoConfig, Sac, SacConfig, Td3, Td3Config,
+    TrainConfig, TrainOptions, Vpg, VpgConfig, train,
 };
 use tag_envs::{Demonstrations, Env};
 use tag_policy::{GpTeacher, GpTeacherConfig, GuidedParams, GuidedPolicy, RewardShaping};
@@ -38,35 +38,50 @@ pub fn sparse_reach_guide(size: u32, seed: u64) -> GuidedPolicy<GpTeacher> {
     .unwrap()
 }
 
-/// The learners of Table I.
+/// The learners of Table I, and TD3.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Learner {
     Vpg,
     Ppo,
     Ddpg,
     Sac,
+    Td3,
 }
 
 impl Learner {
-    pub const ALL: [Learner; 4] = [Learner::Vpg, Learner::Ppo, Learner::Ddpg, Learner::Sac];
+    pub const ALL: [Learner; 5] = [
+        Learner::Vpg,
+        Learner::Ppo,
+        Learner::Ddpg,
+        Learner::Sac,
+        Learner::Td3,
+    ];
 
-    /// Parses `vpg`, `ppo`, `ddpg` or `sac`.
+    /// Parses `vpg`, `ppo`, `ddpg`, `sac` or `td3`.
     pub fn parse(s: &str) -> Option<Self> {
         Self::ALL
             .into_iter()
             .find(|l| format!("{l:?}").eq_ignore_ascii_case(s))
     }
 
-    /// DDPG and SAC: eq. 24 shapes their rewards under a teacher.
+    /// DDPG, SAC and TD3: eq. 24 shapes their rewards under a teacher.
     pub fn value_based(self) -> bool {
-        matches!(self, Learner::Ddpg | Learner::Sac)
+        matches!(self, Learner::Ddpg | Learner::Sac | Learner::Td3)
     }
 }
 
-/// The learner at the tables' sizes for sparse-reach (4-D observations, 2-D actions in [−1, 1]²): SAC and DDPG
-/// 64-64, batch 64, warm-up 200; VPG and PPO their defaults (64-64) with one rollout of `steps` per epoch.
+/// The learner at the tables' sizes for sparse-reach (4-D observations, 2-D actions in [−1, 1]²): SAC, DDPG and
+/// TD3 64-64, batch 64, warm-up 200 (TD3's own settings at their defaults); VPG and PPO their defaults (64-64)
+/// with one rollout of `steps` per epoch.
 pub fn learner(l: Learner, steps: usize, seed: u64) -> Box<dyn Agent> {
     let (obs, low, high) = (4, &[-1.0; 2], &[1.0; 2]);
+    let ddpg = DdpgConfig {
+        hidden: vec![64, 64],
+        batch_size: 64,
+        warmup_steps: 200,
+        seed,
+        ..DdpgConfig::default()
+    };
     match l {
         Learner::Vpg => Box::new(
             Vpg::new(
@@ -94,17 +109,15 @@ pub fn learner(l: Learner, steps: usize, seed: u64) -> Box<dyn Agent> {
             )
             .unwrap(),
         ),
-        Learner::Ddpg => Box::new(
-            Ddpg::new(
+        Learner::Ddpg => Box::new(Ddpg::new(obs, low, high, ddpg).unwrap()),
+        Learner::Td3 => Box::new(
+            Td3::new(
                 obs,
                 low,
                 high,
-                DdpgConfig {
-                    hidden: vec![64, 64],
-                    batch_size: 64,
-                    warmup_steps: 200,
-                    seed,
-                    ..DdpgConfig::default()
+                Td3Config {
+                    ddpg,
+                    ..Td3Config::default()
                 },
             )
             .unwrap(),
