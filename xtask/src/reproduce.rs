@@ -265,6 +265,9 @@ fn finish(
             );
         }
         let e = Expected::load(path)?;
+        for note in e.stale_notes() {
+            eprintln!("check: {note}");
+        }
         let failures = check(&e, &results);
         if !failures.is_empty() {
             for f in &failures {

@@ -1,6 +1,7 @@
 //! One SAC gradient step (critics, actor and temperature Adam steps, Polyak) and one policy inference, at the
 //! paper's MuJoCo size (batch 256) and at the sparse-reach size (batch 256 as PyTorch's script, and 64 as the
-//! tables use); one DDPG step at both sizes; one VPG and one PPO update on a full rollout of 1000 transitions
+//! tables use); one DDPG and one TD3 step at both sizes (TD3's Stable-Baselines3 counterpart:
+//! `sb3_td3_step.py`); one VPG and one PPO update on a full rollout of 1000 transitions
 //! at both network sizes.
 //!
 //! `RAYON_NUM_THREADS=1 cargo bench -p tag-agents --bench sac_update`
@@ -14,7 +15,8 @@ use rand_chacha::ChaCha8Rng;
 use std::time::{Duration, Instant};
 
 use tag_agents::{
-    Agent, Ddpg, DdpgConfig, Ppo, PpoConfig, Sac, SacConfig, Transition, Vpg, VpgConfig,
+    Agent, Ddpg, DdpgConfig, Ppo, PpoConfig, Sac, SacConfig, Td3, Td3Config, Transition, Vpg,
+    VpgConfig,
 };
 
 /// Transitions in the replay buffer before timing (uniform random states, actions and rewards).
@@ -56,16 +58,35 @@ fn sac(obs_dim: usize, act_dim: usize, hidden: usize, batch: usize) -> Sac {
     s
 }
 
-fn ddpg(obs_dim: usize, act_dim: usize, hidden: usize, batch: usize) -> Ddpg {
-    let cfg = DdpgConfig {
+fn ddpg_config(hidden: usize, batch: usize) -> DdpgConfig {
+    DdpgConfig {
         hidden: vec![hidden, hidden],
         batch_size: batch,
         buffer_capacity: FILL,
         warmup_steps: batch,
         seed: 7,
         ..DdpgConfig::default()
-    };
+    }
+}
+
+fn ddpg(obs_dim: usize, act_dim: usize, hidden: usize, batch: usize) -> Ddpg {
+    let cfg = ddpg_config(hidden, batch);
     let mut d = Ddpg::new(obs_dim, &vec![-1.0; act_dim], &vec![1.0; act_dim], cfg).unwrap();
+    fill(&mut d, obs_dim, act_dim, 11);
+    for _ in 0..3 {
+        d.gradient_step().unwrap();
+    }
+    d
+}
+
+/// TD3 at its defaults on DDPG's settings; its step alternates with and without the (delayed) actor, so a
+/// timed step is the mean of the two, as Stable-Baselines3's.
+fn td3(obs_dim: usize, act_dim: usize, hidden: usize, batch: usize) -> Td3 {
+    let cfg = Td3Config {
+        ddpg: ddpg_config(hidden, batch),
+        ..Td3Config::default()
+    };
+    let mut d = Td3::new(obs_dim, &vec![-1.0; act_dim], &vec![1.0; act_dim], cfg).unwrap();
     fill(&mut d, obs_dim, act_dim, 11);
     for _ in 0..3 {
         d.gradient_step().unwrap();
@@ -93,6 +114,10 @@ fn bench(c: &mut Criterion) {
         c.bench_function(&format!("ddpg_gradient_step_{name}"), |b| {
             b.iter(|| black_box(d.gradient_step().unwrap()))
         });
+        let mut t = td3(o, a, h, BATCH);
+        c.bench_function(&format!("td3_gradient_step_{name}"), |b| {
+            b.iter(|| black_box(t.gradient_step().unwrap()))
+        });
     }
     // The tables' sparse-reach minibatch.
     let mut s = sac(4, 2, 64, 64);
@@ -102,6 +127,10 @@ fn bench(c: &mut Criterion) {
     let mut d = ddpg(4, 2, 64, 64);
     c.bench_function("ddpg_gradient_step_sparse_reach_4x2_h64_batch64", |b| {
         b.iter(|| black_box(d.gradient_step().unwrap()))
+    });
+    let mut t = td3(4, 2, 64, 64);
+    c.bench_function("td3_gradient_step_sparse_reach_4x2_h64_batch64", |b| {
+        b.iter(|| black_box(t.gradient_step().unwrap()))
     });
 }
 

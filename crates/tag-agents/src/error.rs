@@ -128,6 +128,18 @@ pub(crate) fn check_finite(what: &'static str, xs: &[f64]) -> Result<()> {
     }
 }
 
+/// `Err(InvalidConfig)` naming the first field of `fields` (name, value) that is not finite and ≥ 0.
+pub(crate) fn check_non_negative(fields: &[(&'static str, f64)]) -> Result<()> {
+    match fields.iter().find(|(_, x)| !(x.is_finite() && *x >= 0.0)) {
+        Some(&(name, x)) => Err(AgentError::InvalidConfig {
+            name,
+            value: x.to_string(),
+            hint: "must be finite and >= 0",
+        }),
+        None => Ok(()),
+    }
+}
+
 /// `Err(Dimension)` when `xs.len() != expected`.
 pub(crate) fn check_len(what: &'static str, xs: &[f64], expected: usize) -> Result<()> {
     if xs.len() == expected {

@@ -44,27 +44,17 @@ impl Default for Td3Config {
 impl crate::CheckedConfig for Td3Config {
     fn validate(&self) -> Result<()> {
         crate::CheckedConfig::validate(&self.ddpg)?;
-        let bad = |name, value: f64, hint| AgentError::InvalidConfig {
-            name,
-            value: value.to_string(),
-            hint,
-        };
         if self.policy_delay == 0 {
-            return Err(bad(
-                "policy_delay",
-                0.0,
-                "update the actor every d >= 1 steps",
-            ));
+            return Err(AgentError::InvalidConfig {
+                name: "policy_delay",
+                value: "0".into(),
+                hint: "update the actor every d >= 1 steps",
+            });
         }
-        for (name, x) in [
+        crate::error::check_non_negative(&[
             ("target_policy_noise", self.target_policy_noise),
             ("target_noise_clip", self.target_noise_clip),
-        ] {
-            if !(x.is_finite() && x >= 0.0) {
-                return Err(bad(name, x, "must be finite and >= 0"));
-            }
-        }
-        Ok(())
+        ])
     }
 }
 

@@ -5,6 +5,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{BenchError, Result, read_toml};
+use crate::paper::ClaimKind;
 use crate::report::RunResults;
 
 /// The band of one (algorithm, row) of a committed run.
@@ -60,6 +61,25 @@ pub struct Expected {
     pub cells: Vec<ExpectedCell>,
     /// Every claim with a value in the committed run.
     pub claims: Vec<ExpectedClaim>,
+    /// Bands that a change of numerics made stale on this file's kind of CPU, until a run there rewrites the file.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub stale: Vec<StaleBands>,
+}
+
+/// The bands of some algorithms, recorded before a change of their numerics (a deliberate one, committed with its
+/// reason) that no machine of this file's kind of CPU has re-recorded yet: the other kind's file was rewritten,
+/// and this one cannot be without such a machine. `--check` reports these cells, and the claims that involve
+/// them, as not checked; every other band and claim is held as before. `--write-expected` on this kind of CPU
+/// writes a file without any.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StaleBands {
+    /// The algorithms whose cells changed.
+    pub algorithms: Vec<crate::method::Method>,
+    /// The commit that changed them.
+    pub since: String,
+    /// What changed.
+    pub reason: String,
 }
 
 /// Whether this CPU runs gemm's AVX-512 kernels (AVX-512F), those `data/expected/<preset>.toml` was recorded with.
@@ -228,7 +248,30 @@ impl Expected {
             ),
             cells,
             claims,
+            stale: Vec::new(),
         }
+    }
+
+    /// Whether `m`'s bands are stale ([`StaleBands`]).
+    fn is_stale(&self, m: crate::method::Method) -> bool {
+        self.stale.iter().any(|s| s.algorithms.contains(&m))
+    }
+
+    /// One line per stale set of bands: what `--check` does not hold to this file.
+    pub fn stale_notes(&self) -> Vec<String> {
+        self.stale
+            .iter()
+            .map(|s| {
+                let algs: Vec<String> = s.algorithms.iter().map(|m| m.to_string()).collect();
+                format!(
+                    "not checked: the bands of {} (stale since {}: {}); rerun `--write-expected` on a CPU of this \
+                     file's kind to hold them again",
+                    algs.join(", "),
+                    s.since,
+                    s.reason
+                )
+            })
+            .collect()
     }
 
     /// The TOML text.
@@ -248,7 +291,6 @@ fn holds_beyond_bands(
     values: &[((crate::method::Method, String), crate::report::Aggregate)],
     rows: &std::collections::BTreeMap<String, String>,
 ) -> bool {
-    use crate::paper::ClaimKind;
     let band = |alg: crate::method::Method, row: &str| {
         values
             .iter()
@@ -294,7 +336,11 @@ pub fn check(expected: &Expected, run: &RunResults) -> Vec<String> {
             expected.preset, run.preset
         ));
     }
-    for e in &expected.cells {
+    for e in expected
+        .cells
+        .iter()
+        .filter(|e| !expected.is_stale(e.algorithm))
+    {
         let ours = run.tables.iter().find_map(|t| {
             t.values
                 .iter()
@@ -327,7 +373,16 @@ pub fn check(expected: &Expected, run: &RunResults) -> Vec<String> {
             .filter(|t| t.table == c.table)
             .flat_map(|t| &t.claims)
             .find(|x| x.claim.text == c.text);
+        let involves_stale = now.is_some_and(|x| match x.claim.kind {
+            ClaimKind::Best => run
+                .tables
+                .iter()
+                .filter(|t| t.table == c.table)
+                .any(|t| t.values.iter().any(|((m, _), _)| expected.is_stale(*m))),
+            _ => expected.is_stale(x.claim.a) || x.claim.b.is_some_and(|b| expected.is_stale(b)),
+        });
         match now {
+            _ if involves_stale => {}
             Some(x) if x.ours.held() => {}
             Some(x) => failures.push(format!(
                 "Table {} claim `{}` held in the committed run and is {} now ({})",

@@ -239,6 +239,7 @@ pub fn table_report(
             );
         }
     }
+    beyond_the_paper(&mut md, paper, &aggs);
     engagement(&mut md, paper, &aggs);
     if aggs.values().any(|a| a.seeds > 1) {
         let _ = writeln!(
@@ -307,6 +308,49 @@ pub fn table_report(
             .collect(),
         cells_compared,
         cells_inside,
+    }
+}
+
+/// The run's methods that the paper's table has no column for (TD3 and TAG-TD3 in Table I), at the table's rows:
+/// ours only.
+fn beyond_the_paper(
+    md: &mut String,
+    paper: &PaperTable,
+    aggs: &BTreeMap<(Method, String), Aggregate>,
+) {
+    let mut extra: Vec<Method> = Vec::new();
+    for (m, _) in aggs.keys() {
+        if paper.column(*m).is_none() && !extra.contains(m) {
+            extra.push(*m);
+        }
+    }
+    if extra.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "\n## Beyond the paper\n\nMethods of this run that the paper's table does not have (ours only; the same \
+         rows, settings and seeds as the table's): mean ± the pooled std of the last epoch's test episodes.\n"
+    );
+    let _ = write!(md, "| {} |", paper.row_header);
+    for m in &extra {
+        let _ = write!(md, " {} |", m.name());
+    }
+    let _ = writeln!(md);
+    let _ = writeln!(md, "|---|{}", "---|".repeat(extra.len()));
+    for r in &paper.rows {
+        let _ = write!(md, "| {} |", r.display_label());
+        for m in &extra {
+            match aggs.get(&(*m, r.env.clone())) {
+                Some(a) => {
+                    let _ = write!(md, " **{:.2} ± {:.2}** |", a.mean, a.pooled_std);
+                }
+                None => {
+                    let _ = write!(md, " n/a |");
+                }
+            }
+        }
+        let _ = writeln!(md);
     }
 }
 

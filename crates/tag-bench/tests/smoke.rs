@@ -8,7 +8,7 @@ use std::sync::OnceLock;
 
 use tag_agents::CSV_HEADER;
 use tag_bench::cell::{CellSummary, cell_dir, load_records};
-use tag_bench::check::{Expected, check};
+use tag_bench::check::{Expected, StaleBands, check};
 use tag_bench::plan::ReproduceOptions;
 use tag_bench::render::ReproduceReport;
 use tag_bench::report::load_results;
@@ -265,6 +265,24 @@ fn check_passes_on_its_own_run_and_fails_on_a_doctored_expected_file() {
         f[0].contains(&bad.cells[0].algorithm.id()) && f[0].contains("left its band"),
         "{f:?}"
     );
+    // The same band marked stale (its algorithm's numerics changed, not re-recorded on this kind of CPU): not
+    // checked, and said so; a file written from a run has none.
+    let mut stale = bad.clone();
+    stale.stale.push(StaleBands {
+        algorithms: vec![bad.cells[0].algorithm],
+        since: "abc1234".into(),
+        reason: "a test".into(),
+    });
+    assert!(check(&stale, &results).is_empty());
+    let notes = stale.stale_notes();
+    assert!(
+        notes.len() == 1 && notes[0].contains(&bad.cells[0].algorithm.id()),
+        "{notes:?}"
+    );
+    let text = stale.to_toml().unwrap();
+    std::fs::write(dir.join("ci.toml"), &text).unwrap();
+    assert_eq!(Expected::load(&dir.join("ci.toml")).unwrap(), stale);
+    assert!(expected.stale.is_empty());
     // Doctor a claim: say that one that did not hold had held (by more than the noise, so it is enforced).
     let mut bad = expected.clone();
     let mut found = false;

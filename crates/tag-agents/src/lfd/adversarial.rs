@@ -77,15 +77,11 @@ impl DiscriminatorConfig {
                 "give at least 1 latent dimension",
             ));
         }
-        for (name, x) in [
+        crate::error::check_non_negative(&[
             ("disc.i_c", self.i_c),
             ("disc.beta_lr", self.beta_lr),
             ("disc.beta_init", self.beta_init),
-        ] {
-            if !(x.is_finite() && x >= 0.0) {
-                return Err(bad(name, x, "must be finite and >= 0"));
-            }
-        }
+        ])?;
         Ok(())
     }
 }

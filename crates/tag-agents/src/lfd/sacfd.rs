@@ -8,8 +8,6 @@ impl crate::CheckedConfig for SacFdConfig {
     }
 }
 
-#[cfg(test)]
-use candle_core::Tensor;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tag_envs::Demonstrations;
@@ -21,6 +19,9 @@ use crate::error::{Result, check_spaces};
 use crate::offpolicy::{Acting, OffPolicy, OffPolicyCore, Schedule};
 use crate::sac::{SacConfig, SacCore};
 use crate::state::Parts;
+
+#[cfg(test)]
+mod reference;
 
 /// SACfD's hyperparameters: SAC's, and the demonstration share and behaviour-cloning weight.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -122,28 +123,6 @@ impl SacFdCore {
         let mut b = replay.clone();
         append(&mut b, &self.demos.sample(self.cfg.demo_rows(), rng)?);
         Ok(b)
-    }
-
-    /// The behaviour-cloning term on the demonstration rows `obs`, `act` (the last rows of a minibatch):
-    /// λ_BC · mean_i m_i ‖π(s_i) − a_i‖², m_i = 1{Q(s_i, a_i) > Q(s_i, π(s_i))} under the Q-filter, else 1;
-    /// π(s) = tanh(μ(s)), the actor's deterministic action. On candle's autograd: the reference of the host
-    /// form `SacCore::bc_term` (tests only).
-    #[cfg(test)]
-    pub(crate) fn bc_term(&self, obs: &Tensor, act: &Tensor) -> Result<Tensor> {
-        let pi = self.sac.mean_action(obs)?;
-        let sq = (&pi - act)?.sqr()?.sum_keepdim(candle_core::D::Minus1)?;
-        let masked = if self.cfg.q_filter {
-            let q_demo = self.sac.q_min_frozen(obs, act)?;
-            let q_pi = self.sac.q_min_frozen(obs, &pi.detach())?;
-            let mask = q_demo
-                .gt(&q_pi)?
-                .to_dtype(candle_core::DType::F32)?
-                .detach();
-            (sq * mask)?
-        } else {
-            sq
-        };
-        Ok((masked.mean_all()? * self.cfg.bc_weight)?)
     }
 }
 
