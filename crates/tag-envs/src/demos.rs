@@ -59,6 +59,20 @@ pub struct DemoEpisode {
 }
 
 impl DemoEpisode {
+    /// An episode with no pairs yet, reset with `seed` if known.
+    pub fn new(seed: Option<u64>) -> Self {
+        Self {
+            seed,
+            states: Vec::new(),
+            actions: Vec::new(),
+            rewards: Vec::new(),
+            terminated: false,
+            truncated: false,
+            cut: false,
+            full_return: None,
+        }
+    }
+
     /// Number of pairs.
     pub fn len(&self) -> usize {
         self.states.len()
@@ -205,16 +219,7 @@ impl Demonstrations {
                 )
             })?;
             let mut obs = env.reset(Some(seed))?;
-            let mut ep = DemoEpisode {
-                seed: Some(seed),
-                states: Vec::new(),
-                actions: Vec::new(),
-                rewards: Vec::new(),
-                terminated: false,
-                truncated: false,
-                cut: false,
-                full_return: None,
-            };
+            let mut ep = DemoEpisode::new(Some(seed));
             let mut full = 0.0;
             let mut steps = 0;
             loop {

@@ -7,6 +7,41 @@ use crate::env::{Env, EpisodeStats, Phase, StepResult};
 use crate::error::{EnvError, Result};
 use crate::space::BoxSpace;
 
+/// A wrapper's accessors of its wrapped environment `inner`, the same for every wrapper.
+macro_rules! accessors {
+    () => {
+        /// The wrapped environment.
+        pub fn inner(&self) -> &E {
+            &self.inner
+        }
+
+        /// The wrapped environment, mutably.
+        pub fn inner_mut(&mut self) -> &mut E {
+            &mut self.inner
+        }
+
+        /// Unwraps.
+        pub fn into_inner(self) -> E {
+            self.inner
+        }
+    };
+}
+
+/// The parts of [`Env`] a wrapper passes through unchanged: the id and the spaces of `inner`.
+macro_rules! passed_through {
+    () => {
+        fn id(&self) -> &str {
+            self.inner.id()
+        }
+        fn observation_space(&self) -> &BoxSpace {
+            self.inner.observation_space()
+        }
+        fn action_space(&self) -> &BoxSpace {
+            self.inner.action_space()
+        }
+    };
+}
+
 /// Truncates an episode after `max_steps` steps (Gymnasium's `TimeLimit`): the step that reaches the limit
 /// has `truncated = true`, whether or not it also terminated.
 #[derive(Debug, Clone)]
@@ -38,32 +73,11 @@ impl<E: Env> TimeLimit<E> {
         self.elapsed
     }
 
-    /// The wrapped environment.
-    pub fn inner(&self) -> &E {
-        &self.inner
-    }
-
-    /// The wrapped environment, mutably.
-    pub fn inner_mut(&mut self) -> &mut E {
-        &mut self.inner
-    }
-
-    /// Unwraps.
-    pub fn into_inner(self) -> E {
-        self.inner
-    }
+    accessors!();
 }
 
 impl<E: Env> Env for TimeLimit<E> {
-    fn id(&self) -> &str {
-        self.inner.id()
-    }
-    fn observation_space(&self) -> &BoxSpace {
-        self.inner.observation_space()
-    }
-    fn action_space(&self) -> &BoxSpace {
-        self.inner.action_space()
-    }
+    passed_through!();
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>> {
         let obs = self.inner.reset(seed)?;
         self.elapsed = 0;
@@ -135,32 +149,11 @@ impl<E: Env> DelayedReward<E> {
         self.held
     }
 
-    /// The wrapped environment.
-    pub fn inner(&self) -> &E {
-        &self.inner
-    }
-
-    /// The wrapped environment, mutably.
-    pub fn inner_mut(&mut self) -> &mut E {
-        &mut self.inner
-    }
-
-    /// Unwraps.
-    pub fn into_inner(self) -> E {
-        self.inner
-    }
+    accessors!();
 }
 
 impl<E: Env> Env for DelayedReward<E> {
-    fn id(&self) -> &str {
-        self.inner.id()
-    }
-    fn observation_space(&self) -> &BoxSpace {
-        self.inner.observation_space()
-    }
-    fn action_space(&self) -> &BoxSpace {
-        self.inner.action_space()
-    }
+    passed_through!();
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>> {
         let obs = self.inner.reset(seed)?;
         self.steps = 0;
@@ -232,32 +225,11 @@ impl<E: Env> EpisodeStatistics<E> {
         std::mem::take(&mut self.episodes)
     }
 
-    /// The wrapped environment.
-    pub fn inner(&self) -> &E {
-        &self.inner
-    }
-
-    /// The wrapped environment, mutably.
-    pub fn inner_mut(&mut self) -> &mut E {
-        &mut self.inner
-    }
-
-    /// Unwraps.
-    pub fn into_inner(self) -> E {
-        self.inner
-    }
+    accessors!();
 }
 
 impl<E: Env> Env for EpisodeStatistics<E> {
-    fn id(&self) -> &str {
-        self.inner.id()
-    }
-    fn observation_space(&self) -> &BoxSpace {
-        self.inner.observation_space()
-    }
-    fn action_space(&self) -> &BoxSpace {
-        self.inner.action_space()
-    }
+    passed_through!();
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>> {
         let obs = self.inner.reset(seed)?;
         self.ret = 0.0;

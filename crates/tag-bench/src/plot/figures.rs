@@ -158,6 +158,11 @@ pub fn fig5_crop(fig: &Path, dst: &Path, learner: &str, panels: u32) -> Result<(
     })
 }
 
+const FIG6_TITLE: &str =
+    "Fig. 6: TAG-SAC and the Table II methods on sparse-reach (ours beside the paper's finals)";
+const FIG7_TITLE: &str =
+    "Fig. 7: TAG-SAC and the Table IV methods on delayed MuJoCo (ours beside the paper's finals)";
+
 /// Fig. 6: one panel per size, TAG-SAC and the Table II methods of the run (mean over seeds, window 3), with
 /// `paper`'s (Table II's) final means dashed.
 pub fn fig6(
@@ -167,14 +172,7 @@ pub fn fig6(
     paper: Option<&PaperTable>,
     unrun: &Unrun,
 ) -> Result<()> {
-    methods_figure(
-        path,
-        cells,
-        out,
-        paper,
-        unrun,
-        "Fig. 6: TAG-SAC and the Table II methods on sparse-reach (ours beside the paper's finals)",
-    )
+    methods_figure(path, cells, out, paper, unrun, FIG6_TITLE)
 }
 
 /// Fig. 7: one panel per delayed MuJoCo robot, TAG-SAC and the Table IV methods of the run (mean over seeds,
@@ -186,14 +184,7 @@ pub fn fig7(
     paper: Option<&PaperTable>,
     unrun: &Unrun,
 ) -> Result<()> {
-    methods_figure(
-        path,
-        cells,
-        out,
-        paper,
-        unrun,
-        "Fig. 7: TAG-SAC and the Table IV methods on delayed MuJoCo (ours beside the paper's finals)",
-    )
+    methods_figure(path, cells, out, paper, unrun, FIG7_TITLE)
 }
 
 /// One panel per row of the cells, each with the curves of SAC, the learning-from-demonstration baselines and

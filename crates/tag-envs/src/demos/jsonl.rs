@@ -227,16 +227,7 @@ impl Demonstrations {
                             ),
                         ));
                     }
-                    let ep = open.get_or_insert_with(|| DemoEpisode {
-                        seed: None,
-                        states: Vec::new(),
-                        actions: Vec::new(),
-                        rewards: Vec::new(),
-                        terminated: false,
-                        truncated: false,
-                        cut: false,
-                        full_return: None,
-                    });
+                    let ep = open.get_or_insert_with(|| DemoEpisode::new(None));
                     if t != ep.len() {
                         return Err(err(
                             line,
