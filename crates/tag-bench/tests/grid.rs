@@ -196,8 +196,8 @@ fn specs_expand_into_the_expected_cells() {
     let t2 = ExperimentSpec::load_table(&r, 2).unwrap();
     let t3 = ExperimentSpec::load_table(&r, 3).unwrap();
     let none = GridOverrides::default();
-    // quick: every algorithm × 5 sizes × 1 seed.
-    assert_eq!(expand(&t1, "quick", &none, &r).unwrap().len(), 8 * 5);
+    // quick: every algorithm (Table I's 8 and TD3 ± TAG) × 5 sizes × 1 seed.
+    assert_eq!(expand(&t1, "quick", &none, &r).unwrap().len(), 10 * 5);
     assert_eq!(expand(&t3, "quick", &none, &r).unwrap().len(), 4 * 5);
     // --seeds replaces the preset's seeds.
     let p = expand(
@@ -210,10 +210,10 @@ fn specs_expand_into_the_expected_cells() {
         &r,
     )
     .unwrap();
-    assert_eq!(p.len(), 8 * 5 * 3);
-    // ci: 8 algorithms × 2 sizes × 3 seeds.
+    assert_eq!(p.len(), 10 * 5 * 3);
+    // ci: 10 algorithms × 2 sizes × 3 seeds.
     let ci1 = expand(&t1, "ci", &none, &r).unwrap();
-    assert_eq!(ci1.len(), 8 * 2 * 3);
+    assert_eq!(ci1.len(), 10 * 2 * 3);
     // Steps per epoch: 10 × the max episode length 2L.
     let c = ci1.iter().find(|c| c.config.size == 30).unwrap();
     assert_eq!(c.config.train.steps_per_epoch, 10 * 60);
@@ -429,7 +429,10 @@ fn a_reading_changes_every_method_it_touches_alike_and_bad_readings_are_refused(
     assert_eq!(today.len(), read.len());
     for (a, b) in today.iter().zip(&read) {
         assert_eq!(a.config.algorithm, b.config.algorithm);
-        let touched = ["sac", "tag-sac", "ddpg", "tag-ddpg", "ppo", "tag-ppo"];
+        // TD3 takes DDPG's fields, so the reading's DDPG schedule reaches it too (Spinning Up's TD3 has it).
+        let touched = [
+            "sac", "tag-sac", "ddpg", "tag-ddpg", "td3", "tag-td3", "ppo", "tag-ppo",
+        ];
         if touched.contains(&a.config.algorithm.id().as_str()) {
             // A TAG variant and its baseline get the same learner config.
             assert_ne!(a.id, b.id, "{}", a.config.algorithm);
