@@ -291,7 +291,7 @@ fn dry_run_prints_the_grid_and_writes_nothing() {
         out.to_str().unwrap(),
     ]);
     assert!(ok, "{text}");
-    assert!(text.contains("18 cells"), "{text}");
+    assert!(text.contains("20 cells"), "{text}");
     assert!(text.contains("0 reusable"), "{text}");
     assert!(text.contains("core-hours to run"), "{text}");
     assert!(!out.exists(), "--dry-run created {}", out.display());
