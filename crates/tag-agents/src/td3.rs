@@ -149,3 +149,28 @@ impl OffPolicyCore for Td3Core {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::CheckedConfig;
+
+    /// A bad TD3 field is refused naming it, before a learner is built; DDPG's fields are checked too.
+    #[test]
+    fn bad_td3_fields_are_refused_by_name() {
+        let named = |cfg: Td3Config| match Td3::new(3, &[-1.0], &[1.0], cfg) {
+            Err(AgentError::InvalidConfig { name, .. }) => name,
+            other => panic!("{:?}", other.map(|_| ())),
+        };
+        assert!(Td3Config::default().validate().is_ok());
+        let bad = |f: fn(&mut Td3Config)| {
+            let mut c = Td3Config::default();
+            f(&mut c);
+            named(c)
+        };
+        assert_eq!(bad(|c| c.policy_delay = 0), "policy_delay");
+        assert_eq!(bad(|c| c.target_policy_noise = -0.1), "target_policy_noise");
+        assert_eq!(bad(|c| c.target_noise_clip = f64::NAN), "target_noise_clip");
+        assert_eq!(bad(|c| c.ddpg.tau = 0.0), "tau");
+    }
+}

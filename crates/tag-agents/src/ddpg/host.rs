@@ -169,10 +169,20 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     use super::*;
-    use crate::ddpg::{Ddpg, DdpgConfig};
+    use crate::ddpg::{Ddpg, DdpgConfig, Td3Changes};
     use crate::offpolicy::batch_tensors;
-    use crate::td3::{Td3, Td3Config};
     use crate::testing::{assert_close, assert_grads_close};
+
+    /// TD3's core at its defaults (`Td3Config::default()`'s d, σ̃ and c), built as `Td3::new` builds it.
+    fn td3(o: usize, m: usize, cfg: DdpgConfig) -> DdpgCore {
+        let changes = Td3Changes {
+            policy_delay: 2,
+            target_noise: 0.2,
+            noise_clip: 0.5,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        DdpgCore::new("TD3", o, m, cfg, Some(changes), &mut rng, &Device::Cpu).unwrap()
+    }
 
     /// The host step's critic and actor gradients equal candle's autograd on DDPG's and TD3's losses built from
     /// candle ops (`reference.rs`, with the same draws), from the same parameters, at two sizes.
@@ -186,12 +196,8 @@ mod tests {
             };
             let (low, high) = (vec![-1.0; m], vec![1.0; m]);
             let ddpg = Ddpg::new(o, &low, &high, cfg.clone()).unwrap();
-            let td3 = Td3Config {
-                ddpg: cfg,
-                ..Td3Config::default()
-            };
-            let td3 = Td3::new(o, &low, &high, td3).unwrap();
-            for core in [&ddpg.core, &td3.core.ddpg] {
+            let td3 = td3(o, m, cfg);
+            for core in [&ddpg.core, &td3] {
                 let mut rng = ChaCha8Rng::seed_from_u64(4);
                 let b = Batch::random(rows, o, m, 3, &mut rng);
                 let [obs, act, rew, next, term] = batch_tensors(&b, &dev).unwrap();
@@ -232,11 +238,7 @@ mod tests {
             ..DdpgConfig::default()
         };
         let mut ddpg = Ddpg::new(o, &low, &high, cfg.clone()).unwrap();
-        let td3 = Td3Config {
-            ddpg: cfg,
-            ..Td3Config::default()
-        };
-        let mut td3 = Td3::new(o, &low, &high, td3).unwrap();
+        let mut td3 = td3(o, m, cfg);
         let bits = |net: &crate::nn::Mlp| -> Vec<u32> {
             (net.vars().iter())
                 .flat_map(|v| v.flatten_all().unwrap().to_vec1::<f32>().unwrap())
@@ -246,7 +248,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         for step in 1..=4u64 {
             let b = Batch::random(8, o, m, 3, &mut rng);
-            for (core, delay) in [(&mut ddpg.core, 1), (&mut td3.core.ddpg, 2)] {
+            for (core, delay) in [(&mut ddpg.core, 1), (&mut td3, 2)] {
                 let before = (bits(&core.actor), bits(&core.actor_target));
                 let targets: Vec<_> = core.critic_targets.iter().map(bits).collect();
                 core.step_host(&b, &mut rng).unwrap();
