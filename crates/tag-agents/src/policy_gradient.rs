@@ -85,6 +85,24 @@ pub struct Common<'a> {
     pub seed: u64,
 }
 
+/// The [`Common`] of a config that has these fields under these names (VPG's and PPO's): one definition of
+/// what a `PolicyLoss::common` lends.
+macro_rules! common_fields {
+    ($c:expr) => {
+        $crate::policy_gradient::Common {
+            hidden: &$c.hidden,
+            lr: $c.lr,
+            gamma: $c.gamma,
+            gae_lambda: $c.gae_lambda,
+            rollout_steps: $c.rollout_steps,
+            max_grad_norm: $c.max_grad_norm,
+            log_std_init: $c.log_std_init,
+            seed: $c.seed,
+        }
+    };
+}
+pub(crate) use common_fields;
+
 pub(crate) fn bad(name: &'static str, value: impl ToString, hint: &'static str) -> AgentError {
     AgentError::InvalidConfig {
         name,

@@ -90,16 +90,7 @@ impl PolicyLoss for PpoConfig {
     const NAME: &'static str = "PPO";
 
     fn common(&self) -> Common<'_> {
-        Common {
-            hidden: &self.hidden,
-            lr: self.lr,
-            gamma: self.gamma,
-            gae_lambda: self.gae_lambda,
-            rollout_steps: self.rollout_steps,
-            max_grad_norm: self.max_grad_norm,
-            log_std_init: self.log_std_init,
-            seed: self.seed,
-        }
+        crate::policy_gradient::common_fields!(self)
     }
 
     fn validate(&self) -> Result<()> {
