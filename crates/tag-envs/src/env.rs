@@ -126,6 +126,13 @@ pub trait Env {
     }
 }
 
+/// Gymnasium's `reset(seed=…)`: a given seed restarts the env's generator from it, `None` continues its stream.
+pub(crate) fn reseed(rng: &mut rand_chacha::ChaCha8Rng, seed: Option<u64>) {
+    if let Some(s) = seed {
+        *rng = rand::SeedableRng::seed_from_u64(s);
+    }
+}
+
 /// Serialises `value` into a snapshot.
 pub(crate) fn to_snapshot<T: serde::Serialize>(env: &str, value: &T) -> Result<serde_json::Value> {
     serde_json::to_value(value).map_err(|e| crate::EnvError::Snapshot {

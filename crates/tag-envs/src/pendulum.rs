@@ -92,9 +92,7 @@ impl Env for Pendulum {
     }
 
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>> {
-        if let Some(s) = seed {
-            self.rng = ChaCha8Rng::seed_from_u64(s);
-        }
+        crate::env::reseed(&mut self.rng, seed);
         self.theta = self.rng.random_range(-PI..PI);
         self.theta_dot = self.rng.random_range(-1.0..1.0);
         self.phase = Phase::Running;

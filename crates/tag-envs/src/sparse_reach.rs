@@ -294,9 +294,7 @@ impl Env for SparseReach {
     }
 
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>> {
-        if let Some(s) = seed {
-            self.rng = ChaCha8Rng::seed_from_u64(s);
-        }
+        crate::env::reseed(&mut self.rng, seed);
         self.agent = self.draw_point();
         if let Some(target) = self.fixed_target {
             self.target = target;

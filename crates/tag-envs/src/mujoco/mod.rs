@@ -322,9 +322,7 @@ impl Env for LocomotionEnv {
     }
 
     fn reset(&mut self, seed: Option<u64>) -> Result<Vec<f64>> {
-        if let Some(s) = seed {
-            self.rng = ChaCha8Rng::seed_from_u64(s);
-        }
+        crate::env::reseed(&mut self.rng, seed);
         let s = self.spec.reset_noise_scale;
         let qpos: Vec<f64> = self
             .init_qpos
