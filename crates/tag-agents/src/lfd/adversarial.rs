@@ -201,6 +201,8 @@ pub struct AdversarialCore {
     pub(super) sac: SacCore,
     pub(super) disc: Discriminator,
     pub(super) demos: DemoBuffer,
+    /// The [s, a] rows of the replay minibatch and of the demonstration sample, reused from step to step.
+    rows: (Vec<f32>, Vec<f32>),
 }
 
 impl AdversarialCore {
@@ -232,6 +234,7 @@ impl AdversarialCore {
                 sac,
                 disc,
                 demos,
+                rows: Default::default(),
             })
         })
     }
@@ -270,13 +273,15 @@ impl OffPolicyCore for AdversarialCore {
             replay.obs.len() / replay.len,
             replay.action.len() / replay.len,
         );
-        let pairs = |b: &Batch, rows: usize| {
-            let mut x = vec![0.0; rows * (o + m)];
-            concat_rows(&mut x, &b.obs[..rows * o], o, &b.action[..rows * m], m);
-            x
-        };
-        let d = self.disc.step(&pairs(&expert, k), &pairs(replay, k), rng)?;
-        let reward = self.disc.reward(&pairs(replay, replay.len))?;
+        // [s, a] rows: the replay minibatch's (its first k are the discriminator's replay rows, the rest feed
+        // only the reward) and the demonstration sample's.
+        let (x, e) = &mut self.rows;
+        for (x, b) in [(&mut *x, replay), (&mut *e, &expert)] {
+            x.resize(b.len * (o + m), 0.0);
+            concat_rows(x, &b.obs, o, &b.action, m);
+        }
+        let d = self.disc.step(e, &x[..k * (o + m)], rng)?;
+        let reward = self.disc.reward(x)?;
         let batch = Batch {
             reward,
             ..replay.clone()
